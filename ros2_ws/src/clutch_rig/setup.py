@@ -25,6 +25,10 @@ setup(
     entry_points={
         "console_scripts": [
             "clutch-rig = clutch_rig.cli:main",
+            "sim = clutch_rig.nodes.sim:main",
+            "shift_controller = clutch_rig.nodes.shift_controller:main",
+            "record = clutch_rig.nodes.record:main",
+            "replay = clutch_rig.nodes.replay:main",
         ],
     },
 )
