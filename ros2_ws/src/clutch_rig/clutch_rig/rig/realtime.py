@@ -1,0 +1,84 @@
+"""Absolute-deadline pacing and step-time statistics for the real-time loop.
+
+The loop's k-th period ends at ``start + k * period / real_time_factor`` on the monotonic clock —
+an absolute deadline, so jitter in one period does not accumulate into drift. A period whose work
+finishes after its deadline is a deadline miss. ``real_time_factor == 0`` runs as fast as possible.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+
+import numpy as np
+
+__all__ = ["DeadlineClock", "StepStats"]
+
+
+class StepStats:
+    """Rolling window of step wall times with p50/p99, plus totals (thread-safe)."""
+
+    def __init__(self, window: int = 10_000) -> None:
+        self._times: deque[float] = deque(maxlen=window)
+        self._lock = threading.Lock()
+        self.steps = 0
+        self.misses = 0
+
+    def record(self, seconds: float, missed: bool) -> None:
+        with self._lock:
+            self._times.append(seconds)
+            self.steps += 1
+            self.misses += int(missed)
+
+    def percentiles(self) -> tuple[float, float]:
+        with self._lock:
+            data = np.fromiter(self._times, dtype=float)
+        if data.size == 0:
+            return (float("nan"), float("nan"))
+        p50, p99 = np.percentile(data, [50.0, 99.0])
+        return (float(p50), float(p99))
+
+
+class DeadlineClock:
+    """Absolute deadlines on the monotonic clock for a loop of fixed simulated period."""
+
+    def __init__(
+        self,
+        period: float,
+        real_time_factor: float = 1.0,
+        now: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        if period <= 0.0:
+            raise ValueError(f"period must be positive, got {period}")
+        if real_time_factor < 0.0:
+            raise ValueError(f"real_time_factor must be >= 0, got {real_time_factor}")
+        self.period = period
+        self.real_time_factor = real_time_factor
+        self._now = now
+        self._sleep = sleep
+        self._start = now()
+        self._k = 0
+
+    def restart(self) -> None:
+        self._start = self._now()
+        self._k = 0
+
+    def next_deadline(self) -> float:
+        """Wall-clock (monotonic) deadline of the current period; inf when unpaced."""
+        if self.real_time_factor == 0.0:
+            return float("inf")
+        return self._start + (self._k + 1) * self.period / self.real_time_factor
+
+    def wait(self) -> bool:
+        """End the current period: sleep until its deadline. Returns True if it was missed."""
+        deadline = self.next_deadline()
+        self._k += 1
+        now = self._now()
+        if now > deadline:
+            return True
+        if deadline != float("inf"):
+            self._sleep(deadline - now)
+        return False

@@ -1,0 +1,51 @@
+"""Command validation: bad input is rejected and counted, good input passes (no ROS needed)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from clutch_rig.rig.commands import CommandGate, CommandLimits, Rejection
+
+
+def gate() -> CommandGate:
+    return CommandGate(frozenset({"C1", "B1"}), CommandLimits(max_pressure=1.0e6))
+
+
+@pytest.mark.parametrize(
+    ("element", "value", "reason"),
+    [
+        ("C1", math.nan, Rejection.NON_FINITE),
+        ("C1", math.inf, Rejection.NON_FINITE),
+        ("B1", -math.inf, Rejection.NON_FINITE),
+        ("C1", -1.0, Rejection.NEGATIVE),
+        ("C1", 1.0e6 + 1.0, Rejection.ABOVE_LIMIT),
+        ("C2", 1.0e5, Rejection.UNKNOWN_ELEMENT),
+        ("", 1.0e5, Rejection.UNKNOWN_ELEMENT),
+    ],
+)
+def test_bad_pressure_rejected(element: str, value: float, reason: Rejection) -> None:
+    g = gate()
+    verdict = g.check_pressure(element, value)
+    assert not verdict.accepted and verdict.reason is reason
+    assert (g.accepted, g.rejected, g.reasons[reason]) == (0, 1, 1)
+
+
+def test_good_pressure_and_torque_accepted() -> None:
+    g = gate()
+    assert g.check_pressure("C1", 0.0).accepted
+    assert g.check_pressure("B1", 1.0e6).accepted
+    assert g.check_torque(-250.0).accepted
+    assert (g.accepted, g.rejected) == (3, 0)
+
+
+@given(st.floats(allow_nan=True, allow_infinity=True))
+def test_counters_partition_every_command(value: float) -> None:
+    g = gate()
+    v = g.check_pressure("C1", value)
+    expected_ok = math.isfinite(value) and 0.0 <= value <= 1.0e6
+    assert v.accepted is expected_ok
+    assert g.accepted + g.rejected == 1

@@ -1,0 +1,61 @@
+"""The absolute-deadline clock: deadlines do not drift, misses are detected (fake clock, no sleep)."""
+
+from __future__ import annotations
+
+import pytest
+
+from clutch_rig.rig.realtime import DeadlineClock, StepStats
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 100.0
+        self.slept: list[float] = []
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep(self, dt: float) -> None:
+        self.slept.append(dt)
+        self.t += dt
+
+
+def test_deadlines_are_absolute() -> None:
+    fc = FakeClock()
+    clock = DeadlineClock(1e-3, 1.0, now=fc.now, sleep=fc.sleep)
+    for k in range(1, 1001):
+        fc.t += 0.4e-3  # work of the period
+        assert clock.wait() is False
+        # closed form: the k-th deadline is start + k * period, independent of jitter
+        assert fc.t == pytest.approx(100.0 + k * 1e-3, abs=1e-9)
+
+
+def test_overrun_counts_as_miss_and_catches_up() -> None:
+    fc = FakeClock()
+    clock = DeadlineClock(1e-3, 1.0, now=fc.now, sleep=fc.sleep)
+    fc.t += 2.5e-3  # one period overran by 1.5 periods
+    assert clock.wait() is True
+    fc.t += 0.1e-3
+    assert clock.wait() is True  # deadline 2 ms also already passed
+    fc.t += 0.1e-3
+    assert clock.wait() is False  # deadline 3 ms is met: the schedule did not shift
+    assert fc.t == pytest.approx(100.003, abs=1e-9)
+
+
+def test_real_time_factor_scales_period_and_zero_is_unpaced() -> None:
+    fc = FakeClock()
+    clock = DeadlineClock(1e-3, 2.0, now=fc.now, sleep=fc.sleep)
+    clock.wait()
+    assert fc.t == pytest.approx(100.0005)  # 1 ms simulated at 2x real time = 0.5 ms wall
+    fast = DeadlineClock(1e-3, 0.0, now=fc.now, sleep=fc.sleep)
+    before = len(fc.slept)
+    assert fast.wait() is False and len(fc.slept) == before
+
+
+def test_stats_percentiles() -> None:
+    s = StepStats()
+    for i in range(100):
+        s.record(i * 1e-6, missed=(i == 99))
+    p50, p99 = s.percentiles()
+    assert p50 == pytest.approx(49.5e-6) and p99 == pytest.approx(98.01e-6)
+    assert (s.steps, s.misses) == (100, 1)
