@@ -1,9 +1,8 @@
-"""The absolute-deadline clock: deadlines do not drift, misses are detected (fake clock, no sleep)."""
+"""The absolute-deadline clock: deadlines do not drift, misses are detected (fake clock)."""
 
 from __future__ import annotations
 
 import pytest
-
 from clutch_rig.rig.realtime import DeadlineClock, StepStats
 
 

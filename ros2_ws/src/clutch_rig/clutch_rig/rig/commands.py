@@ -72,9 +72,8 @@ class CommandGate:
         if pressure < 0.0:
             return self._count(Verdict(False, Rejection.NEGATIVE, f"{pressure!r} Pa"))
         if pressure > self.limits.max_pressure:
-            return self._count(
-                Verdict(False, Rejection.ABOVE_LIMIT, f"{pressure!r} Pa > {self.limits.max_pressure}")
-            )
+            detail = f"{pressure!r} Pa > {self.limits.max_pressure}"
+            return self._count(Verdict(False, Rejection.ABOVE_LIMIT, detail))
         return self._count(Verdict(True))
 
     def check_torque(self, torque: float) -> Verdict:
