@@ -1,0 +1,221 @@
+"""Assembly of a :class:`~clutch_rig.network.Network` into matrices, and lock configurations.
+
+Full coordinates are the inertia angles ``q`` (n) with speeds ``omega``; the equations are
+
+    M alpha + C omega + K q = S u + W lambda,       W = [d_e (stuck elements) | G^T]
+
+with ``u = [source torques..., friction-element torques...]`` (m inputs; column of a friction
+element is ``d_e = e_b - e_a``, torque transmitted a -> b), ``G omega = 0`` the gear constraints and
+``lambda`` the constraint torques (for a stuck element: its locked / shearing torque Tint).
+
+A *configuration* is the frozenset of stuck element names.  Its admissible speeds are
+``omega = T v`` with ``T`` an orthonormal basis of the null space of ``[G; d_e^T (stuck)]``, and
+the reduced dynamics ``Mr v' + Cr v + Kr z = T^T (S u - K q_ref)`` with ``Mr = T^T M T`` etc.
+For every configuration (cached) we precompute
+
+* the exact accelerations ``alpha = acc_x @ [q; omega] + acc_u @ u``;
+* the exact constraint torques of the stuck elements ``lambda = tint_x @ X + tint_u @ u``
+  (the Lagrange multipliers, min-norm if the constraints are redundant);
+* per step size ``h`` an exponential-integrator propagator on the full state ``X = [q; omega]``:
+  ``X1 = P X0 + Q1 u0 + Q2 (u1 - u0)``, exact for inputs linear in time over the step
+  (first-order hold; Van Loan block matrix exponential).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from .errors import ConfigError
+from .network import Network
+
+__all__ = ["Assembly", "Configuration", "Propagator", "assemble", "propagator"]
+
+
+@dataclass(frozen=True)
+class Propagator:
+    h: float
+    P: np.ndarray  # (2n, 2n)
+    Q1: np.ndarray  # (2n, m)
+    Q2: np.ndarray  # (2n, m)
+
+
+@dataclass(frozen=True, eq=False)
+class Configuration:
+    stuck: frozenset[str]
+    stuck_order: tuple[int, ...]  # element indices of the stuck elements, in lambda order
+    T: np.ndarray  # (n, r) orthonormal basis of admissible speeds
+    Mr: np.ndarray
+    Cr: np.ndarray
+    Kr: np.ndarray
+    acc_x: np.ndarray  # (n, 2n)
+    acc_u: np.ndarray  # (n, m)
+    tint_x: np.ndarray  # (k, 2n)
+    tint_u: np.ndarray  # (k, m)
+    proj: np.ndarray  # (n, n) M-orthogonal projector onto range(T) (momentum-conserving lock)
+    _cache: dict[float, Propagator] = field(default_factory=dict, repr=False)
+
+    @property
+    def dof(self) -> int:
+        return int(self.T.shape[1])
+
+
+@dataclass(frozen=True, eq=False)
+class Assembly:
+    network: Network
+    names: tuple[str, ...]
+    J: np.ndarray  # (n,)
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    G: np.ndarray  # (n_gears, n)
+    S: np.ndarray  # (n, m)
+    D: np.ndarray  # (n, n_elements) element incidence d_e = e_b - e_a
+    n_sources: int
+    _configs: dict[frozenset[str], Configuration] = field(default_factory=dict, repr=False)
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    @property
+    def m(self) -> int:
+        return int(self.S.shape[1])
+
+    def element_index(self, name: str) -> int:
+        return [e.name for e in self.network.frictions].index(name)
+
+    def configuration(self, stuck: frozenset[str]) -> Configuration:
+        """The (cached) reduced description of lock configuration ``stuck``."""
+        cfg = self._configs.get(stuck)
+        if cfg is None:
+            cfg = _build_configuration(self, stuck)
+            self._configs[stuck] = cfg
+        return cfg
+
+
+def assemble(network: Network) -> Assembly:
+    names = network.coordinate_names
+    n = len(names)
+    idx = {name: i for i, name in enumerate(names)}
+    J = np.array([i.J for i in network.inertias], dtype=float)
+    M = np.diag(J)
+    C = np.zeros((n, n))
+    K = np.zeros((n, n))
+    for s in network.shafts:
+        a = idx[s.a]
+        b = None if s.b is None else idx[s.b]
+        for mat, val in ((K, s.k), (C, s.c)):
+            mat[a, a] += val
+            if b is not None:
+                mat[b, b] += val
+                mat[a, b] -= val
+                mat[b, a] -= val
+    G = np.zeros((len(network.gears), n))
+    for r, g in enumerate(network.gears):
+        for node, coef in g.terms:
+            G[r, idx[node]] += coef
+    ne = len(network.frictions)
+    D = np.zeros((n, ne))
+    for j, e in enumerate(network.frictions):
+        D[idx[e.a], j] -= 1.0
+        if e.b is not None:
+            D[idx[e.b], j] += 1.0
+    ns = len(network.sources)
+    S = np.zeros((n, ns + ne))
+    for j, src in enumerate(network.sources):
+        S[idx[src.node], j] = 1.0
+    S[:, ns:] = D
+    asm = Assembly(network, names, J, M, C, K, G, S, D, ns)
+    asm.configuration(frozenset())  # validates the free configuration
+    return asm
+
+
+def _build_configuration(asm: Assembly, stuck: frozenset[str]) -> Configuration:
+    n, m = asm.n, asm.m
+    order = tuple(sorted(asm.element_index(s) for s in stuck))
+    rows = [asm.D[:, j] for j in order]
+    Wc = np.column_stack(rows + [asm.G.T[:, i] for i in range(asm.G.shape[0])]) if (
+        rows or asm.G.shape[0]) else np.zeros((n, 0))
+    if Wc.shape[1]:
+        T = sla.null_space(Wc.T)
+    else:
+        T = np.eye(n)
+    r = T.shape[1]
+    Mr = T.T @ asm.M @ T
+    Cr = T.T @ asm.C @ T
+    Kr = T.T @ asm.K @ T
+    if r:
+        ev = np.linalg.eigvalsh(Mr)
+        if ev[0] <= 1e-12 * max(ev[-1], 1e-300):
+            raise ConfigError(
+                f"configuration stuck={sorted(stuck)}: a free coordinate has zero inertia "
+                "(mass matrix of the admissible motions is singular)")
+        Mr_inv = np.linalg.inv(Mr)
+        Aq = T @ Mr_inv @ T.T  # alpha = Aq (S u - K q - C omega)
+    else:
+        Aq = np.zeros((n, n))
+    acc_x = np.hstack([-Aq @ asm.K, -Aq @ asm.C])
+    acc_u = Aq @ asm.S
+    k = len(order)
+    if k:
+        # reaction R = M alpha - p = (M Aq - I) p, p = S u - K q - C omega; lambda = pinv(W) R
+        Rm = asm.M @ Aq - np.eye(n)
+        L = np.linalg.pinv(Wc)[:k] @ Rm
+        tint_x = np.hstack([-L @ asm.K, -L @ asm.C])
+        tint_u = L @ asm.S
+    else:
+        tint_x = np.zeros((0, 2 * n))
+        tint_u = np.zeros((0, m))
+    proj = Aq @ asm.M if r else np.zeros((n, n))
+    return Configuration(stuck, order, T, Mr, Cr, Kr, acc_x, acc_u, tint_x, tint_u, proj)
+
+
+def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) -> Propagator:
+    """Exponential-integrator propagator of ``cfg`` over a step ``h`` (cached per h if asked)."""
+    p = cfg._cache.get(h)
+    if p is not None:
+        return p
+    n, m = asm.n, asm.m
+    T = cfg.T
+    r = T.shape[1]
+    if r == 0 or h == 0.0:
+        P = np.eye(2 * n)
+        if r and h == 0.0:
+            P[n:, n:] = T @ T.T
+        elif r == 0:
+            P[n:, n:] = 0.0
+        p = Propagator(h, P, np.zeros((2 * n, m)), np.zeros((2 * n, m)))
+    else:
+        Mr_inv = np.linalg.inv(cfg.Mr)
+        A = np.zeros((2 * r, 2 * r))
+        A[:r, r:] = np.eye(r)
+        A[r:, :r] = -Mr_inv @ cfg.Kr
+        A[r:, r:] = -Mr_inv @ cfg.Cr
+        B = np.zeros((2 * r, n))
+        B[r:, :] = Mr_inv @ T.T
+        N = 2 * r + 2 * n
+        Z = np.zeros((N, N))
+        Z[:2 * r, :2 * r] = A * h
+        Z[:2 * r, 2 * r:2 * r + n] = B * h
+        Z[2 * r:2 * r + n, 2 * r + n:] = np.eye(n)
+        E = sla.expm(Z)
+        Phi = E[:2 * r, :2 * r]
+        G1 = E[:2 * r, 2 * r:2 * r + n]  # int_0^h e^{As} ds B
+        G2 = E[:2 * r, 2 * r + n:]  # int_0^h e^{As} B (h - s)/h ds
+        Tz, Tv = T, T
+        Pzv = Tz @ Phi[:r, r:] @ T.T
+        Pvv = Tv @ Phi[r:, r:] @ T.T
+        G1z, G1v = Tz @ G1[:r], Tv @ G1[r:]
+        G2z, G2v = Tz @ G2[:r], Tv @ G2[r:]
+        P = np.block([[np.eye(n) - G1z @ asm.K, Pzv], [-G1v @ asm.K, Pvv]])
+        Q1 = np.vstack([G1z @ asm.S, G1v @ asm.S])
+        Q2 = np.vstack([G2z @ asm.S, G2v @ asm.S])
+        p = Propagator(h, P, Q1, Q2)
+    if cache:
+        if len(cfg._cache) > 64:
+            cfg._cache.clear()
+        cfg._cache[h] = p
+    return p

@@ -1,0 +1,904 @@
+"""The simulation engine: an exponential integrator with exactly located stick-slip events.
+
+Within one lock configuration the driveline is linear, ``X' = A X + B u(t, X)`` with
+``X = [q; omega]`` and ``u`` the source torques and the sliding friction torques.  Each step
+propagates the linear part exactly (matrix exponential, cached per configuration and step size)
+and treats ``u`` with a first-order hold and a predictor-corrector (PEC: predictor with ``u``
+frozen, ``u1`` evaluated at the predicted state, corrector with the linear ramp ``u0 -> u1``):
+second order in ``h`` for slip- or speed-dependent inputs, exact for inputs constant over a step
+(e.g. the locked 4-DOF system, or the Fig 3 runs with mu' = 0) and unconditionally stable for stiff
+shafts.
+
+Events are located inside a step, never decided by if-branches inside a right-hand side:
+
+* LOCK: the slip of a sliding element crosses zero (sign change at the step end, or a dip found by
+  cubic Hermite interpolation of slip and its derivative) -- the crossing time is found by a
+  safeguarded secant / bisection on exact partial steps (``Phi(tau)`` computed on demand) to
+  ``SolverOptions.event_tol``; then the element locks if the exact constraint torque of the new
+  configuration satisfies ``|Tint| <= Tst``, else it slips through in the direction of ``Tint``
+  (REVERSAL if that direction is new);
+* BREAK_AWAY: ``|Tint| - Tst`` of a stuck element crosses zero, located the same way; the element
+  then slides in the direction ``sgn(Tint)`` (torque flow).  A freshly broken-away element is not
+  re-locked until its slip has grown past ``arm_slip`` (no chattering at the boundary);
+* OPEN / CLOSE: the normal force crosses zero (located on the force profile itself).
+
+Several elements locking at the same instant are resolved together: the new stuck set is
+accepted when every member satisfies ``|Tint| <= Tst`` in the joint configuration, otherwise the
+worst violator slips and the rest are re-checked.
+
+``tint_method="paper"`` replaces the exact constraint torque by the paper's estimate (eqs 19-20,
+mean of the left- and right-hand-side balances with the previous step's acceleration), checked
+once per step as the paper does.  The dynamics while stuck are the exact locked equations in both
+modes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from .assembly import Assembly, Propagator, assemble, propagator
+from .errors import ConfigError, InputValidationError, SolverDivergence, UnknownElementError
+from .friction import friction_slope
+from .network import Network, SpeedTable
+from .result import EnergyTerms, SimulationResult, TransitionEvent
+from .state import ClutchState, EventKind, next_state
+
+__all__ = [
+    "ElementSnapshot",
+    "SimState",
+    "Simulator",
+    "SolverOptions",
+    "initial_state",
+    "simulate",
+]
+
+OPEN, SLIPPING, STUCK = int(ClutchState.OPEN), int(ClutchState.SLIPPING), int(ClutchState.STUCK)
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Step options of the physics core.
+
+    dt: fixed step (s); event_tol: event-time tolerance (s); tint_method: "exact" (Lagrange
+    multiplier) or "paper" (eqs 19-20 estimate); arm_slip: slip (rad/s) an element must reach
+    after break-away before it may lock again; energy_limit: stored energy (J) above which the
+    run is declared divergent (None: 1e6 x the initial energy + 1e9 J); record: keep samples.
+    """
+
+    dt: float = 5e-4
+    event_tol: float = 1e-9
+    tint_method: Literal["exact", "paper"] = "exact"
+    arm_slip: float = 1e-7
+    energy_limit: float | None = None
+    record: bool = True
+    max_event_iterations: int = 60
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ConfigError("SolverOptions.dt must be > 0")
+        if not (self.event_tol > 0):
+            raise ConfigError("SolverOptions.event_tol must be > 0")
+        if self.tint_method not in ("exact", "paper"):
+            raise ConfigError("SolverOptions.tint_method must be 'exact' or 'paper'")
+
+
+@dataclass(frozen=True)
+class ElementSnapshot:
+    name: str
+    state: ClutchState
+    slip: float
+    torque: float  # transmitted a -> b (Nm)
+    tst: float  # holding torque (Nm)
+    tint: float  # shearing / constraint torque while stuck (NaN otherwise)
+    normal_force: float  # N
+    mu: float  # sliding coefficient at the current slip
+
+
+@dataclass(frozen=True)
+class SimState:
+    """Read-only snapshot of the simulator (copies of the arrays)."""
+
+    t: float
+    coordinate_names: tuple[str, ...]
+    q: np.ndarray
+    omega: np.ndarray
+    alpha: np.ndarray
+    shaft_names: tuple[str, ...]
+    shaft_torque: np.ndarray
+    source_torque: np.ndarray
+    elements: tuple[ElementSnapshot, ...]
+    stuck: frozenset[str]
+
+    def element(self, name: str) -> ElementSnapshot:
+        for e in self.elements:
+            if e.name == name:
+                return e
+        raise UnknownElementError(f"unknown friction element {name!r}")
+
+
+def initial_state(asm: Assembly) -> np.ndarray:
+    """Initial X = [q; omega] of a network: speeds and angles from ``initial``, then (if
+    ``equilibrium_mu`` is given) shaft twists for quasi-static equilibrium of the sliding system
+    at those constant coefficients and t = 0 inputs (uniform acceleration of every elastic
+    subsystem, no oscillation)."""
+    net = asm.network
+    n = asm.n
+    q = np.zeros(n)
+    w = np.zeros(n)
+    for name, v in net.initial.omega:
+        w[net.index(name)] = v
+    for name, v in net.initial.angle:
+        q[net.index(name)] = v
+    if net.initial.equilibrium_mu:
+        mus = dict(net.initial.equilibrium_mu)
+        stuck = frozenset(net.initial.stuck)
+        cfg = asm.configuration(stuck)
+        u = np.zeros(asm.m)
+        for j, s in enumerate(net.sources):
+            val = s.model(w[net.index(s.node)]) if isinstance(s.model, SpeedTable) else s.model(0.0)
+            u[j] = s.gain * val
+        for j, e in enumerate(net.frictions):
+            if e.name in stuck:
+                continue
+            slip = w[net.index(e.a)] - (0.0 if e.b is None else w[net.index(e.b)])
+            mu = mus.get(e.name, e.friction(abs(slip)))
+            d = 1.0 if slip >= 0 else -1.0
+            u[asm.n_sources + j] = d * e.geometry.capacity(mu, e.force(0.0), d)
+        T = cfg.T
+        f = T.T @ (asm.S @ u - asm.C @ w)
+        Kr, Mr = cfg.Kr, cfg.Mr
+        # rigid (zero-stiffness) directions of the reduced system carry the mean acceleration
+        evals, evecs = np.linalg.eigh(Kr)
+        tol = 1e-9 * max(float(np.max(np.abs(evals))), 1e-300)
+        R = evecs[:, np.abs(evals) <= tol]
+        if R.shape[1]:
+            a = np.linalg.solve(R.T @ Mr @ R, R.T @ f)
+            resid = f - Mr @ R @ a
+        else:
+            resid = f
+        z = np.linalg.lstsq(Kr, resid, rcond=None)[0]
+        q = q + T @ z
+    return np.concatenate([q, w])
+
+
+class _Elem:
+    """Precomputed per-element data for the hot loop."""
+
+    __slots__ = ("area", "b", "capacity", "col", "dcap", "friction", "ia", "ib", "mu_s", "name",
+                 "profile")
+
+    def __init__(self, asm: Assembly, j: int) -> None:
+        e = asm.network.frictions[j]
+        self.name = e.name
+        self.ia = asm.network.index(e.a)
+        self.ib = -1 if e.b is None else asm.network.index(e.b)
+        self.col = asm.n_sources + j
+        self.capacity = e.geometry.capacity
+        self.dcap = e.geometry.dcapacity_dmu
+        self.friction = e.friction
+        self.mu_s = e.static_mu
+        self.profile = e.normal_force
+        self.area = e.area
+
+
+class Simulator:
+    """Stateful stepper of a network (the real-time node drives this).
+
+    ``advance(dt)`` integrates by ``dt`` (in steps of ``options.dt``), locating every transition
+    inside and returning the events; ``state`` is a read-only snapshot; ``set_override(name,
+    value)`` replaces an input profile by a constant from the next step on (None restores it);
+    ``result()`` returns the recorded :class:`SimulationResult`.
+    """
+
+    def __init__(self, network: Network, options: SolverOptions | None = None) -> None:
+        self.network = network
+        self.options = options or SolverOptions()
+        self.asm: Assembly = assemble(network)
+        asm = self.asm
+        self._n = asm.n
+        self._elems = [_Elem(asm, j) for j in range(len(network.frictions))]
+        self._src = [(j, network.index(s.node), s.gain, s.model, isinstance(s.model, SpeedTable))
+                     for j, s in enumerate(network.sources)]
+        self._input_of: dict[str, tuple[str, int]] = {}
+        for j, e in enumerate(network.frictions):
+            self._input_of[e.input_name] = ("element", j)
+        for j, s in enumerate(network.sources):
+            self._input_of[s.name] = ("source", j)
+        self._ovr_elem: list[float | None] = [None] * len(self._elems)
+        self._ovr_src: list[float | None] = [None] * len(self._src)
+        # paper estimate rows: p = S u - K q - C omega  ->  row vectors per element side
+        self._pk = np.hstack([-asm.K, -asm.C])
+        self.reset()
+
+    # ------------------------------------------------------------------ public API -----------
+    def reset(self) -> None:
+        """Back to the network's initial state (overrides are kept)."""
+        asm = self.asm
+        self.t = 0.0
+        self._X = initial_state(asm)
+        ne = len(self._elems)
+        self._mode = [SLIPPING] * ne
+        self._dir = [1.0] * ne
+        self._armed = [True] * ne
+        self._events: list[TransitionEvent] = []
+        self._lock_loss = 0.0
+        self._cfg = asm.configuration(frozenset())
+        stuck0 = set(self.network.initial.stuck)
+        w = self._X[self._n:]
+        for j, el in enumerate(self._elems):
+            F = self._force(j, 0.0)
+            s = w[el.ia] - (w[el.ib] if el.ib >= 0 else 0.0)
+            if F <= 0.0:
+                self._mode[j] = OPEN
+            elif el.name in stuck0:
+                self._mode[j] = STUCK
+            else:
+                self._dir[j] = 1.0 if s >= 0 else -1.0
+        self._set_config(frozenset(self._elems[j].name for j in range(ne)
+                                   if self._mode[j] == STUCK), project=True)
+        zero = [j for j, el in enumerate(self._elems) if self._mode[j] == SLIPPING and
+                abs(w[el.ia] - (w[el.ib] if el.ib >= 0 else 0.0)) <= 1e-12]
+        if zero:
+            self._resolve(lock=zero, brk=[], opened=[], closed=[], record=False)
+        self._refresh()
+        self._alpha_prev = self._alpha.copy()
+        self._E0 = self._energy(self._X)
+        self._limit = self.options.energy_limit or (1e6 * self._E0 + 1e9)
+        self._rec: list[tuple] = []
+        self._rec_start = self._sample()
+
+    def set_override(self, input_name: str, value: float | None) -> None:
+        """Replace the named input (element normal force / pressure, or torque source value
+        before its gain) by a constant from the next step on; ``None`` restores the profile."""
+        if input_name not in self._input_of:
+            raise UnknownElementError(
+                f"unknown input {input_name!r} (known: {sorted(self._input_of)})")
+        kind, j = self._input_of[input_name]
+        if value is not None:
+            try:
+                v = float(value)
+            except (TypeError, ValueError) as exc:
+                raise InputValidationError(f"override {input_name!r}: not a number") from exc
+            if not math.isfinite(v):
+                raise InputValidationError(f"override {input_name!r}: value must be finite")
+            if kind == "element" and v < 0.0:
+                raise InputValidationError(
+                    f"override {input_name!r}: normal force / pressure must be >= 0")
+            value = v
+        if kind == "element":
+            self._ovr_elem[j] = value
+        else:
+            self._ovr_src[j] = value
+
+    def overrides(self) -> dict[str, float]:
+        out = {}
+        for name, (kind, j) in self._input_of.items():
+            v = self._ovr_elem[j] if kind == "element" else self._ovr_src[j]
+            if v is not None:
+                out[name] = v
+        return out
+
+    @property
+    def events(self) -> tuple[TransitionEvent, ...]:
+        return tuple(self._events)
+
+    @property
+    def state(self) -> SimState:
+        n = self._n
+        X = self._X
+        q, w = X[:n].copy(), X[n:].copy()
+        asm = self.asm
+        net = self.network
+        st = self._shaft_torques(q, w)
+        elems = []
+        for j, el in enumerate(self._elems):
+            s = w[el.ia] - (w[el.ib] if el.ib >= 0 else 0.0)
+            F = self._F[j]
+            mode = self._mode[j]
+            tint = self._tint_el[j]
+            if mode == STUCK:
+                torque = tint
+            elif mode == SLIPPING:
+                torque = float(self._u[el.col])
+            else:
+                torque = 0.0
+            elems.append(ElementSnapshot(el.name, ClutchState(mode), float(s), float(torque),
+                                         float(self._tst[j]), float(tint), float(F),
+                                         float(el.friction(abs(s)))))
+        return SimState(self.t, asm.names, q, w, self._alpha.copy(),
+                        tuple(s.name for s in net.shafts), st,
+                        self._u[:asm.n_sources].copy(), tuple(elems), self._cfg.stuck)
+
+    def advance(self, duration: float, progress: Callable[[float], None] | None = None
+                ) -> list[TransitionEvent]:
+        """Advance the model by ``duration`` seconds; return the transitions located inside."""
+        if not (math.isfinite(duration) and duration >= 0):
+            raise InputValidationError("advance: duration must be finite and >= 0")
+        n_before = len(self._events)
+        t_target = self.t + duration
+        dt = self.options.dt
+        eps = 1e-12 * max(1.0, abs(t_target))
+        k = 0
+        while self.t < t_target - eps:
+            h = dt if self.t + dt <= t_target + eps else t_target - self.t
+            self._step(h)
+            k += 1
+            if progress is not None and (k & 255) == 0:
+                progress(self.t)
+        if progress is not None:
+            progress(self.t)
+        return self._events[n_before:]
+
+    # ------------------------------------------------------------------ internals ------------
+    def _force(self, j: int, t: float) -> float:
+        el = self._elems[j]
+        ov = self._ovr_elem[j]
+        v = el.profile(t) if ov is None else ov
+        return v * el.area if el.area is not None else v
+
+    def _set_config(self, stuck: frozenset[str], project: bool) -> None:
+        cfg = self.asm.configuration(stuck)
+        self._cfg = cfg
+        self._prop: Propagator = propagator(self.asm, cfg, self.options.dt)
+        if project:
+            n = self._n
+            w = self._X[n:]
+            w_new = cfg.proj @ w
+            ke0 = 0.5 * float(w @ (self.asm.J * w))
+            ke1 = 0.5 * float(w_new @ (self.asm.J * w_new))
+            self._lock_loss += ke0 - ke1
+            X = self._X.copy()
+            X[n:] = w_new
+            self._X = X
+
+    def _inputs(self, t: float, X: np.ndarray) -> tuple[np.ndarray, list[float], list[float]]:
+        """u(t, X), the normal forces and the holding torques for the current modes."""
+        n = self._n
+        u = [0.0] * self.asm.m
+        for j, node, gain, model, speed in self._src:
+            ov = self._ovr_src[j]
+            if ov is not None:
+                u[j] = gain * ov
+            elif speed:
+                u[j] = gain * model(X[n + node])
+            else:
+                u[j] = gain * model(t)
+        Fs = []
+        tst = []
+        mode, dirs = self._mode, self._dir
+        for j, el in enumerate(self._elems):
+            ov = self._ovr_elem[j]
+            F = el.profile(t) if ov is None else ov
+            if el.area is not None:
+                F *= el.area
+            Fs.append(F)
+            m = mode[j]
+            if m == SLIPPING:
+                d = dirs[j]
+                s = X[n + el.ia] - (X[n + el.ib] if el.ib >= 0 else 0.0)
+                sd = d * s
+                u[el.col] = d * el.capacity(el.friction(sd if sd > 0.0 else 0.0), F, d)
+                tst.append(el.capacity(el.mu_s, F, d))
+            elif m == STUCK:
+                tst.append(-1.0)  # filled by _holding once Tint is known
+            else:
+                tst.append(0.0)
+        return np.array(u), Fs, tst
+
+    def _holding(self, tint: np.ndarray, Fs: list[float], tst: list[float]) -> None:
+        for k, j in enumerate(self._cfg.stuck_order):
+            el = self._elems[j]
+            d = 1.0 if tint[k] >= 0 else -1.0
+            tst[j] = el.capacity(el.mu_s, Fs[j], d)
+
+    def _tint(self, X: np.ndarray, u: np.ndarray, alpha_prev: np.ndarray) -> np.ndarray:
+        cfg = self._cfg
+        if not cfg.stuck_order:
+            return np.zeros(0)
+        if self.options.tint_method == "exact":
+            return cfg.tint_x @ X + cfg.tint_u @ u
+        p = self._pk @ X + self.asm.S @ u
+        J = self.asm.J
+        out = np.empty(len(cfg.stuck_order))
+        for k, j in enumerate(cfg.stuck_order):
+            el = self._elems[j]
+            left = p[el.ia] - J[el.ia] * alpha_prev[el.ia]
+            if el.ib >= 0:
+                right = J[el.ib] * alpha_prev[el.ib] - p[el.ib]
+                out[k] = 0.5 * (left + right)
+            else:
+                out[k] = left
+        return out
+
+    def _refresh(self) -> None:
+        """Recompute u, forces, accelerations, Tint, Tst at the current (t, X)."""
+        u, Fs, tst = self._inputs(self.t, self._X)
+        self._u, self._F = u, Fs
+        cfg = self._cfg
+        self._alpha = cfg.acc_x @ self._X + cfg.acc_u @ u
+        ap = getattr(self, "_alpha_prev", self._alpha)
+        tint = self._tint(self._X, u, ap)
+        self._holding(tint, Fs, tst)
+        self._tst = tst
+        self._tint_vec = tint
+        te = [math.nan] * len(self._elems)
+        for k, j in enumerate(cfg.stuck_order):
+            te[j] = float(tint[k])
+        self._tint_el = te
+
+    def _energy(self, X: np.ndarray) -> float:
+        n = self._n
+        q, w = X[:n], X[n:]
+        return 0.5 * float(w @ (self.asm.J * w)) + 0.5 * float(q @ (self.asm.K @ q))
+
+    def _shaft_torques(self, q: np.ndarray, w: np.ndarray) -> np.ndarray:
+        idx = self.network.index
+        out = np.empty(len(self.network.shafts))
+        for i, s in enumerate(self.network.shafts):
+            a = idx(s.a)
+            qa, wa = q[a], w[a]
+            qb, wb = (0.0, 0.0) if s.b is None else (q[idx(s.b)], w[idx(s.b)])
+            out[i] = s.k * (qa - qb) + s.c * (wa - wb)
+        return out
+
+    def _sample(self) -> tuple:
+        return (self.t, self._X, self._u, self._alpha, tuple(self._mode), self._F, self._tst,
+                self._tint_el)
+
+    def _trial(self, X0: np.ndarray, u0: np.ndarray, t0: float, h: float, prop: Propagator
+               ) -> tuple[np.ndarray, np.ndarray, list[float], list[float]]:
+        Xp = prop.P @ X0 + prop.Q1 @ u0
+        u1, Fs, tst = self._inputs(t0 + h, Xp)
+        X1 = Xp + prop.Q2 @ (u1 - u0)
+        return X1, u1, Fs, tst
+
+    def _step(self, h: float) -> None:
+        n = self._n
+        t0, X0, u0, a0 = self.t, self._X, self._u, self._alpha
+        cfg = self._cfg
+        prop = self._prop if h == self.options.dt else propagator(self.asm, cfg, h)
+        X1, u1, Fs1, tst1 = self._trial(X0, u0, t0, h, prop)
+        a1 = cfg.acc_x @ X1 + cfg.acc_u @ u1
+        tint1 = self._tint(X1, u1, a0)
+        if cfg.stuck_order:
+            self._holding(tint1, Fs1, tst1)
+        # ---- event detection (cheap, at the step ends + Hermite interior check) ----
+        cands: list[tuple[str, int]] = []
+        mode, dirs, armed = self._mode, self._dir, self._armed
+        F0 = self._F
+        for j, el in enumerate(self._elems):
+            m = mode[j]
+            if m == OPEN:
+                if Fs1[j] > 0.0:
+                    cands.append(("close", j))
+                continue
+            if Fs1[j] <= 0.0:
+                cands.append(("open", j))
+                continue
+            if m == SLIPPING:
+                ia, ib = n + el.ia, n + el.ib
+                d = dirs[j]
+                s1 = d * (X1[ia] - (X1[ib] if el.ib >= 0 else 0.0))
+                if not armed[j]:
+                    if s1 > self.options.arm_slip:
+                        armed[j] = True
+                    elif s1 < -self.options.arm_slip:
+                        cands.append(("lock", j))
+                    continue
+                if s1 <= 0.0:
+                    cands.append(("lock", j))
+                else:
+                    s0 = d * (X0[ia] - (X0[ib] if el.ib >= 0 else 0.0))
+                    ds0 = d * (a0[el.ia] - (a0[el.ib] if el.ib >= 0 else 0.0))
+                    ds1 = d * (a1[el.ia] - (a1[el.ib] if el.ib >= 0 else 0.0))
+                    if ds0 < 0.0 and ds1 > 0.0 and _hermite_min(s0, ds0 * h, s1, ds1 * h) < 0.0:
+                        cands.append(("lock", j))
+        if cfg.stuck_order:
+            paper = self.options.tint_method == "paper"
+            tint0 = self._tint_vec
+            for k, j in enumerate(cfg.stuck_order):
+                if mode[j] != STUCK or Fs1[j] <= 0.0:
+                    continue
+                g1 = abs(tint1[k]) - tst1[j]
+                if g1 > 0.0:
+                    cands.append(("break", j))
+                elif not paper:
+                    g0 = abs(tint0[k]) - self._tst[j]
+                    # derivative estimates for the interior check
+                    sg = 1.0 if tint1[k] >= 0 else -1.0
+                    dT1 = float(cfg.tint_x[k, :n] @ X1[n:] + cfg.tint_x[k, n:] @ a1
+                                + cfg.tint_u[k] @ (u1 - u0) / h)
+                    dT0 = float(cfg.tint_x[k, :n] @ X0[n:] + cfg.tint_x[k, n:] @ a0
+                                + cfg.tint_u[k] @ (u1 - u0) / h)
+                    dst = (tst1[j] - self._tst[j]) / h
+                    dg0 = sg * dT0 - dst
+                    dg1 = sg * dT1 - dst
+                    if dg0 > 0.0 and dg1 < 0.0 and -_hermite_min(-g0, -dg0 * h, -g1, -dg1 * h) > 0:
+                        cands.append(("break", j))
+        del F0
+        if not cands:
+            self._accept(t0 + h, X1, u1, Fs1, tst1, a1, tint1, a0)
+            return
+        if self.options.tint_method == "paper" and all(c[0] == "break" for c in cands):
+            # the paper checks Tint once per step: break away at the step end, no location
+            self._accept(t0 + h, X1, u1, Fs1, tst1, a1, tint1, a0)
+            self._transition([j for _, j in cands if _ == "break"], "break")
+            return
+        self._locate_and_transition(h, cands, prop, X1)
+
+    def _accept(self, t: float, X: np.ndarray, u: np.ndarray, Fs: list[float], tst: list[float],
+                a: np.ndarray, tint: np.ndarray, a_prev: np.ndarray) -> None:
+        if not np.isfinite(X).all():
+            raise SolverDivergence(f"non-finite state at t={t:.9g} s")
+        self.t = t
+        self._X, self._u, self._F, self._tst = X, u, Fs, tst
+        self._alpha_prev = a_prev
+        self._alpha = a
+        self._tint_vec = tint
+        cfg = self._cfg
+        if cfg.stuck_order:
+            te = [math.nan] * len(self._elems)
+            for k, j in enumerate(cfg.stuck_order):
+                te[j] = float(tint[k])
+            self._tint_el = te
+        elif self._tint_el and not all(math.isnan(x) for x in self._tint_el):
+            self._tint_el = [math.nan] * len(self._elems)
+        if self.options.record:
+            self._rec.append((t, X, u, a, tuple(self._mode), Fs, tst, self._tint_el))
+        if len(self._rec) & 127 == 0 and self._energy(X) > self._limit:
+            raise SolverDivergence(f"energy blow-up at t={t:.9g} s")
+
+    # ---------------------------------------------------------------- event location --------
+    def _event_fn(self, kind: str, j: int, t: float, X: np.ndarray, u: np.ndarray,
+                  Fs: list[float], tst: list[float], a_prev: np.ndarray) -> float:
+        """Signed event function: negative before the event, >= 0 at / after it."""
+        el = self._elems[j]
+        n = self._n
+        if kind == "lock":
+            s = self._dir[j] * (X[n + el.ia] - (X[n + el.ib] if el.ib >= 0 else 0.0))
+            return -s
+        if kind == "break":
+            k = self._cfg.stuck_order.index(j)
+            tint = self._tint(X, u, a_prev)
+            self._holding(tint, Fs, tst)
+            return abs(float(tint[k])) - tst[j]
+        F = Fs[j]
+        return -F if kind == "open" else F
+
+    def _locate_and_transition(self, h: float, cands: list[tuple[str, int]], prop_full: Propagator,
+                               X1_full: np.ndarray) -> None:
+        t0, X0, u0, a0 = self.t, self._X, self._u, self._alpha
+        asm, cfg = self.asm, self._cfg
+        tol = self.options.event_tol
+        memo: dict[float, tuple] = {}
+
+        def trial(tau: float) -> tuple:
+            r = memo.get(tau)
+            if r is None:
+                if tau == h:
+                    p = prop_full
+                else:
+                    p = propagator(asm, cfg, tau, cache=False)
+                X, u, Fs, tst = self._trial(X0, u0, t0, tau, p)
+                r = (X, u, Fs, tst)
+                memo[tau] = r
+            return r
+
+        def g(kind: str, j: int, tau: float) -> float:
+            if tau == 0.0:
+                return self._event_fn(kind, j, t0, X0, u0, list(self._F), list(self._tst), a0)
+            X, u, Fs, tst = trial(tau)
+            return self._event_fn(kind, j, t0 + tau, X, u, Fs, list(tst), a0)
+
+        roots: list[tuple[float, str, int]] = []
+        for kind, j in cands:
+            if kind in ("open", "close"):
+                def f(tau, j=j, kind=kind):
+                    return (-self._force(j, t0 + tau) if kind == "open"
+                                     else self._force(j, t0 + tau))
+            else:
+                def f(tau, j=j, kind=kind):
+                    return (g(kind, j, tau))
+            lo, hi = 0.0, h
+            glo = f(lo)
+            if glo >= 0.0:
+                roots.append((0.0, kind, j))
+                continue
+            ghi = f(hi)
+            if ghi < 0.0:
+                # interior dip flagged by the Hermite check: find a point past the event
+                mid = self._interior_point(kind, j, h, f)
+                if mid is None:
+                    continue
+                hi, ghi = mid
+            tau = _find_root(f, lo, hi, glo, ghi, tol, self.options.max_event_iterations)
+            roots.append((tau, kind, j))
+        if not roots:
+            # false alarm of the interior checks: accept the full step
+            X1, u1, Fs1, tst1 = trial(h)
+            a1 = cfg.acc_x @ X1 + cfg.acc_u @ u1
+            tint1 = self._tint(X1, u1, a0)
+            self._holding(tint1, Fs1, tst1)
+            self._accept(t0 + h, X1, u1, Fs1, tst1, a1, tint1, a0)
+            return
+        tau_star = min(r[0] for r in roots)
+        group = [(k, j) for tau, k, j in roots if tau <= tau_star + tol]
+        if tau_star > 0.0:
+            X, u, Fs, tst = trial(tau_star)
+            a = cfg.acc_x @ X + cfg.acc_u @ u
+            tint = self._tint(X, u, a0)
+            self._holding(tint, Fs, tst)
+            self._accept(t0 + tau_star, X, u, Fs, tst, a, tint, a0)
+        by_kind: dict[str, list[int]] = {"lock": [], "break": [], "open": [], "close": []}
+        for k, j in group:
+            by_kind[k].append(j)
+        self._resolve(lock=by_kind["lock"], brk=by_kind["break"], opened=by_kind["open"],
+                      closed=by_kind["close"], record=True)
+
+    def _interior_point(self, kind: str, j: int, h: float, f: Callable[[float], float]
+                        ) -> tuple[float, float] | None:
+        """Sample the step to find a point past an interior (grazing) event, if it exists."""
+        best = None
+        for i in range(1, 16):
+            tau = h * i / 16.0
+            v = f(tau)
+            if v >= 0.0:
+                return tau, v
+            if best is None or v > best[1]:
+                best = (tau, v)
+        return None
+
+    def _transition(self, js: list[int], kind: str) -> None:
+        if kind == "break":
+            self._resolve(lock=[], brk=js, opened=[], closed=[], record=True)
+
+    def _resolve(self, lock: list[int], brk: list[int], opened: list[int], closed: list[int],
+                 record: bool) -> None:
+        """Apply the transitions found at the current time (one rule: :func:`next_state`)."""
+        n = self._n
+        t = self.t
+        X = self._X
+        w = X[n:]
+        ev: list[TransitionEvent] = []
+        mode, dirs = self._mode, self._dir
+        tint_now = dict(zip((self._elems[j].name for j in self._cfg.stuck_order),
+                            (float(x) for x in self._tint_vec), strict=True))
+        for j in opened:
+            el = self._elems[j]
+            ev.append(TransitionEvent(t, el.name, EventKind.OPEN, tint_now.get(el.name, math.nan),
+                                      0.0))
+            mode[j] = OPEN
+        for j in closed:
+            el = self._elems[j]
+            s = w[el.ia] - (w[el.ib] if el.ib >= 0 else 0.0)
+            ev.append(TransitionEvent(t, el.name, EventKind.CLOSE, math.nan, 0.0))
+            mode[j] = SLIPPING
+            dirs[j] = 1.0 if s >= 0 else -1.0
+            self._armed[j] = True
+            if abs(s) <= 1e-12 * max(1.0, float(np.max(np.abs(w)))):
+                lock = [*lock, j]
+        for j in brk:
+            el = self._elems[j]
+            tb = tint_now.get(el.name, 0.0)
+            ev.append(TransitionEvent(t, el.name, EventKind.BREAK_AWAY, tb, self._tst[j]))
+            mode[j] = SLIPPING
+            dirs[j] = 1.0 if tb >= 0 else -1.0
+            self._armed[j] = False
+        trial = {j for j in range(len(self._elems)) if mode[j] == STUCK} | set(lock)
+        prev_stuck = {j for j in range(len(self._elems)) if mode[j] == STUCK}
+        alpha_prev = self._alpha_prev if self.options.tint_method == "paper" else self._alpha
+        while True:
+            for j in trial:
+                mode[j] = STUCK
+            stuck = frozenset(self._elems[j].name for j in trial)
+            cfg = self.asm.configuration(stuck)
+            w_p = cfg.proj @ w if cfg.dof else np.zeros(n)
+            Xp = np.concatenate([X[:n], w_p])
+            old_cfg = self._cfg
+            self._cfg = cfg
+            u, Fs, tst = self._inputs(t, Xp)
+            tint = self._tint(Xp, u, alpha_prev)
+            self._holding(tint, Fs, tst)
+            self._cfg = old_cfg
+            worst, ratio = -1, 1.0
+            for k, j in enumerate(cfg.stuck_order):
+                st = next_state(ClutchState.STUCK, 0.0, float(tint[k]), tst[j] * (1 + 1e-12),
+                                Fs[j])
+                if st is not ClutchState.STUCK:
+                    r = abs(float(tint[k])) / max(tst[j], 1e-300)
+                    if r > ratio or worst < 0:
+                        worst, ratio = j, r
+            if worst < 0:
+                break
+            k = cfg.stuck_order.index(worst)
+            el = self._elems[worst]
+            tk = float(tint[k])
+            newdir = 1.0 if tk >= 0 else -1.0
+            trial.discard(worst)
+            mode[worst] = SLIPPING if Fs[worst] > 0.0 else OPEN
+            if worst in prev_stuck:
+                ev.append(TransitionEvent(t, el.name, EventKind.BREAK_AWAY, tk, tst[worst]))
+                self._armed[worst] = False
+            elif newdir != dirs[worst]:
+                ev.append(TransitionEvent(t, el.name, EventKind.REVERSAL, tk, tst[worst]))
+                self._armed[worst] = False
+            else:
+                self._armed[worst] = False
+            dirs[worst] = newdir
+        for k, j in enumerate(cfg.stuck_order):
+            if j not in prev_stuck:
+                ev.append(TransitionEvent(t, self._elems[j].name, EventKind.LOCK, float(tint[k]),
+                                          tst[j]))
+        self._set_config(stuck, project=True)
+        self._refresh()
+        if record:
+            self._events.extend(sorted(ev, key=lambda e: e.element))
+            if self.options.record:
+                self._rec.append(self._sample())
+
+    # ---------------------------------------------------------------- results ---------------
+    def result(self) -> SimulationResult:
+        """The recorded run so far as a :class:`SimulationResult`."""
+        return _build_result(self)
+
+
+def _hermite_min(y0: float, m0: float, y1: float, m1: float) -> float:
+    """Minimum over [0, 1] of the cubic Hermite interpolant (values y, scaled slopes m)."""
+    # p(s) = a s^3 + b s^2 + m0 s + y0
+    a = 2 * y0 + m0 - 2 * y1 + m1
+    b = -3 * y0 - 2 * m0 + 3 * y1 - m1
+    best = min(y0, y1)
+    # p'(s) = 3a s^2 + 2b s + m0
+    if abs(a) < 1e-300:
+        if abs(b) > 1e-300:
+            s = -m0 / (2 * b)
+            if 0 < s < 1:
+                best = min(best, b * s * s + m0 * s + y0)
+        return best
+    disc = 4 * b * b - 12 * a * m0
+    if disc < 0:
+        return best
+    r = math.sqrt(disc)
+    for s in ((-2 * b + r) / (6 * a), (-2 * b - r) / (6 * a)):
+        if 0 < s < 1:
+            best = min(best, ((a * s + b) * s + m0) * s + y0)
+    return best
+
+
+def _find_root(f: Callable[[float], float], lo: float, hi: float, glo: float, ghi: float,
+               tol: float, max_iter: int) -> float:
+    """First point >= the root of a sign change glo < 0 <= ghi, within tol (secant/bisection)."""
+    a, fa, b, fb = lo, glo, hi, ghi
+    x_prev, f_prev = a, fa
+    x_cur, f_cur = b, fb
+    for _ in range(max_iter):
+        if b - a <= tol:
+            break
+        # secant through the two latest points, safeguarded by the bracket
+        denom = f_cur - f_prev
+        x = x_cur - f_cur * (x_cur - x_prev) / denom if denom != 0.0 else 0.5 * (a + b)
+        if not (a < x < b) or abs(x - x_cur) < 0.25 * tol:
+            x = x if a < x < b else 0.5 * (a + b)
+        fx = f(x)
+        if fx >= 0.0:
+            b, fb = x, fx
+        else:
+            a, fa = x, fx
+        x_prev, f_prev, x_cur, f_cur = x_cur, f_cur, x, fx
+        if b - a > tol and abs(x_cur - x_prev) < 0.5 * tol:
+            # converged from one side: probe just past it to close the bracket
+            probe = min(a + tol * 0.5, b) if fx < 0.0 else max(b - tol * 0.5, a)
+            fp = f(probe)
+            if fp >= 0.0:
+                b, fb = probe, fp
+            else:
+                a, fa = probe, fp
+            x_prev, f_prev, x_cur, f_cur = x_cur, f_cur, probe, fp
+    return b
+
+
+def _gauss4() -> tuple[np.ndarray, np.ndarray]:
+    x, wts = np.polynomial.legendre.leggauss(4)
+    return 0.5 * (x + 1.0), 0.5 * wts
+
+
+def _build_result(sim: Simulator) -> SimulationResult:
+    asm = sim.asm
+    net = sim.network
+    n = asm.n
+    rec = [sim._rec_start, *sim._rec]
+    t = np.array([r[0] for r in rec])
+    X = np.array([r[1] for r in rec])
+    U = np.array([r[2] for r in rec])
+    A = np.array([r[3] for r in rec])
+    modes = np.array([r[4] for r in rec], dtype=np.int8).reshape(len(rec), len(sim._elems))
+    F = np.array([r[5] for r in rec], dtype=float).reshape(len(rec), len(sim._elems))
+    tst = np.array([r[6] for r in rec], dtype=float).reshape(len(rec), len(sim._elems))
+    tint = np.array([r[7] for r in rec], dtype=float).reshape(len(rec), len(sim._elems))
+    q, w = X[:, :n], X[:, n:]
+    idx = net.index
+    shaft = np.empty((len(t), len(net.shafts)))
+    for i, s in enumerate(net.shafts):
+        a = idx(s.a)
+        qb = 0.0 if s.b is None else q[:, idx(s.b)]
+        wb = 0.0 if s.b is None else w[:, idx(s.b)]
+        shaft[:, i] = s.k * (q[:, a] - qb) + s.c * (w[:, a] - wb)
+    ne = len(sim._elems)
+    slip = np.empty((len(t), ne))
+    torque = np.empty((len(t), ne))
+    mu = np.empty((len(t), ne))
+    for j, el in enumerate(sim._elems):
+        sl = w[:, el.ia] - (w[:, el.ib] if el.ib >= 0 else 0.0)
+        slip[:, j] = sl
+        mu[:, j] = [el.friction(abs(float(x))) for x in sl]
+        torque[:, j] = np.where(modes[:, j] == STUCK, tint[:, j],
+                                np.where(modes[:, j] == SLIPPING, U[:, el.col], 0.0))
+    ns = asm.n_sources
+    src = U[:, :ns].copy()
+    # ---- energy: exact-in-time bookkeeping of the piecewise-linear inputs, Hermite speeds ----
+    J = asm.J
+    ke = 0.5 * np.einsum("ij,j,ij->i", w, J, w)
+    pe = 0.5 * np.einsum("ij,jk,ik->i", q, asm.K, q)
+    gx, gw = _gauss4()
+    dt = np.diff(t)
+    # a step is a pair of consecutive samples with dt > 0; the input over the step ramps from
+    # the start sample's u (+) to the end sample's u (-).  Event samples (dt == 0) carry the
+    # post-transition inputs.
+    w0, w1 = w[:-1], w[1:]
+    a0, a1 = A[:-1], A[1:]
+    u0, u1 = U[:-1], U[1:]
+    h = dt[:, None]
+    p_in = np.zeros(len(dt))
+    p_fr = np.zeros(len(dt))
+    p_visc = np.zeros(len(dt))
+    src_nodes = [idx(s.node) for s in net.sources]
+    for x, wt in zip(gx, gw, strict=True):
+        h00, h10, h01, h11 = (2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x, -2 * x**3 + 3 * x**2,
+                              x**3 - x**2)
+        ws = h00 * w0 + h10 * h * a0 + h01 * w1 + h11 * h * a1
+        us = (1 - x) * u0 + x * u1
+        pin = np.zeros(len(dt))
+        for jj, node in enumerate(src_nodes):
+            pin += us[:, jj] * ws[:, node]
+        pfr = np.zeros(len(dt))
+        for j, el in enumerate(sim._elems):
+            rel = ws[:, el.ia] - (ws[:, el.ib] if el.ib >= 0 else 0.0)
+            sliding = modes[:-1, j] == SLIPPING
+            pfr += np.where(sliding, us[:, el.col] * rel, 0.0)
+        p_in += wt * pin
+        p_fr += wt * pfr
+        p_visc += wt * np.einsum("ij,jk,ik->i", ws, asm.C, ws)
+    zero = np.zeros(1)
+    input_work = np.concatenate([zero, np.cumsum(p_in * dt)])
+    fric = np.concatenate([zero, np.cumsum(p_fr * dt)])
+    visc = np.concatenate([zero, np.cumsum(p_visc * dt)])
+    # lock projections: kinetic-energy jumps at zero-length sample pairs
+    jump = np.where(dt == 0.0, ke[:-1] - ke[1:] + pe[:-1] - pe[1:], 0.0)
+    lock = np.concatenate([zero, np.cumsum(jump)])
+    energy = EnergyTerms(ke, pe, input_work, visc, fric, lock)
+    return SimulationResult(
+        network_name=net.name, coordinate_names=asm.names,
+        shaft_names=tuple(s.name for s in net.shafts),
+        element_names=tuple(e.name for e in net.frictions),
+        source_names=tuple(s.name for s in net.sources), t=t, q=q, omega=w, alpha=A,
+        shaft_torque=shaft, source_torque=src, element_state=modes, slip=slip,
+        element_torque=torque, tst=tst, tint=tint, normal_force=F, mu=mu, energy=energy,
+        events=tuple(sim._events),
+        meta={"dt": sim.options.dt, "event_tol": sim.options.event_tol,
+              "tint_method": sim.options.tint_method})
+
+
+def simulate(network: Network, t_end: float, options: SolverOptions | None = None,
+             progress: Callable[[float], None] | None = None) -> SimulationResult:
+    """Run ``network`` from its initial state to ``t_end`` and return the recorded result."""
+    sim = Simulator(network, options)
+    sim.advance(t_end, progress)
+    return sim.result()
+
+
+_ = friction_slope

@@ -1,0 +1,522 @@
+"""The driveline as data: inertias, shafts, gear constraints, friction elements, torque sources.
+
+A :class:`Network` is a set of frozen dataclasses; :func:`load_network` / :func:`network_from_dict`
+build one from YAML.  Conventions (SI units):
+
+* every inertia is a coordinate (angle theta, speed omega); a shaft or element with ``b: null`` (or
+  ``ground``) is tied to the fixed ground;
+* a shaft (a, b) exerts ``k (theta_a - theta_b) + c (omega_a - omega_b)`` on b, the opposite on a;
+* a gear constraint is ``sum(coef_i * omega_i) = 0`` (holonomic, also on angles): a fixed ratio
+  ``omega_out = omega_in / n`` is ``[(in, 1), (out, -n)]``; a Willis relation of a planetary set is
+  ``[(sun, 1), (ring, R/S), (carrier, -(1 + R/S))]``;
+* a friction element (a, b) transmits torque ``T`` from a to b (``-T`` on a, ``+T`` on b); while
+  sliding ``T = sgn(omega_a - omega_b) * capacity(mu(|slip|), F)``; a normal force <= 0 opens it;
+* a torque source applies ``gain * model(t or omega_node)`` to its node (positive accelerates).
+
+YAML layout (numbers may be parameter names or arithmetic of them, e.g. ``"J10A + nFD**2*J10B"``)::
+
+    name: fourdof
+    parameters: {J1: 0.2, ...}
+    inertias: [{name: engine, J: J1}, ...]
+    shafts: [{name: k1, a: engine, b: drum, k: k1, c: 0}, ...]
+    gears: [{name: final_drive, terms: [[ring, 1], [diff, -3.1]]}]
+    frictions:
+      - {name: clutch, kind: clutch, a: drum, b: hub,
+         geometry: {ro: ro, ri: ri, surfaces: Ns},
+         # band geometry: {radius, wrap_angle_deg, energizing_direction}
+         friction: {type: linear, mu0: mu0, slope: mu_slope},
+         mu_static: mu_static,                             # or peak_factor: 1.1
+         normal_force: F,                                  # a profile (N); or pressure + area:
+         # pressure: {type: ramp, ...}, area: 4.0e-3
+         input: clutch}                                    # override / command name
+    sources: [{name: T1, node: engine, torque: T1},
+              {name: T4, node: driveline, torque: T4, gain: -1},
+              {name: drag, node: x, speed_table: {speed: [...], torque: [...]}}]
+    initial:
+      omega: {engine: 630, ...}
+      angle: {engine: 0.0}                     # optional
+      equilibrium_mu: {clutch: 0.0881}         # optional: shaft twists for quasi-static sliding
+"""
+
+from __future__ import annotations
+
+import ast
+import bisect
+import math
+import operator
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from .errors import ConfigError, UnknownElementError
+from .friction import (
+    BandGeometry,
+    ClutchGeometry,
+    FrictionModel,
+    Geometry,
+    friction_model_from_dict,
+)
+from .profiles import Profile, as_profile, profile_from_dict
+
+__all__ = [
+    "FrictionElement",
+    "GearConstraint",
+    "Inertia",
+    "InitialState",
+    "Network",
+    "Shaft",
+    "SpeedTable",
+    "TorqueSource",
+    "load_network",
+    "network_from_dict",
+    "packaged_config",
+    "replace_friction",
+    "replace_source",
+]
+
+GROUND_NAMES = (None, "ground", "GROUND")
+
+
+@dataclass(frozen=True)
+class Inertia:
+    name: str
+    J: float
+
+
+@dataclass(frozen=True)
+class Shaft:
+    name: str
+    a: str
+    b: str | None
+    k: float
+    c: float = 0.0
+
+
+@dataclass(frozen=True)
+class GearConstraint:
+    """sum(coef * omega[name]) = 0 over ``terms``."""
+
+    name: str
+    terms: tuple[tuple[str, float], ...]
+
+
+@dataclass(frozen=True)
+class SpeedTable:
+    """Torque as a tabulated function of the node's speed (linear interpolation, clamped)."""
+
+    speed: tuple[float, ...]
+    torque: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.speed) != len(self.torque) or not self.speed:
+            raise ConfigError("speed_table needs equally long, non-empty speed and torque")
+        if any(b <= a for a, b in zip(self.speed, self.speed[1:], strict=False)):
+            raise ConfigError("speed_table speeds must be strictly increasing")
+
+    def __call__(self, omega: float) -> float:
+        xs = self.speed
+        if omega <= xs[0]:
+            return self.torque[0]
+        if omega >= xs[-1]:
+            return self.torque[-1]
+        i = bisect.bisect_right(xs, omega)
+        x0, x1 = xs[i - 1], xs[i]
+        return self.torque[i - 1] + (self.torque[i] - self.torque[i - 1]) * (omega - x0) / (x1 - x0)
+
+
+@dataclass(frozen=True)
+class TorqueSource:
+    """Applies ``gain * profile(t)`` (time model) or ``gain * table(omega_node)`` to ``node``."""
+
+    name: str
+    node: str
+    model: Profile | SpeedTable
+    gain: float = 1.0
+
+    @property
+    def speed_dependent(self) -> bool:
+        return isinstance(self.model, SpeedTable)
+
+
+@dataclass(frozen=True)
+class FrictionElement:
+    """A clutch (between two inertias) or a brake / band (inertia to ground, or between two).
+
+    ``normal_force`` is a time profile of the normal (clutch) or apply (band) force in N, or of a
+    pressure in Pa when ``area`` (m^2) is given (F = p * area).  ``input`` names the profile for
+    overrides / commands.  The static coefficient is ``mu_static`` if given, else
+    ``peak_factor * mu(0)`` if given, else ``mu(0)``.
+    """
+
+    name: str
+    a: str
+    b: str | None
+    kind: Literal["clutch", "band"]
+    geometry: Geometry
+    friction: FrictionModel
+    normal_force: Profile
+    input: str = ""
+    mu_static: float | None = None
+    peak_factor: float | None = None
+    area: float | None = None
+
+    @property
+    def input_name(self) -> str:
+        return self.input or self.name
+
+    @property
+    def static_mu(self) -> float:
+        if self.mu_static is not None:
+            return self.mu_static
+        if self.peak_factor is not None:
+            return self.peak_factor * self.friction(0.0)
+        return self.friction(0.0)
+
+    def force(self, t: float) -> float:
+        """Normal / apply force (N) at time t from the built-in profile."""
+        v = self.normal_force(t)
+        return v * self.area if self.area is not None else v
+
+
+@dataclass(frozen=True)
+class InitialState:
+    omega: tuple[tuple[str, float], ...] = ()
+    angle: tuple[tuple[str, float], ...] = ()
+    equilibrium_mu: tuple[tuple[str, float], ...] = ()
+    stuck: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Network:
+    name: str
+    inertias: tuple[Inertia, ...]
+    shafts: tuple[Shaft, ...] = ()
+    gears: tuple[GearConstraint, ...] = ()
+    frictions: tuple[FrictionElement, ...] = ()
+    sources: tuple[TorqueSource, ...] = ()
+    initial: InitialState = field(default_factory=InitialState)
+    parameters: tuple[tuple[str, float], ...] = ()
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        return tuple(i.name for i in self.inertias)
+
+    def index(self, name: str) -> int:
+        for i, inertia in enumerate(self.inertias):
+            if inertia.name == name:
+                return i
+        raise UnknownElementError(f"unknown coordinate {name!r}")
+
+    def friction(self, name: str) -> FrictionElement:
+        for e in self.frictions:
+            if e.name == name:
+                return e
+        raise UnknownElementError(f"unknown friction element {name!r}")
+
+    def source(self, name: str) -> TorqueSource:
+        for s in self.sources:
+            if s.name == name:
+                return s
+        raise UnknownElementError(f"unknown torque source {name!r}")
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """Names accepted by :meth:`Simulator.set_override`: element inputs, then sources."""
+        return tuple(e.input_name for e in self.frictions) + tuple(s.name for s in self.sources)
+
+    def parameter(self, name: str) -> float:
+        for k, v in self.parameters:
+            if k == name:
+                return v
+        raise UnknownElementError(f"unknown parameter {name!r}")
+
+
+def _validate(net: Network) -> None:
+    names = [i.name for i in net.inertias]
+    if not names:
+        raise ConfigError("a network needs at least one inertia")
+    if len(set(names)) != len(names):
+        raise ConfigError(f"duplicate inertia names in {names}")
+    known = set(names)
+    for i in net.inertias:
+        if not (math.isfinite(i.J) and i.J >= 0):
+            raise ConfigError(f"inertia {i.name!r}: J must be finite and >= 0 (got {i.J})")
+    element_names: list[str] = []
+
+    def check_node(owner: str, node: str | None, allow_ground: bool = True) -> None:
+        if node is None:
+            if not allow_ground:
+                raise ConfigError(f"{owner}: needs a node")
+            return
+        if node not in known:
+            raise ConfigError(f"{owner}: unknown inertia {node!r} (known: {sorted(known)})")
+
+    for s in net.shafts:
+        element_names.append(s.name)
+        check_node(f"shaft {s.name!r}", s.a, allow_ground=False)
+        check_node(f"shaft {s.name!r}", s.b)
+        if s.a == s.b:
+            raise ConfigError(f"shaft {s.name!r} connects {s.a!r} to itself")
+        if not (math.isfinite(s.k) and s.k >= 0 and math.isfinite(s.c) and s.c >= 0):
+            raise ConfigError(f"shaft {s.name!r}: k and c must be finite and >= 0")
+    for g in net.gears:
+        element_names.append(g.name)
+        if not g.terms:
+            raise ConfigError(f"gear constraint {g.name!r} has no terms")
+        for node, coef in g.terms:
+            check_node(f"gear {g.name!r}", node, allow_ground=False)
+            if not math.isfinite(coef):
+                raise ConfigError(f"gear {g.name!r}: non-finite coefficient")
+    for e in net.frictions:
+        element_names.append(e.name)
+        check_node(f"friction element {e.name!r}", e.a, allow_ground=False)
+        check_node(f"friction element {e.name!r}", e.b)
+        if e.a == e.b:
+            raise ConfigError(f"friction element {e.name!r} connects {e.a!r} to itself")
+        if e.kind not in ("clutch", "band"):
+            raise ConfigError(f"friction element {e.name!r}: kind must be clutch or band")
+        if e.kind == "clutch" and not isinstance(e.geometry, ClutchGeometry):
+            raise ConfigError(f"clutch {e.name!r} needs clutch geometry (ro, ri, surfaces)")
+        if e.kind == "band" and not isinstance(e.geometry, BandGeometry):
+            raise ConfigError(f"band {e.name!r} needs band geometry (radius, wrap angle)")
+        if e.mu_static is not None and e.mu_static < 0:
+            raise ConfigError(f"friction element {e.name!r}: mu_static must be >= 0")
+        if e.area is not None and e.area <= 0:
+            raise ConfigError(f"friction element {e.name!r}: area must be > 0")
+    for src in net.sources:
+        element_names.append(src.name)
+        check_node(f"torque source {src.name!r}", src.node, allow_ground=False)
+    if len(set(element_names)) != len(element_names):
+        raise ConfigError(f"duplicate element names in {element_names}")
+    inputs = list(net.input_names)
+    if len(set(inputs)) != len(inputs):
+        raise ConfigError(f"duplicate input names in {inputs}")
+    for node, v in net.initial.omega + net.initial.angle:
+        check_node("initial state", node, allow_ground=False)
+        if not math.isfinite(v):
+            raise ConfigError(f"initial state of {node!r} is not finite")
+    fnames = {e.name for e in net.frictions}
+    for name, _mu in net.initial.equilibrium_mu:
+        if name not in fnames:
+            raise ConfigError(f"initial equilibrium_mu: unknown friction element {name!r}")
+    for name in net.initial.stuck:
+        if name not in fnames:
+            raise ConfigError(f"initial stuck: unknown friction element {name!r}")
+
+
+# ---------------------------------------------------------------- YAML ---------------------------
+
+_BINOPS: dict[type, Callable[[float, float], float]] = {
+    ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
+    ast.Div: operator.truediv, ast.Pow: operator.pow,
+}
+
+
+def _make_resolver(params: Mapping[str, float]) -> Callable[[Any], float]:
+    def ev(node: ast.AST, text: str) -> float:
+        if isinstance(node, ast.Expression):
+            return ev(node.body, text)
+        if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
+            return float(node.value)
+        if isinstance(node, ast.Name):
+            if node.id in params:
+                return params[node.id]
+            if node.id == "pi":
+                return math.pi
+            raise ConfigError(f"unknown parameter {node.id!r} in {text!r}")
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd):
+            v = ev(node.operand, text)
+            return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
+            return _BINOPS[type(node.op)](ev(node.left, text), ev(node.right, text))
+        raise ConfigError(f"unsupported expression {text!r}")
+
+    def resolve(v: Any) -> float:
+        if isinstance(v, bool):
+            raise ConfigError(f"expected a number, got {v!r}")
+        if isinstance(v, int | float):
+            return float(v)
+        if isinstance(v, str):
+            try:
+                tree = ast.parse(v.strip(), mode="eval")
+            except SyntaxError as exc:
+                raise ConfigError(f"cannot parse {v!r} as a number or expression") from exc
+            return float(ev(tree, v))
+        raise ConfigError(f"expected a number or parameter expression, got {v!r}")
+
+    return resolve
+
+
+def _node(v: Any) -> str | None:
+    if v in GROUND_NAMES:
+        return None
+    if not isinstance(v, str):
+        raise ConfigError(f"node names must be strings, got {v!r}")
+    return v
+
+
+def _req(d: Mapping[str, Any], key: str, what: str) -> Any:
+    if key not in d:
+        raise ConfigError(f"{what}: missing field {key!r}")
+    return d[key]
+
+
+def _list(data: Mapping[str, Any], key: str) -> list[Any]:
+    v = data.get(key) or []
+    if not isinstance(v, list):
+        raise ConfigError(f"{key!r} must be a list")
+    for item in v:
+        if not isinstance(item, Mapping):
+            raise ConfigError(f"every entry of {key!r} must be a mapping, got {item!r}")
+    return v
+
+
+def network_from_dict(data: Mapping[str, Any], overrides: Mapping[str, float] | None = None
+                      ) -> Network:
+    """Build a :class:`Network` from its YAML mapping; ``overrides`` replace named parameters."""
+    if not isinstance(data, Mapping):
+        raise ConfigError("a network description must be a mapping")
+    raw_params = data.get("parameters") or {}
+    if not isinstance(raw_params, Mapping):
+        raise ConfigError("'parameters' must be a mapping")
+    params: dict[str, float] = {}
+    resolve0 = _make_resolver(params)
+    for k, v in raw_params.items():  # parameters may refer to earlier ones
+        params[str(k)] = resolve0(v)
+    for k, v in (overrides or {}).items():
+        if k not in params:
+            raise ConfigError(f"unknown parameter {k!r} (known: {sorted(params)})")
+        params[k] = float(v)
+    r = _make_resolver(params)
+
+    inertias = tuple(Inertia(str(_req(d, "name", "inertia")), r(_req(d, "J", "inertia")))
+                     for d in _list(data, "inertias"))
+    shafts = tuple(
+        Shaft(str(_req(d, "name", "shaft")), str(_req(d, "a", "shaft")), _node(d.get("b")),
+              r(d.get("k", 0.0)), r(d.get("c", 0.0)))
+        for d in _list(data, "shafts"))
+    gears = []
+    for d in _list(data, "gears"):
+        terms = _req(d, "terms", "gear")
+        try:
+            tt = tuple((str(n), r(c)) for n, c in terms)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"gear {d.get('name')!r}: terms must be [[node, coef], ...]") from exc
+        gears.append(GearConstraint(str(_req(d, "name", "gear")), tt))
+    frictions = []
+    for d in _list(data, "frictions"):
+        name = str(_req(d, "name", "friction element"))
+        what = f"friction element {name!r}"
+        kind = d.get("kind", "clutch")
+        geo = _req(d, "geometry", what)
+        if not isinstance(geo, Mapping):
+            raise ConfigError(f"{what}: geometry must be a mapping")
+        geometry: Geometry
+        if kind == "clutch":
+            geometry = ClutchGeometry(r(_req(geo, "ro", what)), r(_req(geo, "ri", what)),
+                                      r(_req(geo, "surfaces", what)))
+        elif kind == "band":
+            if "wrap_angle_deg" in geo:
+                beta = math.radians(r(geo["wrap_angle_deg"]))
+            else:
+                beta = r(_req(geo, "wrap_angle", what))
+            geometry = BandGeometry(r(_req(geo, "radius", what)), beta,
+                                    r(geo.get("energizing_direction", 1.0)))
+        else:
+            raise ConfigError(f"{what}: kind must be 'clutch' or 'band', got {kind!r}")
+        if "pressure" in d:
+            prof = profile_from_dict(d["pressure"], r)
+            area: float | None = r(_req(d, "area", what))
+        else:
+            prof = profile_from_dict(_req(d, "normal_force", what), r)
+            area = None
+        frictions.append(FrictionElement(
+            name=name, a=str(_req(d, "a", what)), b=_node(d.get("b")), kind=kind,
+            geometry=geometry, friction=friction_model_from_dict(_req(d, "friction", what), r),
+            normal_force=prof, input=str(d.get("input", "")),
+            mu_static=None if d.get("mu_static") is None else r(d["mu_static"]),
+            peak_factor=None if d.get("peak_factor") is None else r(d["peak_factor"]),
+            area=area))
+    sources = []
+    for d in _list(data, "sources"):
+        name = str(_req(d, "name", "torque source"))
+        model: Profile | SpeedTable
+        if "speed_table" in d:
+            st = d["speed_table"]
+            model = SpeedTable(tuple(r(v) for v in _req(st, "speed", name)),
+                               tuple(r(v) for v in _req(st, "torque", name)))
+        else:
+            model = profile_from_dict(_req(d, "torque", f"torque source {name!r}"), r)
+        sources.append(TorqueSource(name, str(_req(d, "node", name)), model,
+                                    r(d.get("gain", 1.0))))
+    ini = data.get("initial") or {}
+    if not isinstance(ini, Mapping):
+        raise ConfigError("'initial' must be a mapping")
+
+    def pairs(key: str) -> tuple[tuple[str, float], ...]:
+        m = ini.get(key) or {}
+        if not isinstance(m, Mapping):
+            raise ConfigError(f"initial.{key} must be a mapping")
+        return tuple((str(k), r(v)) for k, v in m.items())
+
+    stuck = ini.get("stuck") or []
+    initial = InitialState(pairs("omega"), pairs("angle"), pairs("equilibrium_mu"),
+                           tuple(str(s) for s in stuck))
+    return Network(
+        name=str(data.get("name", "network")), inertias=inertias, shafts=shafts,
+        gears=tuple(gears), frictions=tuple(frictions), sources=tuple(sources), initial=initial,
+        parameters=tuple(params.items()), description=str(data.get("description", "")))
+
+
+def load_network(path: str | Path, overrides: Mapping[str, float] | None = None) -> Network:
+    """Load a network YAML file (see module docstring) with optional parameter overrides."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read network file {p}: {exc}") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: invalid YAML: {exc}") from exc
+    try:
+        return network_from_dict(data, overrides)
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from exc
+
+
+def packaged_config(name: str) -> Path:
+    """Path of a configuration shipped in ``clutch_rig/configs`` (``name`` without .yaml)."""
+    p = Path(str(resources.files("clutch_rig") / "configs" / f"{name}.yaml"))
+    if not p.exists():
+        raise ConfigError(f"no packaged configuration {name!r}")
+    return p
+
+
+def replace_friction(net: Network, name: str, **changes: Any) -> Network:
+    """A copy of ``net`` with friction element ``name`` changed (dataclasses.replace)."""
+    import dataclasses
+
+    net.friction(name)
+    fr = tuple(dataclasses.replace(e, **changes) if e.name == name else e for e in net.frictions)
+    return dataclasses.replace(net, frictions=fr)
+
+
+def replace_source(net: Network, name: str, **changes: Any) -> Network:
+    """A copy of ``net`` with torque source ``name`` changed."""
+    import dataclasses
+
+    net.source(name)
+    ss = tuple(dataclasses.replace(s, **changes) if s.name == name else s for s in net.sources)
+    return dataclasses.replace(net, sources=ss)
+
+
+_ = as_profile  # re-exported helper for callers building networks in code

@@ -1,0 +1,240 @@
+"""Time profiles for normal forces, pressures and torques: small pure records with ``__call__(t)``.
+
+Every profile is a frozen dataclass, evaluable at a scalar time (seconds), and describable in YAML
+(see :func:`profile_from_dict`).  Plain numbers are constants.
+
+YAML forms::
+
+    6000                                   # constant
+    {type: constant, value: 6000}
+    {type: piecewise_linear, times: [0, 0.1, 0.3], values: [0, 4e5, 4e5]}   # clamped at the ends
+    {type: ramp, t0: 1.28, t1: 1.4, v0: 0.0, v1: 2e5}   # v0 before t0, v1 after t1
+    {type: fluctuation, base: 6000, amplitude_pct: 10, frequency: 35.6, phase: 0, t_start: 0}
+        # base(t) * (1 + amplitude_pct/100 * sin(2 pi f (t - t_start) + phase)) for t >= t_start
+    {type: sine, amplitude: 20, frequency: 35.6, phase: 0, offset: 0, t_start: 0}
+    {type: burst, amplitude: 2e5, frequency: 80, t0: 1.3, duration: 0.25, phase: 0}
+        # amplitude * sin^2(pi (t-t0)/duration) * sin(2 pi f (t-t0) + phase) inside the window
+    {type: sum, terms: [...]}
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+from .errors import ConfigError
+
+__all__ = [
+    "Burst",
+    "Constant",
+    "Fluctuation",
+    "PiecewiseLinear",
+    "Profile",
+    "Ramp",
+    "Sine",
+    "Sum",
+    "as_profile",
+    "profile_from_dict",
+]
+
+TWO_PI = 2.0 * math.pi
+
+
+@runtime_checkable
+class Profile(Protocol):
+    """Anything callable as ``profile(t) -> float``."""
+
+    def __call__(self, t: float) -> float: ...
+
+
+@dataclass(frozen=True)
+class Constant:
+    value: float
+
+    def __call__(self, t: float) -> float:
+        return self.value
+
+
+@dataclass(frozen=True)
+class PiecewiseLinear:
+    """Linear interpolation through (times, values); clamped outside the range."""
+
+    times: tuple[float, ...]
+    values: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.times) != len(self.values) or len(self.times) == 0:
+            raise ConfigError("piecewise_linear needs equally long, non-empty times and values")
+        if any(b < a for a, b in zip(self.times, self.times[1:], strict=False)):
+            raise ConfigError("piecewise_linear times must be non-decreasing")
+
+    def __call__(self, t: float) -> float:
+        ts = self.times
+        if t <= ts[0]:
+            return self.values[0]
+        if t >= ts[-1]:
+            return self.values[-1]
+        i = bisect.bisect_right(ts, t)
+        t0, t1 = ts[i - 1], ts[i]
+        v0, v1 = self.values[i - 1], self.values[i]
+        if t1 == t0:
+            return v1
+        return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+
+
+@dataclass(frozen=True)
+class Ramp:
+    """v0 before t0, linear to v1 at t1, v1 after."""
+
+    t0: float
+    t1: float
+    v0: float
+    v1: float
+
+    def __post_init__(self) -> None:
+        if self.t1 < self.t0:
+            raise ConfigError("ramp needs t1 >= t0")
+
+    def __call__(self, t: float) -> float:
+        if t <= self.t0:
+            return self.v0
+        if t >= self.t1:
+            return self.v1
+        return self.v0 + (self.v1 - self.v0) * (t - self.t0) / (self.t1 - self.t0)
+
+
+@dataclass(frozen=True)
+class Fluctuation:
+    """base(t) * (1 + amplitude_pct/100 * sin(2 pi f (t - t_start) + phase)) from t_start on."""
+
+    base: Profile
+    amplitude_pct: float
+    frequency: float
+    phase: float = 0.0
+    t_start: float = 0.0
+
+    def __call__(self, t: float) -> float:
+        b = self.base(t)
+        if t < self.t_start:
+            return b
+        return b * (
+            1.0
+            + 0.01
+            * self.amplitude_pct
+            * math.sin(TWO_PI * self.frequency * (t - self.t_start) + self.phase)
+        )
+
+
+@dataclass(frozen=True)
+class Sine:
+    """offset + amplitude * sin(2 pi f (t - t_start) + phase) for t >= t_start, else offset."""
+
+    amplitude: float
+    frequency: float
+    phase: float = 0.0
+    offset: float = 0.0
+    t_start: float = 0.0
+
+    def __call__(self, t: float) -> float:
+        if t < self.t_start:
+            return self.offset
+        return self.offset + self.amplitude * math.sin(
+            TWO_PI * self.frequency * (t - self.t_start) + self.phase
+        )
+
+
+@dataclass(frozen=True)
+class Burst:
+    """A transient oscillation growing and decaying over [t0, t0+duration] (sin^2 envelope)."""
+
+    amplitude: float
+    frequency: float
+    t0: float
+    duration: float
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.duration <= 0:
+            raise ConfigError("burst duration must be > 0")
+
+    def __call__(self, t: float) -> float:
+        s = t - self.t0
+        if s <= 0.0 or s >= self.duration:
+            return 0.0
+        env = math.sin(math.pi * s / self.duration) ** 2
+        return self.amplitude * env * math.sin(TWO_PI * self.frequency * s + self.phase)
+
+
+@dataclass(frozen=True)
+class Sum:
+    terms: tuple[Profile, ...]
+
+    def __call__(self, t: float) -> float:
+        return sum(p(t) for p in self.terms)
+
+
+def as_profile(value: Profile | float | int) -> Profile:
+    """A number becomes a :class:`Constant`; a profile is returned unchanged."""
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return Constant(float(value))
+    if callable(value):
+        return value
+    raise ConfigError(f"not a profile: {value!r}")
+
+
+def _num(d: Mapping[str, Any], key: str, resolve: Callable[[Any], float], default: Any = None
+         ) -> float:
+    if key not in d:
+        if default is None:
+            raise ConfigError(f"profile {d.get('type')!r} needs {key!r}")
+        return float(default)
+    return resolve(d[key])
+
+
+def _default_resolve(v: Any) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"expected a number, got {v!r}") from exc
+
+
+def profile_from_dict(spec: Any, resolve: Callable[[Any], float] | None = None) -> Profile:
+    """Build a profile from its YAML description (see module docstring).
+
+    ``resolve`` turns a scalar YAML value (a number or a parameter name) into a float.
+    """
+    r = resolve or _default_resolve
+    if not isinstance(spec, Mapping):
+        return Constant(r(spec))
+    kind = spec.get("type")
+    if kind == "constant":
+        return Constant(_num(spec, "value", r))
+    if kind == "piecewise_linear":
+        times = tuple(r(v) for v in spec.get("times", ()))
+        values = tuple(r(v) for v in spec.get("values", ()))
+        return PiecewiseLinear(times, values)
+    if kind == "ramp":
+        return Ramp(_num(spec, "t0", r), _num(spec, "t1", r), _num(spec, "v0", r),
+                    _num(spec, "v1", r))
+    if kind == "fluctuation":
+        if "base" not in spec:
+            raise ConfigError("fluctuation needs 'base'")
+        return Fluctuation(profile_from_dict(spec["base"], r), _num(spec, "amplitude_pct", r),
+                           _num(spec, "frequency", r), _num(spec, "phase", r, 0.0),
+                           _num(spec, "t_start", r, 0.0))
+    if kind == "sine":
+        return Sine(_num(spec, "amplitude", r), _num(spec, "frequency", r),
+                    _num(spec, "phase", r, 0.0), _num(spec, "offset", r, 0.0),
+                    _num(spec, "t_start", r, 0.0))
+    if kind == "burst":
+        return Burst(_num(spec, "amplitude", r), _num(spec, "frequency", r), _num(spec, "t0", r),
+                     _num(spec, "duration", r), _num(spec, "phase", r, 0.0))
+    if kind == "sum":
+        terms = spec.get("terms")
+        if not isinstance(terms, list) or not terms:
+            raise ConfigError("sum needs a non-empty list 'terms'")
+        return Sum(tuple(profile_from_dict(t, r) for t in terms))
+    raise ConfigError(f"unknown profile type {kind!r}")

@@ -1,0 +1,149 @@
+"""Friction laws, profiles and the network description (YAML)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from clutch_rig.errors import ConfigError, UnknownElementError
+from clutch_rig.friction import (
+    BandGeometry,
+    ClutchGeometry,
+    LinearMu,
+    TabulatedMu,
+    band_capacity,
+    clutch_torque,
+    mean_radius,
+)
+from clutch_rig.network import load_network, network_from_dict, packaged_config
+from clutch_rig.profiles import (
+    Burst,
+    Constant,
+    Fluctuation,
+    PiecewiseLinear,
+    Ramp,
+    Sine,
+    Sum,
+    profile_from_dict,
+)
+
+
+def test_mean_radius_eq9_and_clutch_torque_eq8():
+    # eq 9 with Table 1 radii, evaluated by hand: 2(0.0635^3-0.051^3)/(3(0.0635^2-0.051^2))
+    ro, ri = 0.0635, 0.051
+    expected = 2 * (ro**3 - ri**3) / (3 * (ro**2 - ri**2))
+    assert mean_radius(ro, ri) == pytest.approx(expected, rel=1e-15)
+    assert mean_radius(ro, ri) == pytest.approx(0.0574774, rel=1e-6)
+    # eq 8: Ts = Ns Rm mu F = 10 * 0.0574774 * 0.13 * 6000 = 448.32 Nm (Table 1, mu0 = 0.13)
+    assert clutch_torque(0.13, 6000.0, 10, mean_radius(ro, ri)) == pytest.approx(448.324, rel=1e-5)
+    assert clutch_torque(0.13, 0.0, 10, 0.05) == 0.0
+    assert clutch_torque(0.13, -5.0, 10, 0.05) == 0.0
+    with pytest.raises(ConfigError):
+        mean_radius(0.05, 0.06)
+
+
+def test_band_eqs_28_29():
+    # eqs 28/29 with beta = 320 deg, r_B = 0.0725 m (Table 4), mu = 0.12, F = 1000 N
+    beta = math.radians(320.0)
+    e = band_capacity(0.12, 1000.0, 0.0725, beta, energized=True)
+    d = band_capacity(0.12, 1000.0, 0.0725, beta, energized=False)
+    assert e == pytest.approx(0.0725 * 1000 * (math.exp(0.12 * beta) - 1.0), rel=1e-14)
+    assert d == pytest.approx(0.0725 * 1000 * (1.0 - math.exp(-0.12 * beta)), rel=1e-14)
+    assert e > d  # self-energizing band holds more
+    g = BandGeometry(0.0725, beta, energizing_direction=1.0)
+    assert g.capacity(0.12, 1000.0, +1.0) == pytest.approx(e)
+    assert g.capacity(0.12, 1000.0, -1.0) == pytest.approx(d)
+    assert g.capacity(0.12, 0.0, 1.0) == 0.0
+
+
+def test_friction_models():
+    lin = LinearMu(0.13, -1e-4)
+    # paper section 2.3: initial sliding mu 0.0881 (mu' = -1e-4) and 0.1719 (+1e-4) at ~420 rad/s
+    assert lin(420.0) == pytest.approx(0.088, abs=1e-12)
+    assert LinearMu(0.13, 1e-4)(419.0) == pytest.approx(0.1719, abs=1e-12)
+    assert lin.slope_at(10.0) == -1e-4
+    tab = TabulatedMu((0.0, 100.0, 200.0), (0.15, 0.14, 0.13))
+    assert tab(50.0) == pytest.approx(0.145)
+    assert tab(500.0) == 0.13 and tab(0.0) == 0.15
+    assert tab.slope_at(150.0) == pytest.approx(-1e-4)
+    with pytest.raises(ConfigError):
+        TabulatedMu((0.0, 0.0), (0.1, 0.1))
+    cg = ClutchGeometry(0.0635, 0.051, 10)
+    assert cg.capacity(0.13, 6000, 1.0) == pytest.approx(448.324, rel=1e-5)
+
+
+def test_profiles():
+    assert Constant(3.0)(12.0) == 3.0
+    pl = PiecewiseLinear((0.0, 1.0, 2.0), (0.0, 10.0, 10.0))
+    assert pl(-1) == 0.0 and pl(0.5) == 5.0 and pl(3.0) == 10.0
+    r = Ramp(1.0, 2.0, 0.0, 4.0)
+    assert r(0.0) == 0.0 and r(1.5) == 2.0 and r(5.0) == 4.0
+    f = Fluctuation(Constant(6000.0), 10.0, 35.6)
+    t = 0.25 / 35.6  # quarter period: sin = 1
+    assert f(t) == pytest.approx(6600.0)
+    s = Sine(5.0, 2.0, offset=1.0)
+    assert s(0.125) == pytest.approx(6.0)
+    b = Burst(200e3, 80.0, t0=1.0, duration=0.25)
+    assert b(0.99) == 0.0 and b(1.26) == 0.0
+    # sin^2 envelope is 1 at the window centre; 80 Hz * 0.125 s = 10 cycles -> phase 0
+    tc = 1.0 + 0.125 + 0.25 / 80.0
+    assert b(tc) == pytest.approx(200e3 * math.sin(math.pi * (tc - 1.0) / 0.25) ** 2, rel=1e-9)
+    assert Sum((Constant(1.0), Constant(2.0)))(0.0) == 3.0
+    p = profile_from_dict({"type": "sum", "terms": [
+        100.0, {"type": "fluctuation", "base": 50.0, "amplitude_pct": 10, "frequency": 1.0}]})
+    assert p(0.25) == pytest.approx(155.0)
+    with pytest.raises(ConfigError):
+        profile_from_dict({"type": "nope"})
+
+
+def test_fourdof_yaml_is_table1():
+    net = load_network(packaged_config("fourdof"))
+    assert net.coordinate_names == ("engine", "drum", "hub", "driveline")
+    # Table 1: J1..J4 = 0.2, 0.1, 0.1, 3; k1 = 20600, k2 = 4840; Ns 10; F 6000; ro, ri
+    assert [i.J for i in net.inertias] == [0.2, 0.1, 0.1, 3.0]
+    shafts = {s.name: s for s in net.shafts}
+    assert shafts["k1"].k == 20600 and shafts["k2"].k == 4840
+    cl = net.friction("clutch")
+    assert isinstance(cl.geometry, ClutchGeometry)
+    assert (cl.geometry.surfaces, cl.geometry.ro, cl.geometry.ri) == (10, 0.0635, 0.051)
+    assert cl.force(0.3) == 6000.0
+    # section 2.3: T1 200 Nm, T4 180 Nm resisting, 630 / 210 rad/s
+    assert net.source("T1").model(0.0) == 200.0
+    assert net.source("T4").gain * net.source("T4").model(0.0) == -180.0
+    assert dict(net.initial.omega) == {"engine": 630.0, "drum": 630.0, "hub": 210.0,
+                                       "driveline": 210.0}
+    over = load_network(packaged_config("fourdof"), {"F": 1000.0})
+    assert over.friction("clutch").force(0.0) == 1000.0
+
+
+def _base() -> dict:
+    return {"name": "x", "parameters": {"J": 1.0, "k": 2.0},
+            "inertias": [{"name": "a", "J": "J"}, {"name": "b", "J": "2*J + 1"}],
+            "shafts": [{"name": "s", "a": "a", "b": "b", "k": "k"}]}
+
+
+def test_yaml_errors_are_clear():
+    net = network_from_dict(_base())
+    assert net.inertias[1].J == 3.0
+    d = _base()
+    d["shafts"][0]["b"] = "nowhere"
+    with pytest.raises(ConfigError, match="unknown inertia 'nowhere'"):
+        network_from_dict(d)
+    d = _base()
+    d["inertias"][0]["J"] = "Jx"
+    with pytest.raises(ConfigError, match="unknown parameter 'Jx'"):
+        network_from_dict(d)
+    d = _base()
+    del d["inertias"][0]["J"]
+    with pytest.raises(ConfigError, match="missing field 'J'"):
+        network_from_dict(d)
+    with pytest.raises(ConfigError, match="unknown parameter"):
+        network_from_dict(_base(), {"nope": 1.0})
+    d = _base()
+    d["inertias"][1]["name"] = "a"
+    with pytest.raises(ConfigError, match="duplicate"):
+        network_from_dict(d)
+    with pytest.raises(UnknownElementError):
+        network_from_dict(_base()).friction("c1")
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_network("/nonexistent/file.yaml")
