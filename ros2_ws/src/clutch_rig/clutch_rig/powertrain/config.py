@@ -1,0 +1,165 @@
+"""Loading ``configs/at13.yaml`` into a :class:`~clutch_rig.network.Network`.
+
+The YAML is an ordinary network description plus three sections the engine does not read:
+
+* ``torque_converter`` -- the static converter (:mod:`.torque_converter`); the source
+  ``turbine_torque`` (``generated: torque_converter``) becomes a speed table of T_t(omega_turbine);
+* ``vehicle`` -- road load (:mod:`.vehicle`); ``road_load_*`` sources (``generated: vehicle``)
+  become speed tables of half of eq 32 per wheel coordinate;
+* ``friction_curves`` -- the positive / negative Fig 9 curves; ``friction=`` picks one for C1.
+
+The initial state is the steady 2nd-gear state: B1 stuck, C1 open, every coordinate at its
+2nd-gear kinematic speed for ``omega_turbine_0`` and every shaft twisted for the uniformly
+accelerating (quasi-static) equilibrium under the t = 0 turbine torque and road load -- the
+engine's ``equilibrium_mu`` initialisation (rigid directions carry the mean acceleration, the
+elastic ones are in static balance; no initial oscillation).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+
+from ..assembly import assemble
+from ..errors import ConfigError
+from ..network import InitialState, Network, network_from_dict
+from .ravigneaux import RavigneauxSet
+from .torque_converter import StaticTorqueConverter, torque_converter_from_dict
+from .vehicle import Vehicle, vehicle_from_dict
+
+__all__ = [
+    "At13Model",
+    "FrictionCurve",
+    "at13_path",
+    "gear_speeds",
+    "load_at13",
+    "load_at13_dict",
+]
+
+FrictionCurve = Literal["positive", "negative"]
+
+
+def at13_path() -> Path:
+    return Path(str(resources.files("clutch_rig") / "configs" / "at13.yaml"))
+
+
+def load_at13_dict(path: str | Path | None = None) -> dict[str, Any]:
+    p = Path(path) if path is not None else at13_path()
+    try:
+        data = yaml.safe_load(p.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"cannot load {p}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: not a mapping")
+    return data
+
+
+class At13Model:
+    """The loaded powertrain: the network plus the assumed-input models it was built from."""
+
+    def __init__(self, network: Network, converter: StaticTorqueConverter, vehicle: Vehicle,
+                 gearset: RavigneauxSet, data: Mapping[str, Any], friction: FrictionCurve,
+                 params: Mapping[str, float]) -> None:
+        self.network = network
+        self.converter = converter
+        self.vehicle = vehicle
+        self.gearset = gearset
+        self.data = data
+        self.friction = friction
+        self.params = dict(params)
+
+
+def _resolved_params(data: Mapping[str, Any], overrides: Mapping[str, float]) -> dict[str, float]:
+    # resolve the parameter expressions with the engine's own resolver via a tiny network
+    probe = {"name": "probe", "parameters": data.get("parameters") or {},
+             "inertias": [{"name": "x", "J": 1.0}]}
+    net = network_from_dict(probe, overrides)
+    return dict(net.parameters)
+
+
+def load_at13(path: str | Path | None = None, *, friction: FrictionCurve = "positive",
+              damping: bool = True, overrides: Mapping[str, float] | None = None,
+              data: Mapping[str, Any] | None = None, initial_gear_state: bool = True
+              ) -> At13Model:
+    """Build the 13-DOF network from the YAML (``data`` replaces the file if given).
+
+    ``friction`` selects the Fig 9 curve for C1; ``damping=False`` zeroes every damper (the
+    paper's judder runs); ``overrides`` replace named parameters (e.g. ``C1_t_ramp``).
+    """
+    raw = copy.deepcopy(dict(data) if data is not None else load_at13_dict(path))
+    ov = dict(overrides or {})
+    if not damping:
+        ov["damping"] = 0.0
+    params = _resolved_params(raw, ov)
+    curves = raw.get("friction_curves") or {}
+    if friction not in curves:
+        raise ConfigError(f"unknown friction curve {friction!r} (have {sorted(curves)})")
+    curve = curves[friction]
+    tc = torque_converter_from_dict(raw["torque_converter"])
+    veh = vehicle_from_dict(raw["vehicle"], params["J12"], params["r_w"])
+    grid = raw["torque_converter"].get("table", {})
+    ws = np.arange(0.0, float(grid.get("speed_max", 800.0)) + 1e-9, float(grid.get("step", 4.0)))
+    t_speed, t_torque = tc.table([float(x) for x in ws])
+    v_speed, v_torque = veh.per_wheel_table()
+    for s in raw.get("sources") or []:
+        gen = s.pop("generated", None)
+        if gen == "torque_converter":
+            s["speed_table"] = {"speed": list(t_speed), "torque": list(t_torque)}
+        elif gen == "vehicle":
+            s["speed_table"] = {"speed": list(v_speed), "torque": list(v_torque)}
+        elif gen is not None:
+            raise ConfigError(f"source {s.get('name')!r}: unknown generator {gen!r}")
+    for fr in raw.get("frictions") or []:
+        if fr.get("name") == "C1":
+            fr["friction"] = {"type": "table", "slip": list(curve["slip"]),
+                              "mu": list(curve["mu"])}
+            fr["mu_static"] = float(curve["mu_static"])
+    ini = raw.get("initial") or {}
+    stuck = list(ini.get("stuck") or [])
+    raw["initial"] = {"stuck": stuck}
+    net = network_from_dict(raw, ov)
+    gearset = RavigneauxSet(params["ZR_over_ZSf"], params["ZR_over_ZSr"])
+    if initial_gear_state:
+        w = gear_speeds(net, frozenset(stuck), "turbine", params["omega_turbine_0"])
+        net = _with_initial(net, w, stuck)
+    return At13Model(net, tc, veh, gearset, raw, friction, params)
+
+
+def gear_speeds(net: Network, stuck: frozenset[str], ref: str, omega_ref: float
+                ) -> dict[str, float]:
+    """Rigid-body speeds of a lock configuration (its zero-stiffness mode), ``ref`` scaled to
+    ``omega_ref``.  Needs exactly one rigid mode that moves ``ref``."""
+    asm = assemble(net)
+    cfg = asm.configuration(stuck)
+    evals, evecs = np.linalg.eig(np.linalg.solve(cfg.Mr, cfg.Kr))
+    order = np.argsort(np.abs(evals))
+    lam0 = abs(evals[order[0]])
+    scale = max(float(np.max(np.abs(evals))), 1e-300)
+    if lam0 > 1e-9 * scale:
+        raise ConfigError(f"configuration {sorted(stuck)} has no rigid-body mode")
+    if len(order) > 1 and abs(evals[order[1]]) <= 1e-9 * scale:
+        raise ConfigError(f"configuration {sorted(stuck)} has more than one rigid-body mode "
+                          "(e.g. a free clutch hub): speeds are not fixed by kinematics")
+    phi = cfg.T @ np.real(evecs[:, order[0]])
+    i = net.index(ref)
+    if abs(phi[i]) < 1e-12:
+        raise ConfigError(f"the rigid mode does not move {ref!r}")
+    w = phi * (omega_ref / phi[i])
+    return {name: float(v) for name, v in zip(net.coordinate_names, w, strict=True)}
+
+
+def _with_initial(net: Network, omega: Mapping[str, float], stuck: list[str]) -> Network:
+    import dataclasses
+
+    # equilibrium_mu triggers the engine's quasi-static twist computation; its value only
+    # matters for sliding elements with a normal force (C1 is open at t = 0).
+    eq = tuple((e.name, 0.13) for e in net.frictions if e.name not in stuck)
+    ini = InitialState(omega=tuple(omega.items()), angle=(), equilibrium_mu=eq,
+                       stuck=tuple(stuck))
+    return dataclasses.replace(net, initial=ini)

@@ -1,0 +1,123 @@
+"""Static three-element torque-converter model giving the turbine torque (paper section 3.3).
+
+The paper obtains the turbine torque "from a static torque converter model" and gives no numbers.
+Assumed model (numbers in ``configs/at13.yaml``, section ``torque_converter``):
+
+* full-throttle engine torque ``T_e(omega_e)``, a table (engine speed rad/s -> Nm);
+* capacity factor ``K(SR) = omega_p / sqrt(T_p)`` (rad/s per sqrt(Nm)), a table in the speed ratio
+  ``SR = omega_t / omega_p``; pump torque ``T_p = (omega_p / K(SR))^2``;
+* torque ratio ``TR(SR)``, a table; turbine torque ``T_t = TR(SR) T_p``.
+
+Static engine/pump balance (the engine and pump inertias sit in J1, paper assumption 1): for a
+turbine speed ``omega_t`` the pump speed is the root of ``T_e(omega_p) = (omega_p / K(SR))^2``
+with ``SR = omega_t / omega_p``; the turbine torque is then a function of the turbine speed only,
+tabulated on a grid for the engine as a speed-dependent torque source.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ..errors import ConfigError
+
+__all__ = ["OperatingPoint", "StaticTorqueConverter", "torque_converter_from_dict"]
+
+
+def _interp(x: float, xs: np.ndarray, ys: np.ndarray) -> float:
+    return float(np.interp(x, xs, ys))
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    turbine_speed: float
+    pump_speed: float
+    speed_ratio: float
+    pump_torque: float
+    turbine_torque: float
+    torque_ratio: float
+
+
+@dataclass(frozen=True)
+class StaticTorqueConverter:
+    engine_speed: tuple[float, ...]
+    engine_torque: tuple[float, ...]
+    sr: tuple[float, ...]
+    capacity_factor: tuple[float, ...]
+    torque_ratio: tuple[float, ...]
+    coast_speed: float = 0.0   # above the engine's last table speed the torque is held (clamped)
+
+    def __post_init__(self) -> None:
+        for name, xs, ys in (("engine", self.engine_speed, self.engine_torque),
+                             ("K", self.sr, self.capacity_factor),
+                             ("TR", self.sr, self.torque_ratio)):
+            if len(xs) != len(ys) or len(xs) < 2:
+                raise ConfigError(f"torque converter {name} table needs >= 2 equal-length rows")
+            if any(b <= a for a, b in itertools.pairwise(xs)):
+                raise ConfigError(f"torque converter {name} table abscissae must increase")
+        if min(self.capacity_factor) <= 0:
+            raise ConfigError("capacity factor must be > 0")
+
+    def engine(self, omega_e: float) -> float:
+        return _interp(omega_e, np.asarray(self.engine_speed), np.asarray(self.engine_torque))
+
+    def k(self, sr: float) -> float:
+        return _interp(sr, np.asarray(self.sr), np.asarray(self.capacity_factor))
+
+    def tr(self, sr: float) -> float:
+        return _interp(sr, np.asarray(self.sr), np.asarray(self.torque_ratio))
+
+    def operating_point(self, omega_t: float) -> OperatingPoint:
+        """Pump speed from the static engine/pump torque balance at turbine speed ``omega_t``."""
+        wt = max(float(omega_t), 0.0)
+
+        def balance(wp: float) -> float:
+            sr = wt / wp
+            return self.engine(wp) - (wp / self.k(sr)) ** 2
+
+        lo = max(wt * (1.0 + 1e-9), 1e-6)
+        hi = max(wt / max(self.sr[0], 1e-3), 10.0 * lo, self.engine_speed[-1] * 2.0)
+        if balance(lo) <= 0.0:   # engine cannot even hold the turbine speed: coupling, no torque
+            wp = lo
+        else:
+            while balance(hi) > 0.0:
+                hi *= 2.0
+                if hi > 1e6:
+                    raise ConfigError("torque converter balance has no root")
+            wp = float(brentq(balance, lo, hi, xtol=1e-10, rtol=1e-12))
+        sr = wt / wp
+        tp = (wp / self.k(sr)) ** 2
+        tr = self.tr(sr)
+        return OperatingPoint(wt, wp, sr, tp, tr * tp, tr)
+
+    def turbine_torque(self, omega_t: float) -> float:
+        return self.operating_point(omega_t).turbine_torque
+
+    def table(self, speeds: Sequence[float]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(turbine speeds, turbine torques) for a speed-dependent torque source."""
+        ws = tuple(float(w) for w in speeds)
+        return ws, tuple(self.turbine_torque(w) for w in ws)
+
+
+def torque_converter_from_dict(d: Mapping[str, Any]) -> StaticTorqueConverter:
+    """YAML: engine: {speed_rpm: [...], torque: [...]}, converter: {sr, K_rpm, TR} (K in
+    rpm/sqrt(Nm) as converter data sheets give it; converted to SI here)."""
+    try:
+        eng = d["engine"]
+        cv = d["converter"]
+        rpm = 2.0 * math.pi / 60.0
+        return StaticTorqueConverter(
+            engine_speed=tuple(float(v) * rpm for v in eng["speed_rpm"]),
+            engine_torque=tuple(float(v) for v in eng["torque"]),
+            sr=tuple(float(v) for v in cv["sr"]),
+            capacity_factor=tuple(float(v) * rpm for v in cv["K_rpm"]),
+            torque_ratio=tuple(float(v) for v in cv["TR"]),
+        )
+    except (KeyError, TypeError) as exc:
+        raise ConfigError(f"torque_converter section is incomplete: {exc}") from exc
