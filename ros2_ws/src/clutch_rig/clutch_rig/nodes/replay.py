@@ -1,0 +1,162 @@
+"""Replay node: ``replay PATH.mcap [--rate R] [--loop]`` republishes a recorded bag.
+
+Every message is published on its recorded topic, with the QoS its publishers offered when it was
+recorded (``offered_qos_profiles``), as the raw CDR bytes from the file -- so subscribers receive
+exactly what was recorded.  Timing follows the recorded ``log_time`` (receive time), scaled by
+``1/R``: each message has an absolute deadline ``t0 + (log_time - first_log_time) / R`` on the
+monotonic clock and the loop sleeps to it (coarse sleep, then a short spin), so errors do not
+accumulate.  ``--loop`` starts over after the last message.  Works on complete and truncated
+(crash-cut) bags alike.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from typing import Any
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="replay", description=__doc__.splitlines()[0])
+    p.add_argument("bag", help="MCAP file written by the recorder (or any ros2 MCAP bag)")
+    p.add_argument("--rate", type=float, default=1.0, help="playback rate factor (default 1)")
+    p.add_argument("--loop", action="store_true", help="start over at the end")
+    p.add_argument("--topics", nargs="*", default=None, help="only these topics")
+    p.add_argument(
+        "--delay", type=float, default=0.5,
+        help="seconds between creating the publishers and the first message (discovery)",
+    )
+    p.add_argument(
+        "--wait-subscribers", type=int, default=0, metavar="N",
+        help="before starting, wait (up to --wait-timeout) until every topic has N subscribers",
+    )
+    p.add_argument("--wait-timeout", type=float, default=30.0)
+    p.add_argument("--quiet", action="store_true")
+    return p
+
+
+def _sleep_until(deadline: float) -> None:
+    while True:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return
+        if remaining > 0.002:
+            time.sleep(remaining - 0.0015)
+        elif remaining > 0.0002:
+            time.sleep(0)
+        # else: spin the last 0.2 ms
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
+
+    from clutch_rig.bag.qos import profiles_from_yaml
+    from clutch_rig.bag.reader import BagReadResult, iter_raw
+
+    from .record import dict_to_qos, import_message_type
+
+    raw_argv = sys.argv if argv is None else ["replay", *argv]
+    args = build_parser().parse_args(remove_ros_args(raw_argv)[1:])
+    if args.rate <= 0:
+        print("[replay] error: --rate must be > 0", file=sys.stderr)
+        return 2
+
+    def log(msg: str) -> None:
+        if not args.quiet:
+            print(f"[replay] {msg}", file=sys.stderr, flush=True)
+
+    try:
+        res = BagReadResult()
+        messages = [
+            (m.log_time, ch.topic, m.data)
+            for _s, ch, m in iter_raw(args.bag, topics=args.topics, result=res)
+        ]
+    except OSError as exc:
+        print(f"[replay] error: cannot read {args.bag}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    if res.truncated:
+        log(f"bag is truncated ({res.error or 'no footer'}); replaying the {len(messages)} "
+            "messages before the cut")
+    if not messages:
+        print(f"[replay] error: no messages in {args.bag}", file=sys.stderr)
+        return 2
+    messages.sort(key=lambda x: x[0])
+
+    stop = {"flag": False}
+
+    def on_signal(_signum: int, _frame: Any) -> None:
+        stop["flag"] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("clutch_rig_replay")
+
+    publishers: dict[str, Any] = {}
+    used = {topic for _t, topic, _d in messages}
+    for ch in res.channels.values():
+        if ch.topic not in used or ch.topic in publishers:
+            continue
+        schema = res.schemas.get(ch.schema_id)
+        if schema is None:
+            continue
+        try:
+            msg_type = import_message_type(schema.name)
+        except Exception as exc:
+            log(f"warning: skipping {ch.topic}: type {schema.name} not importable ({exc})")
+            continue
+        profiles = profiles_from_yaml(ch.metadata.get("offered_qos_profiles", ""))
+        if profiles:
+            qos = dict_to_qos(profiles[0])
+        else:
+            from rclpy.qos import QoSProfile
+
+            qos = QoSProfile(depth=100)
+        publishers[ch.topic] = node.create_publisher(msg_type, ch.topic, qos)
+        log(f"publishing {ch.topic} [{schema.name}] ({qos.reliability.name.lower()})")
+    messages = [m for m in messages if m[1] in publishers]
+
+    if args.wait_subscribers:
+        t_end = time.monotonic() + args.wait_timeout
+        while not stop["flag"] and time.monotonic() < t_end:
+            if all(p.get_subscription_count() >= args.wait_subscribers
+                   for p in publishers.values()):
+                break
+            time.sleep(0.05)
+        else:
+            if not stop["flag"]:
+                log(f"warning: not every topic has {args.wait_subscribers} subscribers; "
+                    "starting anyway")
+    time.sleep(max(0.0, args.delay))
+
+    first = messages[0][0]
+    span = (messages[-1][0] - first) / 1e9 / args.rate
+    log(f"replaying {len(messages)} messages over {span:.2f} s at rate {args.rate:g}"
+        + (" (looping)" if args.loop else ""))
+    published = 0
+    late_max = 0.0
+    while not stop["flag"]:
+        t0 = time.monotonic() + 0.01
+        for log_time, topic, data in messages:
+            if stop["flag"]:
+                break
+            deadline = t0 + (log_time - first) / 1e9 / args.rate
+            _sleep_until(deadline)
+            late_max = max(late_max, time.monotonic() - deadline)
+            publishers[topic].publish(data)
+            published += 1
+        if not args.loop:
+            break
+    log(f"published {published} messages; worst lateness {late_max * 1e3:.2f} ms")
+    time.sleep(0.3)  # let reliable data drain
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""Peer process: subscribes raw to topics and saves what arrived (bytes + times) to a pickle.
+
+    raw_listener.py OUT.pkl TOPIC=TYPE[:reliable] ... [--idle S] [--max S]
+
+Each received message is stored as ``(topic, received_timestamp_ns, source_timestamp_ns, bytes)``.
+It stops ``--idle`` seconds after the last message (once one arrived), after ``--max`` seconds, or
+on SIGINT/SIGTERM, then writes OUT.pkl and exits 0 (1 if nothing arrived).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pickle
+import signal
+import sys
+import time
+from typing import Any
+
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("out")
+    ap.add_argument("topics", nargs="+")
+    ap.add_argument("--idle", type=float, default=2.0)
+    ap.add_argument("--max", type=float, default=60.0)
+    args = ap.parse_args()
+    stop = {"flag": False}
+
+    def on_signal(*_a: Any) -> None:
+        stop["flag"] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("raw_listener")
+    got: list[tuple[str, int, int, bytes]] = []
+    last = {"t": None}
+
+    for spec in args.topics:
+        topic, rest = spec.split("=", 1)
+        type_name, _, rel = rest.partition(":")
+        pkg, _, name = type_name.split("/")
+        msg_type = getattr(importlib.import_module(f"{pkg}.msg"), name)
+        qos = QoSProfile(
+            depth=1000,
+            reliability=ReliabilityPolicy.RELIABLE if rel == "reliable"
+            else ReliabilityPolicy.BEST_EFFORT,
+        )
+
+        def cb(data: bytes, info: dict[str, Any], topic: str = topic) -> None:
+            got.append((topic, info["received_timestamp"], info["source_timestamp"], data))
+            last["t"] = time.monotonic()
+
+        node.create_subscription(msg_type, topic, cb, qos, raw=True)
+    print("READY", flush=True)
+    t_end = time.monotonic() + args.max
+    while not stop["flag"] and time.monotonic() < t_end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if last["t"] is not None and time.monotonic() - last["t"] > args.idle:
+            break
+    with open(args.out, "wb") as f:
+        pickle.dump(got, f)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0 if got else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,211 @@
+"""Recorder acceptance (issue 6): the installed ``record`` executable against a synthetic rig.
+
+Round trip (every recorded message decodes with mcap-ros2-support into exactly what was published,
+counts >= 99.5 % of what an independent subscriber saw, schemas parse, rosbag2 metadata), SIGINT /
+SIGTERM finalization, SIGKILL loss bound, and start-up errors for unwritable / full targets.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+import yaml
+from clutch_rig.bag.qos import profiles_from_yaml
+from clutch_rig.bag.reader import BagReadResult, iter_decoded, iter_raw, read_summary
+
+from tests.bag import synthetic
+
+from ._bag_helpers import (
+    LISTENER,
+    PUBLISHER,
+    RECORD,
+    listener_args,
+    load_listener,
+    publisher_result,
+    stop,
+    wait_line,
+)
+
+pytestmark = pytest.mark.ros
+
+EXPECTED = {
+    "/clutch_rig/state": synthetic.powertrain_state,
+    "/clutch_rig/friction": synthetic.friction_states,
+}
+
+
+def _check_values(bag: Path) -> Counter[str]:
+    """Decode every message; compare with what the synthetic rig published for its index."""
+    counts: Counter[str] = Counter()
+    events = {synthetic.event(k)["sim_time"]: synthetic.event(k) for k in range(8)}
+    for channel, message, decoded in iter_decoded(bag):
+        topic = channel.topic
+        counts[topic] += 1
+        if topic in EXPECTED:
+            want = EXPECTED[topic](synthetic.index_of(decoded.sim_time))
+        elif topic == "/clutch_rig/events":
+            want = events[decoded.sim_time]
+        elif topic == "/clutch_rig/diagnostics":
+            want = synthetic.diagnostics(round(decoded.sim_time / 0.1))
+        else:
+            raise AssertionError(f"unexpected topic {topic}")
+        assert synthetic.values_equal(want, decoded), f"{topic} #{counts[topic]}: {decoded}"
+        assert message.publish_time <= message.log_time  # source stamp precedes reception
+        assert message.log_time - message.publish_time < 1e9
+    return counts
+
+
+def test_round_trip_sigint_complete(spawn, python, tmp_path: Path) -> None:
+    bag = tmp_path / "run.mcap"
+    seen = tmp_path / "listener.pkl"
+    rec = spawn(RECORD, "-o", bag)
+    lst = spawn(python, LISTENER, seen, *listener_args(), "--idle", "2.0")
+    pub = spawn(python, PUBLISHER, "--duration", "3.0", "--wait-subs", "2")
+    pub_out, pub_err = pub.communicate(timeout=90)
+    assert pub.returncode == 0, pub_err
+    sent = publisher_result(pub_out)["counts"]
+    lst.communicate(timeout=30)
+    assert rec.poll() is None, rec.stderr.read() if rec.stderr else ""
+    _out, err = stop(rec, signal.SIGINT)
+    assert rec.returncode == 0, err
+
+    listened = Counter(t for t, *_ in load_listener(seen))
+    recorded = _check_values(bag)
+    print(f"\nsent {sent}\nlistener {dict(listened)}\nrecorded {dict(recorded)}")
+    for name, n_sent in sent.items():
+        topic = f"/clutch_rig/{name}"
+        assert recorded[topic] >= 0.995 * listened[topic], (topic, recorded[topic], listened[topic])
+        assert recorded[topic] >= 0.995 * n_sent, (topic, recorded[topic], n_sent)
+    assert recorded["/clutch_rig/events"] == sent["events"]  # reliable: nothing may be missing
+
+    # The file is complete: summary, statistics agreeing with the data, rosbag2 metadata.
+    res = BagReadResult()
+    n_raw = sum(1 for _ in iter_raw(bag, result=res))
+    assert res.complete and not res.truncated and res.profile == "ros2"
+    summary = read_summary(bag)
+    assert summary is not None and summary.statistics.message_count == n_raw
+    assert summary.statistics.chunk_count >= 3  # 3 s at <= 0.5 s per chunk
+    for ch in summary.channels.values():
+        sch = summary.schemas[ch.schema_id]
+        assert ch.message_encoding == "cdr" and sch.encoding == "ros2msg"
+        assert summary.statistics.channel_message_counts[ch.id] == recorded[ch.topic]
+        assert ch.metadata["topic_type_hash"].startswith("RIHS01_"), ch.metadata
+        profiles = profiles_from_yaml(ch.metadata["offered_qos_profiles"])
+        assert len(profiles) == 1
+        reliable = ch.topic in ("/clutch_rig/events", "/clutch_rig/diagnostics")
+        assert profiles[0]["reliability"] == (1 if reliable else 2), (ch.topic, profiles)
+    info = yaml.safe_load(res.metadata["rosbag2"]["serialized_metadata"])
+    meta = info["rosbag2_bagfile_information"]
+    assert meta["storage_identifier"] == "mcap" and meta["message_count"] == n_raw
+    assert {t["topic_metadata"]["name"]: t["message_count"]
+            for t in meta["topics_with_message_count"]} == dict(recorded)
+
+
+def test_sigterm_while_publishing_finalizes(spawn, python, tmp_path: Path) -> None:
+    bag = tmp_path / "term.mcap"
+    rec = spawn(RECORD, "-o", bag, "/clutch_rig/state", "/clutch_rig/events")
+    pub = spawn(python, PUBLISHER, "--duration", "4.0", "--wait-subs", "1", "--no-friction",
+                "--wait-on", "state,events")
+    wait_line(pub, "PUBLISHING")
+    time.sleep(2.0)  # mid-stream
+    _out, err = stop(rec, signal.SIGTERM)
+    assert rec.returncode == 0, err
+    pub.kill()
+    summary = read_summary(bag)
+    assert summary is not None, "SIGTERM left no summary"
+    topics = {ch.topic for ch in summary.channels.values()}
+    assert topics == {"/clutch_rig/state", "/clutch_rig/events"}  # explicit list honoured
+    res = BagReadResult()
+    n = sum(1 for _ in iter_raw(bag, result=res))
+    assert res.complete and n == summary.statistics.message_count > 500
+
+
+def test_sigkill_loses_at_most_last_second(spawn, python, tmp_path: Path) -> None:
+    bag = tmp_path / "killed.mcap"
+    seen = tmp_path / "listener.pkl"
+    rec = spawn(RECORD, "-o", bag, "/clutch_rig/state", "/clutch_rig/events")
+    lst = spawn(
+        python, LISTENER, seen, "/clutch_rig/state=clutch_msgs/msg/PowertrainState",
+        "/clutch_rig/events=clutch_msgs/msg/StickSlipEvent:reliable", "--idle", "1.0",
+    )
+    pub = spawn(python, PUBLISHER, "--duration", "6.0", "--wait-subs", "2", "--no-friction",
+                "--wait-on", "state,events")
+    wait_line(pub, "PUBLISHING")
+    time.sleep(3.6)  # >= 3 s of recording before the kill
+    kill_ns = time.time_ns()
+    rec.send_signal(signal.SIGKILL)
+    rec.wait(timeout=10)
+    pub.communicate(timeout=60)
+    lst.communicate(timeout=30)
+
+    res = BagReadResult()
+    got = {}
+    for channel, message, decoded in iter_decoded(bag, result=res):
+        if channel.topic == "/clutch_rig/state":
+            got[synthetic.index_of(decoded.sim_time)] = message.log_time
+            assert synthetic.values_equal(
+                synthetic.powertrain_state(synthetic.index_of(decoded.sim_time)), decoded
+            )
+    assert not res.complete and res.truncated, "a killed recorder cannot have written a footer"
+    assert got, f"nothing readable after SIGKILL ({res.error})"
+    first_ns = min(got.values())
+    assert (kill_ns - first_ns) / 1e9 >= 3.0, "recorded less than 3 s before the kill"
+    # Ground truth: what the independent subscriber received up to (kill - 1 s).
+    seen_state = [(rx, data) for t, rx, _src, data in load_listener(seen)
+                  if t == "/clutch_rig/state"]
+    decoded_listener = _decode_state(bag, [d for _rx, d in seen_state])
+    before = [i for (rx, _d), i in zip(seen_state, decoded_listener, strict=True)
+              if first_ns <= rx <= kill_ns - 1_000_000_000]
+    missing = [i for i in before if i not in got]
+    lost_tail_s = (kill_ns - max(got.values())) / 1e9
+    print(f"\nrecorded {len(got)} state msgs over {(max(got.values()) - first_ns) / 1e9:.2f} s; "
+          f"tail lost {lost_tail_s:.3f} s; missing before kill-1s: {len(missing)}")
+    assert len(before) > 2000
+    assert not missing, f"{len(missing)} messages older than 1 s before the kill are missing"
+    assert lost_tail_s <= 1.0 + 0.05
+
+
+def _decode_state(bag: Path, blobs: list[bytes]) -> list[int]:
+    """Indices of listener-received PowertrainState blobs (decoded with the bag's schema)."""
+    from mcap_ros2.decoder import DecoderFactory
+
+    schema = next(s for s, ch, _m in iter_raw(bag) if ch.topic == "/clutch_rig/state")
+    dec = DecoderFactory().decoder_for("cdr", schema)
+    assert dec is not None
+    return [synthetic.index_of(dec(b).sim_time) for b in blobs]
+
+
+@pytest.mark.parametrize(
+    ("target", "extra", "needle"),
+    [
+        ("missing_dir/x.mcap", [], "does not exist"),
+        ("exists.mcap", [], "file exists"),
+        ("/dev/full", [], "test write failed"),
+        ("big.mcap", ["--min-free-mb", "1e12"], "free"),
+    ],
+)
+def test_unwritable_or_full_target_fails_at_start(
+    spawn, tmp_path: Path, target: str, extra: list[str], needle: str
+) -> None:
+    (tmp_path / "exists.mcap").write_bytes(b"x")
+    path = target if target.startswith("/") else str(tmp_path / target)
+    proc = spawn(RECORD, "-o", path, *extra)
+    _out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2, err
+    assert "error" in err and needle in err, err
+    if not target.startswith("/"):
+        assert target != "exists.mcap" or (tmp_path / "exists.mcap").read_bytes() == b"x"
+
+
+def test_comparison_can_fail() -> None:
+    """Control on the comparison: NaN fields compare equal, a changed value does not."""
+    a = synthetic.friction_states(1300)
+    assert synthetic.values_equal(a, synthetic.friction_states(1300))
+    b = synthetic.friction_states(1300)
+    b["elements"][0]["slip_speed"] = math.nextafter(b["elements"][0]["slip_speed"], 1.0)
+    assert not synthetic.values_equal(a, b)
