@@ -34,6 +34,7 @@ modes.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -597,13 +598,11 @@ class Simulator:
 
         roots: list[tuple[float, str, int]] = []
         for kind, j in cands:
+            f: Callable[[float], float]
             if kind in ("open", "close"):
-                def f(tau, j=j, kind=kind):
-                    return (-self._force(j, t0 + tau) if kind == "open"
-                                     else self._force(j, t0 + tau))
+                f = functools.partial(self._fn_open_close, kind, j, t0)
             else:
-                def f(tau, j=j, kind=kind):
-                    return (g(kind, j, tau))
+                f = functools.partial(g, kind, j)
             lo, hi = 0.0, h
             glo = f(lo)
             if glo >= 0.0:
@@ -639,6 +638,13 @@ class Simulator:
             by_kind[k].append(j)
         self._resolve(lock=by_kind["lock"], brk=by_kind["break"], opened=by_kind["open"],
                       closed=by_kind["close"], record=True)
+
+    def _fn_open_close(self, kind: str, j: int, t0: float, tau: float) -> float:
+        """OPEN: event once F <= 0; CLOSE: event once F > 0 (strictly)."""
+        F = self._force(j, t0 + tau)
+        if kind == "open":
+            return -F
+        return F if F > 0.0 else F - 1e-30
 
     def _interior_point(self, kind: str, j: int, h: float, f: Callable[[float], float]
                         ) -> tuple[float, float] | None:
