@@ -12,6 +12,7 @@ accumulate.  ``--loop`` starts over after the last message.  Works on complete a
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 import time
@@ -119,6 +120,11 @@ def main(argv: list[str] | None = None) -> int:
         publishers[ch.topic] = node.create_publisher(msg_type, ch.topic, qos)
         log(f"publishing {ch.topic} [{schema.name}] ({qos.reliability.name.lower()})")
     messages = [m for m in messages if m[1] in publishers]
+    if not messages:
+        print("[replay] error: no topic of the bag can be published here", file=sys.stderr)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 2
 
     if args.wait_subscribers:
         t_end = time.monotonic() + args.wait_timeout
@@ -139,6 +145,10 @@ def main(argv: list[str] | None = None) -> int:
         + (" (looping)" if args.loop else ""))
     published = 0
     late_max = 0.0
+    n_late = 0
+    gc.collect()
+    gc.freeze()  # the bag's messages stay alive: keep the collector from scanning them
+    gc.disable()  # no collector pauses inside the timed loop (the loop allocates little)
     while not stop["flag"]:
         t0 = time.monotonic() + 0.01
         for log_time, topic, data in messages:
@@ -146,12 +156,16 @@ def main(argv: list[str] | None = None) -> int:
                 break
             deadline = t0 + (log_time - first) / 1e9 / args.rate
             _sleep_until(deadline)
-            late_max = max(late_max, time.monotonic() - deadline)
+            late = time.monotonic() - deadline
+            late_max = max(late_max, late)
+            n_late += late > 0.002
             publishers[topic].publish(data)
             published += 1
         if not args.loop:
             break
-    log(f"published {published} messages; worst lateness {late_max * 1e3:.2f} ms")
+    gc.enable()
+    log(f"published {published} messages; worst lateness {late_max * 1e3:.2f} ms, "
+        f"{n_late} later than 2 ms")
     time.sleep(0.3)  # let reliable data drain
     node.destroy_node()
     rclpy.try_shutdown()
