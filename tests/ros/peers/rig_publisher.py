@@ -56,6 +56,7 @@ def main() -> int:
     ap.add_argument("--wait-timeout", type=float, default=30.0)
     ap.add_argument("--prefix", default="/clutch_rig")
     ap.add_argument("--no-friction", action="store_true")
+    ap.add_argument("--clock", action="store_true", help="also publish /clock every tick")
     ap.add_argument("--wait-on", default="", help="comma list of streams to wait on (default all)")
     args = ap.parse_args()
 
@@ -73,6 +74,10 @@ def main() -> int:
         pubs["friction"] = node.create_publisher(
             FrictionElementStates, f"{args.prefix}/friction", qos_profile_sensor_data
         )
+    if args.clock:
+        from rosgraph_msgs.msg import Clock
+
+        pubs["clock"] = node.create_publisher(Clock, "/clock", 10)
     t_wait = time.monotonic() + args.wait_timeout
     wait_on = [pubs[k] for k in args.wait_on.split(",")] if args.wait_on else list(pubs.values())
     while args.wait_subs and time.monotonic() < t_wait:
@@ -108,6 +113,11 @@ def main() -> int:
         if i % 100 == 0:
             pubs["diagnostics"].publish(fill(RigDiagnostics(), synthetic.diagnostics(i // 100)))
             counts["diagnostics"] += 1
+        if "clock" in pubs:
+            c = Clock()
+            c.clock.sec, c.clock.nanosec = divmod(round(t * 1e9), 10**9)
+            pubs["clock"].publish(c)
+            counts["clock"] += 1
         while synthetic.event(ev_k)["sim_time"] <= t:
             pubs["events"].publish(fill(StickSlipEvent(), synthetic.event(ev_k)))
             counts["events"] += 1

@@ -165,7 +165,7 @@ def events_or_derived(d: RigData) -> tuple[list[dict[str, Any]], str]:
     """StickSlipEvent messages; without any, lock / break-away from element state changes."""
     if d.events:
         return d.events, "StickSlipEvent"
-    out = []
+    out: list[dict[str, Any]] = []
     for name, rows in d.elements.items():
         s = rows["state"]
         for i in range(1, s.size):

@@ -179,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     failure: dict[str, str | None] = {"error": None}
     subs: dict[str, Any] = {}
 
-    def make_callback(cid: int):
+    def make_callback(cid: int, holder: dict[str, Any]):
         write = writer.write
 
         def callback(data: bytes, info: dict[str, Any]) -> None:
@@ -187,6 +187,18 @@ def main(argv: list[str] | None = None) -> int:
                 return
             try:
                 write(cid, info["received_timestamp"], info["source_timestamp"], data)
+                # Drain what else is queued on this subscription without a trip through the
+                # executor's wait set per message (that is most of rclpy's per-message cost).
+                sub = holder.get("sub")
+                if sub is None:
+                    return
+                for _ in range(args.depth):
+                    with sub.handle:
+                        taken = sub.handle.take_message(sub.msg_type, True)
+                    if taken is None:
+                        break
+                    data, info = taken
+                    write(cid, info["received_timestamp"], info["source_timestamp"], data)
             except RecorderWriteError as exc:
                 failure["error"] = str(exc)
 
@@ -218,8 +230,9 @@ def main(argv: list[str] | None = None) -> int:
                 subs[topic] = None
                 continue
             qos = request_qos_for_offers([i.qos_profile for i in infos], depth=args.depth)
-            subs[topic] = node.create_subscription(
-                msg_type, topic, make_callback(cid), qos, raw=True
+            holder: dict[str, Any] = {}
+            subs[topic] = holder["sub"] = node.create_subscription(
+                msg_type, topic, make_callback(cid, holder), qos, raw=True
             )
             log(f"recording {topic} [{type_name}] ({qos.reliability.name.lower()})")
 
