@@ -3,6 +3,8 @@ three clutches in series, simultaneous locking, overrides and divergence."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -63,7 +65,7 @@ def test_convergence_with_step():
     for dt in (8e-4, 4e-4, 2e-4):
         x, t_lock = run(dt)
         errs.append((np.max(np.abs(x - ref_x)), abs(t_lock - ref_t)))
-    for (e_big, _), (e_small, _) in zip(errs[:-1], errs[1:], strict=True):
+    for (e_big, _), (e_small, _) in itertools.pairwise(errs):
         assert e_small < e_big / 3.0  # ~4x per halving (2nd order)
     print(errs)
     assert errs[-1][0] < 2e-2 and errs[-1][1] < 1e-5  # state ~ 600 rad/s, 200 rad

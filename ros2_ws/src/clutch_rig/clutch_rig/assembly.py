@@ -56,6 +56,8 @@ class Configuration:
     tint_u: np.ndarray  # (k, m)
     proj: np.ndarray  # (n, n) M-orthogonal projector onto range(T) (momentum-conserving lock)
     _cache: dict[float, Propagator] = field(default_factory=dict, repr=False)
+    _parts: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict,
+                                                                           repr=False)
 
     @property
     def dof(self) -> int:
@@ -173,12 +175,42 @@ def _build_configuration(asm: Assembly, stuck: frozenset[str]) -> Configuration:
     return Configuration(stuck, order, T, Mr, Cr, Kr, acc_x, acc_u, tint_x, tint_u, proj)
 
 
+def _expm_parts(asm: Assembly, cfg: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cached per configuration: Van Loan template (Zs, Zi) and blockdiag(T, T)."""
+    parts = cfg._parts.get("vanloan")
+    if parts is not None:
+        return parts
+    n, T = asm.n, cfg.T
+    r = T.shape[1]
+    Mr_inv = np.linalg.inv(cfg.Mr)
+    N = 2 * r + 2 * n
+    Zs = np.zeros((N, N))
+    Zs[:r, r:2 * r] = np.eye(r)
+    Zs[r:2 * r, :r] = -Mr_inv @ cfg.Kr
+    Zs[r:2 * r, r:2 * r] = -Mr_inv @ cfg.Cr
+    Zs[r:2 * r, 2 * r:2 * r + n] = Mr_inv @ T.T
+    Zi = np.zeros((N, N))
+    Zi[2 * r:2 * r + n, 2 * r + n:] = np.eye(n)
+    T2 = np.zeros((2 * n, 2 * r))
+    T2[:n, :r] = T
+    T2[n:, r:] = T
+    parts = (Zs, Zi, T2)
+    cfg._parts["vanloan"] = parts
+    return parts
+
+
 def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) -> Propagator:
-    """Exponential-integrator propagator of ``cfg`` over a step ``h`` (cached per h if asked)."""
-    p = cfg._cache.get(h)
+    """Exponential-integrator propagator of ``cfg`` over a step ``h`` (cached per h if asked).
+
+    With ``E = expm([[A h, B h, 0], [0, 0, I], [0, 0, 0]])`` (A, B the reduced state and input
+    matrices of the input n-vector p = S u - K q0) the blocks are Phi = e^{A h},
+    G1 = int_0^h e^{A s} ds B and G2 = int_0^h e^{A s} B (h - s) / h ds, so that
+    ``y(h) = Phi y0 + G1 p0 + G2 (p1 - p0)`` for p linear in time; mapped to full coordinates
+    (q = q0 + T z, omega = T v, z0 = 0, v0 = T^T omega0)."""
+    p = cfg._cache.get(h) if cache else None
     if p is not None:
         return p
-    n, m = asm.n, asm.m
+    n = asm.n
     T = cfg.T
     r = T.shape[1]
     if r == 0 or h == 0.0:
@@ -187,33 +219,15 @@ def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) 
             P[n:, n:] = T @ T.T
         elif r == 0:
             P[n:, n:] = 0.0
-        p = Propagator(h, P, np.zeros((2 * n, m)), np.zeros((2 * n, m)))
+        p = Propagator(h, P, np.zeros((2 * n, asm.m)), np.zeros((2 * n, asm.m)))
     else:
-        Mr_inv = np.linalg.inv(cfg.Mr)
-        A = np.zeros((2 * r, 2 * r))
-        A[:r, r:] = np.eye(r)
-        A[r:, :r] = -Mr_inv @ cfg.Kr
-        A[r:, r:] = -Mr_inv @ cfg.Cr
-        B = np.zeros((2 * r, n))
-        B[r:, :] = Mr_inv @ T.T
-        N = 2 * r + 2 * n
-        Z = np.zeros((N, N))
-        Z[:2 * r, :2 * r] = A * h
-        Z[:2 * r, 2 * r:2 * r + n] = B * h
-        Z[2 * r:2 * r + n, 2 * r + n:] = np.eye(n)
-        E = sla.expm(Z)
-        Phi = E[:2 * r, :2 * r]
-        G1 = E[:2 * r, 2 * r:2 * r + n]  # int_0^h e^{As} ds B
-        G2 = E[:2 * r, 2 * r + n:]  # int_0^h e^{As} B (h - s)/h ds
-        Tz, Tv = T, T
-        Pzv = Tz @ Phi[:r, r:] @ T.T
-        Pvv = Tv @ Phi[r:, r:] @ T.T
-        G1z, G1v = Tz @ G1[:r], Tv @ G1[r:]
-        G2z, G2v = Tz @ G2[:r], Tv @ G2[r:]
-        P = np.block([[np.eye(n) - G1z @ asm.K, Pzv], [-G1v @ asm.K, Pvv]])
-        Q1 = np.vstack([G1z @ asm.S, G1v @ asm.S])
-        Q2 = np.vstack([G2z @ asm.S, G2v @ asm.S])
-        p = Propagator(h, P, Q1, Q2)
+        Zs, Zi, T2 = _expm_parts(asm, cfg)
+        E = sla.expm(Zs * h + Zi)
+        M1 = T2 @ np.hstack([E[:2 * r, r:2 * r] @ T.T, E[:2 * r, 2 * r:]])  # (2n, 3n)
+        G1 = M1[:, n:2 * n]
+        P = np.hstack([-(G1 @ asm.K), M1[:, :n]])
+        P[:n, :n] += np.eye(n)
+        p = Propagator(h, P, G1 @ asm.S, M1[:, 2 * n:] @ asm.S)
     if cache:
         if len(cfg._cache) > 64:
             cfg._cache.clear()

@@ -202,6 +202,7 @@ class Simulator:
         self.asm: Assembly = assemble(network)
         asm = self.asm
         self._n = asm.n
+        self._m = asm.m
         self._elems = [_Elem(asm, j) for j in range(len(network.frictions))]
         self._src = [(j, network.index(s.node), s.gain, s.model, isinstance(s.model, SpeedTable))
                      for j, s in enumerate(network.sources)]
@@ -228,6 +229,10 @@ class Simulator:
         self._armed = [True] * ne
         self._events: list[TransitionEvent] = []
         self._lock_loss = 0.0
+        self._nstep = 0
+        self._gmem: dict[int, float] = {}
+        self._nan_el = [math.nan] * ne
+        self._mode_t = tuple(self._mode)
         self._cfg = asm.configuration(frozenset())
         stuck0 = set(self.network.initial.stuck)
         w = self._X[self._n:]
@@ -247,7 +252,7 @@ class Simulator:
         if zero:
             self._resolve(lock=zero, brk=[], opened=[], closed=[], record=False)
         self._refresh()
-        self._alpha_prev = self._alpha.copy()
+        self._alpha_prev: np.ndarray | None = self._acc().copy()
         self._E0 = self._energy(self._X)
         self._limit = self.options.energy_limit or (1e6 * self._E0 + 1e9)
         self._rec: list[tuple] = []
@@ -311,7 +316,7 @@ class Simulator:
             elems.append(ElementSnapshot(el.name, ClutchState(mode), float(s), float(torque),
                                          float(self._tst[j]), float(tint), float(F),
                                          float(el.friction(abs(s)))))
-        return SimState(self.t, asm.names, q, w, self._alpha.copy(),
+        return SimState(self.t, asm.names, q, w, self._acc().copy(),
                         tuple(s.name for s in net.shafts), st,
                         self._u[:asm.n_sources].copy(), tuple(elems), self._cfg.stuck)
 
@@ -325,9 +330,17 @@ class Simulator:
         dt = self.options.dt
         eps = 1e-12 * max(1.0, abs(t_target))
         k = 0
+        # steps end on the grid t = i * dt (anchored at t = 0): after an event inside a step the
+        # remainder to the next grid point is a partial step, so samples stay aligned
         while self.t < t_target - eps:
-            h = dt if self.t + dt <= t_target + eps else t_target - self.t
-            self._step(h)
+            i = math.floor((self.t + eps) / dt) + 1
+            t_next = i * dt
+            if t_next > t_target - eps:
+                t_next = t_target
+            h = t_next - self.t
+            if abs(h - dt) <= eps:
+                h = dt
+            self._step(h, t_next)
             k += 1
             if progress is not None and (k & 255) == 0:
                 progress(self.t)
@@ -360,20 +373,22 @@ class Simulator:
     def _inputs(self, t: float, X: np.ndarray) -> tuple[np.ndarray, list[float], list[float]]:
         """u(t, X), the normal forces and the holding torques for the current modes."""
         n = self._n
-        u = [0.0] * self.asm.m
+        w = X[n:].tolist()
+        u = [0.0] * self._m
+        ovs = self._ovr_src
         for j, node, gain, model, speed in self._src:
-            ov = self._ovr_src[j]
+            ov = ovs[j]
             if ov is not None:
                 u[j] = gain * ov
             elif speed:
-                u[j] = gain * model(X[n + node])
+                u[j] = gain * model(w[node])
             else:
                 u[j] = gain * model(t)
         Fs = []
         tst = []
-        mode, dirs = self._mode, self._dir
+        mode, dirs, ove = self._mode, self._dir, self._ovr_elem
         for j, el in enumerate(self._elems):
-            ov = self._ovr_elem[j]
+            ov = ove[j]
             F = el.profile(t) if ov is None else ov
             if el.area is not None:
                 F *= el.area
@@ -381,8 +396,8 @@ class Simulator:
             m = mode[j]
             if m == SLIPPING:
                 d = dirs[j]
-                s = X[n + el.ia] - (X[n + el.ib] if el.ib >= 0 else 0.0)
-                sd = d * s
+                ib = el.ib
+                sd = d * (w[el.ia] - (w[ib] if ib >= 0 else 0.0))
                 u[el.col] = d * el.capacity(el.friction(sd if sd > 0.0 else 0.0), F, d)
                 tst.append(el.capacity(el.mu_s, F, d))
             elif m == STUCK:
@@ -421,8 +436,10 @@ class Simulator:
         u, Fs, tst = self._inputs(self.t, self._X)
         self._u, self._F = u, Fs
         cfg = self._cfg
-        self._alpha = cfg.acc_x @ self._X + cfg.acc_u @ u
-        ap = getattr(self, "_alpha_prev", self._alpha)
+        self._alpha: np.ndarray | None = cfg.acc_x @ self._X + cfg.acc_u @ u
+        ap = getattr(self, "_alpha_prev", None)
+        if ap is None:
+            ap = self._alpha
         tint = self._tint(self._X, u, ap)
         self._holding(tint, Fs, tst)
         self._tst = tst
@@ -435,7 +452,8 @@ class Simulator:
     def _energy(self, X: np.ndarray) -> float:
         n = self._n
         q, w = X[:n], X[n:]
-        return 0.5 * float(w @ (self.asm.J * w)) + 0.5 * float(q @ (self.asm.K @ q))
+        with np.errstate(all="ignore"):
+            return 0.5 * float(w @ (self.asm.J * w)) + 0.5 * float(q @ (self.asm.K @ q))
 
     def _shaft_torques(self, q: np.ndarray, w: np.ndarray) -> np.ndarray:
         idx = self.network.index
@@ -448,8 +466,17 @@ class Simulator:
         return out
 
     def _sample(self) -> tuple:
-        return (self.t, self._X, self._u, self._alpha, tuple(self._mode), self._F, self._tst,
-                self._tint_el)
+        self._mode_t = tuple(self._mode)
+        return (self.t, self._X, self._u, self._mode_t, self._F, self._tst, self._tint_el)
+
+    def _acc(self) -> np.ndarray:
+        """Exact accelerations at the current (t, X, u) (computed on demand, cached)."""
+        a = self._alpha
+        if a is None:
+            cfg = self._cfg
+            a = cfg.acc_x @ self._X + cfg.acc_u @ self._u
+            self._alpha = a
+        return a
 
     def _trial(self, X0: np.ndarray, u0: np.ndarray, t0: float, h: float, prop: Propagator
                ) -> tuple[np.ndarray, np.ndarray, list[float], list[float]]:
@@ -458,20 +485,31 @@ class Simulator:
         X1 = Xp + prop.Q2 @ (u1 - u0)
         return X1, u1, Fs, tst
 
-    def _step(self, h: float) -> None:
+    def _step(self, h: float, t_end: float | None = None) -> None:
         n = self._n
         t0, X0, u0, a0 = self.t, self._X, self._u, self._alpha
         cfg = self._cfg
         prop = self._prop if h == self.options.dt else propagator(self.asm, cfg, h)
-        X1, u1, Fs1, tst1 = self._trial(X0, u0, t0, h, prop)
-        a1 = cfg.acc_x @ X1 + cfg.acc_u @ u1
-        tint1 = self._tint(X1, u1, a0)
-        if cfg.stuck_order:
+        Xp = prop.P @ X0 + prop.Q1 @ u0
+        u1, Fs1, tst1 = self._inputs(t0 + h, Xp)
+        X1 = Xp + prop.Q2 @ (u1 - u0)
+        paper = self.options.tint_method == "paper"
+        a1: np.ndarray | None = None
+        stuck_order = cfg.stuck_order
+        if paper:
+            if a0 is None:
+                a0 = self._acc()
+            a1 = cfg.acc_x @ X1 + cfg.acc_u @ u1
+        if stuck_order:
+            tint1 = self._tint(X1, u1, a0)  # type: ignore[arg-type]
             self._holding(tint1, Fs1, tst1)
+        else:
+            tint1 = self._tint_vec
         # ---- event detection (cheap, at the step ends + Hermite interior check) ----
         cands: list[tuple[str, int]] = []
-        mode, dirs, armed = self._mode, self._dir, self._armed
-        F0 = self._F
+        mode = self._mode
+        w1 = X1[n:].tolist()
+        w0 = None
         for j, el in enumerate(self._elems):
             m = mode[j]
             if m == OPEN:
@@ -482,98 +520,127 @@ class Simulator:
                 cands.append(("open", j))
                 continue
             if m == SLIPPING:
-                ia, ib = n + el.ia, n + el.ib
-                d = dirs[j]
-                s1 = d * (X1[ia] - (X1[ib] if el.ib >= 0 else 0.0))
-                if not armed[j]:
+                ib = el.ib
+                d = self._dir[j]
+                s1 = d * (w1[el.ia] - (w1[ib] if ib >= 0 else 0.0))
+                if not self._armed[j]:
                     if s1 > self.options.arm_slip:
-                        armed[j] = True
+                        self._armed[j] = True
                     elif s1 < -self.options.arm_slip:
                         cands.append(("lock", j))
                     continue
                 if s1 <= 0.0:
                     cands.append(("lock", j))
-                else:
-                    s0 = d * (X0[ia] - (X0[ib] if el.ib >= 0 else 0.0))
-                    ds0 = d * (a0[el.ia] - (a0[el.ib] if el.ib >= 0 else 0.0))
-                    ds1 = d * (a1[el.ia] - (a1[el.ib] if el.ib >= 0 else 0.0))
-                    if ds0 < 0.0 and ds1 > 0.0 and _hermite_min(s0, ds0 * h, s1, ds1 * h) < 0.0:
-                        cands.append(("lock", j))
-        if cfg.stuck_order:
-            paper = self.options.tint_method == "paper"
+                    continue
+                if w0 is None:
+                    w0 = X0[n:].tolist()
+                s0 = d * (w0[el.ia] - (w0[ib] if ib >= 0 else 0.0))
+                if s1 >= s0 and s0 > 4.0 * abs(s1 - s0):
+                    continue  # rising slip far from zero: no dip possible within the step
+                if a0 is None:
+                    a0 = self._acc()
+                ds0 = d * float(a0[el.ia] - (a0[ib] if ib >= 0 else 0.0))
+                if ds0 >= 0.0 or s1 > s0 - ds0 * h:
+                    continue  # no dip possible: slip rising at start, or end above the tangent
+                if a1 is None:
+                    a1 = cfg.acc_x @ X1 + cfg.acc_u @ u1
+                ds1 = d * float(a1[el.ia] - (a1[ib] if ib >= 0 else 0.0))
+                if ds1 > 0.0 and _hermite_min(s0, ds0 * h, s1, ds1 * h) < 0.0:
+                    cands.append(("lock", j))
+        if stuck_order:
             tint0 = self._tint_vec
-            for k, j in enumerate(cfg.stuck_order):
+            gm = self._gmem
+            for k, j in enumerate(stuck_order):
                 if mode[j] != STUCK or Fs1[j] <= 0.0:
                     continue
-                g1 = abs(tint1[k]) - tst1[j]
+                g1 = abs(float(tint1[k])) - tst1[j]
+                g0 = abs(float(tint0[k])) - self._tst[j] if k < len(tint0) else g1
+                gm1 = gm.get(j, g0)
+                gm[j] = g0
                 if g1 > 0.0:
                     cands.append(("break", j))
-                elif not paper:
-                    g0 = abs(tint0[k]) - self._tst[j]
-                    # derivative estimates for the interior check
-                    sg = 1.0 if tint1[k] >= 0 else -1.0
-                    dT1 = float(cfg.tint_x[k, :n] @ X1[n:] + cfg.tint_x[k, n:] @ a1
-                                + cfg.tint_u[k] @ (u1 - u0) / h)
-                    dT0 = float(cfg.tint_x[k, :n] @ X0[n:] + cfg.tint_x[k, n:] @ a0
-                                + cfg.tint_u[k] @ (u1 - u0) / h)
-                    dst = (tst1[j] - self._tst[j]) / h
-                    dg0 = sg * dT0 - dst
-                    dg1 = sg * dT1 - dst
-                    if dg0 > 0.0 and dg1 < 0.0 and -_hermite_min(-g0, -dg0 * h, -g1, -dg1 * h) > 0:
-                        cands.append(("break", j))
-        del F0
+                    continue
+                if paper or max(g0, g1) + abs(g1 - g0) + abs(g1 - 2.0 * g0 + gm1) < 0.0:
+                    continue
+                # derivative estimates for the Hermite interior check
+                sg = 1.0 if tint1[k] >= 0 else -1.0
+                du = (u1 - u0) / h
+                tx, tu = cfg.tint_x[k], cfg.tint_u[k]
+                if a0 is None:
+                    a0 = self._acc()
+                if a1 is None:
+                    a1 = cfg.acc_x @ X1 + cfg.acc_u @ u1
+                dT1 = float(tx[:n] @ X1[n:] + tx[n:] @ a1 + tu @ du)
+                dT0 = float(tx[:n] @ X0[n:] + tx[n:] @ a0 + tu @ du)
+                dst = (tst1[j] - self._tst[j]) / h
+                dg0 = sg * dT0 - dst
+                dg1 = sg * dT1 - dst
+                if dg0 > 0.0 and dg1 < 0.0 and -_hermite_min(-g0, -dg0 * h, -g1, -dg1 * h) > 0:
+                    cands.append(("break", j))
+        t1 = t0 + h if t_end is None else t_end
         if not cands:
-            self._accept(t0 + h, X1, u1, Fs1, tst1, a1, tint1, a0)
+            self._accept(t1, X1, u1, Fs1, tst1, a1, tint1, a0)
             return
         if self.options.tint_method == "paper" and all(c[0] == "break" for c in cands):
             # the paper checks Tint once per step: break away at the step end, no location
-            self._accept(t0 + h, X1, u1, Fs1, tst1, a1, tint1, a0)
+            self._accept(t1, X1, u1, Fs1, tst1, a1, tint1, a0)
             self._transition([j for _, j in cands if _ == "break"], "break")
             return
         self._locate_and_transition(h, cands, prop, X1)
 
     def _accept(self, t: float, X: np.ndarray, u: np.ndarray, Fs: list[float], tst: list[float],
-                a: np.ndarray, tint: np.ndarray, a_prev: np.ndarray) -> None:
-        if not np.isfinite(X).all():
+                a: np.ndarray | None, tint: np.ndarray, a_prev: np.ndarray | None) -> None:
+        with np.errstate(all="ignore"):
+            xx = float(X @ X)
+        if not math.isfinite(xx):
             raise SolverDivergence(f"non-finite state at t={t:.9g} s")
-        self.t = t
+        self.t = float(t)
         self._X, self._u, self._F, self._tst = X, u, Fs, tst
         self._alpha_prev = a_prev
         self._alpha = a
         self._tint_vec = tint
-        cfg = self._cfg
-        if cfg.stuck_order:
+        stuck_order = self._cfg.stuck_order
+        if stuck_order:
             te = [math.nan] * len(self._elems)
-            for k, j in enumerate(cfg.stuck_order):
+            for k, j in enumerate(stuck_order):
                 te[j] = float(tint[k])
             self._tint_el = te
-        elif self._tint_el and not all(math.isnan(x) for x in self._tint_el):
-            self._tint_el = [math.nan] * len(self._elems)
+        else:
+            self._tint_el = self._nan_el
         if self.options.record:
-            self._rec.append((t, X, u, a, tuple(self._mode), Fs, tst, self._tint_el))
-        if len(self._rec) & 127 == 0 and self._energy(X) > self._limit:
+            self._rec.append((t, X, u, self._mode_t, Fs, tst, self._tint_el))
+        self._nstep += 1
+        if self._nstep & 127 == 0 and self._energy(X) > self._limit:
             raise SolverDivergence(f"energy blow-up at t={t:.9g} s")
 
     # ---------------------------------------------------------------- event location --------
-    def _event_fn(self, kind: str, j: int, t: float, X: np.ndarray, u: np.ndarray,
-                  Fs: list[float], tst: list[float], a_prev: np.ndarray) -> float:
-        """Signed event function: negative before the event, >= 0 at / after it."""
+    def _event_gd(self, kind: str, j: int, X: np.ndarray, u: np.ndarray, Fs: list[float],
+                  tst: list[float], a_prev: np.ndarray, du: np.ndarray, dtst: float
+                  ) -> tuple[float, float]:
+        """Event function (negative before, >= 0 at / after the event) and its time derivative
+        at a state of the current configuration (exact for a lock; inputs taken linear over the
+        step, as the integrator does, for a break-away)."""
         el = self._elems[j]
         n = self._n
+        cfg = self._cfg
+        alpha = cfg.acc_x @ X + cfg.acc_u @ u
+        d = self._dir[j]
         if kind == "lock":
-            s = self._dir[j] * (X[n + el.ia] - (X[n + el.ib] if el.ib >= 0 else 0.0))
-            return -s
-        if kind == "break":
-            k = self._cfg.stuck_order.index(j)
-            tint = self._tint(X, u, a_prev)
-            self._holding(tint, Fs, tst)
-            return abs(float(tint[k])) - tst[j]
-        F = Fs[j]
-        return -F if kind == "open" else F
+            s = d * (X[n + el.ia] - (X[n + el.ib] if el.ib >= 0 else 0.0))
+            ds = d * (alpha[el.ia] - (alpha[el.ib] if el.ib >= 0 else 0.0))
+            return -float(s), -float(ds)
+        k = cfg.stuck_order.index(j)
+        tint = self._tint(X, u, a_prev)
+        self._holding(tint, Fs, tst)
+        tk = float(tint[k])
+        tx = cfg.tint_x[k]
+        dT = float(tx[:n] @ X[n:] + tx[n:] @ alpha + cfg.tint_u[k] @ du)
+        sg = 1.0 if tk >= 0 else -1.0
+        return abs(tk) - tst[j], sg * dT - dtst
 
     def _locate_and_transition(self, h: float, cands: list[tuple[str, int]], prop_full: Propagator,
                                X1_full: np.ndarray) -> None:
-        t0, X0, u0, a0 = self.t, self._X, self._u, self._alpha
+        t0, X0, u0, a0 = self.t, self._X, self._u, self._acc()
         asm, cfg = self.asm, self._cfg
         tol = self.options.event_tol
         memo: dict[float, tuple] = {}
@@ -581,58 +648,73 @@ class Simulator:
         def trial(tau: float) -> tuple:
             r = memo.get(tau)
             if r is None:
-                if tau == h:
-                    p = prop_full
-                else:
-                    p = propagator(asm, cfg, tau, cache=False)
-                X, u, Fs, tst = self._trial(X0, u0, t0, tau, p)
-                r = (X, u, Fs, tst)
+                p = prop_full if tau == h else propagator(asm, cfg, tau, cache=False)
+                r = self._trial(X0, u0, t0, tau, p)
                 memo[tau] = r
             return r
 
-        def g(kind: str, j: int, tau: float) -> float:
-            if tau == 0.0:
-                return self._event_fn(kind, j, t0, X0, u0, list(self._F), list(self._tst), a0)
-            X, u, Fs, tst = trial(tau)
-            return self._event_fn(kind, j, t0 + tau, X, u, Fs, list(tst), a0)
+        X1, u1, Fs1, tst1 = trial(h)
+        if cfg.stuck_order:
+            self._holding(self._tint(X1, u1, a0), Fs1, tst1)
+        du = (u1 - u0) / h
 
         roots: list[tuple[float, str, int]] = []
         for kind, j in cands:
-            f: Callable[[float], float]
             if kind in ("open", "close"):
                 f = functools.partial(self._fn_open_close, kind, j, t0)
-            else:
-                f = functools.partial(g, kind, j)
-            lo, hi = 0.0, h
-            glo = f(lo)
-            if glo >= 0.0:
+                glo = f(0.0)
+                if glo >= 0.0:
+                    roots.append((0.0, kind, j))
+                    continue
+                ghi = f(h)
+                if ghi < 0.0:
+                    continue
+                roots.append((_find_root(f, 0.0, h, glo, ghi, tol,
+                                         self.options.max_event_iterations), kind, j))
+                continue
+            dtst = (tst1[j] - self._tst[j]) / h if kind == "break" else 0.0
+
+            def fg(tau: float, kind: str = kind, j: int = j, dtst: float = dtst
+                   ) -> tuple[float, float]:
+                if tau == 0.0:
+                    return self._event_gd(kind, j, X0, u0, list(self._F), list(self._tst), a0,
+                                          du, dtst)
+                X, u, Fs, tst = trial(tau)
+                return self._event_gd(kind, j, X, u, Fs, list(tst), a0, du, dtst)
+
+            g0, dg0 = fg(0.0)
+            if g0 >= 0.0:
                 roots.append((0.0, kind, j))
                 continue
-            ghi = f(hi)
-            if ghi < 0.0:
-                # interior dip flagged by the Hermite check: find a point past the event
-                mid = self._interior_point(kind, j, h, f)
-                if mid is None:
+            g1, dg1 = fg(h)
+            g1_full = g1
+            hi = h
+            if g1 < 0.0:
+                # interior crossing flagged by the Hermite check: test the cubic's maximum
+                s_m = _hermite_argmax(g0, dg0 * h, g1, dg1 * h)
+                if s_m is None:
                     continue
-                hi, ghi = mid
-            tau = _find_root(f, lo, hi, glo, ghi, tol, self.options.max_event_iterations)
+                gm, _ = fg(s_m * h)
+                if gm < 0.0:
+                    continue
+                hi, g1 = s_m * h, gm
+            guess = _hermite_first_root(g0, dg0 * h, g1_full, dg1 * h, hi / h) * h
+            tau = _newton_bracket(fg, 0.0, hi, g0, g1, guess, tol,
+                                  self.options.max_event_iterations)
             roots.append((tau, kind, j))
         if not roots:
             # false alarm of the interior checks: accept the full step
-            X1, u1, Fs1, tst1 = trial(h)
-            a1 = cfg.acc_x @ X1 + cfg.acc_u @ u1
             tint1 = self._tint(X1, u1, a0)
             self._holding(tint1, Fs1, tst1)
-            self._accept(t0 + h, X1, u1, Fs1, tst1, a1, tint1, a0)
+            self._accept(t0 + h, X1, u1, Fs1, tst1, None, tint1, a0)
             return
         tau_star = min(r[0] for r in roots)
         group = [(k, j) for tau, k, j in roots if tau <= tau_star + tol]
         if tau_star > 0.0:
             X, u, Fs, tst = trial(tau_star)
-            a = cfg.acc_x @ X + cfg.acc_u @ u
             tint = self._tint(X, u, a0)
             self._holding(tint, Fs, tst)
-            self._accept(t0 + tau_star, X, u, Fs, tst, a, tint, a0)
+            self._accept(t0 + tau_star, X, u, Fs, tst, None, tint, a0)
         by_kind: dict[str, list[int]] = {"lock": [], "break": [], "open": [], "close": []}
         for k, j in group:
             by_kind[k].append(j)
@@ -645,19 +727,6 @@ class Simulator:
         if kind == "open":
             return -F
         return F if F > 0.0 else F - 1e-30
-
-    def _interior_point(self, kind: str, j: int, h: float, f: Callable[[float], float]
-                        ) -> tuple[float, float] | None:
-        """Sample the step to find a point past an interior (grazing) event, if it exists."""
-        best = None
-        for i in range(1, 16):
-            tau = h * i / 16.0
-            v = f(tau)
-            if v >= 0.0:
-                return tau, v
-            if best is None or v > best[1]:
-                best = (tau, v)
-        return None
 
     def _transition(self, js: list[int], kind: str) -> None:
         if kind == "break":
@@ -697,7 +766,9 @@ class Simulator:
             self._armed[j] = False
         trial = {j for j in range(len(self._elems)) if mode[j] == STUCK} | set(lock)
         prev_stuck = {j for j in range(len(self._elems)) if mode[j] == STUCK}
-        alpha_prev = self._alpha_prev if self.options.tint_method == "paper" else self._alpha
+        alpha_prev = self._alpha_prev if self.options.tint_method == "paper" else self._acc()
+        if alpha_prev is None:
+            alpha_prev = self._acc()
         while True:
             for j in trial:
                 mode[j] = STUCK
@@ -741,6 +812,8 @@ class Simulator:
                 ev.append(TransitionEvent(t, self._elems[j].name, EventKind.LOCK, float(tint[k]),
                                           tst[j]))
         self._set_config(stuck, project=True)
+        self._mode_t = tuple(self._mode)
+        self._gmem.clear()
         self._refresh()
         if record:
             self._events.extend(sorted(ev, key=lambda e: e.element))
@@ -751,6 +824,86 @@ class Simulator:
     def result(self) -> SimulationResult:
         """The recorded run so far as a :class:`SimulationResult`."""
         return _build_result(self)
+
+
+def _cubic(y0: float, m0: float, y1: float, m1: float) -> tuple[float, float, float, float]:
+    """Coefficients (a, b, c, d) of the Hermite cubic a s^3 + b s^2 + c s + d on [0, 1]."""
+    return (2 * y0 + m0 - 2 * y1 + m1, -3 * y0 - 2 * m0 + 3 * y1 - m1, m0, y0)
+
+
+def _hermite_argmax(y0: float, m0: float, y1: float, m1: float) -> float | None:
+    """Location in (0, 1) of the interior maximum of the Hermite cubic, if any."""
+    a, b, c, _ = _cubic(y0, m0, y1, m1)
+    best, arg = -math.inf, None
+    if abs(a) < 1e-300:
+        if b < 0:
+            s = -c / (2 * b)
+            if 0 < s < 1:
+                return s
+        return None
+    disc = 4 * b * b - 12 * a * c
+    if disc < 0:
+        return None
+    r = math.sqrt(disc)
+    for s in ((-2 * b + r) / (6 * a), (-2 * b - r) / (6 * a)):
+        if 0 < s < 1:
+            v = ((a * s + (b)) * s + c) * s + y0
+            if 6 * a * s + 2 * b < 0 and v > best:
+                best, arg = v, s
+    return arg
+
+
+def _hermite_first_root(y0: float, m0: float, y1: float, m1: float, s_hi: float) -> float:
+    """First sign change (from y0 < 0) of the Hermite cubic in (0, s_hi] by bisection; the
+    linear interpolant if the cubic does not change sign there."""
+    a, b, c, d = _cubic(y0, m0, y1, m1)
+
+    def p(s: float) -> float:
+        return ((a * s + b) * s + c) * s + d
+
+    lo, hi = 0.0, s_hi
+    if p(hi) < 0.0:
+        return s_hi * (-y0) / (y1 - y0) if y1 != y0 else 0.5 * s_hi
+    # the first crossing may precede another: scan coarsely, then bisect
+    for i in range(1, 9):
+        s = s_hi * i / 8
+        if p(s) >= 0.0:
+            hi = s
+            break
+        lo = s
+    for _ in range(48):
+        mid = 0.5 * (lo + hi)
+        if p(mid) >= 0.0:
+            hi = mid
+        else:
+            lo = mid
+    return 0.5 * (lo + hi)
+
+
+def _newton_bracket(fg: Callable[[float], tuple[float, float]], a: float, b: float, fa: float,
+                    fb: float, x: float, tol: float, max_iter: int) -> float:
+    """Safeguarded Newton on a bracket (fa < 0 <= fb); returns a point within tol of the root
+    (an evaluated one when Newton has converged)."""
+    if not (a < x < b):
+        x = 0.5 * (a + b)
+    for _ in range(max_iter):
+        gx, dgx = fg(x)
+        if gx >= 0.0:
+            b, fb = x, gx
+        else:
+            a, fa = x, gx
+        if dgx != 0.0 and math.isfinite(dgx):
+            xn = x - gx / dgx
+        else:
+            xn = a - fa * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if abs(xn - x) <= tol:
+            return x
+        if not (a < xn < b):
+            xn = 0.5 * (a + b)
+        if b - a <= tol:
+            return b
+        x = xn
+    return b
 
 
 def _hermite_min(y0: float, m0: float, y1: float, m1: float) -> float:
@@ -821,11 +974,19 @@ def _build_result(sim: Simulator) -> SimulationResult:
     t = np.array([r[0] for r in rec])
     X = np.array([r[1] for r in rec])
     U = np.array([r[2] for r in rec])
-    A = np.array([r[3] for r in rec])
-    modes = np.array([r[4] for r in rec], dtype=np.int8).reshape(len(rec), len(sim._elems))
-    F = np.array([r[5] for r in rec], dtype=float).reshape(len(rec), len(sim._elems))
-    tst = np.array([r[6] for r in rec], dtype=float).reshape(len(rec), len(sim._elems))
-    tint = np.array([r[7] for r in rec], dtype=float).reshape(len(rec), len(sim._elems))
+    modes = np.array([r[3] for r in rec], dtype=np.int8).reshape(len(rec), len(sim._elems))
+    F = np.array([r[4] for r in rec], dtype=float).reshape(len(rec), len(sim._elems))
+    tst = np.array([r[5] for r in rec], dtype=float).reshape(len(rec), len(sim._elems))
+    tint = np.array([r[6] for r in rec], dtype=float).reshape(len(rec), len(sim._elems))
+    # exact accelerations per sample, in the sample's lock configuration (vectorised)
+    A = np.empty((len(rec), n))
+    names = [el.name for el in sim._elems]
+    keys = [r[3] for r in rec]
+    for key in set(keys):
+        sel = np.array([k == key for k in keys])
+        cfg = asm.configuration(frozenset(nm for nm, m in zip(names, key, strict=True)
+                                          if m == STUCK))
+        A[sel] = X[sel] @ cfg.acc_x.T + U[sel] @ cfg.acc_u.T
     q, w = X[:, :n], X[:, n:]
     idx = net.index
     shaft = np.empty((len(t), len(net.shafts)))

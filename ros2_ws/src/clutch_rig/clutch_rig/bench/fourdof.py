@@ -1,0 +1,137 @@
+"""Benchmark: the Fig 4 (35.6 Hz) run -- real-time factor and speed ratio against a scipy
+``solve_ivp(method="BDF")`` implementation of the same equations with the paper's switching.
+
+Run: ``python -m clutch_rig.bench.fourdof [--t-end 1.0] [--repeat 5] [--json]``
+(sets OPENBLAS_NUM_THREADS=1 etc. before numpy loads: one core, no BLAS thread contention).
+
+Accuracy matching: both solvers are compared with a fine reference (the engine at dt = 2.5e-5,
+which agrees with BDF at rtol = 1e-8 to < 1e-2 rad/s) by the maximum speed error over all four
+coordinates on a 2 ms grid over the whole run (sliding, stick-slip and locked phases) and by the
+event times.  The engine runs at ``--dt``; BDF runs at the loosest rtol (atol = 1e-2 rtol) from a
+decade-and-half ladder whose error is <= the engine's; its run time is then compared.  Times are
+the best of ``--repeat`` runs (wall clock, one process, one thread), CPU time reported too.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from ..assembly import assemble  # noqa: E402
+from ..engine import SolverOptions, initial_state, simulate  # noqa: E402
+from ..result import SimulationResult  # noqa: E402
+from ..studies.fourdof import fig4_network  # noqa: E402
+from .bdf_reference import FourDofParams, run_bdf  # noqa: E402
+
+__all__ = ["main", "run_benchmark"]
+
+GRID_DT = 2e-3
+
+
+def _best(fn: Callable[[], Any], repeat: int) -> tuple[Any, float, float]:
+    best_wall, best_cpu, out = float("inf"), float("inf"), None
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        out = fn()
+        best_wall = min(best_wall, time.perf_counter() - w0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return out, best_wall, best_cpu
+
+
+def _on_grid(res: SimulationResult, grid: np.ndarray) -> np.ndarray:
+    idx = np.searchsorted(res.t, grid + 1e-12, side="right") - 1
+    if not np.allclose(res.t[idx], grid, atol=1e-12, rtol=0):
+        raise RuntimeError("engine samples are not on the comparison grid")
+    return res.omega[idx]
+
+
+def run_benchmark(t_end: float = 1.0, dt: float = 1e-3, repeat: int = 5,
+                  frequency: float = 35.6) -> dict[str, Any]:
+    net = fig4_network(frequency)
+    grid = np.arange(0, round(t_end / GRID_DT) + 1) * GRID_DT
+    ref = simulate(net, t_end, SolverOptions(dt=2.5e-5))
+    w_ref = _on_grid(ref, grid)
+    ref_events = [e.time for e in ref.events]
+
+    def event_err(times: Sequence[float]) -> float | None:
+        if len(times) != len(ref_events):
+            return None
+        return float(max((abs(a - b) for a, b in zip(times, ref_events, strict=True)),
+                         default=0.0))
+
+    opts = SolverOptions(dt=dt)
+    simulate(net, t_end, opts)  # warm the propagator caches' code paths
+    res, wall, cpu = _best(lambda: simulate(net, t_end, opts), repeat)
+    err_engine = float(np.max(np.abs(_on_grid(res, grid) - w_ref)))
+    ev_engine = event_err([e.time for e in res.events])
+
+    x0 = initial_state(assemble(net))
+    force = net.friction("clutch").normal_force
+    params = FourDofParams()
+    ladder = [10 ** (-k / 2) for k in range(8, 19)]  # 1e-4 ... 1e-9
+    chosen = None
+    tried = []
+    for rtol in ladder:
+        b = run_bdf(x0, t_end, force, params, rtol=rtol, atol=1e-2 * rtol)
+        err = float(np.max(np.abs(b.sol(grid)[4:].T - w_ref)))
+        ev = event_err([t for t, k in b.events if k != "REVERSAL"])
+        tried.append({"rtol": rtol, "error": err, "events": len(b.events), "event_error": ev})
+        if err <= err_engine and ev is not None and (ev_engine is None or ev <= 10 * ev_engine):
+            chosen = rtol
+            break
+    if chosen is None:
+        raise RuntimeError("no BDF tolerance matched the engine's accuracy")
+    bres, bwall, bcpu = _best(
+        lambda: run_bdf(x0, t_end, force, params, rtol=chosen, atol=1e-2 * chosen),
+        max(1, repeat // 2))
+    err_bdf = float(np.max(np.abs(bres.sol(grid)[4:].T - w_ref)))
+    return {
+        "case": f"Fig 4, +-10 % apply pressure at {frequency} Hz, mu' = 0, mu_static 0.13",
+        "t_end_s": t_end,
+        "engine": {"dt": dt, "wall_s": wall, "cpu_s": cpu, "real_time_factor": t_end / wall,
+                   "max_speed_error_rad_s": err_engine, "max_event_time_error_s": ev_engine,
+                   "events": len(res.events)},
+        "bdf": {"rtol": chosen, "atol": 1e-2 * chosen, "wall_s": bwall, "cpu_s": bcpu,
+                "real_time_factor": t_end / bwall, "max_speed_error_rad_s": err_bdf,
+                "nfev": bres.nfev, "events": len(bres.events), "ladder": tried},
+        "speed_ratio_vs_bdf": bwall / wall,
+        "reference": "engine at dt = 2.5e-5 s (2nd-order convergent; BDF rtol 1e-8 agrees)",
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m clutch_rig.bench.fourdof",
+                                 description=__doc__.split("\n")[0])
+    ap.add_argument("--t-end", type=float, default=1.0)
+    ap.add_argument("--dt", type=float, default=1e-3)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    r = run_benchmark(args.t_end, args.dt, args.repeat)
+    if args.json:
+        print(json.dumps(r, indent=1))
+        return 0
+    e, b = r["engine"], r["bdf"]
+    print(r["case"], f"-- {r['t_end_s']:g} s simulated")
+    print(f"engine  dt={e['dt']:g} s: {e['wall_s'] * 1e3:7.1f} ms wall ({e['cpu_s'] * 1e3:.1f} ms "
+          f"CPU), real-time factor {e['real_time_factor']:6.1f}x, max speed error "
+          f"{e['max_speed_error_rad_s']:.3g} rad/s, event times +-{e['max_event_time_error_s']}")
+    print(f"BDF rtol={b['rtol']:.1e}: {b['wall_s'] * 1e3:7.1f} ms wall ({b['cpu_s'] * 1e3:.1f} ms "
+          f"CPU), real-time factor {b['real_time_factor']:6.1f}x, max speed error "
+          f"{b['max_speed_error_rad_s']:.3g} rad/s")
+    print(f"speed ratio engine / BDF at matched accuracy: {r['speed_ratio_vs_bdf']:.1f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
