@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from clutch_rig.bag import analyze
 from clutch_rig.bag.qos import profiles_from_yaml
 from clutch_rig.bag.reader import BagReadResult, iter_decoded, iter_raw, read_summary
 
@@ -105,6 +106,15 @@ def test_round_trip_sigint_complete(spawn, python, tmp_path: Path) -> None:
     assert {t["topic_metadata"]["name"]: t["message_count"]
             for t in meta["topics_with_message_count"]} == dict(recorded)
 
+    # The analysis works on what the recorder wrote.
+    doc = analyze.analyze(bag, tmp_path / "analysis")
+    assert doc["bag"]["complete"] and [p["phase"] for p in doc["phases"]] == [1, 2, 3, 4]
+    lock = next(e for e in doc["events"] if e["kind"] == "LOCK")
+    assert lock["element"] == "C1" and lock["sim_time"] == pytest.approx(synthetic.T_LOCK)
+    assert doc["judder"][0]["dominant_frequencies"][0]["hz"] == pytest.approx(12.0, abs=0.5)
+    pngs = [Path(p) for p in doc["plots"].values() if p.endswith(".png")]
+    assert len(pngs) == 4 and all(p.stat().st_size > 10_000 for p in pngs)
+
 
 def test_sigterm_while_publishing_finalizes(spawn, python, tmp_path: Path) -> None:
     bag = tmp_path / "term.mcap"
@@ -168,6 +178,12 @@ def test_sigkill_loses_at_most_last_second(spawn, python, tmp_path: Path) -> Non
     assert len(before) > 2000
     assert not missing, f"{len(missing)} messages older than 1 s before the kill are missing"
     assert lost_tail_s <= 1.0 + 0.05
+
+    # The analysis works on the crash-cut bag too.
+    doc = analyze.analyze(bag, tmp_path / "analysis")
+    assert doc["bag"]["truncated"] and doc["plots"]["shaft_velocities"]
+    assert [p["phase"] for p in doc["phases"]][:4] == [1, 2, 3, 4]
+    assert any(e["kind"] == "LOCK" for e in doc["events"])
 
 
 def _decode_state(bag: Path, blobs: list[bytes]) -> list[int]:

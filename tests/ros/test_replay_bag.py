@@ -1,0 +1,88 @@
+"""Replay acceptance (issue 6): the installed ``replay`` executable republishes a bag with the
+recorded timing (absolute deadlines, scaled by --rate) and the recorded bytes, on the recorded
+topics and QoS; a separate subscriber process records arrival times and raw bytes."""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from clutch_rig.bag.reader import iter_raw
+
+from tests.bag.bagmaker import synthetic_stream, write_bag
+
+from ._bag_helpers import LISTENER, REPLAY, listener_args, load_listener
+
+pytestmark = pytest.mark.ros
+
+
+def _replay_and_listen(spawn, python, tmp_path: Path, bag: Path, *extra: str):
+    seen = tmp_path / "replayed.pkl"
+    lst = spawn(python, LISTENER, seen, *listener_args(), "--idle", "1.5", "--max", "60")
+    rep = spawn(REPLAY, bag, "--wait-subscribers", "1", *extra)
+    _out, rep_err = rep.communicate(timeout=90)
+    assert rep.returncode == 0, rep_err
+    lst.communicate(timeout=30)
+    return load_listener(seen), rep_err
+
+
+def _timing(bag: Path, got, rate: float):
+    recorded = {(ch.topic, bytes(m.data)): m.log_time for _s, ch, m in iter_raw(bag)}
+    assert len(recorded) == sum(1 for _ in iter_raw(bag)), "synthetic messages must be unique"
+    errs = []
+    for topic, rx_ns, _src, data in got:
+        key = (topic, bytes(data))
+        assert key in recorded, f"{topic}: replayed bytes differ from every recorded message"
+        errs.append(rx_ns - recorded[key] / rate)
+    e = np.asarray(errs, dtype=float)
+    e -= np.median(e)
+    return recorded, np.abs(e) / 1e6  # ms
+
+
+def _sleep_jitter_p99_ms(seconds: float = 1.0) -> float:
+    """This machine's own 1 ms sleep-loop lateness p99 (context for a timing failure)."""
+    late = []
+    t0 = time.monotonic()
+    for i in range(int(seconds * 1000)):
+        deadline = t0 + i * 1e-3
+        while (r := deadline - time.monotonic()) > 0:
+            time.sleep(max(0.0, r - 0.0015) if r > 0.002 else 0)
+        late.append(time.monotonic() - deadline)
+    return float(np.percentile(np.asarray(late) * 1e3, 99))
+
+
+@pytest.mark.parametrize("rate", [1.0, 2.0])
+def test_replay_timing_and_bytes(spawn, python, tmp_path: Path, rate: float) -> None:
+    bag = tmp_path / "in.mcap"
+    # 2.5 s of the synthetic rig at 1 kHz with 0-400 us reception jitter (irregular timing).
+    write_bag(bag, synthetic_stream(2.5, jitter_ns=400_000))
+    results = []
+    # Content and counts must hold on every attempt; timing gets up to 3 attempts because other
+    # jobs on a shared 2-core machine can stall every process for tens of ms (reported below).
+    for attempt in range(3):
+        run_dir = tmp_path / f"run{attempt}"
+        run_dir.mkdir()
+        got, err = _replay_and_listen(spawn, python, run_dir, bag, "--rate", str(rate))
+        recorded, abs_ms = _timing(bag, got, rate)
+        want = Counter(t for t, _d in recorded)
+        have = Counter(t for t, *_ in got)
+        p50, p99 = np.percentile(abs_ms, [50, 99])
+        print(f"\nrate {rate} attempt {attempt}: received {dict(have)} of {dict(want)}; "
+              f"timing error p50 {p50:.3f} ms p99 {p99:.3f} ms max {abs_ms.max():.3f} ms\n{err}")
+        for topic, n in want.items():
+            assert have[topic] >= 0.995 * n, (topic, have[topic], n)
+            assert have[topic] <= n, f"{topic}: duplicates"
+        assert have["/clutch_rig/events"] == want["/clutch_rig/events"]
+        # Timing is really reproduced (not everything dumped at once): arrival span ~ recorded.
+        span_rec = (max(recorded.values()) - min(recorded.values())) / 1e9 / rate
+        span_rx = (max(g[1] for g in got) - min(g[1] for g in got)) / 1e9
+        results.append((p99, span_rx - span_rec))
+        if p99 <= 5.0 and abs(span_rx - span_rec) < 0.02:
+            return
+    machine = _sleep_jitter_p99_ms()
+    pytest.fail(f"replay timing p99 errors {[round(r[0], 2) for r in results]} ms (limit 5 ms), "
+                f"span errors {[round(r[1], 4) for r in results]} s; this machine's own 1 ms "
+                f"sleep-loop lateness p99 right now: {machine:.2f} ms")
