@@ -52,7 +52,8 @@ def test_energy_balance_slide_lock_break():
 
 def test_convergence_with_step():
     # sliding phase with +-10 % pressure fluctuation: the state at t = 0.3 s and the first lock
-    # converge at second order as dt shrinks (reference: dt = 2.5e-5)
+    # converge as dt shrinks (reference: dt = 2.5e-5); the quadratic input hold gives 4th order
+    # for time-only inputs (here), the linear hold 2nd order
     def run(dt):
         sim = Simulator(fig4_network(35.6), SolverOptions(dt=dt))
         sim.advance(0.3)
@@ -66,9 +67,14 @@ def test_convergence_with_step():
         x, t_lock = run(dt)
         errs.append((np.max(np.abs(x - ref_x)), abs(t_lock - ref_t)))
     for (e_big, _), (e_small, _) in itertools.pairwise(errs):
-        assert e_small < e_big / 3.0  # ~4x per halving (2nd order)
-    print(errs)
+        assert e_small < e_big / 3.0  # at least ~4x per halving (2nd order or better)
     assert errs[-1][0] < 2e-2 and errs[-1][1] < 1e-5  # state ~ 600 rad/s, 200 rad
+    lin = []
+    for dt in (4e-4, 2e-4):
+        sim = Simulator(fig4_network(35.6), SolverOptions(dt=dt, input_hold="linear"))
+        sim.advance(0.3)
+        lin.append(np.max(np.abs(np.r_[sim.state.q, sim.state.omega] - ref_x)))
+    assert 3.0 < lin[0] / lin[1] < 5.0  # linear hold: 2nd order
 
 
 J3_TINT = 0.2  # J2 != J3: with Table 1's J2 == J3 the mean of eqs 19-20 cancels the lag exactly

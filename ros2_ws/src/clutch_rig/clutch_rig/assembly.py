@@ -39,7 +39,8 @@ class Propagator:
     h: float
     P: np.ndarray  # (2n, 2n)
     Q1: np.ndarray  # (2n, m)
-    Q2: np.ndarray  # (2n, m)
+    Q2: np.ndarray  # (2n, m) linear-in-time input term
+    Q3: np.ndarray  # (2n, m) quadratic-in-time input term
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,14 +184,15 @@ def _expm_parts(asm: Assembly, cfg: Configuration) -> tuple[np.ndarray, np.ndarr
     n, T = asm.n, cfg.T
     r = T.shape[1]
     Mr_inv = np.linalg.inv(cfg.Mr)
-    N = 2 * r + 2 * n
+    N = 2 * r + 3 * n
     Zs = np.zeros((N, N))
     Zs[:r, r:2 * r] = np.eye(r)
     Zs[r:2 * r, :r] = -Mr_inv @ cfg.Kr
     Zs[r:2 * r, r:2 * r] = -Mr_inv @ cfg.Cr
     Zs[r:2 * r, 2 * r:2 * r + n] = Mr_inv @ T.T
     Zi = np.zeros((N, N))
-    Zi[2 * r:2 * r + n, 2 * r + n:] = np.eye(n)
+    Zi[2 * r:2 * r + n, 2 * r + n:2 * r + 2 * n] = np.eye(n)
+    Zi[2 * r + n:2 * r + 2 * n, 2 * r + 2 * n:] = 2.0 * np.eye(n)
     T2 = np.zeros((2 * n, 2 * r))
     T2[:n, :r] = T
     T2[n:, r:] = T
@@ -202,11 +204,12 @@ def _expm_parts(asm: Assembly, cfg: Configuration) -> tuple[np.ndarray, np.ndarr
 def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) -> Propagator:
     """Exponential-integrator propagator of ``cfg`` over a step ``h`` (cached per h if asked).
 
-    With ``E = expm([[A h, B h, 0], [0, 0, I], [0, 0, 0]])`` (A, B the reduced state and input
-    matrices of the input n-vector p = S u - K q0) the blocks are Phi = e^{A h},
-    G1 = int_0^h e^{A s} ds B and G2 = int_0^h e^{A s} B (h - s) / h ds, so that
-    ``y(h) = Phi y0 + G1 p0 + G2 (p1 - p0)`` for p linear in time; mapped to full coordinates
-    (q = q0 + T z, omega = T v, z0 = 0, v0 = T^T omega0)."""
+    With ``E = expm([[A h, B h, 0, 0], [0, 0, I, 0], [0, 0, 0, 2 I], [0, 0, 0, 0]])`` (A, B the
+    reduced state and input matrices of the input n-vector p = S u - K q0) the first block row
+    is [Phi, G0, G1, G2] with Phi = e^{A h} and Gk = int_0^h e^{A (h - tau)} B (tau / h)^k dtau,
+    so that ``y(h) = Phi y0 + G0 p0 + G1 b + G2 c`` for p(tau) = p0 + b s + c s^2, s = tau / h
+    (Van Loan); mapped to full coordinates (q = q0 + T z, omega = T v, z0 = 0, v0 = T^T omega0).
+    """
     p = cfg._cache.get(h) if cache else None
     if p is not None:
         return p
@@ -219,15 +222,16 @@ def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) 
             P[n:, n:] = T @ T.T
         elif r == 0:
             P[n:, n:] = 0.0
-        p = Propagator(h, P, np.zeros((2 * n, asm.m)), np.zeros((2 * n, asm.m)))
+        z = np.zeros((2 * n, asm.m))
+        p = Propagator(h, P, z, z, z)
     else:
         Zs, Zi, T2 = _expm_parts(asm, cfg)
         E = sla.expm(Zs * h + Zi)
-        M1 = T2 @ np.hstack([E[:2 * r, r:2 * r] @ T.T, E[:2 * r, 2 * r:]])  # (2n, 3n)
-        G1 = M1[:, n:2 * n]
-        P = np.hstack([-(G1 @ asm.K), M1[:, :n]])
+        M1 = T2 @ np.hstack([E[:2 * r, r:2 * r] @ T.T, E[:2 * r, 2 * r:]])  # (2n, 4n)
+        G0 = M1[:, n:2 * n]
+        P = np.hstack([-(G0 @ asm.K), M1[:, :n]])
         P[:n, :n] += np.eye(n)
-        p = Propagator(h, P, G1 @ asm.S, M1[:, 2 * n:] @ asm.S)
+        p = Propagator(h, P, G0 @ asm.S, M1[:, 2 * n:3 * n] @ asm.S, M1[:, 3 * n:] @ asm.S)
     if cache:
         if len(cfg._cache) > 64:
             cfg._cache.clear()

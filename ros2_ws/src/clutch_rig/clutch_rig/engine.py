@@ -78,6 +78,7 @@ class SolverOptions:
     energy_limit: float | None = None
     record: bool = True
     max_event_iterations: int = 60
+    input_hold: Literal["quadratic", "linear"] = "quadratic"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt) and self.dt > 0):
@@ -86,6 +87,8 @@ class SolverOptions:
             raise ConfigError("SolverOptions.event_tol must be > 0")
         if self.tint_method not in ("exact", "paper"):
             raise ConfigError("SolverOptions.tint_method must be 'exact' or 'paper'")
+        if self.input_hold not in ("quadratic", "linear"):
+            raise ConfigError("SolverOptions.input_hold must be 'quadratic' or 'linear'")
 
 
 @dataclass(frozen=True)
@@ -203,6 +206,7 @@ class Simulator:
         asm = self.asm
         self._n = asm.n
         self._m = asm.m
+        self._quad = self.options.input_hold == "quadratic"
         self._elems = [_Elem(asm, j) for j in range(len(network.frictions))]
         self._src = [(j, network.index(s.node), s.gain, s.model, isinstance(s.model, SpeedTable))
                      for j, s in enumerate(network.sources)]
@@ -467,7 +471,8 @@ class Simulator:
 
     def _sample(self) -> tuple:
         self._mode_t = tuple(self._mode)
-        return (self.t, self._X, self._u, self._mode_t, self._F, self._tst, self._tint_el)
+        return (self.t, self._X, self._u, self._mode_t, self._F, self._tst, self._tint_el,
+                self._u)
 
     def _acc(self) -> np.ndarray:
         """Exact accelerations at the current (t, X, u) (computed on demand, cached)."""
@@ -479,20 +484,25 @@ class Simulator:
         return a
 
     def _trial(self, X0: np.ndarray, u0: np.ndarray, t0: float, h: float, prop: Propagator
-               ) -> tuple[np.ndarray, np.ndarray, list[float], list[float]]:
+               ) -> tuple[np.ndarray, np.ndarray, list[float], list[float], np.ndarray]:
+        """One step: predictor with u frozen, inputs at the end (and midpoint), corrector with
+        the linear (or quadratic) hold; returns X1, u1, forces, holding torques, u_mid."""
         Xp = prop.P @ X0 + prop.Q1 @ u0
         u1, Fs, tst = self._inputs(t0 + h, Xp)
-        X1 = Xp + prop.Q2 @ (u1 - u0)
-        return X1, u1, Fs, tst
+        if self._quad:
+            um = self._inputs(t0 + 0.5 * h, 0.5 * (X0 + Xp))[0]
+            X1 = Xp + prop.Q2 @ (4.0 * um - 3.0 * u0 - u1) + prop.Q3 @ (2.0 * (u0 + u1) - 4.0 * um)
+        else:
+            um = 0.5 * (u0 + u1)
+            X1 = Xp + prop.Q2 @ (u1 - u0)
+        return X1, u1, Fs, tst, um
 
     def _step(self, h: float, t_end: float | None = None) -> None:
         n = self._n
         t0, X0, u0, a0 = self.t, self._X, self._u, self._alpha
         cfg = self._cfg
         prop = self._prop if h == self.options.dt else propagator(self.asm, cfg, h)
-        Xp = prop.P @ X0 + prop.Q1 @ u0
-        u1, Fs1, tst1 = self._inputs(t0 + h, Xp)
-        X1 = Xp + prop.Q2 @ (u1 - u0)
+        X1, u1, Fs1, tst1, um = self._trial(X0, u0, t0, h, prop)
         paper = self.options.tint_method == "paper"
         a1: np.ndarray | None = None
         stuck_order = cfg.stuck_order
@@ -579,17 +589,18 @@ class Simulator:
                     cands.append(("break", j))
         t1 = t0 + h if t_end is None else t_end
         if not cands:
-            self._accept(t1, X1, u1, Fs1, tst1, a1, tint1, a0)
+            self._accept(t1, X1, u1, Fs1, tst1, a1, tint1, a0, um)
             return
         if self.options.tint_method == "paper" and all(c[0] == "break" for c in cands):
             # the paper checks Tint once per step: break away at the step end, no location
-            self._accept(t1, X1, u1, Fs1, tst1, a1, tint1, a0)
+            self._accept(t1, X1, u1, Fs1, tst1, a1, tint1, a0, um)
             self._transition([j for _, j in cands if _ == "break"], "break")
             return
         self._locate_and_transition(h, cands, prop, X1)
 
     def _accept(self, t: float, X: np.ndarray, u: np.ndarray, Fs: list[float], tst: list[float],
-                a: np.ndarray | None, tint: np.ndarray, a_prev: np.ndarray | None) -> None:
+                a: np.ndarray | None, tint: np.ndarray, a_prev: np.ndarray | None,
+                um: np.ndarray) -> None:
         with np.errstate(all="ignore"):
             xx = float(X @ X)
         if not math.isfinite(xx):
@@ -608,7 +619,7 @@ class Simulator:
         else:
             self._tint_el = self._nan_el
         if self.options.record:
-            self._rec.append((t, X, u, self._mode_t, Fs, tst, self._tint_el))
+            self._rec.append((t, X, u, self._mode_t, Fs, tst, self._tint_el, um))
         self._nstep += 1
         if self._nstep & 127 == 0 and self._energy(X) > self._limit:
             raise SolverDivergence(f"energy blow-up at t={t:.9g} s")
@@ -653,7 +664,7 @@ class Simulator:
                 memo[tau] = r
             return r
 
-        X1, u1, Fs1, tst1 = trial(h)
+        X1, u1, Fs1, tst1, um1 = trial(h)
         if cfg.stuck_order:
             self._holding(self._tint(X1, u1, a0), Fs1, tst1)
         du = (u1 - u0) / h
@@ -679,7 +690,7 @@ class Simulator:
                 if tau == 0.0:
                     return self._event_gd(kind, j, X0, u0, list(self._F), list(self._tst), a0,
                                           du, dtst)
-                X, u, Fs, tst = trial(tau)
+                X, u, Fs, tst, _ = trial(tau)
                 return self._event_gd(kind, j, X, u, Fs, list(tst), a0, du, dtst)
 
             g0, dg0 = fg(0.0)
@@ -706,15 +717,15 @@ class Simulator:
             # false alarm of the interior checks: accept the full step
             tint1 = self._tint(X1, u1, a0)
             self._holding(tint1, Fs1, tst1)
-            self._accept(t0 + h, X1, u1, Fs1, tst1, None, tint1, a0)
+            self._accept(t0 + h, X1, u1, Fs1, tst1, None, tint1, a0, um1)
             return
         tau_star = min(r[0] for r in roots)
         group = [(k, j) for tau, k, j in roots if tau <= tau_star + tol]
         if tau_star > 0.0:
-            X, u, Fs, tst = trial(tau_star)
+            X, u, Fs, tst, um = trial(tau_star)
             tint = self._tint(X, u, a0)
             self._holding(tint, Fs, tst)
-            self._accept(t0 + tau_star, X, u, Fs, tst, None, tint, a0)
+            self._accept(t0 + tau_star, X, u, Fs, tst, None, tint, a0, um)
         by_kind: dict[str, list[int]] = {"lock": [], "break": [], "open": [], "close": []}
         for k, j in group:
             by_kind[k].append(j)
@@ -1019,6 +1030,10 @@ def _build_result(sim: Simulator) -> SimulationResult:
     w0, w1 = w[:-1], w[1:]
     a0, a1 = A[:-1], A[1:]
     u0, u1 = U[:-1], U[1:]
+    UM = np.array([r[7] for r in rec])
+    um = UM[1:]
+    ub = 4.0 * um - 3.0 * u0 - u1  # u(s) = u0 + ub s + uc s^2 over each step (the hold used)
+    uc = 2.0 * (u0 + u1) - 4.0 * um
     h = dt[:, None]
     p_in = np.zeros(len(dt))
     p_fr = np.zeros(len(dt))
@@ -1028,7 +1043,7 @@ def _build_result(sim: Simulator) -> SimulationResult:
         h00, h10, h01, h11 = (2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x, -2 * x**3 + 3 * x**2,
                               x**3 - x**2)
         ws = h00 * w0 + h10 * h * a0 + h01 * w1 + h11 * h * a1
-        us = (1 - x) * u0 + x * u1
+        us = u0 + ub * x + uc * x * x
         pin = np.zeros(len(dt))
         for jj, node in enumerate(src_nodes):
             pin += us[:, jj] * ws[:, node]

@@ -5,11 +5,12 @@ Run: ``python -m clutch_rig.bench.fourdof [--t-end 1.0] [--repeat 5] [--json]``
 (sets OPENBLAS_NUM_THREADS=1 etc. before numpy loads: one core, no BLAS thread contention).
 
 Accuracy matching: both solvers are compared with a fine reference (the engine at dt = 2.5e-5,
-which agrees with BDF at rtol = 1e-8 to < 1e-2 rad/s) by the maximum speed error over all four
-coordinates on a 2 ms grid over the whole run (sliding, stick-slip and locked phases) and by the
-event times.  The engine runs at ``--dt``; BDF runs at the loosest rtol (atol = 1e-2 rtol) from a
-decade-and-half ladder whose error is <= the engine's; its run time is then compared.  Times are
-the best of ``--repeat`` runs (wall clock, one process, one thread), CPU time reported too.
+which agrees with BDF at rtol = 1e-9 to ~1e-3 rad/s) by the maximum speed error over all four
+coordinates on a 2 ms grid (or the step, if larger) over the whole run (sliding, stick-slip and
+locked phases) and by the event times.  The engine runs at ``--dt``; BDF runs at the loosest
+rtol (atol = 1e-2 rtol) of a half-decade ladder whose error is <= the engine's; its run time is
+then compared.  Times are the best of ``--repeat`` runs (wall clock, one process, one thread);
+CPU time is reported too.
 """
 
 from __future__ import annotations
@@ -55,10 +56,11 @@ def _on_grid(res: SimulationResult, grid: np.ndarray) -> np.ndarray:
     return res.omega[idx]
 
 
-def run_benchmark(t_end: float = 1.0, dt: float = 1e-3, repeat: int = 5,
+def run_benchmark(t_end: float = 1.0, dt: float = 2e-3, repeat: int = 5,
                   frequency: float = 35.6) -> dict[str, Any]:
     net = fig4_network(frequency)
-    grid = np.arange(0, round(t_end / GRID_DT) + 1) * GRID_DT
+    gdt = max(GRID_DT, dt)
+    grid = np.arange(0, round(t_end / gdt) + 1) * gdt
     ref = simulate(net, t_end, SolverOptions(dt=2.5e-5))
     w_ref = _on_grid(ref, grid)
     ref_events = [e.time for e in ref.events]
@@ -113,7 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m clutch_rig.bench.fourdof",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--t-end", type=float, default=1.0)
-    ap.add_argument("--dt", type=float, default=1e-3)
+    ap.add_argument("--dt", type=float, default=2e-3)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
