@@ -91,6 +91,8 @@ def test_round_trip_sigint_complete(spawn, python, tmp_path: Path) -> None:
     summary = read_summary(bag)
     assert summary is not None and summary.statistics.message_count == n_raw
     assert summary.statistics.chunk_count >= 3  # 3 s at <= 0.5 s per chunk
+    assert all(ci.compression == "zstd" and ci.message_index_offsets
+               for ci in summary.chunk_indexes)
     for ch in summary.channels.values():
         sch = summary.schemas[ch.schema_id]
         assert ch.message_encoding == "cdr" and sch.encoding == "ros2msg"

@@ -4,6 +4,9 @@ topics and QoS; a separate subscriber process records arrival times and raw byte
 
 from __future__ import annotations
 
+import json
+import math
+import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -26,6 +29,11 @@ def _replay_and_listen(spawn, python, tmp_path: Path, bag: Path, *extra: str):
     _out, rep_err = rep.communicate(timeout=90)
     assert rep.returncode == 0, rep_err
     lst.communicate(timeout=30)
+    offered = json.loads(Path(str(seen) + ".qos.json").read_text())
+    # The replay offers the recorded QoS: sensor-data topics best effort, the others reliable.
+    for topic, pubs in offered.items():
+        want = 1 if topic in ("/clutch_rig/events", "/clutch_rig/diagnostics") else 2
+        assert pubs and all(p["reliability"] == want for p in pubs), (topic, pubs)
     return load_listener(seen), rep_err
 
 
@@ -42,16 +50,29 @@ def _timing(bag: Path, got, rate: float):
     return recorded, np.abs(e) / 1e6  # ms
 
 
-def _sleep_jitter_p99_ms(seconds: float = 1.0) -> float:
-    """This machine's own 1 ms sleep-loop lateness p99 (context for a timing failure)."""
-    late = []
-    t0 = time.monotonic()
-    for i in range(int(seconds * 1000)):
-        deadline = t0 + i * 1e-3
-        while (r := deadline - time.monotonic()) > 0:
-            time.sleep(max(0.0, r - 0.0015) if r > 0.002 else 0)
-        late.append(time.monotonic() - deadline)
-    return float(np.percentile(np.asarray(late) * 1e3, 99))
+class _JitterProbe(threading.Thread):
+    """Measures this machine's own 1 ms sleep-loop lateness while the replay runs (context for
+    a timing failure: a loaded shared machine stalls every process, the replay included)."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.late: list[float] = []
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        t0 = time.monotonic()
+        i = 0
+        while not self.stop.is_set():
+            deadline = t0 + i * 1e-3
+            while (r := deadline - time.monotonic()) > 0:
+                time.sleep(max(0.0, r - 0.0015) if r > 0.002 else 0)
+            self.late.append(time.monotonic() - deadline)
+            i += 1
+
+    def p99_ms(self) -> float:
+        self.stop.set()
+        self.join()
+        return float(np.percentile(np.asarray(self.late) * 1e3, 99)) if self.late else math.nan
 
 
 @pytest.mark.parametrize("rate", [1.0, 2.0])
@@ -65,13 +86,17 @@ def test_replay_timing_and_bytes(spawn, python, tmp_path: Path, rate: float) -> 
     for attempt in range(3):
         run_dir = tmp_path / f"run{attempt}"
         run_dir.mkdir()
+        probe = _JitterProbe()
+        probe.start()
         got, err = _replay_and_listen(spawn, python, run_dir, bag, "--rate", str(rate))
+        machine = probe.p99_ms()
         recorded, abs_ms = _timing(bag, got, rate)
         want = Counter(t for t, _d in recorded)
         have = Counter(t for t, *_ in got)
         p50, p99 = np.percentile(abs_ms, [50, 99])
         print(f"\nrate {rate} attempt {attempt}: received {dict(have)} of {dict(want)}; "
-              f"timing error p50 {p50:.3f} ms p99 {p99:.3f} ms max {abs_ms.max():.3f} ms\n{err}")
+              f"timing error p50 {p50:.3f} ms p99 {p99:.3f} ms max {abs_ms.max():.3f} ms; "
+              f"machine sleep-loop lateness p99 {machine:.2f} ms\n{err}")
         for topic, n in want.items():
             assert have[topic] >= 0.995 * n, (topic, have[topic], n)
             assert have[topic] <= n, f"{topic}: duplicates"
@@ -79,10 +104,9 @@ def test_replay_timing_and_bytes(spawn, python, tmp_path: Path, rate: float) -> 
         # Timing is really reproduced (not everything dumped at once): arrival span ~ recorded.
         span_rec = (max(recorded.values()) - min(recorded.values())) / 1e9 / rate
         span_rx = (max(g[1] for g in got) - min(g[1] for g in got)) / 1e9
-        results.append((p99, span_rx - span_rec))
+        results.append((float(p99), span_rx - span_rec, machine))
         if p99 <= 5.0 and abs(span_rx - span_rec) < 0.02:
             return
-    machine = _sleep_jitter_p99_ms()
     pytest.fail(f"replay timing p99 errors {[round(r[0], 2) for r in results]} ms (limit 5 ms), "
                 f"span errors {[round(r[1], 4) for r in results]} s; this machine's own 1 ms "
-                f"sleep-loop lateness p99 right now: {machine:.2f} ms")
+                f"sleep-loop lateness p99 meanwhile: {[round(r[2], 2) for r in results]} ms")

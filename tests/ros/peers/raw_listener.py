@@ -2,7 +2,8 @@
 
     raw_listener.py OUT.pkl TOPIC=TYPE[:reliable] ... [--idle S] [--max S]
 
-Each received message is stored as ``(topic, received_timestamp_ns, source_timestamp_ns, bytes)``.
+Each received message is stored as ``(topic, received_timestamp_ns, source_timestamp_ns, bytes)``;
+``OUT.pkl.qos.json`` gets the reliability / durability the topic's publishers offered.
 It stops ``--idle`` seconds after the last message (once one arrived), after ``--max`` seconds, or
 on SIGINT/SIGTERM, then writes OUT.pkl and exits 0 (1 if nothing arrived).
 """
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import pickle
 import signal
 import sys
@@ -40,6 +42,7 @@ def main() -> int:
     node = rclpy.create_node("raw_listener")
     got: list[tuple[str, int, int, bytes]] = []
     last = {"t": None}
+    offered: dict[str, list[dict[str, int]]] = {}
 
     for spec in args.topics:
         topic, rest = spec.split("=", 1)
@@ -54,6 +57,12 @@ def main() -> int:
 
         def cb(data: bytes, info: dict[str, Any], topic: str = topic) -> None:
             got.append((topic, info["received_timestamp"], info["source_timestamp"], data))
+            if topic not in offered:  # the publishers' offered QoS, while they exist
+                offered[topic] = [
+                    {"reliability": int(i.qos_profile.reliability),
+                     "durability": int(i.qos_profile.durability)}
+                    for i in node.get_publishers_info_by_topic(topic)
+                ]
             last["t"] = time.monotonic()
 
         node.create_subscription(msg_type, topic, cb, qos, raw=True)
@@ -65,6 +74,8 @@ def main() -> int:
             break
     with open(args.out, "wb") as f:
         pickle.dump(got, f)
+    with open(args.out + ".qos.json", "w") as f:
+        json.dump(offered, f)
     node.destroy_node()
     rclpy.try_shutdown()
     return 0 if got else 1
