@@ -66,15 +66,15 @@ parameters:
   C1_t_fill: 0.45        # s, end of fill: C1 starts to carry torque (torque phase)
   C1_p_fill: 1.0e5       # Pa, stroke pressure at fill end
   C1_t_tp: 0.69          # s, end of the torque-phase rise
-  C1_p_tp: 5.2e5         # Pa, pressure at C1_t_tp
-  C1_slope: 4.2e4        # Pa/s, slow rise over the inertia phase (calibrated: lock 1.22 s)
+  C1_p_tp: 4.5e5         # Pa, pressure at C1_t_tp
+  C1_slope: 2.5e5        # Pa/s, rise over the inertia phase (calibrated: lock at 1.22 s)
   C1_t_ramp: 1.28        # s, final apply ramp (paper: 1.28 s)
   C1_ramp_time: 0.10     # s
   C1_p_line: 1.2e6       # Pa, line pressure after the ramp
   # ---- B1 release profile (ASSUMED, calibrated) ---------------------------------------------
   B1_p_hold: 1.0e6       # Pa, 2nd-gear servo pressure
   B1_t_release: 0.45     # s, release starts with the C1 fill end
-  B1_p_release: 1.72e5   # Pa, reached at B1_t_low (calibrated: band slips at 0.69 s)
+  B1_p_release: 1.04e5   # Pa, reached at B1_t_low (calibrated: band slips at 0.69 s)
   B1_t_low: 0.69
   B1_t_off: 0.80         # s, fully released
   # ---- initial state (ASSUMED) ------------------------------------------------------------
@@ -147,9 +147,11 @@ friction_curves:
     slip: [0, 0.5, 2, 5, 10, 25, 50, 100, 200, 300, 400, 600]
     mu: [0.110, 0.118, 0.124, 0.127, 0.129, 0.131, 0.133, 0.136, 0.140, 0.144, 0.147, 0.152]
     mu_static: 0.118
-  negative:   # assumed by the paper, negatively sloped; mu_static 0.15
-    slip: [0, 0.5, 2, 10, 50, 100, 200, 300, 400, 600]
-    mu: [0.150, 0.1499, 0.1497, 0.1490, 0.1450, 0.1400, 0.1310, 0.1230, 0.1160, 0.1040]
+  negative:   # assumed by the paper, negatively sloped; mu_static 0.15.  ASSUMED: slope
+    # -1e-4 s/rad (the magnitude of section 2's mu'), kinetic mu(0) 7 % below static as for the
+    # positive curve (0.110 / 0.118) -- with mu(0) = mu_static the lock is marginal (docs)
+    slip: [0, 50, 100, 200, 300, 400, 600]
+    mu: [0.140, 0.135, 0.130, 0.120, 0.110, 0.100, 0.080]
     mu_static: 0.15
 sources:
   - {name: turbine_torque, node: turbine, generated: torque_converter}
