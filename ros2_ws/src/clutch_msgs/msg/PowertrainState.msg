@@ -1,12 +1,14 @@
 # State of the simulated powertrain at one instant.
 std_msgs/Header header          # stamp: wall (or /clock) time of publication; frame_id unused
 
-# Gear / shift phase of the 2-3 upshift.
-uint8 PHASE_UNKNOWN = 0
-uint8 PHASE_SECOND_GEAR = 1     # C1 open or slipping with no torque, B1 holding
-uint8 PHASE_TORQUE = 2          # C1 slipping and transmitting torque, B1 still holding
-uint8 PHASE_INERTIA = 3         # C1 slipping, B1 slipping (ratio changing)
-uint8 PHASE_THIRD_GEAR = 4      # C1 stuck (locked)
+# Gear / shift phase of the 2-3 upshift (values of clutch_rig.powertrain.shift.Phase).
+uint8 PHASE_SECOND_GEAR = 0     # B1 holds, C1 carries no torque
+uint8 PHASE_TORQUE = 1          # B1 holds, C1 slips carrying torque: output torque changes
+uint8 PHASE_INERTIA = 2         # B1 slips or is released, C1 slips: ratio changes
+uint8 PHASE_THIRD_GEAR = 3      # C1 stuck: all gearset members turn together
+uint8 PHASE_NEUTRAL = 4         # neither C1 nor B1 transmits
+uint8 PHASE_TIE_UP = 5          # C1 and B1 both stuck
+uint8 PHASE_UNKNOWN = 255       # the model is not a 2-3 shift (e.g. the 4-DOF rig)
 
 float64 sim_time                # simulation time since reset [s]
 uint8 phase                     # one of the PHASE_* constants

@@ -1,0 +1,189 @@
+"""The rig's real-time runtime without ROS: commands in, physics steps, snapshots out.
+
+:class:`RigRuntime` owns a :class:`~clutch_rig.engine.Simulator`. Commands arrive from any thread
+(``submit_pressure`` / ``submit_turbine_torque``), are validated by a
+:class:`~clutch_rig.rig.commands.CommandGate` and, if accepted, take effect from the next physics
+step on: one loop period is integrated as several physics steps, and pending commands are applied
+before each of them. A rejected command never reaches the integrator.
+
+Command timeout (safe behaviour). When commands have been received and none has arrived for
+``command_timeout`` wall seconds, the runtime stops trusting the controller:
+
+* ``profile`` (default): every commanded input falls back to the model's built-in profile (the
+  validated production shift schedule and torque-converter model), so an interrupted shift still
+  completes as designed and never stays half-applied;
+* ``release``: commanded apply pressures go to zero (elements open) and the turbine torque to
+  its built-in model;
+* ``hold``: the last accepted commands stay in force.
+
+The fallback is reported once through ``on_timeout`` and is visible in ``timed_out`` until a new
+command arrives. A non-finite state raises :class:`~clutch_rig.errors.SolverDivergence` (the
+engine also raises it on an energy blow-up) so that nothing is published from a diverged model.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+
+from ..engine import SimState, Simulator
+from ..errors import ConfigError, SolverDivergence
+from ..result import TransitionEvent
+from .commands import CommandGate, Verdict
+
+__all__ = ["RigRuntime", "RuntimeOptions", "StepOutput", "TimeoutBehaviour"]
+
+
+class TimeoutBehaviour(StrEnum):
+    PROFILE = "profile"
+    RELEASE = "release"
+    HOLD = "hold"
+
+
+@dataclass(frozen=True)
+class RuntimeOptions:
+    """period: simulated seconds per loop iteration (one state publication); physics_dt: the
+    physics step (s); command_timeout: wall seconds without a command before the fallback
+    (0 disables it)."""
+
+    period: float = 1e-3
+    physics_dt: float = 1e-4
+    command_timeout: float = 0.5
+    timeout_behaviour: TimeoutBehaviour = TimeoutBehaviour.PROFILE
+
+    def __post_init__(self) -> None:
+        if not (self.period > 0 and self.physics_dt > 0):
+            raise ConfigError("period and physics_dt must be positive")
+        ratio = self.period / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ConfigError("period must be a whole multiple of physics_dt")
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    state: SimState
+    events: list[TransitionEvent]
+
+
+class RigRuntime:
+    """Real-time stepping of a simulator with validated command overrides.
+
+    element_inputs maps command element names ("C1", "B1") to simulator input names;
+    torque_input names the simulator input the turbine-torque command overrides (None: no such
+    command).
+    """
+
+    def __init__(
+        self,
+        sim: Simulator,
+        element_inputs: Mapping[str, str],
+        torque_input: str | None,
+        gate: CommandGate,
+        options: RuntimeOptions | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        on_timeout: Callable[[str], None] | None = None,
+        before_step: Callable[[], None] | None = None,
+    ) -> None:
+        self.sim = sim
+        self.options = options or RuntimeOptions()
+        self.gate = gate
+        self._element_inputs = dict(element_inputs)
+        self._torque_input = torque_input
+        self._clock = clock
+        self._on_timeout = on_timeout
+        self._before_step = before_step
+        self._lock = threading.Lock()
+        self._pending: dict[str, float] = {}
+        self._commanded: set[str] = set()
+        self._last_command: float | None = None
+        self.timed_out = False
+        self._substeps = round(self.options.period / self.options.physics_dt)
+
+    # -- commands (any thread) ------------------------------------------------------------------
+    def submit_pressure(self, element: str, pressure: float) -> Verdict:
+        verdict = self.gate.check_pressure(element, pressure)
+        if verdict.accepted:
+            self._queue(self._element_inputs[element], float(pressure))
+        return verdict
+
+    def submit_turbine_torque(self, torque: float) -> Verdict:
+        if self._torque_input is None:
+            raise ConfigError("this model has no turbine-torque input")
+        verdict = self.gate.check_torque(torque)
+        if verdict.accepted:
+            self._queue(self._torque_input, float(torque))
+        return verdict
+
+    def _queue(self, name: str, value: float) -> None:
+        with self._lock:
+            self._pending[name] = value
+            self._last_command = self._clock()
+
+    # -- loop thread ----------------------------------------------------------------------------
+    def reset(self) -> None:
+        with self._lock:
+            self._pending.clear()
+            self._last_command = None
+        for name in self._commanded:
+            self.sim.set_override(name, None)
+        self._commanded.clear()
+        self.timed_out = False
+        self.sim.reset()
+
+    def _apply_pending(self) -> None:
+        with self._lock:
+            if not self._pending:
+                return
+            pending, self._pending = self._pending, {}
+        for name, value in pending.items():
+            self.sim.set_override(name, value)
+            self._commanded.add(name)
+        self.timed_out = False
+
+    def _check_timeout(self) -> None:
+        timeout = self.options.command_timeout
+        if timeout <= 0 or self.timed_out or not self._commanded:
+            return
+        with self._lock:
+            last = self._last_command
+        if last is None or self._clock() - last <= timeout:
+            return
+        self.timed_out = True
+        behaviour = self.options.timeout_behaviour
+        if behaviour is TimeoutBehaviour.PROFILE:
+            for name in self._commanded:
+                self.sim.set_override(name, None)
+            self._commanded.clear()
+        elif behaviour is TimeoutBehaviour.RELEASE:
+            for name in self._commanded:
+                self.sim.set_override(name, None if name == self._torque_input else 0.0)
+        if self._on_timeout is not None:
+            self._on_timeout(
+                f"no command for {timeout:g} s: falling back to '{behaviour.value}' behaviour"
+            )
+
+    def step(self) -> StepOutput:
+        """Integrate one loop period (several physics steps) and return the new state."""
+        self._check_timeout()
+        events: list[TransitionEvent] = []
+        dt = self.options.physics_dt
+        for _ in range(self._substeps):
+            if self._before_step is not None:
+                self._before_step()
+            self._apply_pending()
+            events.extend(self.sim.advance(dt))
+        state = self.sim.state
+        if not (
+            np.all(np.isfinite(state.omega))
+            and np.all(np.isfinite(state.q))
+            and np.all(np.isfinite(state.alpha))
+            and all(math.isfinite(e.torque) for e in state.elements)
+        ):
+            raise SolverDivergence(f"non-finite state at t = {state.t:.6f} s")
+        return StepOutput(state, events)

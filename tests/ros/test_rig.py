@@ -1,0 +1,155 @@
+"""The real-time rig over real ROS 2: the installed sim and shift-controller executables run as
+separate processes on an isolated, localhost-only domain (issue 5 acceptance)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from .conftest import INSTALL, PEERS
+
+pytestmark = pytest.mark.ros
+
+LIB = INSTALL / "clutch_rig" / "lib" / "clutch_rig"
+SIM = LIB / "sim"
+CONTROLLER = LIB / "shift_controller"
+CLI = LIB / "clutch-rig"
+
+# clutch_msgs/PowertrainState phase codes and StickSlipEvent kinds
+SECOND, TORQUE, INERTIA, THIRD = 0, 1, 2, 3
+LOCK, BREAK_AWAY = 0, 1
+
+
+def ros_args(**params: object) -> list[str]:
+    args = ["--ros-args"]
+    for k, v in params.items():
+        val = str(v).lower() if isinstance(v, bool) else str(v)
+        args += ["-p", f"{k}:={val}"]
+    return args
+
+
+def first_time(phases: list[list[float]], code: int) -> float | None:
+    return next((t for p, t in phases if p == code), None)
+
+
+def finish(proc: subprocess.Popen[str], timeout: float = 30) -> tuple[str, str]:
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.communicate()
+
+
+def test_installed_executables_are_where_ros2_run_looks() -> None:
+    for exe in (SIM, CONTROLLER, LIB / "record", LIB / "replay"):
+        assert exe.is_file() and exe.stat().st_mode & 0o111, exe
+
+
+def test_shift_sequence_matches_offline_run(spawn, python, tmp_path: Path, ros_domain_env) -> None:
+    offline = subprocess.run([str(CLI), "shift", "--json", "--quiet"], env=ros_domain_env,
+                             capture_output=True, text=True, timeout=300, check=True)
+    ref = json.loads(offline.stdout)
+
+    out = tmp_path / "probe.json"
+    probe = spawn(python, PEERS / "state_probe.py", out, "60")
+    controller = spawn(CONTROLLER)
+    sim = spawn(SIM, *ros_args(duration=2.5, auto_start=True))
+    finish(probe, 90)
+    s = json.loads(out.read_text())
+    sim.terminate()
+    _o, sim_err = finish(sim)
+    assert controller.poll() is None, "the shift controller died"
+    assert s["diagnostics"]["status"] == "finished", sim_err[-2000:]
+    # the state stream shows 2nd -> torque phase -> inertia phase -> 3rd gear
+    order = [p for p, _t in s["phases"]]
+    assert order[0] == SECOND and order[-1] == THIRD, order
+    firsts = [order.index(c) for c in (SECOND, TORQUE, INERTIA, THIRD)]
+    assert firsts == sorted(firsts), order
+    # event times within +-0.05 s of the offline `clutch-rig shift` run of the same inputs
+    online = {"torque_phase_start": first_time(s["phases"], TORQUE),
+              "inertia_phase_start": first_time(s["phases"], INERTIA),
+              "lockup": next(e["time"] for e in s["events"]
+                             if e["element"] == "C1" and e["kind"] == LOCK)}
+    print(f"\nonline {online}\noffline { {k: ref[k] for k in online} }")
+    for key, t_online in online.items():
+        assert t_online is not None and abs(t_online - ref[key]) <= 0.05, (key, t_online, ref[key])
+    assert s["all_finite"]
+    assert s["c1_lock_seen_in_state"] is not None
+
+
+def test_hil_outside_controller_is_followed(spawn, python, tmp_path: Path) -> None:
+    out = tmp_path / "hil.json"
+    hil = spawn(python, PEERS / "hil_controller.py", out, "60")
+    sim = spawn(SIM, *ros_args(duration=2.0, command_timeout=0.0))
+    finish(hil, 90)
+    sim.terminate()
+    finish(sim)
+    r = json.loads(out.read_text())
+    assert r["status"] == "finished"
+    lat = np.array(r["latencies"])
+    assert lat.size > 100, "no command was seen reflected in the state"
+    # after the first command, the state shows the HIL controller's values, not the profile
+    assert r["matched"] >= 0.95 * r["c1_samples"] - 50, (r["matched"], r["c1_samples"])
+    # its law (B1 dumped at 0.35 s, C1 from 250 kPa at 1.2 MPa/s) moves the lock-up well away
+    # from the nominal schedule's (paper section 3.3: about 1.22 s)
+    assert r["c1_lock"] is not None and abs(r["c1_lock"] - 1.22) > 0.1, r["c1_lock"]
+    print(f"\ncommand -> state latency over {lat.size} commands: median {1e3 * np.median(lat):.2f}"
+          f" ms, p99 {1e3 * np.percentile(lat, 99):.2f} ms; C1 locked at {r['c1_lock']:.4f} s")
+
+
+def test_fuzzed_commands_are_rejected_and_counted(spawn, python, tmp_path: Path) -> None:
+    fuzz_out, probe_out = tmp_path / "fuzz.json", tmp_path / "probe.json"
+    stop = tmp_path / "stop"
+    probe = spawn(python, PEERS / "state_probe.py", probe_out, "90", stop)
+    sim = spawn(SIM, *ros_args(duration=8.0, command_timeout=0.5))
+    fuzz = spawn(python, PEERS / "fuzz_commands.py", "10000", fuzz_out)
+    _fo, fuzz_err = finish(fuzz, 60)
+    assert fuzz.returncode == 0, fuzz_err[-2000:]
+    time.sleep(1.0)  # let the last diagnostics (10 Hz) carry the final counters
+    stop.touch()
+    finish(probe, 60)
+    alive = sim.poll() is None
+    sim.terminate()
+    _o, err = finish(sim)
+    sent = json.loads(fuzz_out.read_text())
+    s = json.loads(probe_out.read_text())
+    d = s["diagnostics"]
+    assert alive, err[-2000:]
+    assert sent["bad"] + sent["good"] == 10000
+    assert d["status"] == "finished"
+    assert d["commands_rejected"] == sent["bad"], (d, sent)
+    assert d["commands_accepted"] == sent["good"], (d, sent)
+    assert s["all_finite"], s["nonfinite_examples"]
+    # the fuzzer stopped ~3 s before the end: the command timeout fell back, and said so
+    assert d["command_timeout"] is True
+    assert "falling back" in err
+    assert "rejected apply-pressure command" in err
+
+
+def test_divergence_stops_with_clear_error(spawn, python, tmp_path: Path) -> None:
+    import yaml
+    from clutch_rig.network import packaged_config
+
+    cfg = yaml.safe_load(packaged_config("fourdof").read_text())
+    # engine torque = 1000 N m s/rad x speed: runaway positive feedback, energy blows up in ms
+    cfg["sources"][0] = {"name": "T1", "node": "engine",
+                         "speed_table": {"speed": [0.0, 1e12], "torque": [0.0, 1e15]}}
+    path = tmp_path / "unstable.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    out = tmp_path / "probe.json"
+    probe = spawn(python, PEERS / "state_probe.py", out, "40")
+    sim = spawn(SIM, *ros_args(model=str(path), duration=5.0))
+    _o, err = finish(sim, 60)
+    finish(probe, 60)
+    s = json.loads(out.read_text())
+    assert sim.returncode == 3, err[-2000:]
+    assert "simulation stopped" in err and "SolverDivergence" in err
+    assert s["diagnostics"]["status"].startswith("diverged")
+    assert s["all_finite"]
+    assert math.isfinite(s["max_sim_time"]) and s["max_sim_time"] < 5.0
