@@ -2,7 +2,9 @@
 
 Without topics it records every ``/clutch_rig/...`` topic and ``/clock``, discovering them by graph
 introspection while it runs.  Messages are taken raw (``raw=True``) and written as the serialized
-CDR bytes they arrived as; see :mod:`clutch_rig.bag.writer` for what the file contains.
+CDR bytes they arrived as; see :mod:`clutch_rig.bag.writer` for what the file contains.  The
+subscriptions are polled (every ``--poll-period`` when idle) rather than run by an executor, which
+keeps the recorder's CPU cost per message low; the time stamps come from the middleware.
 
 SIGINT / SIGTERM: stop taking new work, drain what the middleware has already received, finalize
 the file (summary, statistics, rosbag2 metadata) and exit 0.  A file that cannot be written (no
@@ -124,6 +126,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--discovery-period", type=float, default=0.2, help="graph poll period [s] (default 0.2)"
     )
     p.add_argument("--depth", type=int, default=1000, help="subscription history depth")
+    p.add_argument(
+        "--poll-period", type=float, default=0.002,
+        help="sleep between polls of the subscriptions when idle [s] (default 0.002)",
+    )
     p.add_argument("--quiet", action="store_true")
     return p
 
@@ -136,7 +142,6 @@ def _wanted(topic: str, explicit: set[str] | None) -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
@@ -174,35 +179,12 @@ def main(argv: list[str] | None = None) -> int:
 
     rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("clutch_rig_recorder")
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
     failure: dict[str, str | None] = {"error": None}
     subs: dict[str, Any] = {}
+    active: list[tuple[int, Any]] = []  # (channel id, subscription)
 
-    def make_callback(cid: int, holder: dict[str, Any]):
-        write = writer.write
-
-        def callback(data: bytes, info: dict[str, Any]) -> None:
-            if failure["error"] is not None:
-                return
-            try:
-                write(cid, info["received_timestamp"], info["source_timestamp"], data)
-                # Drain what else is queued on this subscription without a trip through the
-                # executor's wait set per message (that is most of rclpy's per-message cost).
-                sub = holder.get("sub")
-                if sub is None:
-                    return
-                for _ in range(args.depth):
-                    with sub.handle:
-                        taken = sub.handle.take_message(sub.msg_type, True)
-                    if taken is None:
-                        break
-                    data, info = taken
-                    write(cid, info["received_timestamp"], info["source_timestamp"], data)
-            except RecorderWriteError as exc:
-                failure["error"] = str(exc)
-
-        return callback
+    def ignore(_msg: Any, _info: Any) -> None:  # never called: subscriptions are polled
+        return None
 
     def discover() -> None:
         for topic, types in node.get_topic_names_and_types():
@@ -230,36 +212,51 @@ def main(argv: list[str] | None = None) -> int:
                 subs[topic] = None
                 continue
             qos = request_qos_for_offers([i.qos_profile for i in infos], depth=args.depth)
-            holder: dict[str, Any] = {}
-            subs[topic] = holder["sub"] = node.create_subscription(
-                msg_type, topic, make_callback(cid, holder), qos, raw=True
-            )
+            sub = node.create_subscription(msg_type, topic, ignore, qos, raw=True)
+            subs[topic] = sub
+            active.append((cid, sub))
             log(f"recording {topic} [{type_name}] ({qos.reliability.name.lower()})")
 
-    def on_timer() -> None:
-        if failure["error"] is not None:
-            return
-        try:
-            discover()
-            writer.flush_if_due()
-        except RecorderWriteError as exc:
-            failure["error"] = str(exc)
+    def drain() -> int:
+        """Take every message the middleware holds for each subscription and write it.
 
-    discover()
-    node.create_timer(args.discovery_period, on_timer)
+        The subscriptions are polled instead of run through an rclpy executor: a wait-set
+        round trip per message is most of rclpy's per-message cost.  ``log_time`` is the
+        middleware's reception timestamp, so the poll period does not affect it."""
+        n = 0
+        write = writer.write
+        for cid, sub in active:
+            handle = sub.handle
+            for _ in range(args.depth):
+                with handle:
+                    taken = handle.take_message(sub.msg_type, True)
+                if taken is None:
+                    break
+                data, info = taken
+                write(cid, info["received_timestamp"], info["source_timestamp"], data)
+                n += 1
+        return n
+
     log(f"writing {writer.path}" + (f" (topics {sorted(explicit)})" if explicit else ""))
-    while not stop["requested"] and failure["error"] is None:
-        executor.spin_once(timeout_sec=0.05)
-
-    # Drain: take what the middleware has already received, then finalize.
-    if failure["error"] is None:
+    next_discovery = 0.0
+    try:
+        while not stop["requested"]:
+            now = time.monotonic()
+            if now >= next_discovery:
+                discover()
+                next_discovery = now + args.discovery_period
+            if drain() == 0:
+                time.sleep(args.poll_period)
+            writer.flush_if_due()
+        # Stop requested: take what the middleware has already received, then finalize.
         idle_since = time.monotonic()
-        deadline = idle_since + 5.0
-        while time.monotonic() < deadline and time.monotonic() - idle_since < 0.2:
-            before = sum(writer.message_counts.values())
-            executor.spin_once(timeout_sec=0.02)
-            if sum(writer.message_counts.values()) != before:
+        while time.monotonic() - idle_since < 0.2:
+            if drain():
                 idle_since = time.monotonic()
+            else:
+                time.sleep(0.01)
+    except RecorderWriteError as exc:
+        failure["error"] = str(exc)
     code = 0
     try:
         counts = writer.close()
