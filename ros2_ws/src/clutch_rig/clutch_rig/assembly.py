@@ -41,6 +41,9 @@ class Propagator:
     Q1: np.ndarray  # (2n, m)
     Q2: np.ndarray  # (2n, m) linear-in-time input term
     Q3: np.ndarray  # (2n, m) quadratic-in-time input term
+    # corrector of the quadratic hold through (u0, u_mid, u1): X1 = Xp + Rc @ [u0; um; u1]
+    Rc: np.ndarray  # (2n, 3m)
+    Rl: np.ndarray  # (2n, 3m) the same for the linear hold (um unused)
 
 
 @dataclass(frozen=True, eq=False)
@@ -223,7 +226,8 @@ def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) 
         elif r == 0:
             P[n:, n:] = 0.0
         z = np.zeros((2 * n, asm.m))
-        p = Propagator(h, P, z, z, z)
+        z3 = np.zeros((2 * n, 3 * asm.m))
+        p = Propagator(h, P, z, z, z, z3, z3)
     else:
         Zs, Zi, T2 = _expm_parts(asm, cfg)
         E = sla.expm(Zs * h + Zi)
@@ -231,7 +235,11 @@ def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) 
         G0 = M1[:, n:2 * n]
         P = np.hstack([-(G0 @ asm.K), M1[:, :n]])
         P[:n, :n] += np.eye(n)
-        p = Propagator(h, P, G0 @ asm.S, M1[:, 2 * n:3 * n] @ asm.S, M1[:, 3 * n:] @ asm.S)
+        Q1, Q2, Q3 = G0 @ asm.S, M1[:, 2 * n:3 * n] @ asm.S, M1[:, 3 * n:] @ asm.S
+        # u(s) = u0 + b s + c s^2 with b = 4 um - 3 u0 - u1, c = 2 (u0 + u1) - 4 um
+        Rc = np.hstack([-3.0 * Q2 + 2.0 * Q3, 4.0 * Q2 - 4.0 * Q3, -Q2 + 2.0 * Q3])
+        Rl = np.hstack([-Q2, np.zeros_like(Q2), Q2])
+        p = Propagator(h, P, Q1, Q2, Q3, Rc, Rl)
     if cache:
         if len(cfg._cache) > 64:
             cfg._cache.clear()

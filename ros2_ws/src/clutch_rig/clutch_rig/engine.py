@@ -44,7 +44,7 @@ import numpy as np
 
 from .assembly import Assembly, Propagator, assemble, propagator
 from .errors import ConfigError, InputValidationError, SolverDivergence, UnknownElementError
-from .friction import friction_slope
+from .friction import ConstantMu, LinearMu, friction_slope
 from .network import Network, SpeedTable
 from .result import EnergyTerms, SimulationResult, TransitionEvent
 from .state import ClutchState, EventKind, next_state
@@ -362,6 +362,15 @@ class Simulator:
     def _set_config(self, stuck: frozenset[str], project: bool) -> None:
         cfg = self.asm.configuration(stuck)
         self._cfg = cfg
+        # do the inputs depend on the state in this configuration (slip-dependent friction of a
+        # sliding element, speed-dependent torque source)?
+        dep = any(speed for _, _, _, _, speed in self._src)
+        for j, el in enumerate(self._elems):
+            if self._mode[j] == SLIPPING and not (
+                    isinstance(el.friction, ConstantMu)
+                    or (isinstance(el.friction, LinearMu) and el.friction.slope == 0.0)):
+                dep = True
+        self._state_free = not dep
         self._prop: Propagator = propagator(self.asm, cfg, self.options.dt)
         if project:
             n = self._n
@@ -377,7 +386,8 @@ class Simulator:
     def _inputs(self, t: float, X: np.ndarray) -> tuple[np.ndarray, list[float], list[float]]:
         """u(t, X), the normal forces and the holding torques for the current modes."""
         n = self._n
-        w = X[n:].tolist()
+        free = self._state_free
+        w = None if free else X[n:].tolist()
         u = [0.0] * self._m
         ovs = self._ovr_src
         for j, node, gain, model, speed in self._src:
@@ -385,7 +395,7 @@ class Simulator:
             if ov is not None:
                 u[j] = gain * ov
             elif speed:
-                u[j] = gain * model(w[node])
+                u[j] = gain * model(w[node])  # type: ignore[index]
             else:
                 u[j] = gain * model(t)
         Fs = []
@@ -400,8 +410,11 @@ class Simulator:
             m = mode[j]
             if m == SLIPPING:
                 d = dirs[j]
-                ib = el.ib
-                sd = d * (w[el.ia] - (w[ib] if ib >= 0 else 0.0))
+                if free:
+                    sd = 0.0
+                else:
+                    ib = el.ib
+                    sd = d * (w[el.ia] - (w[ib] if ib >= 0 else 0.0))  # type: ignore[index]
                 u[el.col] = d * el.capacity(el.friction(sd if sd > 0.0 else 0.0), F, d)
                 tst.append(el.capacity(el.mu_s, F, d))
             elif m == STUCK:
@@ -409,6 +422,38 @@ class Simulator:
             else:
                 tst.append(0.0)
         return np.array(u), Fs, tst
+
+    def _u_only(self, t: float, X: np.ndarray) -> np.ndarray:
+        """u(t, X) alone (the midpoint input of the quadratic hold)."""
+        n = self._n
+        free = self._state_free
+        w = None if free else X[n:].tolist()
+        u = [0.0] * self._m
+        ovs = self._ovr_src
+        for j, node, gain, model, speed in self._src:
+            ov = ovs[j]
+            if ov is not None:
+                u[j] = gain * ov
+            elif speed:
+                u[j] = gain * model(w[node])  # type: ignore[index]
+            else:
+                u[j] = gain * model(t)
+        mode, dirs, ove = self._mode, self._dir, self._ovr_elem
+        for j, el in enumerate(self._elems):
+            if mode[j] != SLIPPING:
+                continue
+            ov = ove[j]
+            F = el.profile(t) if ov is None else ov
+            if el.area is not None:
+                F *= el.area
+            d = dirs[j]
+            if free:
+                sd = 0.0
+            else:
+                ib = el.ib
+                sd = d * (w[el.ia] - (w[ib] if ib >= 0 else 0.0))  # type: ignore[index]
+            u[el.col] = d * el.capacity(el.friction(sd if sd > 0.0 else 0.0), F, d)
+        return np.array(u)
 
     def _holding(self, tint: np.ndarray, Fs: list[float], tst: list[float]) -> None:
         for k, j in enumerate(self._cfg.stuck_order):
@@ -487,11 +532,21 @@ class Simulator:
                ) -> tuple[np.ndarray, np.ndarray, list[float], list[float], np.ndarray]:
         """One step: predictor with u frozen, inputs at the end (and midpoint), corrector with
         the linear (or quadratic) hold; returns X1, u1, forces, holding torques, u_mid."""
+        if self._state_free:
+            # inputs independent of the state in this configuration: no predictor needed
+            u1, Fs, tst = self._inputs(t0 + h, X0)
+            if self._quad:
+                um = self._u_only(t0 + 0.5 * h, X0)
+                X1 = prop.P @ X0 + prop.Q1 @ u0 + prop.Rc @ np.concatenate((u0, um, u1))
+            else:
+                um = 0.5 * (u0 + u1)
+                X1 = prop.P @ X0 + prop.Q1 @ u0 + prop.Q2 @ (u1 - u0)
+            return X1, u1, Fs, tst, um
         Xp = prop.P @ X0 + prop.Q1 @ u0
         u1, Fs, tst = self._inputs(t0 + h, Xp)
         if self._quad:
-            um = self._inputs(t0 + 0.5 * h, 0.5 * (X0 + Xp))[0]
-            X1 = Xp + prop.Q2 @ (4.0 * um - 3.0 * u0 - u1) + prop.Q3 @ (2.0 * (u0 + u1) - 4.0 * um)
+            um = self._u_only(t0 + 0.5 * h, 0.5 * (X0 + Xp))
+            X1 = Xp + prop.Rc @ np.concatenate((u0, um, u1))
         else:
             um = 0.5 * (u0 + u1)
             X1 = Xp + prop.Q2 @ (u1 - u0)
@@ -601,8 +656,7 @@ class Simulator:
     def _accept(self, t: float, X: np.ndarray, u: np.ndarray, Fs: list[float], tst: list[float],
                 a: np.ndarray | None, tint: np.ndarray, a_prev: np.ndarray | None,
                 um: np.ndarray) -> None:
-        with np.errstate(all="ignore"):
-            xx = float(X @ X)
+        xx = float(np.abs(X).max())  # NaN / inf propagate, no overflow possible
         if not math.isfinite(xx):
             raise SolverDivergence(f"non-finite state at t={t:.9g} s")
         self.t = float(t)
@@ -752,6 +806,7 @@ class Simulator:
         w = X[n:]
         ev: list[TransitionEvent] = []
         mode, dirs = self._mode, self._dir
+        self._state_free = False  # modes change below; recomputed by _set_config
         tint_now = dict(zip((self._elems[j].name for j in self._cfg.stuck_order),
                             (float(x) for x in self._tint_vec), strict=True))
         for j in opened:

@@ -140,17 +140,21 @@ class ClutchGeometry:
     surfaces: float
 
     def __post_init__(self) -> None:
-        mean_radius(self.ro, self.ri)
+        rm = mean_radius(self.ro, self.ri)
         if self.surfaces <= 0:
             raise ConfigError("clutch needs surfaces > 0")
+        object.__setattr__(self, "_factor", self.surfaces * rm)
 
     @property
     def mean_radius(self) -> float:
         return mean_radius(self.ro, self.ri)
 
     def capacity(self, mu: float, normal_force: float, direction: float) -> float:
-        """Torque magnitude at coefficient mu (eqs 8 / 18); ``direction`` is unused."""
-        return clutch_torque(mu, normal_force, self.surfaces, self.mean_radius)
+        """Torque magnitude at coefficient mu (eqs 8 / 18: Ns Rm mu F, 0 for F <= 0);
+        ``direction`` is unused."""
+        if normal_force <= 0.0:
+            return 0.0
+        return self._factor * mu * normal_force  # type: ignore[attr-defined, no-any-return]
 
     def dcapacity_dmu(self, mu: float, normal_force: float, direction: float) -> float:
         return self.surfaces * self.mean_radius * max(normal_force, 0.0)

@@ -119,21 +119,38 @@ class SimulationResult:
         return [e for e in self.events if (element is None or e.element == element)
                 and (kind is None or e.kind == kind)]
 
-    def stick_slip(self, element: str) -> dict[str, Any]:
-        """First lock, final lock, span (final - first lock), break-away count of one element."""
+    def stick_slip(self, element: str, gap: float = 0.03) -> dict[str, Any]:
+        """Stick-slip statistics of one element: first lock, final lock (if stuck at the end),
+        span = final - first lock, break-away count after the first lock; and the *main burst*:
+        the events after the first lock up to the first lock followed by ``gap`` seconds
+        without a transition (``burst_end``, ``burst_span``, ``burst_break_aways``)."""
         locks = self.events_of(element, EventKind.LOCK)
         breaks = self.events_of(element, EventKind.BREAK_AWAY)
         if not locks:
             return {"first_lock": None, "final_lock": None, "span": None,
-                    "break_aways": len(breaks), "locks": 0, "stuck_at_end": False}
+                    "break_aways": len(breaks), "locks": 0, "stuck_at_end": False,
+                    "burst_end": None, "burst_span": None, "burst_break_aways": 0}
         first = locks[0].time
         breaks_after = [b for b in breaks if b.time >= first]
         stuck_at_end = bool(self.element_state[-1, self.element(element)] == 2)
         final = locks[-1].time
+        evs = [e for e in self.events_of(element) if e.time >= first]
+        burst_end = None
+        t_last = float(self.t[-1])
+        for i, e in enumerate(evs):
+            if e.kind is not EventKind.LOCK:
+                continue
+            nxt = evs[i + 1].time if i + 1 < len(evs) else t_last
+            if nxt - e.time >= gap:
+                burst_end = e.time
+                break
         return {"first_lock": first, "final_lock": final if stuck_at_end else None,
                 "span": (final - first) if stuck_at_end else None,
                 "break_aways": len(breaks_after), "locks": len(locks),
-                "stuck_at_end": stuck_at_end}
+                "stuck_at_end": stuck_at_end, "burst_end": burst_end,
+                "burst_span": None if burst_end is None else burst_end - first,
+                "burst_break_aways": sum(1 for b in breaks_after
+                                         if burst_end is not None and b.time < burst_end)}
 
     def summary(self) -> dict[str, Any]:
         return {
