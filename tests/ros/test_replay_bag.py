@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import threading
 import time
 from collections import Counter
@@ -110,3 +111,20 @@ def test_replay_timing_and_bytes(spawn, python, tmp_path: Path, rate: float) -> 
     pytest.fail(f"replay timing p99 errors {[round(r[0], 2) for r in results]} ms (limit 5 ms), "
                 f"span errors {[round(r[1], 4) for r in results]} s; this machine's own 1 ms "
                 f"sleep-loop lateness p99 meanwhile: {[round(r[2], 2) for r in results]} ms")
+
+
+def test_replay_loop_until_sigint(spawn, python, tmp_path: Path) -> None:
+    bag = tmp_path / "short.mcap"
+    write_bag(bag, synthetic_stream(0.3))
+    seen = tmp_path / "loop.pkl"
+    lst = spawn(python, LISTENER, seen, "/clutch_rig/state=clutch_msgs/msg/PowertrainState",
+                "--idle", "5", "--max", "4")
+    rep = spawn(REPLAY, bag, "--loop", "--wait-subscribers", "1", "--topics", "/clutch_rig/state")
+    lst.communicate(timeout=60)
+    assert rep.poll() is None, "replay --loop ended by itself"
+    rep.send_signal(signal.SIGINT)
+    _out, err = rep.communicate(timeout=30)
+    assert rep.returncode == 0, err
+    got = Counter(bytes(d) for _t, _rx, _src, d in load_listener(seen))
+    assert len(got) == 300  # every message of the bag ...
+    assert min(got.values()) >= 3  # ... came round at least three times in ~3 s

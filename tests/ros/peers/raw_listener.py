@@ -43,6 +43,7 @@ def main() -> int:
     got: list[tuple[str, int, int, bytes]] = []
     last = {"t": None}
     offered: dict[str, list[dict[str, int]]] = {}
+    subs: list[tuple[Any, Any]] = []
 
     for spec in args.topics:
         topic, rest = spec.split("=", 1)
@@ -65,11 +66,23 @@ def main() -> int:
                 ]
             last["t"] = time.monotonic()
 
-        node.create_subscription(msg_type, topic, cb, qos, raw=True)
+        subs.append((node.create_subscription(msg_type, topic, cb, qos, raw=True), cb))
     print("READY", flush=True)
     t_end = time.monotonic() + args.max
+    # Poll the subscriptions (cheaper than an executor round trip per message, so this process
+    # disturbs the timing it measures less); reception times come from the middleware.
     while not stop["flag"] and time.monotonic() < t_end:
-        rclpy.spin_once(node, timeout_sec=0.05)
+        n = 0
+        for sub, cb in subs:
+            while True:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                if taken is None:
+                    break
+                cb(*taken)
+                n += 1
+        if not n:
+            time.sleep(0.001)
         if last["t"] is not None and time.monotonic() - last["t"] > args.idle:
             break
     with open(args.out, "wb") as f:
