@@ -1,0 +1,19 @@
+# Parameters of the sim node (ros2 run clutch_rig sim --ros-args --params-file sim.yaml).
+/clutch_rig/clutch_rig_sim:
+  ros__parameters:
+    model: at13                 # at13 | fourdof | path to a network YAML
+    friction: positive          # C1 curve of Fig 9: positive | negative
+    damping: true               # false: every damper removed (paper's judder runs)
+    physics_dt: 1.0e-4          # s, physics step
+    event_tol: 1.0e-6           # s, lock / break-away location tolerance
+    publish_rate: 1000.0        # Hz, state publication (= loop rate)
+    real_time_factor: 1.0       # 0 = as fast as possible (follow /clock)
+    command_timeout: 0.5        # s without a command before the fallback (0: never)
+    timeout_behaviour: profile  # profile | release | hold
+    max_pressure: 2.0e6         # Pa, commands above are rejected
+    min_turbine_torque: -1000.0 # N m
+    max_turbine_torque: 1000.0  # N m
+    auto_start: true            # false: wait for ~/start_shift
+    duration: 0.0               # s of sim time, then stop advancing (0: forever)
+    exit_on_finish: false
+    diagnostics_rate: 10.0      # Hz

@@ -1,0 +1,129 @@
+"""The demo: sim, shift controller and recorder as separate processes, one nominal 2-3 upshift in
+real time, a clean stop, then the bag analysis. Run through ``scripts/demo``.
+
+1. start the installed ``sim`` (waiting for ~/start_shift, steady 2nd gear), ``shift_controller``
+   and ``record -o OUT/rig.mcap`` on a private, localhost-only ROS domain;
+2. when the recorder has subscribed to the rig's topics, call ``/clutch_rig/clutch_rig_sim/
+   start_shift``; the sim runs ``--duration`` seconds of simulated time in real time, then stops;
+3. SIGINT to the controller and the recorder (the recorder finalizes the MCAP file);
+4. ``clutch-rig analyze OUT/rig.mcap --out OUT/analysis`` and print the paths and event table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
+RIG_TOPICS = ("/clutch_rig/state", "/clutch_rig/friction", "/clutch_rig/events",
+              "/clutch_rig/diagnostics")
+
+
+def say(text: str) -> None:
+    print(f"[demo] {text}", file=sys.stderr, flush=True)
+
+
+def pump(proc: subprocess.Popen[str], sink: list[str], tag: str, echo: bool) -> None:
+    assert proc.stderr is not None
+    for line in proc.stderr:
+        sink.append(line)
+        if echo:
+            print(f"  {tag}: {line.rstrip()}", file=sys.stderr, flush=True)
+
+
+def start(cmd: list[str], env: dict[str, str], tag: str, echo: bool = True
+          ) -> tuple[subprocess.Popen[str], list[str]]:
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    lines: list[str] = []
+    threading.Thread(target=pump, args=(proc, lines, tag, echo), daemon=True).start()
+    return proc, lines
+
+
+def wait_for(pred, timeout: float, what: str) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return
+        time.sleep(0.1)
+    raise SystemExit(f"[demo] error: timed out waiting for {what}")
+
+
+def call_start_shift(env: dict[str, str]) -> None:
+    code = (
+        "import rclpy, sys\n"
+        "from std_srvs.srv import Trigger\n"
+        "rclpy.init(); n = rclpy.create_node('demo_starter')\n"
+        "c = n.create_client(Trigger, '/clutch_rig/clutch_rig_sim/start_shift')\n"
+        "assert c.wait_for_service(timeout_sec=20), 'start_shift service not found'\n"
+        "f = c.call_async(Trigger.Request())\n"
+        "rclpy.spin_until_future_complete(n, f, timeout_sec=20)\n"
+        "print(f.result().message); rclpy.shutdown()\n"
+    )
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=60)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description="clutch_rig demo: one nominal 2-3 upshift on ROS 2")
+    ap.add_argument("--out", default=str(REPO / "out" / "demo"))
+    ap.add_argument("--duration", type=float, default=2.5, help="simulated seconds")
+    args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    bag = out / "rig.mcap"
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 100)),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+
+    say(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only); starting sim, shift controller "
+        "and recorder")
+    sim, _sim_log = start([str(LIB / "sim"), "--ros-args", "-p", "auto_start:=false",
+                          "-p", f"duration:={args.duration}", "-p", "exit_on_finish:=true"],
+                         env, "sim")
+    ctl, _ = start([str(LIB / "shift_controller")], env, "controller", echo=False)
+    rec, rec_log = start([str(LIB / "record"), "-o", str(bag), "--overwrite"], env, "record")
+    procs = [sim, ctl, rec]
+    try:
+        wait_for(lambda: all(any(f"recording {t} " in ln for ln in rec_log) for t in RIG_TOPICS),
+                 60, "the recorder to subscribe to the rig's topics")
+        time.sleep(0.5)
+        say("starting the 2-3 upshift")
+        t0 = time.monotonic()
+        call_start_shift(env)
+        sim.wait(timeout=args.duration * 20 + 60)
+        say(f"sim finished after {time.monotonic() - t0:.2f} s wall time (exit {sim.returncode})")
+        for p in (ctl, rec):
+            p.send_signal(signal.SIGINT)
+        for p in (ctl, rec):
+            p.wait(timeout=30)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    if sim.returncode != 0 or rec.returncode != 0:
+        say(f"error: sim exit {sim.returncode}, recorder exit {rec.returncode}")
+        return 1
+    say("analysing the bag")
+    analysis = out / "analysis"
+    rc = subprocess.run([sys.executable, "-m", "clutch_rig.bag.analyze", str(bag), "--out",
+                         str(analysis)], env=env).returncode
+    if rc != 0:
+        return rc
+    print(f"\nbag:      {bag} ({bag.stat().st_size / 1e6:.1f} MB)")
+    print(f"analysis: {analysis}")
+    for png in sorted(analysis.glob("*.png")):
+        print(f"  {png}")
+    for js in sorted(analysis.glob("*.json")):
+        print(f"  {js}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
