@@ -102,3 +102,22 @@ def test_start_errors(tmp_path: Path) -> None:
     if os.path.exists("/dev/full"):
         with pytest.raises(RecorderStartError, match="test write failed"):
             BagWriter("/dev/full", min_free_bytes=0)
+
+
+def test_free_space_floor_while_recording_is_an_error(tmp_path: Path, monkeypatch) -> None:
+    """Running out of disk mid-run stops with RecorderWriteError (the recorder then finalizes
+    and exits 3), never silently."""
+    from clutch_rig.bag import writer as writer_mod
+
+    clock = FakeClock()
+    w = BagWriter(tmp_path / "f.mcap", min_free_bytes=4_000_000, clock=clock)
+    for topic, (tn, q) in TOPICS.items():
+        w.add_channel(topic, tn, [q])
+    stream = synthetic_stream(0.5)
+    monkeypatch.setattr(writer_mod, "free_bytes", lambda _d: 100_000)
+    with pytest.raises(writer_mod.RecorderWriteError, match="free space"):
+        for k, (topic, log_time, pub, data) in enumerate(stream):
+            clock.now = k * 1e-3
+            w.write(w.channel_for(topic) or 0, log_time, pub, data)
+    w.close()
+    assert read_summary(tmp_path / "f.mcap").statistics.message_count > 0
