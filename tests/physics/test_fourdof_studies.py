@@ -62,8 +62,11 @@ def test_fig4_pressure_fluctuation_gives_stick_slip(freq):
     # report beside the paper (section 2.3: about 0.15 s at 35.6 Hz, 0.12 s at 88.5 Hz)
     print(f"Fig 4 {freq} Hz: span {ss['span']:.4f} s (paper {PAPER['fig4_span'][freq]} s), "
           f"first lock {ss['first_lock']:.4f} s, {ss['break_aways']} break-aways")
-    if freq == 35.6:
-        assert ss["span"] == pytest.approx(0.139, abs=0.005)  # this model; paper ~0.15 s
+    # main burst (first lock to the first lock that holds >= 0.03 s): this model gives 0.139 s
+    # at 35.6 Hz and 0.124 s at 88.5 Hz (docs/physics.md); paper ~0.15 s and ~0.12 s
+    expected = {35.6: 0.139, 88.5: 0.124}[freq]
+    assert ss["burst_span"] == pytest.approx(expected, abs=0.003)
+    assert ss["burst_span"] == pytest.approx(PAPER["fig4_span"][freq], abs=0.015)
 
 
 def test_fig4_without_fluctuation_locks_once():

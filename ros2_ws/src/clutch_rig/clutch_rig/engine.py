@@ -219,6 +219,11 @@ class Simulator:
         self._ovr_src: list[float | None] = [None] * len(self._src)
         # paper estimate rows: p = S u - K q - C omega  ->  row vectors per element side
         self._pk = np.hstack([-asm.K, -asm.C])
+        sh = network.shafts
+        self._shaft_idx = (np.array([network.index(x.a) for x in sh], dtype=int),
+                           np.array([-1 if x.b is None else network.index(x.b) for x in sh],
+                                    dtype=int),
+                           np.array([x.k for x in sh]), np.array([x.c for x in sh]))
         self.reset()
 
     # ------------------------------------------------------------------ public API -----------
@@ -281,9 +286,17 @@ class Simulator:
                     f"override {input_name!r}: normal force / pressure must be >= 0")
             value = v
         if kind == "element":
+            if self._ovr_elem[j] == value:
+                return
             self._ovr_elem[j] = value
         else:
+            if self._ovr_src[j] == value:
+                return
             self._ovr_src[j] = value
+        # the next step starts from the new input (not a ramp from the old one)
+        self._refresh()
+        if self.options.record:
+            self._rec.append(self._sample())
 
     def overrides(self) -> dict[str, float]:
         out = {}
@@ -505,14 +518,10 @@ class Simulator:
             return 0.5 * float(w @ (self.asm.J * w)) + 0.5 * float(q @ (self.asm.K @ q))
 
     def _shaft_torques(self, q: np.ndarray, w: np.ndarray) -> np.ndarray:
-        idx = self.network.index
-        out = np.empty(len(self.network.shafts))
-        for i, s in enumerate(self.network.shafts):
-            a = idx(s.a)
-            qa, wa = q[a], w[a]
-            qb, wb = (0.0, 0.0) if s.b is None else (q[idx(s.b)], w[idx(s.b)])
-            out[i] = s.k * (qa - qb) + s.c * (wa - wb)
-        return out
+        a, b, k, c = self._shaft_idx
+        qe = np.append(q, 0.0)  # index -1 = ground
+        we = np.append(w, 0.0)
+        return k * (qe[a] - qe[b]) + c * (we[a] - we[b])
 
     def _sample(self) -> tuple:
         self._mode_t = tuple(self._mode)
