@@ -68,3 +68,15 @@ def test_analyze_truncated_bag(bag: Path, tmp_path: Path) -> None:
 
 def test_analyze_missing_file(tmp_path: Path) -> None:
     assert analyze.main([str(tmp_path / "none.mcap"), "--out", str(tmp_path)]) == 2
+
+
+def test_registers_as_subcommand(bag: Path, tmp_path: Path) -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="clutch-rig")
+    analyze.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["analyze", str(bag), "--out", str(tmp_path / "cli"),
+                              "--spectrum-coordinates", "c1_hub"])
+    assert args.func(args) == 0
+    doc = json.loads((tmp_path / "cli" / "analysis.json").read_text())
+    assert list(doc["spectra"]) == ["c1_hub"]

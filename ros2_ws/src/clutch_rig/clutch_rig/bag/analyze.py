@@ -554,6 +554,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
+register = add_parser  # the clutch_rig.commands convention: ``register(subparsers)``
+
+
 def run(args: argparse.Namespace) -> int:
     bag = Path(args.bag)
     if not bag.is_file():
