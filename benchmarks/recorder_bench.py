@@ -8,7 +8,10 @@ the recorder records all rig topics.  Printed: messages/s and MB/s recorded (pay
 the share of published messages recorded, and the recorder's CPU share (user + system time over
 the publishing window, as a fraction of one core).
 
-    python benchmarks/recorder_bench.py [--duration 20] [--rate 1000]
+    python benchmarks/recorder_bench.py [--duration 20] [--rate 1000] [--source synthetic|sim]
+
+``--source sim`` records the real sim node (installed ``lib/clutch_rig/sim``, 13-DOF model, its
+own rates) instead; the published count is then not known, the rest is measured the same way.
 
 Run in the built ROS environment (``source scripts/lib/env.sh && ros_env``).
 """
@@ -31,6 +34,7 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[1]
 RECORD = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig" / "record"
 PUBLISHER = REPO / "tests" / "ros" / "peers" / "rig_publisher.py"
+SIM = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig" / "sim"
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -112,25 +116,86 @@ def run(duration: float = 20.0, rate: float = 1000.0) -> dict[str, Any]:
     }
 
 
+def run_sim(duration: float = 20.0) -> dict[str, Any]:
+    """The recorder against the real sim node for ``duration`` simulated (= wall) seconds."""
+    sys.path.insert(0, str(REPO / "ros2_ws" / "src" / "clutch_rig"))
+    from clutch_rig.bag.reader import BagReadResult, iter_raw
+
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(random.randint(101, 200))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    with tempfile.TemporaryDirectory(prefix="recorder_bench_") as tmp:
+        bag = Path(tmp) / "bench.mcap"
+        rec = subprocess.Popen([str(RECORD), "-o", str(bag), "--quiet"], env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        sim = subprocess.Popen(
+            [str(SIM), "--ros-args", "-p", f"duration:={duration}", "-p", "exit_on_finish:=true"],
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        try:
+            t_end = time.monotonic() + 60
+            while time.monotonic() < t_end and (not bag.exists() or bag.stat().st_size < 4096):
+                time.sleep(0.05)  # the first closed chunk: the recorder is receiving
+            cpu0, t0 = _cpu_seconds(rec.pid), time.monotonic()
+            sim.communicate(timeout=duration + 120)
+            cpu1, t1 = _cpu_seconds(rec.pid), time.monotonic()
+            rec.send_signal(signal.SIGINT)
+            _o, rec_err = rec.communicate(timeout=60)
+            if rec.returncode != 0:
+                raise RuntimeError(f"recorder failed ({rec.returncode}): {rec_err}")
+        finally:
+            for p in (sim, rec):
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+        res = BagReadResult()
+        times = []
+        payload = 0
+        for _s, _c, m in iter_raw(bag, result=res):
+            times.append(m.log_time)
+            payload += len(m.data)
+        file_bytes = bag.stat().st_size
+    wall = (max(times) - min(times)) / 1e9 if times else 0.0
+    return {
+        "duration_s": wall,
+        "published": None,
+        "recorded": len(times),
+        "recorded_share": None,
+        "per_topic": {"recorded": dict(res.counts)},
+        "msgs_per_s": len(times) / wall if wall else 0.0,
+        "payload_mb_per_s": payload / wall / 1e6 if wall else 0.0,
+        "file_mb_per_s": file_bytes / wall / 1e6 if wall else 0.0,
+        "compression_ratio": payload / file_bytes if file_bytes else 0.0,
+        "recorder_cpu_share": (cpu1 - cpu0) / (t1 - t0),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--source", choices=("synthetic", "sim"), default="synthetic",
+                    help="what publishes: the synthetic rig at --rate (default) or the sim node")
     ap.add_argument("--json", action="store_true", help="print the result as JSON only")
     args = ap.parse_args(argv)
-    r = run(args.duration, args.rate)
+    r = run(args.duration, args.rate) if args.source == "synthetic" else run_sim(args.duration)
     if args.json:
         print(json.dumps(r, indent=2))
         return 0
-    print(f"recorder benchmark: {r['duration_s']:.1f} s at {args.rate:g} Hz "
-          "(state + friction + /clock, 10 Hz diagnostics, events)")
-    print(f"  recorded        {r['recorded']} of {r['published']} published messages "
-          f"({100 * r['recorded_share']:.2f} %)")
+    if args.source == "sim":
+        print(f"recorder benchmark: {r['duration_s']:.1f} s of the sim node "
+              f"({r['per_topic']['recorded']})")
+        print(f"  recorded        {r['recorded']} messages")
+    else:
+        print(f"recorder benchmark: {r['duration_s']:.1f} s at {args.rate:g} Hz "
+              "(state + friction + /clock, 10 Hz diagnostics, events)")
+        print(f"  recorded        {r['recorded']} of {r['published']} published messages "
+              f"({100 * r['recorded_share']:.2f} %)")
     print(f"  throughput      {r['msgs_per_s']:.0f} msgs/s, {r['payload_mb_per_s']:.2f} MB/s "
           f"payload, {r['file_mb_per_s']:.2f} MB/s to disk "
           f"(zstd ratio {r['compression_ratio']:.1f})")
     print(f"  recorder CPU    {100 * r['recorder_cpu_share']:.1f} % of one core")
-    return 0 if r["recorded_share"] >= 0.995 else 1
+    return 0 if r["recorded_share"] is None or r["recorded_share"] >= 0.995 else 1
 
 
 if __name__ == "__main__":
