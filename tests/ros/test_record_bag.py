@@ -18,6 +18,8 @@ import yaml
 from clutch_rig.bag import analyze
 from clutch_rig.bag.qos import profiles_from_yaml
 from clutch_rig.bag.reader import BagReadResult, iter_decoded, iter_raw, read_summary
+from clutch_rig.bag.schema import message_definition
+from mcap_ros2._dynamic import generate_dynamic
 
 from tests.bag import synthetic
 
@@ -93,6 +95,9 @@ def test_round_trip_sigint_complete(spawn, python, tmp_path: Path) -> None:
     assert summary.statistics.chunk_count >= 3  # 3 s at <= 0.5 s per chunk
     assert all(ci.compression == "zstd" and ci.message_index_offsets
                for ci in summary.chunk_indexes)
+    for sch in summary.schemas.values():  # the schemas parse, and are the full definitions
+        assert generate_dynamic(sch.name, sch.data.decode())[sch.name]
+        assert sch.data.decode() == message_definition(sch.name)
     for ch in summary.channels.values():
         sch = summary.schemas[ch.schema_id]
         assert ch.message_encoding == "cdr" and sch.encoding == "ros2msg"
