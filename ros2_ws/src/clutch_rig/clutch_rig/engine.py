@@ -185,7 +185,9 @@ class _Elem:
         self.capacity = e.geometry.capacity
         self.dcap = e.geometry.dcapacity_dmu
         self.friction = e.friction
-        self.mu_s = e.static_mu
+        # a holding torque below the sliding torque at zero slip has no consistent stuck or
+        # sliding state (Zeno chatter); the static coefficient is taken as >= mu(0)
+        self.mu_s = max(e.static_mu, e.friction(0.0))
         self.profile = e.normal_force
         self.area = e.area
 
@@ -239,6 +241,8 @@ class Simulator:
         self._events: list[TransitionEvent] = []
         self._lock_loss = 0.0
         self._nstep = 0
+        self._last_event_t = math.nan
+        self._same_t_events = 0
         self._gmem: dict[int, float] = {}
         self._nan_el = [math.nan] * ne
         self._mode_t = tuple(self._mode)
@@ -792,6 +796,13 @@ class Simulator:
         by_kind: dict[str, list[int]] = {"lock": [], "break": [], "open": [], "close": []}
         for k, j in group:
             by_kind[k].append(j)
+        if self.t == self._last_event_t:
+            self._same_t_events += 1
+            if self._same_t_events > 100:
+                raise SolverDivergence(
+                    f"more than 100 transitions at t={self.t:.9g} s (Zeno chatter)")
+        else:
+            self._last_event_t, self._same_t_events = self.t, 0
         self._resolve(lock=by_kind["lock"], brk=by_kind["break"], opened=by_kind["open"],
                       closed=by_kind["close"], record=True)
 
