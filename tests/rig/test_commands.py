@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 
 import pytest
-from clutch_rig.rig.commands import CommandGate, CommandLimits, Rejection
 from hypothesis import given
 from hypothesis import strategies as st
+
+from clutch_rig.rig.commands import CommandGate, CommandLimits, Rejection
 
 
 def gate() -> CommandGate:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+
 from clutch_rig.rig.realtime import DeadlineClock, StepStats
 
 

@@ -134,6 +134,7 @@ def test_fuzzed_commands_are_rejected_and_counted(spawn, python, tmp_path: Path)
 
 def test_divergence_stops_with_clear_error(spawn, python, tmp_path: Path) -> None:
     import yaml
+
     from clutch_rig.network import packaged_config
 
     cfg = yaml.safe_load(packaged_config("fourdof").read_text())
