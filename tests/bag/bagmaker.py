@@ -10,9 +10,10 @@ import random
 from pathlib import Path
 from typing import Any
 
+from mcap_ros2._dynamic import serialize_dynamic
+
 from clutch_rig.bag.schema import message_definition
 from clutch_rig.bag.writer import BagWriter
-from mcap_ros2._dynamic import serialize_dynamic
 
 from . import synthetic
 

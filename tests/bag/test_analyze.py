@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+
 from clutch_rig.bag import analyze
 
 from . import synthetic

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+
 from clutch_rig.bag.reader import BagReadResult, iter_decoded, iter_raw, read_summary
 from clutch_rig.bag.writer import BagWriter, RecorderStartError
 
@@ -121,3 +122,21 @@ def test_free_space_floor_while_recording_is_an_error(tmp_path: Path, monkeypatc
             w.write(w.channel_for(topic) or 0, log_time, pub, data)
     w.close()
     assert read_summary(tmp_path / "f.mcap").statistics.message_count > 0
+
+
+def test_not_an_mcap_file_is_not_a_truncated_bag(tmp_path: Path) -> None:
+    from clutch_rig.bag import analyze
+    from clutch_rig.bag.reader import NotAnMcapFileError
+
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"this is not a bag" * 100)
+    with pytest.raises(NotAnMcapFileError):
+        list(iter_raw(junk))
+    assert analyze.main([str(junk), "--out", str(tmp_path / "o")]) == 2
+    # Only the magic and the header survived: a (nearly empty) truncated bag, not an error.
+    bag = tmp_path / "a.mcap"
+    synthetic_bag(bag, 0.2)
+    stub = tmp_path / "stub.mcap"
+    stub.write_bytes(bag.read_bytes()[:120])
+    res = BagReadResult()
+    assert list(iter_raw(stub, result=res)) == [] and res.truncated

@@ -7,8 +7,9 @@ import re
 from pathlib import Path
 from typing import Any
 
-import clutch_rig
 import pytest
+
+import clutch_rig
 from clutch_rig.bag.schema import find_msg_file, normalize_type_name
 
 LAYOUT = Path(clutch_rig.__file__).parent / "layouts" / "clutch_rig.json"

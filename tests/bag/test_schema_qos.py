@@ -6,6 +6,8 @@ import re
 
 import pytest
 import yaml
+from mcap_ros2._dynamic import generate_dynamic
+
 from clutch_rig.bag import qos
 from clutch_rig.bag.schema import (
     SEPARATOR,
@@ -15,7 +17,6 @@ from clutch_rig.bag.schema import (
     message_definition,
     schema_name,
 )
-from mcap_ros2._dynamic import generate_dynamic
 
 TYPES = [
     "clutch_msgs/msg/PowertrainState",

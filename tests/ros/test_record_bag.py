@@ -15,12 +15,12 @@ from pathlib import Path
 
 import pytest
 import yaml
+from mcap_ros2._dynamic import generate_dynamic
+
 from clutch_rig.bag import analyze
 from clutch_rig.bag.qos import profiles_from_yaml
 from clutch_rig.bag.reader import BagReadResult, iter_decoded, iter_raw, read_summary
 from clutch_rig.bag.schema import message_definition
-from mcap_ros2._dynamic import generate_dynamic
-
 from tests.bag import synthetic
 
 from ._bag_helpers import (

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from clutch_rig.bag.reader import iter_raw
 
+from clutch_rig.bag.reader import iter_raw
 from tests.bag.bagmaker import synthetic_stream, write_bag
 
 from ._bag_helpers import LISTENER, REPLAY, listener_args, load_listener

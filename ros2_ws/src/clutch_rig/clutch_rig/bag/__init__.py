@@ -4,13 +4,14 @@ Pure library: nothing here imports rclpy (only ``clutch_rig.nodes`` does), so ba
 in tests and analysed on machines without a ROS graph.
 """
 
-from .reader import BagReadResult, iter_decoded, iter_raw, read_summary
+from .reader import BagReadResult, NotAnMcapFileError, iter_decoded, iter_raw, read_summary
 from .schema import message_definition, normalize_type_name
 from .writer import BagWriter, RecorderStartError
 
 __all__ = [
     "BagReadResult",
     "BagWriter",
+    "NotAnMcapFileError",
     "RecorderStartError",
     "iter_decoded",
     "iter_raw",

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .reader import BagReadResult, iter_decoded
+from .reader import BagReadResult, NotAnMcapFileError, iter_decoded
 
 T_STATE = "clutch_msgs/msg/PowertrainState"
 T_FRICTION = "clutch_msgs/msg/FrictionElementStates"
@@ -563,9 +563,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"analyze: error: no such file {bag}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else bag.with_name(bag.stem + "_analysis")
-    doc = analyze(bag, out, element=args.element,
-                  spectrum_coordinates=args.spectrum_coordinates,
-                  driveline_shafts=args.driveline_shaft, judder_window=args.judder_window)
+    try:
+        doc = analyze(bag, out, element=args.element,
+                      spectrum_coordinates=args.spectrum_coordinates,
+                      driveline_shafts=args.driveline_shaft, judder_window=args.judder_window)
+    except NotAnMcapFileError as exc:
+        print(f"analyze: error: {exc}", file=sys.stderr)
+        return 2
     print(format_tables(doc))
     return 0
 

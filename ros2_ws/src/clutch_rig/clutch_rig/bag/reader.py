@@ -12,8 +12,13 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from mcap.exceptions import InvalidMagic
 from mcap.records import Channel, Footer, Header, Message, Metadata, Schema, Statistics
 from mcap.stream_reader import StreamReader
+
+
+class NotAnMcapFileError(ValueError):
+    """The file does not start like an MCAP file (as opposed to one that ends early)."""
 
 
 @dataclass
@@ -63,7 +68,14 @@ def iter_raw(
                     res.complete = True
                 elif isinstance(rec, Header):
                     res.profile = rec.profile
+        except InvalidMagic as exc:
+            if res.profile is None:
+                raise NotAnMcapFileError(f"{path} is not an MCAP file ({exc})") from exc
+            res.truncated = True
+            res.error = f"{type(exc).__name__}: {exc}"
         except Exception as exc:
+            if res.profile is None and not res.channels:
+                raise NotAnMcapFileError(f"{path} is not a readable MCAP file ({exc})") from exc
             res.truncated = True
             res.error = f"{type(exc).__name__}: {exc}"
     if not res.complete:

@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.utilities import remove_ros_args
 
     from clutch_rig.bag.qos import profiles_from_yaml
-    from clutch_rig.bag.reader import BagReadResult, iter_raw
+    from clutch_rig.bag.reader import BagReadResult, NotAnMcapFileError, iter_raw
 
     from .record import dict_to_qos, import_message_type
 
@@ -78,6 +78,9 @@ def main(argv: list[str] | None = None) -> int:
         ]
     except OSError as exc:
         print(f"[replay] error: cannot read {args.bag}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except NotAnMcapFileError as exc:
+        print(f"[replay] error: {exc}", file=sys.stderr)
         return 2
     if res.truncated:
         log(f"bag is truncated ({res.error or 'no footer'}); replaying the {len(messages)} "
