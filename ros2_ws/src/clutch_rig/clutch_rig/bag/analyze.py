@@ -284,6 +284,8 @@ def _mark(ax: Any, phases: list[dict[str, Any]], events: list[dict[str, Any]]) -
     colors = {1: "#f2f2f2", 2: "#fde9d9", 3: "#e4f1e1", 4: "#e1e9f5"}
     for p in phases:
         ax.axvspan(p["start"], p["end"], color=colors.get(p["phase"], "#ffffff"), zorder=0)
+        ax.text(0.5 * (p["start"] + p["end"]), 1.0, p["name"], transform=ax.get_xaxis_transform(),
+                ha="center", va="bottom", fontsize=7, color="0.35")
     for e in events:
         ls = "-" if e["kind"] == "LOCK" else ":"
         ax.axvline(e["sim_time"], color="k", lw=0.7, ls=ls, zorder=1)
@@ -295,11 +297,12 @@ def plot_lines(path: Path, t: np.ndarray, y: np.ndarray, names: list[str], ylabe
 
     fig, ax = plt.subplots(figsize=(10, 5.5))
     _mark(ax, phases, events)
+    cmap = plt.get_cmap("tab10" if len(names) <= 10 else "tab20")
     for i, n in enumerate(names):
-        ax.plot(t, y[:, i], lw=1.0, label=n)
+        ax.plot(t, y[:, i], lw=1.0, label=n, color=cmap(i % cmap.N))
     ax.set_xlabel("simulation time [s]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    ax.set_title(title, pad=14)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, ncol=2, loc="best")
     fig.tight_layout()
