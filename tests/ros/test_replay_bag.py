@@ -66,7 +66,8 @@ class _JitterProbe(threading.Thread):
         while not self.stop.is_set():
             deadline = t0 + i * 1e-3
             while (r := deadline - time.monotonic()) > 0:
-                time.sleep(max(0.0, r - 0.0015) if r > 0.002 else 0)
+                if r > 0.0002:
+                    time.sleep(r - 0.0002)
             self.late.append(time.monotonic() - deadline)
             i += 1
 

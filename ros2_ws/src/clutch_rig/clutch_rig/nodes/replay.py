@@ -38,16 +38,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+SPIN_S = 0.0002  # busy-wait only the last 0.2 ms before a deadline (sleep overshoot ~0.1 ms)
+
+
 def _sleep_until(deadline: float) -> None:
+    """Sleep to an absolute monotonic deadline: kernel sleep, then a short spin.
+
+    Spinning only the last ``SPIN_S`` keeps the process mostly asleep (a process that spins for
+    whole periods is the one the scheduler preempts on a busy machine)."""
     while True:
         remaining = deadline - time.monotonic()
         if remaining <= 0:
             return
-        if remaining > 0.002:
-            time.sleep(remaining - 0.0015)
-        elif remaining > 0.0002:
-            time.sleep(0)
-        # else: spin the last 0.2 ms
+        if remaining > SPIN_S:
+            time.sleep(remaining - SPIN_S)
 
 
 def main(argv: list[str] | None = None) -> int:
