@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+
 from clutch_rig.cli import main
 from clutch_rig.result import SimulationResult
 

@@ -8,6 +8,8 @@ import itertools
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from scipy.integrate import solve_ivp
+
 from clutch_rig.assembly import assemble, propagator
 from clutch_rig.engine import Simulator, SolverOptions, simulate
 from clutch_rig.errors import InputValidationError, SolverDivergence, UnknownElementError
@@ -15,7 +17,6 @@ from clutch_rig.network import network_from_dict, replace_friction
 from clutch_rig.profiles import Constant, Fluctuation
 from clutch_rig.state import ClutchState, EventKind
 from clutch_rig.studies.fourdof import fig4_network, fourdof_network
-from scipy.integrate import solve_ivp
 
 
 def test_propagator_exact_for_linear_inputs():

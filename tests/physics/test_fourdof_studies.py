@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from clutch_rig.engine import SolverOptions, simulate
 from clutch_rig.state import EventKind
 from clutch_rig.studies.fourdof import (

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
+
 from clutch_rig.errors import ConfigError, UnknownElementError
 from clutch_rig.friction import (
     BandGeometry,

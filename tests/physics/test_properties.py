@@ -4,11 +4,12 @@ exceed their holding torque, stuck elements do not slip, events are ordered."""
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
 from clutch_rig.engine import SolverOptions, simulate
 from clutch_rig.network import network_from_dict
 from clutch_rig.state import EventKind
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 
 def _net(J, k, c, F, amp, freq, mu_s, T, slope=0.0):

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from clutch_rig.network import network_from_dict
 from clutch_rig.stability import modal_analysis
 from clutch_rig.studies.fourdof import PAPER, fourdof_network, stability_table

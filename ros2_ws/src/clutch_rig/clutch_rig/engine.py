@@ -262,6 +262,7 @@ class Simulator:
                                    if self._mode[j] == STUCK), project=True)
         zero = [j for j, el in enumerate(self._elems) if self._mode[j] == SLIPPING and
                 abs(w[el.ia] - (w[el.ib] if el.ib >= 0 else 0.0)) <= 1e-12]
+        self._refresh()
         if zero:
             self._resolve(lock=zero, brk=[], opened=[], closed=[], record=False)
         self._refresh()
