@@ -1,6 +1,10 @@
 """Replay acceptance (issue 6): the installed ``replay`` executable republishes a bag with the
 recorded timing (absolute deadlines, scaled by --rate) and the recorded bytes, on the recorded
-topics and QoS; a separate subscriber process records arrival times and raw bytes."""
+topics and QoS; a separate subscriber process records arrival times and raw bytes.
+
+Replay and listener ask for SCHED_FIFO (``--rt-priority``; they fall back to normal scheduling
+where that is not permitted): on a shared machine with CPU-bound jobs, normally scheduled
+processes are woken tens of ms late, which no user-space timing loop can hide."""
 
 from __future__ import annotations
 
@@ -25,8 +29,9 @@ pytestmark = pytest.mark.ros
 
 def _replay_and_listen(spawn, python, tmp_path: Path, bag: Path, *extra: str):
     seen = tmp_path / "replayed.pkl"
-    lst = spawn(python, LISTENER, seen, *listener_args(), "--idle", "1.5", "--max", "60")
-    rep = spawn(REPLAY, bag, "--wait-subscribers", "1", *extra)
+    lst = spawn(python, LISTENER, seen, *listener_args(), "--idle", "1.5", "--max", "60",
+                "--rt-priority", "10")
+    rep = spawn(REPLAY, bag, "--wait-subscribers", "1", "--rt-priority", "10", *extra)
     _out, rep_err = rep.communicate(timeout=90)
     assert rep.returncode == 0, rep_err
     lst.communicate(timeout=30)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import pickle
 import signal
 import sys
@@ -30,7 +31,14 @@ def main() -> int:
     ap.add_argument("topics", nargs="+")
     ap.add_argument("--idle", type=float, default=2.0)
     ap.add_argument("--max", type=float, default=60.0)
+    ap.add_argument("--rt-priority", type=int, default=0,
+                    help="SCHED_FIFO priority for this process (0: normal scheduling)")
     args = ap.parse_args()
+    if args.rt_priority > 0:  # before rclpy.init: the middleware threads inherit it
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
+        except OSError as exc:
+            print(f"cannot use SCHED_FIFO: {exc}", file=sys.stderr)
     stop = {"flag": False}
 
     def on_signal(*_a: Any) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import signal
 import sys
 import time
@@ -34,6 +35,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="before starting, wait (up to --wait-timeout) until every topic has N subscribers",
     )
     p.add_argument("--wait-timeout", type=float, default=30.0)
+    p.add_argument(
+        "--rt-priority", type=int, default=0, metavar="N",
+        help="run the replay (its timed loop and the middleware threads) with SCHED_FIFO "
+             "priority N (1-99; needs root or CAP_SYS_NICE); on a busy machine this is what "
+             "keeps the timing within a few ms. Default 0: normal scheduling",
+    )
     p.add_argument("--quiet", action="store_true")
     return p
 
@@ -101,6 +108,14 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    if args.rt_priority > 0:
+        # Before rclpy.init: the middleware's threads inherit the policy of this thread.
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
+            log(f"SCHED_FIFO priority {args.rt_priority}")
+        except (PermissionError, OSError) as exc:
+            log(f"warning: cannot use SCHED_FIFO priority {args.rt_priority} ({exc}); "
+                "normal scheduling")
     rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("clutch_rig_replay")
 
