@@ -232,3 +232,25 @@ def test_comparison_can_fail() -> None:
     b = synthetic.friction_states(1300)
     b["elements"][0]["slip_speed"] = math.nextafter(b["elements"][0]["slip_speed"], 1.0)
     assert not synthetic.values_equal(a, b)
+
+
+def _limit_file_size() -> None:  # runs in the child before exec
+    import resource
+
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
+    resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+
+
+def test_disk_full_while_recording_is_a_clear_error(spawn, python, tmp_path: Path) -> None:
+    """The file system refusing writes mid-run (here RLIMIT_FSIZE: EFBIG, like ENOSPC) stops
+    the recorder by itself with a clear error and exit code 3; what was written stays readable."""
+    bag = tmp_path / "full.mcap"
+    rec = spawn(RECORD, "-o", bag, preexec_fn=_limit_file_size)
+    pub = spawn(python, PUBLISHER, "--duration", "4.0", "--wait-subs", "1")
+    _out, err = rec.communicate(timeout=60)
+    pub.kill()
+    assert rec.returncode == 3, err
+    assert "error" in err and "too large" in err.lower(), err
+    res = BagReadResult()
+    n = sum(1 for _ in iter_decoded(bag, result=res))
+    assert n > 100 and bag.stat().st_size <= 200_000
