@@ -81,3 +81,18 @@ def test_registers_as_subcommand(bag: Path, tmp_path: Path) -> None:
     assert args.func(args) == 0
     doc = json.loads((tmp_path / "cli" / "analysis.json").read_text())
     assert list(doc["spectra"]) == ["c1_hub"]
+
+
+def test_transient_locks_are_not_lock_ups() -> None:
+    d = analyze.RigData()
+    d.t = __import__("numpy").arange(0, 2, 1e-3)
+    d.shafts = ["driveline"]
+    d.torque = (100 + 0 * d.t).reshape(-1, 1)
+    events = [
+        {"element": "B1", "kind": "LOCK", "sim_time": 0.6859},
+        {"element": "B1", "kind": "BREAK_AWAY", "sim_time": 0.6870},
+        {"element": "C1", "kind": "LOCK", "sim_time": 1.22},
+    ]
+    lockups, transient = analyze.judder_metrics(d, events, "driveline", 0.5)
+    assert [j["element"] for j in lockups] == ["C1"]
+    assert [t["element"] for t in transient] == ["B1"]

@@ -232,18 +232,27 @@ def driveline_shaft(d: RigData, wanted: tuple[str, ...] | list[str]) -> tuple[st
     return d.shafts[i], f"fallback: none of {list(wanted)} present; largest mean |torque|"
 
 
+MIN_LOCKUP_S = 0.05  # a lock that lasts less than this is a transient stick, not a lock-up
+
+
 def judder_metrics(
     d: RigData, events: list[dict[str, Any]], shaft: str | None, window: float
-) -> list[dict[str, Any]]:
-    """Per lock-up: peak-to-peak driveline torque oscillation and dominant frequencies."""
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Per lock-up (an element staying locked >= MIN_LOCKUP_S): peak-to-peak driveline torque
+    oscillation and dominant frequencies.  Returns ``(lock_ups, transient_locks)``."""
     if shaft is None or d.t.size == 0:
-        return []
+        return [], []
     y_all = d.torque[:, d.shafts.index(shaft)]
-    out = []
+    out: list[dict[str, Any]] = []
+    transient: list[dict[str, Any]] = []
     for ev in (e for e in events if e["kind"] == "LOCK"):
         t0 = ev["sim_time"]
         later = [e["sim_time"] for e in events
                  if e["sim_time"] > t0 + 1e-9 and e["element"] == ev["element"]]
+        held = (min(later) - t0) if later else math.inf
+        if held < MIN_LOCKUP_S:
+            transient.append({"element": ev["element"], "lock_time": t0, "held": held})
+            continue
         t1 = min([t0 + window, *later])
         sel = (d.t >= t0) & (d.t <= t1)
         if sel.sum() < 8:
@@ -262,7 +271,7 @@ def judder_metrics(
             "mean_torque": float(np.mean(yu)),
             "dominant_frequencies": dominant_frequencies(osc, dt),
         })
-    return out
+    return out, transient
 
 
 def spectra(d: RigData, coords: list[str]) -> dict[str, Any]:
@@ -452,7 +461,7 @@ def analyze(
     shaft, shaft_note = driveline_shaft(d, driveline_shafts)
     if shaft_note != "requested":
         notes.append(f"driveline shaft: {shaft} ({shaft_note})")
-    judder = judder_metrics(d, events, shaft, judder_window)
+    judder, transient = judder_metrics(d, events, shaft, judder_window)
     doc = {
         "bag": {
             "path": str(Path(bag).absolute()),
@@ -469,6 +478,7 @@ def analyze(
         "events_source": ev_source,
         "engagement": engagement,
         "judder": judder,
+        "transient_locks": transient,
         "spectra": {c: {"coordinate": c, "dominant_frequencies": s["dominant_frequencies"]}
                     for c, s in spec.items()},
         "plots": plots,
@@ -513,6 +523,11 @@ def format_tables(doc: dict[str, Any]) -> str:
         lines.append(f"  {j['element']} lock at {_f(j['lock_time'])} s, shaft {j['shaft']}: "
                      f"p-p oscillation {j['peak_to_peak_oscillation']:.2f} N m "
                      f"(raw p-p {j['peak_to_peak']:.2f}), dominant {freqs or '-'}")
+    if doc.get("transient_locks"):
+        tl = doc["transient_locks"]
+        lines.append(f"  ({len(tl)} transient lock(s) held < {MIN_LOCKUP_S * 1e3:.0f} ms not "
+                     "counted as lock-ups: " + ", ".join(
+                         f"{x['element']} {x['lock_time']:.4f} s" for x in tl) + ")")
     if doc["spectra"]:
         lines.append("")
         lines.append("acceleration spectra peaks")
