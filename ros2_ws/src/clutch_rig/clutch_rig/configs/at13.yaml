@@ -44,7 +44,7 @@ parameters:
   c5: 200.0        # output / propeller shaft
   c7: 700.0        # hub - tyre
   c9: 700.0
-  damping: 1.0     # multiplies every damper (0 = the paper's "damping removed" runs)
+  damping: 1.0     # multiplies c1, c5, c7, c9 (0 = the paper's "damping removed" runs)
   ro: 0.0635       # C1 outer radius, m
   ri: 0.051        # C1 inner radius, m
   r_B: 0.0725      # B1 band (drum) radius, m
@@ -98,7 +98,10 @@ shafts:
   - {name: k1, a: turbine, b: drum, k: k1, c: damping * c1}
   - {name: k2, a: drum, b: forward_sun, k: k2}
   - {name: k3, a: c1_hub, b: carrier, k: k3}
-  - {name: k4, a: c3_drum, b: reverse_sun, k: k4, c: damping * c4}
+  # c4 stays in the no-damping runs: the paper's small numerical damper of the rear-sun shaft
+  # (assumption 3); it only damps the 13.7 kHz C3-drum/sun mode (zeta ~1), which undamped
+  # makes the held band chatter without end (docs/at13.md)
+  - {name: k4, a: c3_drum, b: reverse_sun, k: k4, c: c4}
   - {name: k5, a: ring, b: differential, k: k5, c: damping * c5}
   - {name: k6, a: fd_crown, b: right_hub, k: k6}
   - {name: k7, a: right_hub, b: right_wheel, k: k7, c: damping * c7}

@@ -24,6 +24,8 @@ __all__ = [
     "FIGURES",
     "PAPER",
     "amplitude_at",
+    "growth_ratio",
+    "highpass",
     "measure_frequency",
     "pressure_sweep",
     "run",
@@ -32,8 +34,9 @@ __all__ = [
 ]
 
 #: the transient pressure oscillation of Fig 15 (kPa, Hz, t0, duration): 200 kPa, 80 Hz, 0.25 s;
-#: ASSUMED start 1.10 s so the burst spans the engagement (the paper does not give its timing)
-BURST: tuple[float, float, float, float] = (200.0, 80.0, 1.10, 0.25)
+#: ASSUMED start 0.95 s: it has died out just before the nominal 1.22 s engagement, as the paper
+#: implies ("the response ... is not large by the time the engagement point is reached", 3.3.2)
+BURST: tuple[float, float, float, float] = (200.0, 80.0, 0.95, 0.25)
 
 PAPER: dict[str, Any] = {
     "torque_phase_start": 0.45, "inertia_phase_start": 0.69, "lockup": 1.22, "ramp": 1.28,
@@ -83,6 +86,23 @@ def spectrum_peaks(x: np.ndarray, dt: float, n_peaks: int = 3, fmin: float = 5.0
         if len(out) >= n_peaks:
             break
     return out
+
+
+def highpass(x: np.ndarray, dt: float, f_cut: float = 50.0) -> np.ndarray:
+    """x with its content below f_cut removed (FFT, after a linear detrend)."""
+    x = np.asarray(x, float)
+    k = np.arange(x.size)
+    x = x - np.polyval(np.polyfit(k, x, 1), k)
+    X = np.fft.rfft(x)
+    X[np.fft.rfftfreq(x.size, dt) < f_cut] = 0.0
+    return np.fft.irfft(X, x.size)
+
+
+def growth_ratio(x: np.ndarray, dt: float, f_cut: float = 50.0) -> float:
+    """RMS of the last fifth over the first fifth of the high-passed signal (judder growth)."""
+    y = highpass(x, dt, f_cut)
+    n = max(y.size // 5, 10)
+    return float(np.sqrt(np.mean(y[-n:] ** 2)) / max(np.sqrt(np.mean(y[:n] ** 2)), 1e-300))
 
 
 def spectrum(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -185,13 +205,10 @@ def judder_run(dt: float = 5e-5, progress: Progress = None) -> dict[str, Any]:
                         progress)
         t_ip = float(rep.inertia_phase_start or 0.69)
         t_tp = float(rep.torque_phase_start or 0.45)
-        grid, ip = uniform(res, t_tp + 0.005, t_ip, dt)
+        _grid, ip = uniform(res, t_tp + 0.005, t_ip, dt)
         drum = ip(res.alpha[:, res.coord("drum")])
         hub = ip(res.alpha[:, res.coord("c1_hub")])
-        n = max(grid.size // 5, 10)
-        growth = {name: float(np.sqrt(np.mean(x[-n:] ** 2)) / max(np.sqrt(np.mean(x[:n] ** 2)),
-                                                                  1e-300))
-                  for name, x in (("drum", drum), ("hub", hub))}
+        growth = {name: growth_ratio(x, dt) for name, x in (("drum", drum), ("hub", hub))}
         out[curve] = {"report": rep.to_dict(), "torque_phase_window": [t_tp, t_ip],
                       "drum_peaks": spectrum_peaks(drum, dt, 4, fmin=50.0),
                       "hub_peaks": spectrum_peaks(hub, dt, 4, fmin=50.0),

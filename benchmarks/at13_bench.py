@@ -1,0 +1,146 @@
+"""Benchmark: the nominal 2.5 s 2-3 upshift of the 13-DOF powertrain (issue 4).
+
+Prints the engine's real-time factor (simulated / wall time, one process, one BLAS thread) with
+every transition located to <= ``--event-tol`` (default 1e-6 s, i.e. <= 1e-5 s), and the speed
+ratio against a scipy ``solve_ivp(method="BDF")`` run of the same model in the same process
+(:mod:`clutch_rig.powertrain.reference`: the same assembled equations, inputs and switching rule,
+events located by ``solve_ivp`` on its dense output) at matched accuracy.
+
+Accuracy matching: "truth" is BDF at rtol 1e-9.  The engine's error is the largest of (a) the
+event-time errors of the band slip and the C1 lock and (b) the largest turbine / C1-hub speed
+error on a 2 ms grid, expressed as a time via the slip rate at lock-up... -- to keep it simple and
+honest we report both error kinds separately and pick the loosest BDF rtol of a half-decade
+ladder whose event-time error AND speed error are both <= the engine's.  Times are the best of
+``--repeat`` runs.  Not a test: numbers depend on the machine and its load.
+
+    scripts/bench at13 [--dt 2.5e-4] [--repeat 3] [--json]
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ros2_ws" / "src" / "clutch_rig"))
+
+import numpy as np  # noqa: E402
+
+from clutch_rig.engine import Simulator  # noqa: E402
+from clutch_rig.powertrain.reference import solve_bdf  # noqa: E402
+from clutch_rig.powertrain.shift import ShiftOptions, build_shift  # noqa: E402
+
+T_END = 2.5
+GRID = 2e-3
+KEY_EVENTS = (("B1", "BREAK_AWAY"), ("C1", "LOCK"))
+
+
+def _key_times(events: list[tuple[float, str, str]]) -> dict[str, float]:
+    out = {}
+    for el, kind in KEY_EVENTS:
+        ts = [t for t, e, k in events if e == el and k == kind]
+        out[f"{el}_{kind}"] = ts[0] if ts else float("nan")
+    return out
+
+
+def engine_run(dt: float, event_tol: float, record: bool) -> tuple[Simulator, float]:
+    setup = build_shift(ShiftOptions(dt=dt, event_tol=event_tol, record=record, t_end=T_END))
+    sim = Simulator(setup.network, setup.solver)
+    t0 = time.perf_counter()
+    sim.advance(T_END)
+    return sim, time.perf_counter() - t0
+
+
+def _engine_grid(sim: Simulator, grid: np.ndarray) -> np.ndarray:
+    res = sim.result()
+    t = res.t
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    return np.column_stack([np.interp(grid, t[keep], res.omega[keep, k])
+                            for k in range(res.omega.shape[1])])
+
+
+def run_benchmark(dt: float = 2.5e-4, event_tol: float = 1e-6, repeat: int = 3
+                  ) -> dict[str, Any]:
+    setup = build_shift(ShiftOptions(t_end=T_END))
+    net = setup.network
+    names = net.coordinate_names
+    cols = [names.index("turbine"), names.index("c1_hub")]
+    grid = np.arange(0.0, T_END - 1e-9, GRID)
+    truth = solve_bdf(net, T_END, rtol=1e-9, atol=1e-11, t_eval=grid)
+    t_truth = _key_times(list(truth.events))
+    w_truth = truth.X_grid[:, len(names):][:, cols]
+
+    # ---- engine: accuracy (recorded run) and speed (best of repeat, not recording) ----------
+    sim, _ = engine_run(dt, event_tol, record=True)
+    ev = [(e.time, e.element, e.kind.value) for e in sim.events]
+    t_eng = _key_times(ev)
+    eng_event_err = max(abs(t_eng[k] - t_truth[k]) for k in t_truth)
+    eng_speed_err = float(np.max(np.abs(_engine_grid(sim, grid)[:, cols] - w_truth)))
+    walls = [engine_run(dt, event_tol, record=False)[1] for _ in range(repeat)]
+    eng_wall = min(walls)
+
+    # ---- BDF ladder at matched accuracy ------------------------------------------------------
+    chosen = None
+    ladder = []
+    for rtol in (1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8):
+        r = solve_bdf(net, T_END, rtol=rtol, atol=rtol * 1e-2, t_eval=grid)
+        tb = _key_times(list(r.events))
+        e_ev = max(abs(tb[k] - t_truth[k]) for k in t_truth)
+        e_sp = float(np.max(np.abs(r.X_grid[:, len(names):][:, cols] - w_truth)))
+        ladder.append({"rtol": rtol, "event_err_s": e_ev, "speed_err_rad_s": e_sp,
+                       "wall_s": r.wall, "nfev": r.nfev, "restarts": r.restarts})
+        if e_ev <= max(eng_event_err, 1e-9) and e_sp <= eng_speed_err:
+            chosen = rtol
+            break
+    if chosen is None:
+        chosen = ladder[-1]["rtol"]
+    bdf_walls = [solve_bdf(net, T_END, rtol=chosen, atol=chosen * 1e-2).wall
+                 for _ in range(repeat)]
+    bdf_wall = min(bdf_walls)
+    return {
+        "model": "at13 nominal 2-3 shift", "t_end_s": T_END, "engine_dt_s": dt,
+        "event_tol_s": event_tol, "engine_wall_s": eng_wall,
+        "real_time_factor": T_END / eng_wall,
+        "engine_event_err_s": eng_event_err, "engine_speed_err_rad_s": eng_speed_err,
+        "engine_events": t_eng, "truth_events": t_truth,
+        "bdf_rtol": chosen, "bdf_wall_s": bdf_wall, "speed_ratio_vs_bdf": bdf_wall / eng_wall,
+        "bdf_ladder": ladder,
+        "targets": {"real_time_factor": 10.0, "speed_ratio_vs_bdf": 20.0},
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dt", type=float, default=2.5e-4)
+    ap.add_argument("--event-tol", type=float, default=1e-6)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    r = run_benchmark(a.dt, a.event_tol, a.repeat)
+    if a.json:
+        print(json.dumps(r, indent=1))
+        return 0
+    print(f"at13 nominal 2-3 shift, {T_END} s simulated, engine dt {a.dt:g} s, events located to "
+          f"{a.event_tol:g} s")
+    print(f"  engine: wall {r['engine_wall_s']:.3f} s -> real-time factor "
+          f"{r['real_time_factor']:.1f}x (target >= 10x)")
+    print(f"  engine error vs BDF rtol 1e-9: events {r['engine_event_err_s']:.2e} s, "
+          f"speeds {r['engine_speed_err_rad_s']:.2e} rad/s")
+    print(f"  BDF at matched accuracy (rtol {r['bdf_rtol']:g}): wall {r['bdf_wall_s']:.3f} s -> "
+          f"engine is {r['speed_ratio_vs_bdf']:.1f}x faster (target >= 20x)")
+    for row in r["bdf_ladder"]:
+        print(f"    BDF rtol {row['rtol']:.0e}: event err {row['event_err_s']:.2e} s, speed err "
+              f"{row['speed_err_rad_s']:.2e} rad/s, wall {row['wall_s']:.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
