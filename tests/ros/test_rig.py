@@ -154,3 +154,62 @@ def test_divergence_stops_with_clear_error(spawn, python, tmp_path: Path) -> Non
     assert s["diagnostics"]["status"].startswith("diverged")
     assert s["all_finite"]
     assert math.isfinite(s["max_sim_time"]) and s["max_sim_time"] < 5.0
+
+
+def test_faster_than_real_time_publishes_clock(spawn, python) -> None:
+    """real_time_factor 0 runs unpaced; a use_sim_time node's clock follows /clock."""
+    follower = spawn(python, PEERS / "clock_follower.py", "60")
+    sim = spawn(SIM, *ros_args(real_time_factor=0.0, duration=1.0))
+    out, err = finish(follower, 90)
+    sim.terminate()
+    finish(sim)
+    st = json.loads(out)
+    assert st["status"] == "finished", err[-2000:]
+    assert st["clock_msgs"] > 100 and st["monotonic"]
+    # the sim stops advancing at duration = 1.0 s but keeps publishing its (frozen) clock
+    assert st["last_clock"] == pytest.approx(1.0, abs=2e-3)
+    assert st["node_time_at_end"] == pytest.approx(st["last_clock"], abs=2e-3)
+
+
+def test_parameter_file_and_services(spawn, python, ros_domain_env) -> None:
+    """The shipped params/sim.yaml loads; ~/start_shift starts the run and ~/reset restores the
+    initial state (sim time 0, waiting for start_shift)."""
+    params = INSTALL / "clutch_rig" / "share" / "clutch_rig" / "params" / "sim.yaml"
+    assert params.is_file()
+    sim = spawn(SIM, "--ros-args", "--params-file", params, "-p", "auto_start:=false")
+    code = r'''
+import json, time, rclpy
+from std_srvs.srv import Trigger
+from clutch_msgs.msg import PowertrainState
+from rclpy.qos import qos_profile_sensor_data
+rclpy.init(); n = rclpy.create_node("service_caller")
+last = {}
+n.create_subscription(PowertrainState, "/clutch_rig/state",
+                      lambda m: last.update(t=m.sim_time, phase=m.phase), qos_profile_sensor_data)
+def call(name):
+    c = n.create_client(Trigger, f"/clutch_rig/clutch_rig_sim/{name}")
+    assert c.wait_for_service(timeout_sec=30)
+    f = c.call_async(Trigger.Request()); rclpy.spin_until_future_complete(n, f, timeout_sec=30)
+    return f.result().success
+def watch(seconds):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        rclpy.spin_once(n, timeout_sec=0.02)
+    return dict(last)
+end = time.monotonic() + 30
+while "t" not in last and time.monotonic() < end:
+    rclpy.spin_once(n, timeout_sec=0.05)
+out = {"before": watch(1.0)}
+out["start_ok"] = call("start_shift"); out["running"] = watch(1.0)
+out["reset_ok"] = call("reset"); out["after_reset"] = watch(1.0)
+print(json.dumps(out)); rclpy.shutdown()
+'''
+    r = subprocess.run([python, "-c", code], env=ros_domain_env, capture_output=True, text=True,
+                       timeout=120)
+    sim.terminate()
+    finish(sim)
+    assert r.returncode == 0, r.stderr[-2000:]
+    st = json.loads(r.stdout)
+    assert st["before"]["t"] == 0.0  # waiting for start_shift: frozen at the initial state
+    assert st["start_ok"] and st["running"]["t"] > 0.2
+    assert st["reset_ok"] and st["after_reset"]["t"] == 0.0 and st["after_reset"]["phase"] == 0

@@ -243,15 +243,19 @@ class SimNode(Node):
                             self._finished = True
                             self._status = "finished"
                             self.get_logger().info(f"finished at sim time {state.t:.4f} s")
+                        idle = False
                     else:
                         self._drain_commands()  # keep the intake empty while idle
-                        events = []
+                        state, events, idle = self._runtime.sim.state, [], True
                 if not self.context.ok():
                     return
                 self._publish(state, events)
                 work = time.perf_counter() - t0
-                missed = clock.wait()
-                self._stats.record(work, missed)
+                if idle:  # waiting or finished: publish at the nominal rate, nothing to keep up
+                    time.sleep(self._period)
+                    clock.restart()
+                else:
+                    self._stats.record(work, clock.wait())
                 k += 1
                 if k % self._diag_every == 0 or (self._finished and self._exit_on_finish):
                     self._publish_diagnostics(state.t)
@@ -320,8 +324,7 @@ class SimNode(Node):
                 f"(Tint {ev.tint:.1f} N m, Tst {ev.tst:.1f} N m)")
 
         clk = Clock()
-        sec = int(state.t)
-        clk.clock.sec, clk.clock.nanosec = sec, round((state.t - sec) * 1e9) % 1_000_000_000
+        clk.clock.sec, clk.clock.nanosec = divmod(round(state.t * 1e9), 1_000_000_000)
         self._pub_clock.publish(clk)
 
     def _publish_diagnostics(self, sim_time: float) -> None:
