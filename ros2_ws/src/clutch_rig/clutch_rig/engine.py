@@ -603,10 +603,17 @@ class Simulator:
                 d = self._dir[j]
                 s1 = d * (w1[el.ia] - (w1[ib] if ib >= 0 else 0.0))
                 if not self._armed[j]:
+                    # just broken away / reversed: the slip starts at ~0 (within the event
+                    # tolerance, possibly a hair on the old side); re-lock only if it moves the
+                    # wrong way beyond arm_slip
                     if s1 > self.options.arm_slip:
                         self._armed[j] = True
                     elif s1 < -self.options.arm_slip:
-                        cands.append(("lock", j))
+                        if w0 is None:
+                            w0 = X0[n:].tolist()
+                        s0 = d * (w0[el.ia] - (w0[ib] if ib >= 0 else 0.0))
+                        if s1 < s0:
+                            cands.append(("lock", j))
                     continue
                 if s1 <= 0.0:
                     cands.append(("lock", j))
@@ -762,6 +769,16 @@ class Simulator:
                 return self._event_gd(kind, j, X, u, Fs, list(tst), a0, du, dtst)
 
             g0, dg0 = fg(0.0)
+            lo = 0.0
+            if g0 >= 0.0 and kind == "lock" and not self._armed[j]:
+                # just broken away / reversed: the slip sits at ~0, possibly a hair on the old
+                # side; a re-crossing later in the step is what was flagged
+                lo = min(0.5 * h, max(1e3 * tol, 1e-4 * h))
+                g_lo, _ = fg(lo)
+                if g_lo < 0.0:
+                    g0 = g_lo
+                else:
+                    lo = 0.0
             if g0 >= 0.0:
                 roots.append((0.0, kind, j))
                 continue
@@ -778,8 +795,8 @@ class Simulator:
                     continue
                 hi, g1 = s_m * h, gm
             guess = _hermite_first_root(g0, dg0 * h, g1_full, dg1 * h, hi / h) * h
-            tau = _newton_bracket(fg, 0.0, hi, g0, g1, guess, tol,
-                                  self.options.max_event_iterations)
+            tau = _newton_bracket(fg, lo, hi, g0, g1, guess, tol,
+                                  self.options.max_event_iterations, exact=(kind == "lock"))
             roots.append((tau, kind, j))
         if not roots:
             # false alarm of the interior checks: accept the full step
@@ -968,17 +985,22 @@ def _hermite_first_root(y0: float, m0: float, y1: float, m1: float, s_hi: float)
 
 
 def _newton_bracket(fg: Callable[[float], tuple[float, float]], a: float, b: float, fa: float,
-                    fb: float, x: float, tol: float, max_iter: int) -> float:
+                    fb: float, x: float, tol: float, max_iter: int, exact: bool = True) -> float:
     """Safeguarded Newton on a bracket (fa < 0 <= fb); returns a point within tol of the root
-    (an evaluated one when Newton has converged)."""
+    (an evaluated one when Newton has converged).  With ``exact=False`` the derivative is only
+    an estimate: it is used for the first step, then secants through evaluated points."""
     if not (a < x < b):
         x = 0.5 * (a + b)
+    prev: tuple[float, float] | None = None
     for _ in range(max_iter):
         gx, dgx = fg(x)
         if gx >= 0.0:
             b, fb = x, gx
         else:
             a, fa = x, gx
+        if not exact and prev is not None and prev[0] != x and prev[1] != gx:
+            dgx = (gx - prev[1]) / (x - prev[0])
+        prev = (x, gx)
         if dgx != 0.0 and math.isfinite(dgx):
             xn = x - gx / dgx
         else:
