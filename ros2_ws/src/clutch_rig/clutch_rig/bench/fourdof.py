@@ -80,7 +80,7 @@ def run_benchmark(t_end: float = 1.0, dt: float = 2e-3, repeat: int = 5,
     x0 = initial_state(assemble(net))
     force = net.friction("clutch").normal_force
     params = FourDofParams()
-    ladder = [10 ** (-k / 2) for k in range(8, 19)]  # 1e-4 ... 1e-9
+    ladder = [10 ** (-k / 2) for k in range(8, 21)]  # 1e-4 ... 1e-10
     chosen = None
     tried = []
     for rtol in ladder:
@@ -91,8 +91,9 @@ def run_benchmark(t_end: float = 1.0, dt: float = 2e-3, repeat: int = 5,
         if err <= err_engine and ev is not None and (ev_engine is None or ev <= 10 * ev_engine):
             chosen = rtol
             break
-    if chosen is None:
-        raise RuntimeError("no BDF tolerance matched the engine's accuracy")
+    matched = chosen is not None
+    if chosen is None:  # BDF cannot reach the engine's accuracy: compare with its tightest run
+        chosen = ladder[-1]
     bres, bwall, bcpu = _best(
         lambda: run_bdf(x0, t_end, force, params, rtol=chosen, atol=1e-2 * chosen),
         max(1, repeat // 2))
@@ -107,6 +108,7 @@ def run_benchmark(t_end: float = 1.0, dt: float = 2e-3, repeat: int = 5,
                 "real_time_factor": t_end / bwall, "max_speed_error_rad_s": err_bdf,
                 "nfev": bres.nfev, "events": len(bres.events), "ladder": tried},
         "speed_ratio_vs_bdf": bwall / wall,
+        "bdf_matched_accuracy": matched,
         "reference": "engine at dt = 2.5e-5 s (2nd-order convergent; BDF rtol 1e-8 agrees)",
     }
 
@@ -131,7 +133,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"BDF rtol={b['rtol']:.1e}: {b['wall_s'] * 1e3:7.1f} ms wall ({b['cpu_s'] * 1e3:.1f} ms "
           f"CPU), real-time factor {b['real_time_factor']:6.1f}x, max speed error "
           f"{b['max_speed_error_rad_s']:.3g} rad/s")
-    print(f"speed ratio engine / BDF at matched accuracy: {r['speed_ratio_vs_bdf']:.1f}x")
+    if r["bdf_matched_accuracy"]:
+        print(f"speed ratio engine / BDF at matched accuracy: {r['speed_ratio_vs_bdf']:.1f}x")
+    else:
+        print(f"BDF never reached the engine's accuracy; ratio against its tightest rtol "
+              f"(a lower bound): {r['speed_ratio_vs_bdf']:.1f}x")
     return 0
 
 
