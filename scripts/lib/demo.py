@@ -112,7 +112,7 @@ def main() -> int:
         return 1
     say("analysing the bag")
     analysis = out / "analysis"
-    rc = subprocess.run([sys.executable, "-m", "clutch_rig.bag.analyze", str(bag), "--out",
+    rc = subprocess.run([sys.executable, "-m", "clutch_rig.cli", "analyze", str(bag), "--out",
                          str(analysis)], env=env).returncode
     if rc != 0:
         return rc

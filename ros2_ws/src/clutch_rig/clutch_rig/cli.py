@@ -16,7 +16,7 @@ from .errors import ClutchRigError
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
-COMMANDS: tuple[str, ...] = ("stability", "simulate", "study")
+COMMANDS: tuple[str, ...] = ("stability", "simulate", "study", "modes", "shift", "analyze")
 
 
 def build_parser() -> argparse.ArgumentParser:
