@@ -29,7 +29,7 @@ def test_analyze_outputs(bag: Path, tmp_path: Path, capsys: pytest.CaptureFixtur
         png = Path(doc["plots"][name])
         assert png.is_file() and png.stat().st_size > 20_000, name
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert [p["phase"] for p in doc["phases"]] == [1, 2, 3, 4]
+    assert [p["phase"] for p in doc["phases"]] == [0, 1, 2, 3]
     starts = [p["start"] for p in doc["phases"]]
     assert starts[1:] == pytest.approx(
         [synthetic.T_TORQUE, synthetic.T_INERTIA, synthetic.T_LOCK], abs=1.5e-3)
@@ -64,7 +64,7 @@ def test_analyze_truncated_bag(bag: Path, tmp_path: Path) -> None:
     assert doc["bag"]["truncated"] and not doc["bag"]["complete"]
     assert doc["plots"]["shaft_velocities"]
     assert any("truncated" in n for n in doc["notes"])
-    assert doc["phases"][0]["phase"] == 1
+    assert doc["phases"][0]["phase"] == 0
 
 
 def test_analyze_missing_file(tmp_path: Path) -> None:

@@ -115,7 +115,7 @@ def test_round_trip_sigint_complete(spawn, python, tmp_path: Path) -> None:
 
     # The analysis works on what the recorder wrote.
     doc = analyze.analyze(bag, tmp_path / "analysis")
-    assert doc["bag"]["complete"] and [p["phase"] for p in doc["phases"]] == [1, 2, 3, 4]
+    assert doc["bag"]["complete"] and [p["phase"] for p in doc["phases"]] == [0, 1, 2, 3]
     lock = next(e for e in doc["events"] if e["kind"] == "LOCK")
     assert lock["element"] == "C1" and lock["sim_time"] == pytest.approx(synthetic.T_LOCK)
     assert doc["judder"][0]["dominant_frequencies"][0]["hz"] == pytest.approx(12.0, abs=0.5)
@@ -189,7 +189,7 @@ def test_sigkill_loses_at_most_last_second(spawn, python, tmp_path: Path) -> Non
     # The analysis works on the crash-cut bag too.
     doc = analyze.analyze(bag, tmp_path / "analysis")
     assert doc["bag"]["truncated"] and doc["plots"]["shaft_velocities"]
-    assert [p["phase"] for p in doc["phases"]][:4] == [1, 2, 3, 4]
+    assert [p["phase"] for p in doc["phases"]][:4] == [0, 1, 2, 3]
     assert any(e["kind"] == "LOCK" for e in doc["events"])
 
 

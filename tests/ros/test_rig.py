@@ -46,6 +46,17 @@ def finish(proc: subprocess.Popen[str], timeout: float = 30) -> tuple[str, str]:
         return proc.communicate()
 
 
+def start_paused_sim(spawn, python, n_subscribers: int, *args: str,
+                     topic: str = "/clutch_rig/state") -> subprocess.Popen[str]:
+    """The sim waits for ~/start_shift; it is called once the test's own subscribers of the
+    state topic (probes, controllers) are connected, so none of them misses the start."""
+    sim = spawn(SIM, *args, "-p", "auto_start:=false")
+    starter = spawn(python, PEERS / "start_when_ready.py", str(n_subscribers), "60", topic)
+    _o, err = finish(starter, 90)
+    assert starter.returncode == 0, err
+    return sim
+
+
 def test_installed_executables_are_where_ros2_run_looks() -> None:
     for exe in (SIM, CONTROLLER, LIB / "record", LIB / "replay"):
         assert exe.is_file() and exe.stat().st_mode & 0o111, exe
@@ -59,7 +70,7 @@ def test_shift_sequence_matches_offline_run(spawn, python, tmp_path: Path, ros_d
     out = tmp_path / "probe.json"
     probe = spawn(python, PEERS / "state_probe.py", out, "60")
     controller = spawn(CONTROLLER)
-    sim = spawn(SIM, *ros_args(duration=2.5, auto_start=True))
+    sim = start_paused_sim(spawn, python, 2, *ros_args(duration=2.5))
     finish(probe, 90)
     s = json.loads(out.read_text())
     sim.terminate()
@@ -86,7 +97,8 @@ def test_shift_sequence_matches_offline_run(spawn, python, tmp_path: Path, ros_d
 def test_hil_outside_controller_is_followed(spawn, python, tmp_path: Path) -> None:
     out = tmp_path / "hil.json"
     hil = spawn(python, PEERS / "hil_controller.py", out, "60")
-    sim = spawn(SIM, *ros_args(duration=2.0, command_timeout=0.0))
+    sim = start_paused_sim(spawn, python, 1, *ros_args(duration=2.0, command_timeout=0.0),
+                           topic="/clutch_rig/friction")
     finish(hil, 90)
     sim.terminate()
     finish(sim)
@@ -107,7 +119,7 @@ def test_fuzzed_commands_are_rejected_and_counted(spawn, python, tmp_path: Path)
     fuzz_out, probe_out = tmp_path / "fuzz.json", tmp_path / "probe.json"
     stop = tmp_path / "stop"
     probe = spawn(python, PEERS / "state_probe.py", probe_out, "90", stop)
-    sim = spawn(SIM, *ros_args(duration=8.0, command_timeout=0.5))
+    sim = start_paused_sim(spawn, python, 1, *ros_args(duration=8.0, command_timeout=0.5))
     fuzz = spawn(python, PEERS / "fuzz_commands.py", "10000", fuzz_out)
     _fo, fuzz_err = finish(fuzz, 60)
     assert fuzz.returncode == 0, fuzz_err[-2000:]
@@ -145,7 +157,7 @@ def test_divergence_stops_with_clear_error(spawn, python, tmp_path: Path) -> Non
     path.write_text(yaml.safe_dump(cfg))
     out = tmp_path / "probe.json"
     probe = spawn(python, PEERS / "state_probe.py", out, "40")
-    sim = spawn(SIM, *ros_args(model=str(path), duration=5.0))
+    sim = start_paused_sim(spawn, python, 1, *ros_args(model=str(path), duration=5.0))
     _o, err = finish(sim, 60)
     finish(probe, 60)
     s = json.loads(out.read_text())
@@ -159,7 +171,7 @@ def test_divergence_stops_with_clear_error(spawn, python, tmp_path: Path) -> Non
 def test_faster_than_real_time_publishes_clock(spawn, python) -> None:
     """real_time_factor 0 runs unpaced; a use_sim_time node's clock follows /clock."""
     follower = spawn(python, PEERS / "clock_follower.py", "60")
-    sim = spawn(SIM, *ros_args(real_time_factor=0.0, duration=1.0))
+    sim = spawn(SIM, *ros_args(real_time_factor=0.0, duration=1.0))  # follower needs no start
     out, err = finish(follower, 90)
     sim.terminate()
     finish(sim)

@@ -13,6 +13,7 @@ import time
 
 import rclpy
 from clutch_msgs.msg import ApplyPressureCommand, TurbineTorqueCommand
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
@@ -61,7 +62,9 @@ def main() -> int:
                 delay = t_next - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-        time.sleep(1.0)  # let reliable delivery finish
+        # reliable delivery: every command must reach the sim before this process goes away
+        for pub in (pub_p, pub_t):
+            pub.wait_for_all_acked(Duration(seconds=30))
         node.destroy_node()
     with open(out_path, "w") as fh:
         json.dump(sent, fh)

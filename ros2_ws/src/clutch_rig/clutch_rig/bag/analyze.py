@@ -36,7 +36,9 @@ T_STATE = "clutch_msgs/msg/PowertrainState"
 T_FRICTION = "clutch_msgs/msg/FrictionElementStates"
 T_EVENT = "clutch_msgs/msg/StickSlipEvent"
 
-PHASE_NAMES = {0: "unknown", 1: "2nd gear", 2: "torque phase", 3: "inertia phase", 4: "3rd gear"}
+# clutch_msgs/PowertrainState PHASE_* constants (= clutch_rig.powertrain.shift.Phase)
+PHASE_NAMES = {0: "2nd gear", 1: "torque phase", 2: "inertia phase", 3: "3rd gear", 4: "neutral",
+               5: "tie-up", 255: "unknown"}
 EVENT_NAMES = {0: "LOCK", 1: "BREAK_AWAY", 2: "OPEN", 3: "CLOSE", 4: "REVERSAL"}
 ELEMENT_STATES = {0: "STUCK", 1: "SLIPPING", 2: "OPEN"}
 STUCK, SLIPPING = 0, 1
