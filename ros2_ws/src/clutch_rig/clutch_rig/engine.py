@@ -174,7 +174,7 @@ class _Elem:
     """Precomputed per-element data for the hot loop."""
 
     __slots__ = ("area", "b", "capacity", "col", "dcap", "friction", "ia", "ib", "mu_s", "name",
-                 "profile")
+                 "pa", "pb", "profile")
 
     def __init__(self, asm: Assembly, j: int) -> None:
         e = asm.network.frictions[j]
@@ -190,6 +190,9 @@ class _Elem:
         self.mu_s = max(e.static_mu, e.friction(0.0))
         self.profile = e.normal_force
         self.area = e.area
+        # positions of the element's nodes in the engine's list of input-relevant speeds
+        self.pa = -1
+        self.pb = -1
 
 
 class Simulator:
@@ -212,6 +215,22 @@ class Simulator:
         self._elems = [_Elem(asm, j) for j in range(len(network.frictions))]
         self._src = [(j, network.index(s.node), s.gain, s.model, isinstance(s.model, SpeedTable))
                      for j, s in enumerate(network.sources)]
+        # the speeds the inputs can depend on (speed-table nodes, element nodes), in a fixed
+        # order: the predictor of a step evaluates only these rows of the propagated state
+        rows = sorted({node for _, node, _, _, speed in self._src if speed}
+                      | {el.ia for el in self._elems}
+                      | {el.ib for el in self._elems if el.ib >= 0})
+        pos = {node: i for i, node in enumerate(rows)}
+        for el in self._elems:
+            el.pa = pos[el.ia]
+            el.pb = pos[el.ib] if el.ib >= 0 else -1
+        self._rows_x = np.array([asm.n + r for r in rows], dtype=np.intp)
+        self._nrows = len(rows)
+        self._src_w = [(j, pos.get(node, -1), gain, model, speed)
+                       for j, node, gain, model, speed in self._src]
+        n2, m = 2 * asm.n, asm.m
+        self._zu = np.zeros(3 * m)  # [u0; u_mid; u1] of the quadratic hold
+        self._zero_x = np.zeros(n2)
         self._input_of: dict[str, tuple[str, int]] = {}
         for j, e in enumerate(network.frictions):
             self._input_of[e.input_name] = ("element", j)
@@ -403,17 +422,22 @@ class Simulator:
 
     def _inputs(self, t: float, X: np.ndarray) -> tuple[np.ndarray, list[float], list[float]]:
         """u(t, X), the normal forces and the holding torques for the current modes."""
-        n = self._n
-        free = self._state_free
-        w = None if free else X[n:].tolist()
+        w = None if self._state_free else X[self._rows_x].tolist()
+        u, Fs, tst = self._inputs_w(t, w)
+        return np.array(u), Fs, tst
+
+    def _inputs_w(self, t: float, w: list[float] | None
+                  ) -> tuple[list[float], list[float], list[float]]:
+        """u(t, X) (as a list), forces and holding torques from the input-relevant speeds ``w``
+        (the rows ``_rows_x`` of X; None when the inputs do not depend on the state)."""
         u = [0.0] * self._m
         ovs = self._ovr_src
-        for j, node, gain, model, speed in self._src:
+        for j, pos, gain, model, speed in self._src_w:
             ov = ovs[j]
             if ov is not None:
                 u[j] = gain * ov
             elif speed:
-                u[j] = gain * model(w[node])  # type: ignore[index]
+                u[j] = gain * model(w[pos])  # type: ignore[index]
             else:
                 u[j] = gain * model(t)
         Fs = []
@@ -428,32 +452,29 @@ class Simulator:
             m = mode[j]
             if m == SLIPPING:
                 d = dirs[j]
-                if free:
+                if w is None:
                     sd = 0.0
                 else:
-                    ib = el.ib
-                    sd = d * (w[el.ia] - (w[ib] if ib >= 0 else 0.0))  # type: ignore[index]
+                    pb = el.pb
+                    sd = d * (w[el.pa] - (w[pb] if pb >= 0 else 0.0))
                 u[el.col] = d * el.capacity(el.friction(sd if sd > 0.0 else 0.0), F, d)
                 tst.append(el.capacity(el.mu_s, F, d))
             elif m == STUCK:
                 tst.append(-1.0)  # filled by _holding once Tint is known
             else:
                 tst.append(0.0)
-        return np.array(u), Fs, tst
+        return u, Fs, tst
 
-    def _u_only(self, t: float, X: np.ndarray) -> np.ndarray:
-        """u(t, X) alone (the midpoint input of the quadratic hold)."""
-        n = self._n
-        free = self._state_free
-        w = None if free else X[n:].tolist()
+    def _u_only_w(self, t: float, w: list[float] | None) -> list[float]:
+        """u(t, X) alone (the midpoint input of the quadratic hold), as a list."""
         u = [0.0] * self._m
         ovs = self._ovr_src
-        for j, node, gain, model, speed in self._src:
+        for j, pos, gain, model, speed in self._src_w:
             ov = ovs[j]
             if ov is not None:
                 u[j] = gain * ov
             elif speed:
-                u[j] = gain * model(w[node])  # type: ignore[index]
+                u[j] = gain * model(w[pos])  # type: ignore[index]
             else:
                 u[j] = gain * model(t)
         mode, dirs, ove = self._mode, self._dir, self._ovr_elem
@@ -465,13 +486,13 @@ class Simulator:
             if el.area is not None:
                 F *= el.area
             d = dirs[j]
-            if free:
+            if w is None:
                 sd = 0.0
             else:
-                ib = el.ib
-                sd = d * (w[el.ia] - (w[ib] if ib >= 0 else 0.0))  # type: ignore[index]
+                pb = el.pb
+                sd = d * (w[el.pa] - (w[pb] if pb >= 0 else 0.0))
             u[el.col] = d * el.capacity(el.friction(sd if sd > 0.0 else 0.0), F, d)
-        return np.array(u)
+        return u
 
     def _holding(self, tint: np.ndarray, Fs: list[float], tst: list[float]) -> None:
         for k, j in enumerate(self._cfg.stuck_order):
@@ -484,7 +505,7 @@ class Simulator:
         if not cfg.stuck_order:
             return np.zeros(0)
         if self.options.tint_method == "exact":
-            return cfg.tint_x @ X + cfg.tint_u @ u
+            return cfg.tint_x.dot(X) + cfg.tint_u.dot(u)
         p = self._pk @ X + self.asm.S @ u
         J = self.asm.J
         out = np.empty(len(cfg.stuck_order))
@@ -503,7 +524,7 @@ class Simulator:
         u, Fs, tst = self._inputs(self.t, self._X)
         self._u, self._F = u, Fs
         cfg = self._cfg
-        self._alpha: np.ndarray | None = cfg.acc_x @ self._X + cfg.acc_u @ u
+        self._alpha: np.ndarray | None = cfg.acc_x.dot(self._X) + cfg.acc_u.dot(u)
         ap = getattr(self, "_alpha_prev", None)
         if ap is None:
             ap = self._alpha
@@ -538,33 +559,35 @@ class Simulator:
         a = self._alpha
         if a is None:
             cfg = self._cfg
-            a = cfg.acc_x @ self._X + cfg.acc_u @ self._u
+            a = cfg.acc_x.dot(self._X) + cfg.acc_u.dot(self._u)
             self._alpha = a
         return a
 
     def _trial(self, X0: np.ndarray, u0: np.ndarray, t0: float, h: float, prop: Propagator
                ) -> tuple[np.ndarray, np.ndarray, list[float], list[float], np.ndarray]:
         """One step: predictor with u frozen, inputs at the end (and midpoint), corrector with
-        the linear (or quadratic) hold; returns X1, u1, forces, holding torques, u_mid."""
-        if self._state_free:
-            # inputs independent of the state in this configuration: no predictor needed
-            u1, Fs, tst = self._inputs(t0 + h, X0)
+        the linear (or quadratic) hold; returns X1, u1, forces, holding torques, u_mid.
+
+        The arithmetic is that of ``Xp = P X0 + Q1 u0``, ``X1 = Xp + Rc [u0; um; u1]`` (or
+        ``+ Q2 (u1 - u0)``), in this order; only the speeds the inputs depend on are read from
+        the predicted state."""
+        Xp = prop.P.dot(X0) + prop.Q1.dot(u0)
+        wp: list[float] | None = None
+        wm: list[float] | None = None
+        if not self._state_free:
+            rows = self._rows_x
+            wp = Xp[rows].tolist()
             if self._quad:
-                um = self._u_only(t0 + 0.5 * h, X0)
-                X1 = prop.P @ X0 + prop.Q1 @ u0 + prop.Rc @ np.concatenate((u0, um, u1))
-            else:
-                um = 0.5 * (u0 + u1)
-                X1 = prop.P @ X0 + prop.Q1 @ u0 + prop.Q2 @ (u1 - u0)
-            return X1, u1, Fs, tst, um
-        Xp = prop.P @ X0 + prop.Q1 @ u0
-        u1, Fs, tst = self._inputs(t0 + h, Xp)
+                wm = [0.5 * (a + b) for a, b in zip(X0[rows].tolist(), wp, strict=True)]
+        u1l, Fs, tst = self._inputs_w(t0 + h, wp)
         if self._quad:
-            um = self._u_only(t0 + 0.5 * h, 0.5 * (X0 + Xp))
-            X1 = Xp + prop.Rc @ np.concatenate((u0, um, u1))
-        else:
-            um = 0.5 * (u0 + u1)
-            X1 = Xp + prop.Q2 @ (u1 - u0)
-        return X1, u1, Fs, tst, um
+            uml = self._u_only_w(t0 + 0.5 * h, wm)
+            zu = self._zu
+            zu[:self._m] = u0
+            zu[self._m:] = uml + u1l
+            return Xp + prop.Rc.dot(zu), np.array(u1l), Fs, tst, np.array(uml)
+        u1 = np.array(u1l)
+        return Xp + prop.Q2.dot(u1 - u0), u1, Fs, tst, 0.5 * (u0 + u1)
 
     def _step(self, h: float, t_end: float | None = None) -> None:
         n = self._n
@@ -578,7 +601,7 @@ class Simulator:
         if paper:
             if a0 is None:
                 a0 = self._acc()
-            a1 = cfg.acc_x @ X1 + cfg.acc_u @ u1
+            a1 = cfg.acc_x.dot(X1) + cfg.acc_u.dot(u1)
         if stuck_order:
             tint1 = self._tint(X1, u1, a0)  # type: ignore[arg-type]
             self._holding(tint1, Fs1, tst1)
@@ -629,7 +652,7 @@ class Simulator:
                 if ds0 >= 0.0 or s1 > s0 - ds0 * h:
                     continue  # no dip possible: slip rising at start, or end above the tangent
                 if a1 is None:
-                    a1 = cfg.acc_x @ X1 + cfg.acc_u @ u1
+                    a1 = cfg.acc_x.dot(X1) + cfg.acc_u.dot(u1)
                 ds1 = d * float(a1[el.ia] - (a1[ib] if ib >= 0 else 0.0))
                 if ds1 > 0.0 and _hermite_min(s0, ds0 * h, s1, ds1 * h) < 0.0:
                     cands.append(("lock", j))
@@ -655,7 +678,7 @@ class Simulator:
                 if a0 is None:
                     a0 = self._acc()
                 if a1 is None:
-                    a1 = cfg.acc_x @ X1 + cfg.acc_u @ u1
+                    a1 = cfg.acc_x.dot(X1) + cfg.acc_u.dot(u1)
                 dT1 = float(tx[:n] @ X1[n:] + tx[n:] @ a1 + tu @ du)
                 dT0 = float(tx[:n] @ X0[n:] + tx[n:] @ a0 + tu @ du)
                 dst = (tst1[j] - self._tst[j]) / h
@@ -677,8 +700,8 @@ class Simulator:
     def _accept(self, t: float, X: np.ndarray, u: np.ndarray, Fs: list[float], tst: list[float],
                 a: np.ndarray | None, tint: np.ndarray, a_prev: np.ndarray | None,
                 um: np.ndarray) -> None:
-        xx = float(np.abs(X).max())  # NaN / inf propagate, no overflow possible
-        if not math.isfinite(xx):
+        # 0 * x is 0 for every finite x and NaN for inf / NaN: one cheap finiteness test
+        if not math.isfinite(X.dot(self._zero_x)):
             raise SolverDivergence(f"non-finite state at t={t:.9g} s")
         self.t = float(t)
         self._X, self._u, self._F, self._tst = X, u, Fs, tst
@@ -709,7 +732,7 @@ class Simulator:
         el = self._elems[j]
         n = self._n
         cfg = self._cfg
-        alpha = cfg.acc_x @ X + cfg.acc_u @ u
+        alpha = cfg.acc_x.dot(X) + cfg.acc_u.dot(u)
         d = self._dir[j]
         if kind == "lock":
             s = d * (X[n + el.ia] - (X[n + el.ib] if el.ib >= 0 else 0.0))
