@@ -104,16 +104,21 @@ class TabulatedMu:
             raise ConfigError("tabulated friction slip values must be strictly increasing")
         if any(m < 0 for m in self.mu):
             raise ConfigError("friction coefficients must be >= 0")
+        # interval differences, precomputed for the hot path (same values and operations)
+        xs, ys = self.slip, self.mu
+        object.__setattr__(self, "_lo", xs[0])
+        object.__setattr__(self, "_hi", xs[-1])
+        object.__setattr__(self, "_dy", (0.0, *(ys[i] - ys[i - 1] for i in range(1, len(ys)))))
+        object.__setattr__(self, "_dx", (1.0, *(xs[i] - xs[i - 1] for i in range(1, len(xs)))))
 
     def __call__(self, s: float) -> float:
-        xs = self.slip
-        if s <= xs[0]:
+        if s <= self._lo:  # type: ignore[attr-defined]
             return self.mu[0]
-        if s >= xs[-1]:
+        if s >= self._hi:  # type: ignore[attr-defined]
             return self.mu[-1]
+        xs = self.slip
         i = bisect.bisect_right(xs, s)
-        x0, x1 = xs[i - 1], xs[i]
-        return self.mu[i - 1] + (self.mu[i] - self.mu[i - 1]) * (s - x0) / (x1 - x0)
+        return self.mu[i - 1] + self._dy[i] * (s - xs[i - 1]) / self._dx[i]  # type: ignore[attr-defined, no-any-return]
 
     def slope_at(self, s: float) -> float:
         xs = self.slip

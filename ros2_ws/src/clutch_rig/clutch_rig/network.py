@@ -116,16 +116,22 @@ class SpeedTable:
             raise ConfigError("speed_table needs equally long, non-empty speed and torque")
         if any(b <= a for a, b in zip(self.speed, self.speed[1:], strict=False)):
             raise ConfigError("speed_table speeds must be strictly increasing")
+        # interval differences, precomputed for the hot path (the same values and operations
+        # as computing them per call)
+        xs, ys = self.speed, self.torque
+        object.__setattr__(self, "_lo", xs[0])
+        object.__setattr__(self, "_hi", xs[-1])
+        object.__setattr__(self, "_dy", (0.0, *(ys[i] - ys[i - 1] for i in range(1, len(ys)))))
+        object.__setattr__(self, "_dx", (1.0, *(xs[i] - xs[i - 1] for i in range(1, len(xs)))))
 
     def __call__(self, omega: float) -> float:
-        xs = self.speed
-        if omega <= xs[0]:
+        if omega <= self._lo:  # type: ignore[attr-defined]
             return self.torque[0]
-        if omega >= xs[-1]:
+        if omega >= self._hi:  # type: ignore[attr-defined]
             return self.torque[-1]
+        xs = self.speed
         i = bisect.bisect_right(xs, omega)
-        x0, x1 = xs[i - 1], xs[i]
-        return self.torque[i - 1] + (self.torque[i] - self.torque[i - 1]) * (omega - x0) / (x1 - x0)
+        return self.torque[i - 1] + self._dy[i] * (omega - xs[i - 1]) / self._dx[i]  # type: ignore[attr-defined, no-any-return]
 
 
 @dataclass(frozen=True)

@@ -70,19 +70,24 @@ class PiecewiseLinear:
             raise ConfigError("piecewise_linear needs equally long, non-empty times and values")
         if any(b < a for a, b in zip(self.times, self.times[1:], strict=False)):
             raise ConfigError("piecewise_linear times must be non-decreasing")
+        # interval differences, precomputed for the hot path (same values and operations)
+        ts, vs = self.times, self.values
+        object.__setattr__(self, "_lo", ts[0])
+        object.__setattr__(self, "_hi", ts[-1])
+        object.__setattr__(self, "_dv", (0.0, *(vs[i] - vs[i - 1] for i in range(1, len(vs)))))
+        object.__setattr__(self, "_dt", (1.0, *(ts[i] - ts[i - 1] for i in range(1, len(ts)))))
 
     def __call__(self, t: float) -> float:
-        ts = self.times
-        if t <= ts[0]:
+        if t <= self._lo:  # type: ignore[attr-defined]
             return self.values[0]
-        if t >= ts[-1]:
+        if t >= self._hi:  # type: ignore[attr-defined]
             return self.values[-1]
+        ts = self.times
         i = bisect.bisect_right(ts, t)
-        t0, t1 = ts[i - 1], ts[i]
-        v0, v1 = self.values[i - 1], self.values[i]
-        if t1 == t0:
-            return v1
-        return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+        dt = self._dt[i]  # type: ignore[attr-defined]
+        if dt == 0.0:  # t1 == t0
+            return self.values[i]
+        return self.values[i - 1] + self._dv[i] * (t - ts[i - 1]) / dt  # type: ignore[attr-defined, no-any-return]
 
 
 @dataclass(frozen=True)
