@@ -44,6 +44,8 @@ class Propagator:
     # corrector of the quadratic hold through (u0, u_mid, u1): X1 = Xp + Rc @ [u0; um; u1]
     Rc: np.ndarray  # (2n, 3m)
     Rl: np.ndarray  # (2n, 3m) the same for the linear hold (um unused)
+    # derived data of users of the propagator (the engine's fused step matrices), built once
+    aux: dict[object, object] = field(default_factory=dict, repr=False, compare=False)
 
 
 @dataclass(frozen=True, eq=False)

@@ -36,7 +36,8 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable
+import operator
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -46,6 +47,7 @@ from .assembly import Assembly, Propagator, assemble, propagator
 from .errors import ConfigError, InputValidationError, SolverDivergence, UnknownElementError
 from .friction import ConstantMu, LinearMu, friction_slope
 from .network import Network, SpeedTable
+from .profiles import Constant
 from .result import EnergyTerms, SimulationResult, TransitionEvent
 from .state import ClutchState, EventKind, next_state
 
@@ -59,6 +61,16 @@ __all__ = [
 ]
 
 OPEN, SLIPPING, STUCK = int(ClutchState.OPEN), int(ClutchState.SLIPPING), int(ClutchState.STUCK)
+_CLUTCH_STATE = {int(c): c for c in ClutchState}
+
+
+def _frozen(cls: type, fields: dict) -> object:
+    """An instance of the frozen dataclass ``cls`` (no ``__post_init__``) with the given field
+    values, without the per-field ``object.__setattr__`` of the generated ``__init__`` (the
+    snapshots of ``Simulator.state`` are built in the real-time loop)."""
+    obj: object = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj
 
 
 @dataclass(frozen=True)
@@ -170,17 +182,29 @@ def initial_state(asm: Assembly) -> np.ndarray:
     return np.concatenate([q, w])
 
 
+def _rows_getter(rows: list[int]) -> Callable[[list[float]], tuple[float, ...]]:
+    """``itemgetter(*rows)`` that also returns a tuple for zero or one row."""
+
+    def get(x: list[float]) -> tuple[float, ...]:
+        return tuple(x[i] for i in rows)
+
+    return get
+
+
 class _Elem:
     """Precomputed per-element data for the hot loop."""
 
     __slots__ = ("area", "b", "capacity", "col", "dcap", "friction", "ia", "ib", "mu_s", "name",
-                 "pa", "pb", "profile")
+                 "pa", "pb", "profile", "xa", "xb")
 
     def __init__(self, asm: Assembly, j: int) -> None:
         e = asm.network.frictions[j]
         self.name = e.name
         self.ia = asm.network.index(e.a)
         self.ib = -1 if e.b is None else asm.network.index(e.b)
+        # the speeds' positions in X = [q; omega]
+        self.xa = asm.n + self.ia
+        self.xb = -1 if self.ib < 0 else asm.n + self.ib
         self.col = asm.n_sources + j
         self.capacity = e.geometry.capacity
         self.dcap = e.geometry.dcapacity_dmu
@@ -226,10 +250,16 @@ class Simulator:
             el.pb = pos[el.ib] if el.ib >= 0 else -1
         self._rows_x = np.array([asm.n + r for r in rows], dtype=np.intp)
         self._nrows = len(rows)
+        rx = [asm.n + r for r in rows]
+        self._get_rows: Callable[[list[float]], tuple[float, ...]] = (
+            operator.itemgetter(*rx) if len(rx) > 1 else _rows_getter(rx))
         self._src_w = [(j, pos.get(node, -1), gain, model, speed)
                        for j, node, gain, model, speed in self._src]
         n2, m = 2 * asm.n, asm.m
-        self._zu = np.zeros(3 * m)  # [u0; u_mid; u1] of the quadratic hold
+        # step buffer z = [X0; u0; u_mid; u1] (the u_mid part stays 0 for the linear hold)
+        self._z = np.zeros(n2 + 3 * m)
+        self._z_xu = self._z[:n2 + m]
+        self._fused_key = ("engine-step", self._quad, self.options.tint_method, tuple(rows))
         self._zero_x = np.zeros(n2)
         self._input_of: dict[str, tuple[str, int]] = {}
         for j, e in enumerate(network.frictions):
@@ -238,6 +268,11 @@ class Simulator:
             self._input_of[s.name] = ("source", j)
         self._ovr_elem: list[float | None] = [None] * len(self._elems)
         self._ovr_src: list[float | None] = [None] * len(self._src)
+        self._dt = self.options.dt
+        self._paper = self.options.tint_method == "paper"
+        self._arm_slip = self.options.arm_slip
+        self._xl: tuple[np.ndarray | None, list[float]] = (None, [])
+        self._build_input_plan()
         # paper estimate rows: p = S u - K q - C omega  ->  row vectors per element side
         self._pk = np.hstack([-asm.K, -asm.C])
         sh = network.shafts
@@ -245,6 +280,18 @@ class Simulator:
                            np.array([-1 if x.b is None else network.index(x.b) for x in sh],
                                     dtype=int),
                            np.array([x.k for x in sh]), np.array([x.c for x in sh]))
+        # shaft twists and twist rates [qa - qb; wa - wb] = Dsh @ X: +-1 entries, so each row
+        # is the one rounded difference (all other terms are exact zeros)
+        nsh, n = len(sh), asm.n
+        Dsh = np.zeros((2 * nsh, 2 * n))
+        for i, x in enumerate(sh):
+            a = network.index(x.a)
+            Dsh[i, a] = Dsh[nsh + i, n + a] = 1.0
+            if x.b is not None:
+                b = network.index(x.b)
+                Dsh[i, b] = Dsh[nsh + i, n + b] = -1.0
+        self._Dsh = Dsh
+        self._shaft_names = tuple(x.name for x in sh)
         self.reset()
 
     # ------------------------------------------------------------------ public API -----------
@@ -317,6 +364,7 @@ class Simulator:
             if self._ovr_src[j] == value:
                 return
             self._ovr_src[j] = value
+        self._build_input_plan()
         # the next step starts from the new input (not a ramp from the old one)
         self._refresh()
         if self.options.record:
@@ -338,28 +386,35 @@ class Simulator:
     def state(self) -> SimState:
         n = self._n
         X = self._X
+        xl = self._x_list(X)
         q, w = X[:n].copy(), X[n:].copy()
         asm = self.asm
-        net = self.network
-        st = self._shaft_torques(q, w)
+        nsh = len(self._shaft_names)
+        d = self._Dsh.dot(X)
+        _, _, k, c = self._shaft_idx
+        st = k * d[:nsh] + c * d[nsh:]
         elems = []
+        Fs, tsts, modes, tints = self._F, self._tst, self._mode, self._tint_el
         for j, el in enumerate(self._elems):
-            s = w[el.ia] - (w[el.ib] if el.ib >= 0 else 0.0)
-            F = self._F[j]
-            mode = self._mode[j]
-            tint = self._tint_el[j]
+            xb = el.xb
+            s = xl[el.xa] - (xl[xb] if xb >= 0 else 0.0)
+            mode = modes[j]
+            tint = tints[j]
             if mode == STUCK:
                 torque = tint
             elif mode == SLIPPING:
                 torque = float(self._u[el.col])
             else:
                 torque = 0.0
-            elems.append(ElementSnapshot(el.name, ClutchState(mode), float(s), float(torque),
-                                         float(self._tst[j]), float(tint), float(F),
-                                         float(el.friction(abs(s)))))
-        return SimState(self.t, asm.names, q, w, self._acc().copy(),
-                        tuple(s.name for s in net.shafts), st,
-                        self._u[:asm.n_sources].copy(), tuple(elems), self._cfg.stuck)
+            elems.append(_frozen(ElementSnapshot, {
+                "name": el.name, "state": _CLUTCH_STATE[mode], "slip": s,
+                "torque": float(torque), "tst": float(tsts[j]), "tint": float(tint),
+                "normal_force": float(Fs[j]), "mu": float(el.friction(abs(s)))}))
+        return _frozen(SimState, {  # type: ignore[return-value]
+            "t": self.t, "coordinate_names": asm.names, "q": q, "omega": w,
+            "alpha": self._acc().copy(), "shaft_names": self._shaft_names, "shaft_torque": st,
+            "source_torque": self._u[:asm.n_sources].copy(), "elements": tuple(elems),
+            "stuck": self._cfg.stuck})
 
     def advance(self, duration: float, progress: Callable[[float], None] | None = None
                 ) -> list[TransitionEvent]:
@@ -368,7 +423,7 @@ class Simulator:
             raise InputValidationError("advance: duration must be finite and >= 0")
         n_before = len(self._events)
         t_target = self.t + duration
-        dt = self.options.dt
+        dt = self._dt
         eps = 1e-12 * max(1.0, abs(t_target))
         k = 0
         # steps end on the grid t = i * dt (anchored at t = 0): after an event inside a step the
@@ -426,28 +481,54 @@ class Simulator:
         u, Fs, tst = self._inputs_w(t, w)
         return np.array(u), Fs, tst
 
-    def _inputs_w(self, t: float, w: list[float] | None
+    def _build_input_plan(self) -> None:
+        """Hot-path plan of the inputs for the current overrides: the values of overridden and
+        constant sources and normal forces are taken once here (the same arithmetic as per
+        call); speed-table and time-profile sources are listed for evaluation."""
+        u_base = [0.0] * self._m
+        speed: list[tuple[int, int, float, Callable[[float], float]]] = []
+        timed: list[tuple[int, float, Callable[[float], float]]] = []
+        for j, pos, gain, model, is_speed in self._src_w:
+            ov = self._ovr_src[j]
+            if ov is not None:
+                u_base[j] = gain * ov
+            elif is_speed:
+                speed.append((j, pos, gain, model))
+            elif type(model) is Constant:
+                u_base[j] = gain * model(0.0)
+            else:
+                timed.append((j, gain, model))
+        f_const: list[float | None] = []
+        for j, el in enumerate(self._elems):
+            ov = self._ovr_elem[j]
+            if ov is None and type(el.profile) is not Constant:
+                f_const.append(None)
+                continue
+            F = el.profile(0.0) if ov is None else ov
+            if el.area is not None:
+                F *= el.area
+            f_const.append(F)
+        self._u_base, self._src_speed, self._src_time = u_base, speed, timed
+        self._f_const = f_const
+
+    def _inputs_w(self, t: float, w: Sequence[float] | None
                   ) -> tuple[list[float], list[float], list[float]]:
         """u(t, X) (as a list), forces and holding torques from the input-relevant speeds ``w``
         (the rows ``_rows_x`` of X; None when the inputs do not depend on the state)."""
-        u = [0.0] * self._m
-        ovs = self._ovr_src
-        for j, pos, gain, model, speed in self._src_w:
-            ov = ovs[j]
-            if ov is not None:
-                u[j] = gain * ov
-            elif speed:
-                u[j] = gain * model(w[pos])  # type: ignore[index]
-            else:
-                u[j] = gain * model(t)
+        u = self._u_base[:]
+        for j, pos, gain, model in self._src_speed:
+            u[j] = gain * model(w[pos])  # type: ignore[index]
+        for j, gain, model in self._src_time:
+            u[j] = gain * model(t)
         Fs = []
         tst = []
-        mode, dirs, ove = self._mode, self._dir, self._ovr_elem
+        mode, dirs, fc = self._mode, self._dir, self._f_const
         for j, el in enumerate(self._elems):
-            ov = ove[j]
-            F = el.profile(t) if ov is None else ov
-            if el.area is not None:
-                F *= el.area
+            F = fc[j]
+            if F is None:
+                F = el.profile(t)
+                if el.area is not None:
+                    F *= el.area
             Fs.append(F)
             m = mode[j]
             if m == SLIPPING:
@@ -463,28 +544,71 @@ class Simulator:
                 tst.append(-1.0)  # filled by _holding once Tint is known
             else:
                 tst.append(0.0)
-        return u, Fs, tst
+        return u, Fs, tst  # type: ignore[return-value]
 
-    def _u_only_w(self, t: float, w: list[float] | None) -> list[float]:
-        """u(t, X) alone (the midpoint input of the quadratic hold), as a list."""
-        u = [0.0] * self._m
-        ovs = self._ovr_src
-        for j, pos, gain, model, speed in self._src_w:
-            ov = ovs[j]
-            if ov is not None:
-                u[j] = gain * ov
-            elif speed:
-                u[j] = gain * model(w[pos])  # type: ignore[index]
+    def _inputs_pair(self, t1: float, w1: Sequence[float] | None, tm: float,
+                     wm: Sequence[float] | None
+                     ) -> tuple[list[float], list[float], list[float], list[float]]:
+        """``_inputs_w(t1, w1)`` and ``_u_only_w(tm, wm)`` (the step-end and midpoint inputs of
+        the quadratic hold) in one pass; the same values."""
+        u1 = self._u_base[:]
+        um = u1[:]
+        for j, pos, gain, model in self._src_speed:
+            u1[j] = gain * model(w1[pos])  # type: ignore[index]
+            um[j] = gain * model(wm[pos])  # type: ignore[index]
+        for j, gain, model in self._src_time:
+            u1[j] = gain * model(t1)
+            um[j] = gain * model(tm)
+        Fs = []
+        tst = []
+        mode, dirs, fc = self._mode, self._dir, self._f_const
+        for j, el in enumerate(self._elems):
+            F = fc[j]
+            if F is None:
+                F = el.profile(t1)
+                if el.area is not None:
+                    F *= el.area
+            Fs.append(F)
+            m = mode[j]
+            if m == SLIPPING:
+                d = dirs[j]
+                Fm = fc[j]
+                if Fm is None:
+                    Fm = el.profile(tm)
+                    if el.area is not None:
+                        Fm *= el.area
+                if w1 is None:
+                    s1 = sm = 0.0
+                else:
+                    pa, pb = el.pa, el.pb
+                    s1 = d * (w1[pa] - (w1[pb] if pb >= 0 else 0.0))
+                    sm = d * (wm[pa] - (wm[pb] if pb >= 0 else 0.0))  # type: ignore[index]
+                cap, fr = el.capacity, el.friction
+                u1[el.col] = d * cap(fr(s1 if s1 > 0.0 else 0.0), F, d)
+                um[el.col] = d * cap(fr(sm if sm > 0.0 else 0.0), Fm, d)
+                tst.append(cap(el.mu_s, F, d))
+            elif m == STUCK:
+                tst.append(-1.0)  # filled by _holding once Tint is known
             else:
-                u[j] = gain * model(t)
-        mode, dirs, ove = self._mode, self._dir, self._ovr_elem
+                tst.append(0.0)
+        return u1, Fs, tst, um  # type: ignore[return-value]
+
+    def _u_only_w(self, t: float, w: Sequence[float] | None) -> list[float]:
+        """u(t, X) alone (the midpoint input of the quadratic hold), as a list."""
+        u = self._u_base[:]
+        for j, pos, gain, model in self._src_speed:
+            u[j] = gain * model(w[pos])  # type: ignore[index]
+        for j, gain, model in self._src_time:
+            u[j] = gain * model(t)
+        mode, dirs, fc = self._mode, self._dir, self._f_const
         for j, el in enumerate(self._elems):
             if mode[j] != SLIPPING:
                 continue
-            ov = ove[j]
-            F = el.profile(t) if ov is None else ov
-            if el.area is not None:
-                F *= el.area
+            F = fc[j]
+            if F is None:
+                F = el.profile(t)
+                if el.area is not None:
+                    F *= el.area
             d = dirs[j]
             if w is None:
                 sd = 0.0
@@ -495,10 +619,10 @@ class Simulator:
         return u
 
     def _holding(self, tint: np.ndarray, Fs: list[float], tst: list[float]) -> None:
-        for k, j in enumerate(self._cfg.stuck_order):
-            el = self._elems[j]
-            d = 1.0 if tint[k] >= 0 else -1.0
-            tst[j] = el.capacity(el.mu_s, Fs[j], d)
+        elems = self._elems
+        for j, tk in zip(self._cfg.stuck_order, tint.tolist(), strict=True):
+            el = elems[j]
+            tst[j] = el.capacity(el.mu_s, Fs[j], 1.0 if tk >= 0 else -1.0)
 
     def _tint(self, X: np.ndarray, u: np.ndarray, alpha_prev: np.ndarray) -> np.ndarray:
         cfg = self._cfg
@@ -549,6 +673,15 @@ class Simulator:
         we = np.append(w, 0.0)
         return k * (qe[a] - qe[b]) + c * (we[a] - we[b])
 
+    def _x_list(self, X: np.ndarray) -> list[float]:
+        """``X.tolist()``, reused when X is the last step's end state."""
+        Xc, xl = self._xl
+        if Xc is X:
+            return xl
+        xl = X.tolist()
+        self._xl = (X, xl)
+        return xl
+
     def _sample(self) -> tuple:
         self._mode_t = tuple(self._mode)
         return (self.t, self._X, self._u, self._mode_t, self._F, self._tst, self._tint_el,
@@ -563,55 +696,96 @@ class Simulator:
             self._alpha = a
         return a
 
-    def _trial(self, X0: np.ndarray, u0: np.ndarray, t0: float, h: float, prop: Propagator
-               ) -> tuple[np.ndarray, np.ndarray, list[float], list[float], np.ndarray]:
-        """One step: predictor with u frozen, inputs at the end (and midpoint), corrector with
-        the linear (or quadratic) hold; returns X1, u1, forces, holding torques, u_mid.
+    def _fused(self, prop: Propagator) -> tuple[np.ndarray, np.ndarray]:
+        """Step matrices of a propagator of the current configuration (built once, kept with
+        it), acting on z = [X0; u0; u_mid; u1]:
 
-        The arithmetic is that of ``Xp = P X0 + Q1 u0``, ``X1 = Xp + Rc [u0; um; u1]`` (or
-        ``+ Q2 (u1 - u0)``), in this order; only the speeds the inputs depend on are read from
-        the predicted state."""
-        Xp = prop.P.dot(X0) + prop.Q1.dot(u0)
+        * ``Fz``: [X1; alpha1; Tint1] = Fz @ z -- the predictor ``P X0 + Q1 u0`` and the
+          corrector of the hold (``Rc [u0; um; u1]``, or ``Q2 (u1 - u0)``) in one product, with
+          the exact accelerations ``acc_x X1 + acc_u u1`` and (exact Tint) constraint torques
+          ``tint_x X1 + tint_u u1`` at the step end;
+        * ``Fp``: [predicted speeds; mid-step speeds] = Fp @ [X0; u0] at the input-relevant
+          rows (the predictor state ``Xp`` and the midpoint ``(X0 + Xp) / 2`` of the hold).
+
+        The same linear maps as the step written out, evaluated in one mat-vec each (they
+        differ from it by floating-point reassociation only)."""
+        f = prop.aux.get(self._fused_key)
+        if f is None:
+            m, n2 = self._m, 2 * self._n
+            cfg = self._cfg
+            if self._quad:
+                R = prop.Rc
+                Fx = np.hstack([prop.P, prop.Q1 + R[:, :m], R[:, m:]])
+            else:
+                Fx = np.hstack([prop.P, prop.Q1 - prop.Q2, np.zeros_like(prop.Q2), prop.Q2])
+            blocks = [Fx, cfg.acc_x @ Fx]
+            blocks[1][:, n2 + 2 * m:] += cfg.acc_u
+            if cfg.stuck_order and not self._paper:
+                Ft = cfg.tint_x @ Fx
+                Ft[:, n2 + 2 * m:] += cfg.tint_u
+                blocks.append(Ft)
+            rows = self._rows_x
+            nr = len(rows)
+            Fp = np.zeros((2 * nr, n2 + m))
+            Fp[:nr] = np.hstack([prop.P, prop.Q1])[rows]
+            Fp[nr:] = 0.5 * Fp[:nr]
+            Fp[nr + np.arange(nr), rows] += 0.5
+            f = (np.ascontiguousarray(np.vstack(blocks)), Fp)
+            prop.aux[self._fused_key] = f
+        return f  # type: ignore[return-value]
+
+    def _trial(self, X0: np.ndarray, u0: np.ndarray, t0: float, h: float, prop: Propagator
+               ) -> tuple[np.ndarray, np.ndarray, list[float], list[float], np.ndarray,
+                          np.ndarray, np.ndarray]:
+        """One step: predictor with u frozen, inputs at the end (and midpoint), corrector with
+        the linear (or quadratic) hold; returns X1, u1, forces, holding torques, u_mid, and the
+        step-end accelerations and (exact method, stuck elements) constraint torques."""
+        Fz, Fp = self._fused(prop)
+        z = self._z
+        n2, m = 2 * self._n, self._m
+        z[:n2] = X0
+        z[n2:n2 + m] = u0
         wp: list[float] | None = None
         wm: list[float] | None = None
         if not self._state_free:
-            rows = self._rows_x
-            wp = Xp[rows].tolist()
-            if self._quad:
-                wm = [0.5 * (a + b) for a, b in zip(X0[rows].tolist(), wp, strict=True)]
-        u1l, Fs, tst = self._inputs_w(t0 + h, wp)
+            r = self._nrows
+            wv = Fp.dot(self._z_xu).tolist()
+            wp, wm = wv[:r], wv[r:]
         if self._quad:
-            uml = self._u_only_w(t0 + 0.5 * h, wm)
-            zu = self._zu
-            zu[:self._m] = u0
-            zu[self._m:] = uml + u1l
-            return Xp + prop.Rc.dot(zu), np.array(u1l), Fs, tst, np.array(uml)
-        u1 = np.array(u1l)
-        return Xp + prop.Q2.dot(u1 - u0), u1, Fs, tst, 0.5 * (u0 + u1)
+            u1l, Fs, tst, uml = self._inputs_pair(t0 + h, wp, t0 + 0.5 * h, wm)
+            z[n2 + m:] = uml + u1l
+            um = z[n2 + m:n2 + 2 * m].copy()
+        else:
+            u1l, Fs, tst = self._inputs_w(t0 + h, wp)
+            z[n2 + 2 * m:] = u1l  # the u_mid columns of Fz are zero for the linear hold
+            um = 0.5 * (u0 + z[n2 + 2 * m:])
+        y = Fz.dot(z)
+        n3 = n2 + self._n
+        return (y[:n2].copy(), z[n2 + 2 * m:].copy(), Fs, tst, um, y[n2:n3], y[n3:])
 
     def _step(self, h: float, t_end: float | None = None) -> None:
         n = self._n
         t0, X0, u0, a0 = self.t, self._X, self._u, self._alpha
         cfg = self._cfg
-        prop = self._prop if h == self.options.dt else propagator(self.asm, cfg, h)
-        X1, u1, Fs1, tst1, um = self._trial(X0, u0, t0, h, prop)
-        paper = self.options.tint_method == "paper"
-        a1: np.ndarray | None = None
+        prop = self._prop if h == self._dt else propagator(self.asm, cfg, h)
+        X1, u1, Fs1, tst1, um, a1, tint1 = self._trial(X0, u0, t0, h, prop)
+        paper = self._paper
         stuck_order = cfg.stuck_order
-        if paper:
-            if a0 is None:
-                a0 = self._acc()
-            a1 = cfg.acc_x.dot(X1) + cfg.acc_u.dot(u1)
+        if paper and a0 is None:
+            a0 = self._acc()
         if stuck_order:
-            tint1 = self._tint(X1, u1, a0)  # type: ignore[arg-type]
+            if paper:
+                tint1 = self._tint(X1, u1, a0)  # type: ignore[arg-type]
             self._holding(tint1, Fs1, tst1)
         else:
             tint1 = self._tint_vec
         # ---- event detection (cheap, at the step ends + Hermite interior check) ----
         cands: list[tuple[str, int]] = []
         mode = self._mode
-        w1 = X1[n:].tolist()
+        w1 = X1.tolist()
+        self._xl = (X1, w1)
         w0 = None
+        armed = self._armed
         for j, el in enumerate(self._elems):
             m = mode[j]
             if m == OPEN:
@@ -623,18 +797,19 @@ class Simulator:
                 continue
             if m == SLIPPING:
                 ib = el.ib
+                xb = el.xb
                 d = self._dir[j]
-                s1 = d * (w1[el.ia] - (w1[ib] if ib >= 0 else 0.0))
-                if not self._armed[j]:
+                s1 = d * (w1[el.xa] - (w1[xb] if xb >= 0 else 0.0))
+                if not armed[j]:
                     # just broken away / reversed: the slip starts at ~0 (within the event
                     # tolerance, possibly a hair on the old side); re-lock only if it moves the
                     # wrong way beyond arm_slip
-                    if s1 > self.options.arm_slip:
-                        self._armed[j] = True
-                    elif s1 < -self.options.arm_slip:
+                    if s1 > self._arm_slip:
+                        armed[j] = True
+                    elif s1 < -self._arm_slip:
                         if w0 is None:
-                            w0 = X0[n:].tolist()
-                        s0 = d * (w0[el.ia] - (w0[ib] if ib >= 0 else 0.0))
+                            w0 = self._x_list(X0)
+                        s0 = d * (w0[el.xa] - (w0[xb] if xb >= 0 else 0.0))
                         if s1 < s0:
                             cands.append(("lock", j))
                     continue
@@ -642,8 +817,8 @@ class Simulator:
                     cands.append(("lock", j))
                     continue
                 if w0 is None:
-                    w0 = X0[n:].tolist()
-                s0 = d * (w0[el.ia] - (w0[ib] if ib >= 0 else 0.0))
+                    w0 = self._x_list(X0)
+                s0 = d * (w0[el.xa] - (w0[xb] if xb >= 0 else 0.0))
                 if s1 >= s0 and s0 > 4.0 * abs(s1 - s0):
                     continue  # rising slip far from zero: no dip possible within the step
                 if a0 is None:
@@ -651,8 +826,6 @@ class Simulator:
                 ds0 = d * float(a0[el.ia] - (a0[ib] if ib >= 0 else 0.0))
                 if ds0 >= 0.0 or s1 > s0 - ds0 * h:
                     continue  # no dip possible: slip rising at start, or end above the tangent
-                if a1 is None:
-                    a1 = cfg.acc_x.dot(X1) + cfg.acc_u.dot(u1)
                 ds1 = d * float(a1[el.ia] - (a1[ib] if ib >= 0 else 0.0))
                 if ds1 > 0.0 and _hermite_min(s0, ds0 * h, s1, ds1 * h) < 0.0:
                     cands.append(("lock", j))
@@ -677,8 +850,6 @@ class Simulator:
                 tx, tu = cfg.tint_x[k], cfg.tint_u[k]
                 if a0 is None:
                     a0 = self._acc()
-                if a1 is None:
-                    a1 = cfg.acc_x.dot(X1) + cfg.acc_u.dot(u1)
                 dT1 = float(tx[:n] @ X1[n:] + tx[n:] @ a1 + tu @ du)
                 dT0 = float(tx[:n] @ X0[n:] + tx[n:] @ a0 + tu @ du)
                 dst = (tst1[j] - self._tst[j]) / h
@@ -690,7 +861,7 @@ class Simulator:
         if not cands:
             self._accept(t1, X1, u1, Fs1, tst1, a1, tint1, a0, um)
             return
-        if self.options.tint_method == "paper" and all(c[0] == "break" for c in cands):
+        if paper and all(c[0] == "break" for c in cands):
             # the paper checks Tint once per step: break away at the step end, no location
             self._accept(t1, X1, u1, Fs1, tst1, a1, tint1, a0, um)
             self._transition([j for _, j in cands if _ == "break"], "break")
@@ -711,8 +882,8 @@ class Simulator:
         stuck_order = self._cfg.stuck_order
         if stuck_order:
             te = [math.nan] * len(self._elems)
-            for k, j in enumerate(stuck_order):
-                te[j] = float(tint[k])
+            for j, tk in zip(stuck_order, tint.tolist(), strict=True):
+                te[j] = tk
             self._tint_el = te
         else:
             self._tint_el = self._nan_el
@@ -758,7 +929,7 @@ class Simulator:
             r = memo.get(tau)
             if r is None:
                 p = prop_full if tau == h else propagator(asm, cfg, tau, cache=False)
-                r = self._trial(X0, u0, t0, tau, p)
+                r = self._trial(X0, u0, t0, tau, p)[:5]
                 memo[tau] = r
             return r
 
