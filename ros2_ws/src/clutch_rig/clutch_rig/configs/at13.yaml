@@ -58,6 +58,8 @@ parameters:
   A_C1: 7.5e-3           # piston area, m^2 (F = p A; return spring neglected)
   mu_static_positive: 0.118  # Fig 9 (paper)
   mu_static_negative: 0.15   # Fig 9 (paper)
+  neg_mu0: 0.140             # ASSUMED negative curve: kinetic mu at zero slip ...
+  neg_slope: -1.0e-4         # ... and its slope, s/rad (docs/at13.md: sensitivity to this)
   # ---- B1 (ASSUMED: servo area, lining friction) ----------------------------------------
   A_B1: 5.0e-3           # servo piston area, m^2 (apply force = p A)
   mu_B1: 0.12            # band lining, kinetic (no data)
@@ -74,7 +76,7 @@ parameters:
   # ---- B1 release profile (ASSUMED, calibrated) ---------------------------------------------
   B1_p_hold: 1.0e6       # Pa, 2nd-gear servo pressure
   B1_t_release: 0.45     # s, release starts with the C1 fill end
-  B1_p_release: 1.04e5   # Pa, reached at B1_t_low (calibrated: band slips at 0.69 s)
+  B1_p_release: 1.1e5    # Pa, reached at B1_t_low (calibrated: band slips at 0.69 s)
   B1_t_low: 0.69
   B1_t_off: 0.80         # s, fully released
   # ---- initial state (ASSUMED) ------------------------------------------------------------
@@ -149,13 +151,14 @@ friction_curves:
   positive:   # manufacturer's, positively sloped, steep near zero; mu_static 0.118
     slip: [0, 0.5, 2, 5, 10, 25, 50, 100, 200, 300, 400, 600]
     mu: [0.110, 0.118, 0.124, 0.127, 0.129, 0.131, 0.133, 0.136, 0.140, 0.144, 0.147, 0.152]
-    mu_static: 0.118
+    mu_static: mu_static_positive
   negative:   # assumed by the paper, negatively sloped; mu_static 0.15.  ASSUMED: slope
     # -1e-4 s/rad (the magnitude of section 2's mu'), kinetic mu(0) 7 % below static as for the
     # positive curve (0.110 / 0.118) -- with mu(0) = mu_static the lock is marginal (docs)
     slip: [0, 50, 100, 200, 300, 400, 600]
-    mu: [0.140, 0.135, 0.130, 0.120, 0.110, 0.100, 0.080]
-    mu_static: 0.15
+    mu: [neg_mu0, neg_mu0 + 50 * neg_slope, neg_mu0 + 100 * neg_slope, neg_mu0 + 200 * neg_slope,
+         neg_mu0 + 300 * neg_slope, neg_mu0 + 400 * neg_slope, neg_mu0 + 600 * neg_slope]
+    mu_static: mu_static_negative
 sources:
   - {name: turbine_torque, node: turbine, generated: torque_converter}
   - {name: road_load_right, node: right_wheel, gain: -1, generated: vehicle}

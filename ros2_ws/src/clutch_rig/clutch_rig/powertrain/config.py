@@ -28,7 +28,7 @@ import yaml
 
 from ..assembly import assemble
 from ..errors import ConfigError
-from ..network import InitialState, Network, network_from_dict
+from ..network import InitialState, Network, _make_resolver, network_from_dict
 from .ravigneaux import RavigneauxSet
 from .torque_converter import StaticTorqueConverter, torque_converter_from_dict
 from .vehicle import Vehicle, vehicle_from_dict
@@ -101,6 +101,7 @@ def load_at13(path: str | Path | None = None, *, friction: FrictionCurve = "posi
     if friction not in curves:
         raise ConfigError(f"unknown friction curve {friction!r} (have {sorted(curves)})")
     curve = curves[friction]
+    res = _make_resolver(params)
     tc = torque_converter_from_dict(raw["torque_converter"])
     veh = vehicle_from_dict(raw["vehicle"], params["J12"], params["r_w"])
     grid = raw["torque_converter"].get("table", {})
@@ -117,9 +118,9 @@ def load_at13(path: str | Path | None = None, *, friction: FrictionCurve = "posi
             raise ConfigError(f"source {s.get('name')!r}: unknown generator {gen!r}")
     for fr in raw.get("frictions") or []:
         if fr.get("name") == "C1":
-            fr["friction"] = {"type": "table", "slip": list(curve["slip"]),
-                              "mu": list(curve["mu"])}
-            fr["mu_static"] = float(curve["mu_static"])
+            fr["friction"] = {"type": "table", "slip": [res(v) for v in curve["slip"]],
+                              "mu": [res(v) for v in curve["mu"]]}
+            fr["mu_static"] = res(curve["mu_static"])
     ini = raw.get("initial") or {}
     stuck = list(ini.get("stuck") or [])
     raw["initial"] = {"stuck": stuck}
