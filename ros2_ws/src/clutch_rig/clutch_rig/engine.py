@@ -34,6 +34,7 @@ modes.
 
 from __future__ import annotations
 
+import bisect
 import functools
 import math
 import operator
@@ -509,6 +510,11 @@ class Simulator:
                 F *= el.area
             f_const.append(F)
         self._u_base, self._src_speed, self._src_time = u_base, speed, timed
+        # the speed tables' data for the inlined interpolation of _inputs_pair (exactly
+        # SpeedTable.__call__)
+        self._src_tab = [(j, pos, gain, model.speed, model.torque, model._dy,  # type: ignore[attr-defined]
+                          model._dx, model._lo, model._hi)  # type: ignore[attr-defined]
+                         for j, pos, gain, model in speed]
         self._f_const = f_const
 
     def _inputs_w(self, t: float, w: Sequence[float] | None
@@ -553,9 +559,27 @@ class Simulator:
         the quadratic hold) in one pass; the same values."""
         u1 = self._u_base[:]
         um = u1[:]
-        for j, pos, gain, model in self._src_speed:
-            u1[j] = gain * model(w1[pos])  # type: ignore[index]
-            um[j] = gain * model(wm[pos])  # type: ignore[index]
+        bis = bisect.bisect_right
+        for j, pos, gain, xs, ys, dy, dx, lo, hi in self._src_tab:
+            # SpeedTable.__call__ inlined, at the end and the midpoint speed
+            x = w1[pos]  # type: ignore[index]
+            if x <= lo:
+                v = ys[0]
+            elif x >= hi:
+                v = ys[-1]
+            else:
+                i = bis(xs, x)
+                v = ys[i - 1] + dy[i] * (x - xs[i - 1]) / dx[i]
+            u1[j] = gain * v
+            x = wm[pos]  # type: ignore[index]
+            if x <= lo:
+                v = ys[0]
+            elif x >= hi:
+                v = ys[-1]
+            else:
+                i = bis(xs, x)
+                v = ys[i - 1] + dy[i] * (x - xs[i - 1]) / dx[i]
+            um[j] = gain * v
         for j, gain, model in self._src_time:
             u1[j] = gain * model(t1)
             um[j] = gain * model(tm)
@@ -618,9 +642,11 @@ class Simulator:
             u[el.col] = d * el.capacity(el.friction(sd if sd > 0.0 else 0.0), F, d)
         return u
 
-    def _holding(self, tint: np.ndarray, Fs: list[float], tst: list[float]) -> None:
+    def _holding(self, tint: np.ndarray, Fs: list[float], tst: list[float],
+                 tint_list: list[float] | None = None) -> None:
         elems = self._elems
-        for j, tk in zip(self._cfg.stuck_order, tint.tolist(), strict=True):
+        tl = tint.tolist() if tint_list is None else tint_list
+        for j, tk in zip(self._cfg.stuck_order, tl, strict=True):
             el = elems[j]
             tst[j] = el.capacity(el.mu_s, Fs[j], 1.0 if tk >= 0 else -1.0)
 
@@ -761,6 +787,7 @@ class Simulator:
             um = 0.5 * (u0 + z[n2 + 2 * m:])
         y = Fz.dot(z)
         n3 = n2 + self._n
+        self._y = y
         return (y[:n2].copy(), z[n2 + 2 * m:].copy(), Fs, tst, um, y[n2:n3], y[n3:])
 
     def _step(self, h: float, t_end: float | None = None) -> None:
@@ -773,17 +800,22 @@ class Simulator:
         stuck_order = cfg.stuck_order
         if paper and a0 is None:
             a0 = self._acc()
+        # [X1; alpha1; Tint1] as floats (X1 first: indexable like X1.tolist())
+        w1 = self._y.tolist()
+        self._xl = (X1, w1)
         if stuck_order:
             if paper:
                 tint1 = self._tint(X1, u1, a0)  # type: ignore[arg-type]
-            self._holding(tint1, Fs1, tst1)
+                tl1 = tint1.tolist()
+            else:
+                tl1 = w1[3 * n:]
+            self._holding(tint1, Fs1, tst1, tl1)
         else:
             tint1 = self._tint_vec
+            tl1 = []
         # ---- event detection (cheap, at the step ends + Hermite interior check) ----
         cands: list[tuple[str, int]] = []
         mode = self._mode
-        w1 = X1.tolist()
-        self._xl = (X1, w1)
         w0 = None
         armed = self._armed
         for j, el in enumerate(self._elems):
@@ -835,7 +867,7 @@ class Simulator:
             for k, j in enumerate(stuck_order):
                 if mode[j] != STUCK or Fs1[j] <= 0.0:
                     continue
-                g1 = abs(float(tint1[k])) - tst1[j]
+                g1 = abs(tl1[k]) - tst1[j]
                 g0 = abs(float(tint0[k])) - self._tst[j] if k < len(tint0) else g1
                 gm1 = gm.get(j, g0)
                 gm[j] = g0
@@ -845,7 +877,7 @@ class Simulator:
                 if paper or max(g0, g1) + abs(g1 - g0) + abs(g1 - 2.0 * g0 + gm1) < 0.0:
                     continue
                 # derivative estimates for the Hermite interior check
-                sg = 1.0 if tint1[k] >= 0 else -1.0
+                sg = 1.0 if tl1[k] >= 0 else -1.0
                 du = (u1 - u0) / h
                 tx, tu = cfg.tint_x[k], cfg.tint_u[k]
                 if a0 is None:
@@ -859,7 +891,7 @@ class Simulator:
                     cands.append(("break", j))
         t1 = t0 + h if t_end is None else t_end
         if not cands:
-            self._accept(t1, X1, u1, Fs1, tst1, a1, tint1, a0, um)
+            self._accept(t1, X1, u1, Fs1, tst1, a1, tint1, a0, um, tl1)
             return
         if paper and all(c[0] == "break" for c in cands):
             # the paper checks Tint once per step: break away at the step end, no location
@@ -870,7 +902,7 @@ class Simulator:
 
     def _accept(self, t: float, X: np.ndarray, u: np.ndarray, Fs: list[float], tst: list[float],
                 a: np.ndarray | None, tint: np.ndarray, a_prev: np.ndarray | None,
-                um: np.ndarray) -> None:
+                um: np.ndarray, tint_list: list[float] | None = None) -> None:
         # 0 * x is 0 for every finite x and NaN for inf / NaN: one cheap finiteness test
         if not math.isfinite(X.dot(self._zero_x)):
             raise SolverDivergence(f"non-finite state at t={t:.9g} s")
@@ -881,8 +913,9 @@ class Simulator:
         self._tint_vec = tint
         stuck_order = self._cfg.stuck_order
         if stuck_order:
-            te = [math.nan] * len(self._elems)
-            for j, tk in zip(stuck_order, tint.tolist(), strict=True):
+            te = self._nan_el[:]
+            tl = tint.tolist() if tint_list is None else tint_list
+            for j, tk in zip(stuck_order, tl, strict=True):
                 te[j] = tk
             self._tint_el = te
         else:
