@@ -196,7 +196,7 @@ class _Elem:
     """Precomputed per-element data for the hot loop."""
 
     __slots__ = ("area", "b", "capacity", "col", "dcap", "friction", "ia", "ib", "mu_s", "name",
-                 "pa", "pb", "profile", "xa", "xb")
+                 "pa", "pb", "profile", "qa", "qb", "xa", "xb")
 
     def __init__(self, asm: Assembly, j: int) -> None:
         e = asm.network.frictions[j]
@@ -216,8 +216,8 @@ class _Elem:
         self.profile = e.normal_force
         self.area = e.area
         # positions of the element's nodes in the engine's list of input-relevant speeds
-        self.pa = -1
-        self.pb = -1
+        # [predicted (pa, pb); midpoint (qa, qb)]
+        self.pa = self.pb = self.qa = self.qb = -1
 
 
 class Simulator:
@@ -249,6 +249,8 @@ class Simulator:
         for el in self._elems:
             el.pa = pos[el.ia]
             el.pb = pos[el.ib] if el.ib >= 0 else -1
+            el.qa = el.pa + len(rows)
+            el.qb = el.pb + len(rows) if el.ib >= 0 else -1
         self._rows_x = np.array([asm.n + r for r in rows], dtype=np.intp)
         self._nrows = len(rows)
         rx = [asm.n + r for r in rows]
@@ -426,18 +428,19 @@ class Simulator:
         t_target = self.t + duration
         dt = self._dt
         eps = 1e-12 * max(1.0, abs(t_target))
+        t_stop = t_target - eps
+        step = self._step
         k = 0
         # steps end on the grid t = i * dt (anchored at t = 0): after an event inside a step the
         # remainder to the next grid point is a partial step, so samples stay aligned
-        while self.t < t_target - eps:
-            i = math.floor((self.t + eps) / dt) + 1
-            t_next = i * dt
-            if t_next > t_target - eps:
+        while (t := self.t) < t_stop:
+            t_next = (math.floor((t + eps) / dt) + 1) * dt
+            if t_next > t_stop:
                 t_next = t_target
-            h = t_next - self.t
+            h = t_next - t
             if abs(h - dt) <= eps:
                 h = dt
-            self._step(h, t_next)
+            step(h, t_next)
             k += 1
             if progress is not None and (k & 255) == 0:
                 progress(self.t)
@@ -512,8 +515,9 @@ class Simulator:
         self._u_base, self._src_speed, self._src_time = u_base, speed, timed
         # the speed tables' data for the inlined interpolation of _inputs_pair (exactly
         # SpeedTable.__call__)
-        self._src_tab = [(j, pos, gain, model.speed, model.torque, model._dy,  # type: ignore[attr-defined]
-                          model._dx, model._lo, model._hi)  # type: ignore[attr-defined]
+        r = self._nrows
+        self._src_tab = [(j, pos, pos + r, gain, model.speed, model.torque,  # type: ignore[attr-defined]
+                          model._dy, model._dx, model._lo, model._hi)  # type: ignore[attr-defined]
                          for j, pos, gain, model in speed]
         self._f_const = f_const
 
@@ -552,17 +556,17 @@ class Simulator:
                 tst.append(0.0)
         return u, Fs, tst  # type: ignore[return-value]
 
-    def _inputs_pair(self, t1: float, w1: Sequence[float] | None, tm: float,
-                     wm: Sequence[float] | None
+    def _inputs_pair(self, t1: float, tm: float, wv: Sequence[float] | None
                      ) -> tuple[list[float], list[float], list[float], list[float]]:
         """``_inputs_w(t1, w1)`` and ``_u_only_w(tm, wm)`` (the step-end and midpoint inputs of
-        the quadratic hold) in one pass; the same values."""
+        the quadratic hold) in one pass, with ``wv = [w1; wm]`` at the input-relevant rows (None
+        when the inputs do not depend on the state); the same values."""
         u1 = self._u_base[:]
         um = u1[:]
         bis = bisect.bisect_right
-        for j, pos, gain, xs, ys, dy, dx, lo, hi in self._src_tab:
+        for j, pos, posm, gain, xs, ys, dy, dx, lo, hi in self._src_tab:
             # SpeedTable.__call__ inlined, at the end and the midpoint speed
-            x = w1[pos]  # type: ignore[index]
+            x = wv[pos]  # type: ignore[index]
             if x <= lo:
                 v = ys[0]
             elif x >= hi:
@@ -571,7 +575,7 @@ class Simulator:
                 i = bis(xs, x)
                 v = ys[i - 1] + dy[i] * (x - xs[i - 1]) / dx[i]
             u1[j] = gain * v
-            x = wm[pos]  # type: ignore[index]
+            x = wv[posm]  # type: ignore[index]
             if x <= lo:
                 v = ys[0]
             elif x >= hi:
@@ -601,12 +605,12 @@ class Simulator:
                     Fm = el.profile(tm)
                     if el.area is not None:
                         Fm *= el.area
-                if w1 is None:
+                if wv is None:
                     s1 = sm = 0.0
                 else:
-                    pa, pb = el.pa, el.pb
-                    s1 = d * (w1[pa] - (w1[pb] if pb >= 0 else 0.0))
-                    sm = d * (wm[pa] - (wm[pb] if pb >= 0 else 0.0))  # type: ignore[index]
+                    pb, qb = el.pb, el.qb
+                    s1 = d * (wv[el.pa] - (wv[pb] if pb >= 0 else 0.0))
+                    sm = d * (wv[el.qa] - (wv[qb] if qb >= 0 else 0.0))
                 cap, fr = el.capacity, el.friction
                 u1[el.col] = d * cap(fr(s1 if s1 > 0.0 else 0.0), F, d)
                 um[el.col] = d * cap(fr(sm if sm > 0.0 else 0.0), Fm, d)
@@ -766,22 +770,23 @@ class Simulator:
         """One step: predictor with u frozen, inputs at the end (and midpoint), corrector with
         the linear (or quadratic) hold; returns X1, u1, forces, holding torques, u_mid, and the
         step-end accelerations and (exact method, stuck elements) constraint torques."""
-        Fz, Fp = self._fused(prop)
+        f: tuple[np.ndarray, np.ndarray] = (prop.aux.get(self._fused_key)  # type: ignore[assignment]
+                                            or self._fused(prop))
+        Fz, Fp = f
         z = self._z
         n2, m = 2 * self._n, self._m
         z[:n2] = X0
         z[n2:n2 + m] = u0
-        wp: list[float] | None = None
-        wm: list[float] | None = None
+        wv: list[float] | None = None
         if not self._state_free:
-            r = self._nrows
             wv = Fp.dot(self._z_xu).tolist()
-            wp, wm = wv[:r], wv[r:]
         if self._quad:
-            u1l, Fs, tst, uml = self._inputs_pair(t0 + h, wp, t0 + 0.5 * h, wm)
+            u1l, Fs, tst, uml = self._inputs_pair(t0 + h, t0 + 0.5 * h, wv)
             z[n2 + m:] = uml + u1l
             um = z[n2 + m:n2 + 2 * m].copy()
         else:
+            r = self._nrows
+            wp = None if wv is None else wv[:r]
             u1l, Fs, tst = self._inputs_w(t0 + h, wp)
             z[n2 + 2 * m:] = u1l  # the u_mid columns of Fz are zero for the linear hold
             um = 0.5 * (u0 + z[n2 + 2 * m:])
