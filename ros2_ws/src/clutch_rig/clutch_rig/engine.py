@@ -390,7 +390,8 @@ class Simulator:
         n = self._n
         X = self._X
         xl = self._x_list(X)
-        q, w = X[:n].copy(), X[n:].copy()
+        Xc = X.copy()
+        q, w = Xc[:n], Xc[n:]
         asm = self.asm
         nsh = len(self._shaft_names)
         d = self._Dsh.dot(X)
@@ -793,7 +794,8 @@ class Simulator:
         y = Fz.dot(z)
         n3 = n2 + self._n
         self._y = y
-        return (y[:n2].copy(), z[n2 + 2 * m:].copy(), Fs, tst, um, y[n2:n3], y[n3:])
+        # X1, alpha1, Tint1 are views of the fresh product y (nothing writes to it)
+        return (y[:n2], z[n2 + 2 * m:].copy(), Fs, tst, um, y[n2:n3], y[n3:])
 
     def _step(self, h: float, t_end: float | None = None) -> None:
         n = self._n
