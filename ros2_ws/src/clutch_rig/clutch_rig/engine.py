@@ -37,7 +37,6 @@ from __future__ import annotations
 import bisect
 import functools
 import math
-import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -183,15 +182,6 @@ def initial_state(asm: Assembly) -> np.ndarray:
     return np.concatenate([q, w])
 
 
-def _rows_getter(rows: list[int]) -> Callable[[list[float]], tuple[float, ...]]:
-    """``itemgetter(*rows)`` that also returns a tuple for zero or one row."""
-
-    def get(x: list[float]) -> tuple[float, ...]:
-        return tuple(x[i] for i in rows)
-
-    return get
-
-
 class _Elem:
     """Precomputed per-element data for the hot loop."""
 
@@ -253,9 +243,6 @@ class Simulator:
             el.qb = el.pb + len(rows) if el.ib >= 0 else -1
         self._rows_x = np.array([asm.n + r for r in rows], dtype=np.intp)
         self._nrows = len(rows)
-        rx = [asm.n + r for r in rows]
-        self._get_rows: Callable[[list[float]], tuple[float, ...]] = (
-            operator.itemgetter(*rx) if len(rx) > 1 else _rows_getter(rx))
         self._src_w = [(j, pos.get(node, -1), gain, model, speed)
                        for j, node, gain, model, speed in self._src]
         n2, m = 2 * asm.n, asm.m
@@ -559,9 +546,9 @@ class Simulator:
 
     def _inputs_pair(self, t1: float, tm: float, wv: Sequence[float] | None
                      ) -> tuple[list[float], list[float], list[float], list[float]]:
-        """``_inputs_w(t1, w1)`` and ``_u_only_w(tm, wm)`` (the step-end and midpoint inputs of
-        the quadratic hold) in one pass, with ``wv = [w1; wm]`` at the input-relevant rows (None
-        when the inputs do not depend on the state); the same values."""
+        """``_inputs_w(t1, w1)`` and the inputs alone at ``tm`` (the step-end and midpoint
+        inputs of the quadratic hold) in one pass, with ``wv = [w1; wm]`` at the input-relevant
+        rows (None when the inputs do not depend on the state); the same values."""
         u1 = self._u_base[:]
         um = u1[:]
         bis = bisect.bisect_right
@@ -621,31 +608,6 @@ class Simulator:
             else:
                 tst.append(0.0)
         return u1, Fs, tst, um  # type: ignore[return-value]
-
-    def _u_only_w(self, t: float, w: Sequence[float] | None) -> list[float]:
-        """u(t, X) alone (the midpoint input of the quadratic hold), as a list."""
-        u = self._u_base[:]
-        for j, pos, gain, model in self._src_speed:
-            u[j] = gain * model(w[pos])  # type: ignore[index]
-        for j, gain, model in self._src_time:
-            u[j] = gain * model(t)
-        mode, dirs, fc = self._mode, self._dir, self._f_const
-        for j, el in enumerate(self._elems):
-            if mode[j] != SLIPPING:
-                continue
-            F = fc[j]
-            if F is None:
-                F = el.profile(t)
-                if el.area is not None:
-                    F *= el.area
-            d = dirs[j]
-            if w is None:
-                sd = 0.0
-            else:
-                pb = el.pb
-                sd = d * (w[el.pa] - (w[pb] if pb >= 0 else 0.0))
-            u[el.col] = d * el.capacity(el.friction(sd if sd > 0.0 else 0.0), F, d)
-        return u
 
     def _holding(self, tint: np.ndarray, Fs: list[float], tst: list[float],
                  tint_list: list[float] | None = None) -> None:
