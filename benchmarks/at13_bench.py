@@ -6,12 +6,12 @@ ratio against a scipy ``solve_ivp(method="BDF")`` run of the same model in the s
 (:mod:`clutch_rig.powertrain.reference`: the same assembled equations, inputs and switching rule,
 events located by ``solve_ivp`` on its dense output) at matched accuracy.
 
-Accuracy matching: "truth" is BDF at rtol 1e-9.  The engine's error is the largest of (a) the
-event-time errors of the band slip and the C1 lock and (b) the largest turbine / C1-hub speed
-error on a 2 ms grid, expressed as a time via the slip rate at lock-up... -- to keep it simple and
-honest we report both error kinds separately and pick the loosest BDF rtol of a half-decade
-ladder whose event-time error AND speed error are both <= the engine's.  Times are the best of
-``--repeat`` runs.  Not a test: numbers depend on the machine and its load.
+Accuracy matching: "truth" is BDF at rtol 1e-8 (rtol 1e-9 takes minutes).  Two error measures
+against it: the event-time errors of the band slip and the C1 lock-up, and the largest turbine /
+C1-hub speed error on a 2 ms grid.  BDF runs at the loosest rtol (atol = 1e-2 rtol) of a
+half-decade ladder whose event-time error AND speed error are both <= the engine's; its run time
+(without dense output) is then compared.  Times are the best of ``--repeat`` runs.  Not a
+test: numbers depend on the machine and its load.
 
     scripts/bench at13 [--dt 2.5e-4] [--repeat 3] [--json]
 """
@@ -74,7 +74,7 @@ def run_benchmark(dt: float = 2.5e-4, event_tol: float = 1e-6, repeat: int = 3
     names = net.coordinate_names
     cols = [names.index("turbine"), names.index("c1_hub")]
     grid = np.arange(0.0, T_END - 1e-9, GRID)
-    truth = solve_bdf(net, T_END, rtol=1e-9, atol=1e-11, t_eval=grid)
+    truth = solve_bdf(net, T_END, rtol=1e-8, atol=1e-10, t_eval=grid)
     t_truth = _key_times(list(truth.events))
     w_truth = truth.X_grid[:, len(names):][:, cols]
 
@@ -90,7 +90,7 @@ def run_benchmark(dt: float = 2.5e-4, event_tol: float = 1e-6, repeat: int = 3
     # ---- BDF ladder at matched accuracy ------------------------------------------------------
     chosen = None
     ladder = []
-    for rtol in (1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8):
+    for rtol in (1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8):
         r = solve_bdf(net, T_END, rtol=rtol, atol=rtol * 1e-2, t_eval=grid)
         tb = _key_times(list(r.events))
         e_ev = max(abs(tb[k] - t_truth[k]) for k in t_truth)
@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{a.event_tol:g} s")
     print(f"  engine: wall {r['engine_wall_s']:.3f} s -> real-time factor "
           f"{r['real_time_factor']:.1f}x (target >= 10x)")
-    print(f"  engine error vs BDF rtol 1e-9: events {r['engine_event_err_s']:.2e} s, "
+    print(f"  engine error vs BDF rtol 1e-8: events {r['engine_event_err_s']:.2e} s, "
           f"speeds {r['engine_speed_err_rad_s']:.2e} rad/s")
     print(f"  BDF at matched accuracy (rtol {r['bdf_rtol']:g}): wall {r['bdf_wall_s']:.3f} s -> "
           f"engine is {r['speed_ratio_vs_bdf']:.1f}x faster (target >= 20x)")

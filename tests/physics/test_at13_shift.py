@@ -194,3 +194,18 @@ def test_positive_curve_turbine_oscillation_closest_approach() -> None:
     assert ca["ratio"] > 0.9                      # close to slipping ...
     assert ca["margin"] > 0                       # ... but holds
     assert 1.2 < ca["time"] < 1.6
+
+
+def test_engine_agrees_with_independent_bdf_reference() -> None:
+    """The same model integrated by scipy BDF (powertrain/reference.py, events located by
+    solve_ivp) gives the same band-slip and lock-up times as the engine."""
+    from clutch_rig.powertrain.reference import solve_bdf
+
+    setup = build_shift(ShiftOptions(dt=1e-4, record=False, t_end=1.3))
+    sim = Simulator(setup.network, setup.solver)
+    sim.advance(1.3)
+    eng = {(e.element, e.kind.value): e.time for e in reversed(sim.events)}
+    ref = solve_bdf(setup.network, 1.3, rtol=1e-6, atol=1e-8)
+    bdf = {(el, k): t for t, el, k in reversed(ref.events)}
+    for key in (("C1", "CLOSE"), ("B1", "BREAK_AWAY"), ("C1", "LOCK")):
+        assert eng[key] == pytest.approx(bdf[key], abs=2e-4), key
