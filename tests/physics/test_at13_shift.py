@@ -209,3 +209,31 @@ def test_engine_agrees_with_independent_bdf_reference() -> None:
     bdf = {(el, k): t for t, el, k in reversed(ref.events)}
     for key in (("C1", "CLOSE"), ("B1", "BREAK_AWAY"), ("C1", "LOCK")):
         assert eng[key] == pytest.approx(bdf[key], abs=2e-4), key
+
+
+def test_turbine_oscillation_command_follows_turbine_angle() -> None:
+    from types import SimpleNamespace
+
+    setup = build_shift(ShiftOptions(turbine_oscillation=10.0))
+    assert setup.turbine_command is not None
+    net = setup.network
+    n = len(net.coordinate_names)
+    i = net.index("turbine")
+    q, w = np.zeros(n), np.zeros(n)
+    w[i] = 500.0
+    base = net.source(TURBINE_INPUT).model(500.0)
+    for theta, factor in ((0.0, 1.0), (np.pi / 2, 1.1), (3 * np.pi / 2, 0.9)):
+        q[i] = theta
+        cmd = setup.turbine_command(SimpleNamespace(q=q, omega=w))  # type: ignore[arg-type]
+        assert cmd == pytest.approx(base * factor)
+
+
+def test_study_at13_runner_writes_png_and_json(tmp_path, capsys) -> None:
+    from clutch_rig.commands import at13_study
+
+    args = argparse.Namespace(figure="fig15", out=str(tmp_path), quiet=True)
+    assert at13_study.run(args) == 0
+    data = json.loads((tmp_path / "at13_fig15.json").read_text())
+    assert data["burst"] == [200.0, 80.0, 0.95, 0.25]
+    assert (tmp_path / "at13_fig15.png").stat().st_size > 1000
+    capsys.readouterr()
