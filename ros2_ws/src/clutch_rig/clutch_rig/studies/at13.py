@@ -28,6 +28,7 @@ __all__ = [
     "highpass",
     "measure_frequency",
     "pressure_sweep",
+    "relative_displacements",
     "run",
     "spectrum_peaks",
     "uniform",
@@ -300,22 +301,42 @@ def fig11(out: Path, progress: Progress = None) -> dict[str, Any]:
     return {**rep.to_dict(), "figure": _save(fig, out, "fig11")}
 
 
+def relative_displacements(res: SimulationResult, n_fd: float = 0.3226
+                           ) -> dict[str, np.ndarray]:
+    """Angles relative to the gearset member each part is directly coupled to (paper Fig 12:
+    gearset coordinates are the zero references; parts behind the final drive are referred to
+    the ring through n_FD)."""
+    q = res.q
+    c = res.coord
+    ring = q[:, c("ring")]
+    out = {
+        "turbine - forward sun": q[:, c("turbine")] - q[:, c("forward_sun")],
+        "drum - forward sun": q[:, c("drum")] - q[:, c("forward_sun")],
+        "C1 hub - carrier": q[:, c("c1_hub")] - q[:, c("carrier")],
+        "C3 drum - reverse sun": q[:, c("c3_drum")] - q[:, c("reverse_sun")],
+        "differential - ring": q[:, c("differential")] - ring,
+    }
+    for side in ("right", "left"):
+        out[f"{side} hub - nFD ring"] = q[:, c(f"{side}_hub")] - n_fd * ring
+        out[f"{side} wheel - nFD ring"] = q[:, c(f"{side}_wheel")] - n_fd * ring
+    return out
+
+
 def _twists(ax: Any, res: SimulationResult, title: str) -> None:
-    for i, name in enumerate(res.shaft_names):
-        q = res.q
-        shaft_k = res.shaft_torque[:, i]
-        del q
-        ax.plot(res.t, shaft_k, lw=0.8, label=name)
-    ax.set_ylabel("shaft torque = k x relative displacement (Nm)")
+    for name, x in relative_displacements(res).items():
+        if name.startswith("left"):
+            continue  # symmetric with the right side
+        ax.plot(res.t, x, lw=0.8, label=name)
+    ax.set_ylabel("relative angular displacement (rad)")
     ax.set_xlabel("time (s)")
     ax.set_title(title)
-    ax.legend(fontsize=6, ncol=5)
+    ax.legend(fontsize=6, ncol=4)
 
 
 def fig12(out: Path, progress: Progress = None) -> dict[str, Any]:
     rep, res = _nominal(progress)
     fig, ax = _fig()
-    _twists(ax[0, 0], res, "Fig 12: relative displacements (as shaft torques), nominal shift")
+    _twists(ax[0, 0], res, "Fig 12: relative angular displacements, nominal shift")
     _phase_lines(ax[0, 0], rep)
     return {**rep.to_dict(), "figure": _save(fig, out, "fig12")}
 
