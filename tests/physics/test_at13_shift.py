@@ -45,6 +45,11 @@ def test_nominal_event_times(nominal) -> None:
     assert rep.c1_break_aways == 0               # paper 3.3.2: no stick-slip, positive curve
 
 
+def test_nominal_energy_balance_closes(nominal) -> None:
+    _, res, _ = nominal   # input work = stored + viscous + friction + lock losses
+    assert res.energy.relative_error < 1e-6
+
+
 def test_pressure_ramp_at_1_28() -> None:
     p = build_shift(ShiftOptions()).inputs[C1_INPUT]
     slope_before = (p(1.27) - p(1.26)) / 0.01
