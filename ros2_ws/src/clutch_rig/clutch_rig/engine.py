@@ -45,9 +45,9 @@ import numpy as np
 
 from .assembly import Assembly, Propagator, assemble, propagator
 from .errors import ConfigError, InputValidationError, SolverDivergence, UnknownElementError
-from .friction import ConstantMu, LinearMu, friction_slope
+from .friction import ClutchGeometry, ConstantMu, LinearMu, TabulatedMu, friction_slope
 from .network import Network, SpeedTable
-from .profiles import Constant
+from .profiles import Constant, PiecewiseLinear
 from .result import EnergyTerms, SimulationResult, TransitionEvent
 from .state import ClutchState, EventKind, next_state
 
@@ -185,8 +185,8 @@ def initial_state(asm: Assembly) -> np.ndarray:
 class _Elem:
     """Precomputed per-element data for the hot loop."""
 
-    __slots__ = ("area", "b", "capacity", "col", "dcap", "friction", "ia", "ib", "mu_s", "name",
-                 "pa", "pb", "profile", "qa", "qb", "xa", "xb")
+    __slots__ = ("area", "b", "capacity", "cf", "col", "dcap", "friction", "ia", "ib", "mu_s",
+                 "mu_tab", "name", "pa", "pb", "profile", "pwl", "qa", "qb", "xa", "xb")
 
     def __init__(self, asm: Assembly, j: int) -> None:
         e = asm.network.frictions[j]
@@ -205,6 +205,16 @@ class _Elem:
         self.mu_s = max(e.static_mu, e.friction(0.0))
         self.profile = e.normal_force
         self.area = e.area
+        # data of the common models for the inlined evaluation in Simulator._inputs_pair
+        # (exactly PiecewiseLinear.__call__, TabulatedMu.__call__, ClutchGeometry.capacity)
+        p = e.normal_force
+        self.pwl = ((p.times, p.values, p._dv, p._dt, p._lo, p._hi)  # type: ignore[attr-defined]
+                    if type(p) is PiecewiseLinear else None)
+        f = e.friction
+        self.mu_tab = ((f.slip, f.mu, f._dy, f._dx, f._lo, f._hi)  # type: ignore[attr-defined]
+                       if type(f) is TabulatedMu else None)
+        g = e.geometry
+        self.cf = g._factor if type(g) is ClutchGeometry else None  # type: ignore[attr-defined]
         # positions of the element's nodes in the engine's list of input-relevant speeds
         # [predicted (pa, pb); midpoint (qa, qb)]
         self.pa = self.pb = self.qa = self.qb = -1
@@ -580,8 +590,20 @@ class Simulator:
         mode, dirs, fc = self._mode, self._dir, self._f_const
         for j, el in enumerate(self._elems):
             F = fc[j]
+            pw = el.pwl
             if F is None:
-                F = el.profile(t1)
+                if pw is None:
+                    F = el.profile(t1)
+                else:  # PiecewiseLinear.__call__ inlined
+                    ts, vs, dv, dts, lo, hi = pw
+                    if t1 <= lo:
+                        F = vs[0]
+                    elif t1 >= hi:
+                        F = vs[-1]
+                    else:
+                        i = bis(ts, t1)
+                        dd = dts[i]
+                        F = vs[i] if dd == 0.0 else vs[i - 1] + dv[i] * (t1 - ts[i - 1]) / dd
                 if el.area is not None:
                     F *= el.area
             Fs.append(F)
@@ -590,7 +612,18 @@ class Simulator:
                 d = dirs[j]
                 Fm = fc[j]
                 if Fm is None:
-                    Fm = el.profile(tm)
+                    if pw is None:
+                        Fm = el.profile(tm)
+                    else:
+                        ts, vs, dv, dts, lo, hi = pw
+                        if tm <= lo:
+                            Fm = vs[0]
+                        elif tm >= hi:
+                            Fm = vs[-1]
+                        else:
+                            i = bis(ts, tm)
+                            dd = dts[i]
+                            Fm = vs[i] if dd == 0.0 else vs[i - 1] + dv[i] * (tm - ts[i - 1]) / dd
                     if el.area is not None:
                         Fm *= el.area
                 if wv is None:
@@ -599,10 +632,37 @@ class Simulator:
                     pb, qb = el.pb, el.qb
                     s1 = d * (wv[el.pa] - (wv[pb] if pb >= 0 else 0.0))
                     sm = d * (wv[el.qa] - (wv[qb] if qb >= 0 else 0.0))
-                cap, fr = el.capacity, el.friction
-                u1[el.col] = d * cap(fr(s1 if s1 > 0.0 else 0.0), F, d)
-                um[el.col] = d * cap(fr(sm if sm > 0.0 else 0.0), Fm, d)
-                tst.append(cap(el.mu_s, F, d))
+                s1 = s1 if s1 > 0.0 else 0.0
+                sm = sm if sm > 0.0 else 0.0
+                tb = el.mu_tab
+                if tb is None:
+                    mu1, mum = el.friction(s1), el.friction(sm)
+                else:  # TabulatedMu.__call__ inlined
+                    xs, ys, dy, dx, lo, hi = tb
+                    if s1 <= lo:
+                        mu1 = ys[0]
+                    elif s1 >= hi:
+                        mu1 = ys[-1]
+                    else:
+                        i = bis(xs, s1)
+                        mu1 = ys[i - 1] + dy[i] * (s1 - xs[i - 1]) / dx[i]
+                    if sm <= lo:
+                        mum = ys[0]
+                    elif sm >= hi:
+                        mum = ys[-1]
+                    else:
+                        i = bis(xs, sm)
+                        mum = ys[i - 1] + dy[i] * (sm - xs[i - 1]) / dx[i]
+                cf = el.cf
+                if cf is None:
+                    cap = el.capacity
+                    u1[el.col] = d * cap(mu1, F, d)
+                    um[el.col] = d * cap(mum, Fm, d)
+                    tst.append(cap(el.mu_s, F, d))
+                else:  # ClutchGeometry.capacity inlined
+                    u1[el.col] = d * (0.0 if F <= 0.0 else cf * mu1 * F)
+                    um[el.col] = d * (0.0 if Fm <= 0.0 else cf * mum * Fm)
+                    tst.append(0.0 if F <= 0.0 else cf * el.mu_s * F)
             elif m == STUCK:
                 tst.append(-1.0)  # filled by _holding once Tint is known
             else:
