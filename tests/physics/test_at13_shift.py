@@ -40,6 +40,7 @@ def test_nominal_event_times(nominal) -> None:
     rep, _, _ = nominal
     assert rep.torque_phase_start == pytest.approx(0.45, abs=0.03)
     assert rep.inertia_phase_start == pytest.approx(0.69, abs=0.03)
+    assert rep.band_first_slip == rep.inertia_phase_start   # the band slips forwards, no flare
     assert rep.lockup == pytest.approx(1.22, abs=0.03)
     assert rep.first_lock == rep.lockup          # one lock, never slips again
     assert rep.c1_break_aways == 0               # paper 3.3.2: no stick-slip, positive curve
@@ -143,7 +144,7 @@ def test_negative_curve_no_damping_grows_in_torque_phase() -> None:
 
     opts = ShiftOptions(friction="negative", damping=False, dt=5e-5, t_end=0.75)
     rep, res, _ = run_shift(opts)
-    t1 = float(rep.inertia_phase_start or 0.69)
+    t1 = float(rep.band_first_slip or 0.69)      # B1 held until its first slip
     _grid, ip = uniform(res, 0.455, t1, 5e-5)
     hub = ip(res.alpha[:, res.coord("c1_hub")])
     drum = ip(res.alpha[:, res.coord("drum")])

@@ -202,12 +202,14 @@ class ShiftReport:
     closest_approach: Mapping[str, float] | None
     wall_time: float
     options: ShiftOptions
+    band_first_slip: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         o = self.options
         return {
             "torque_phase_start": self.torque_phase_start,
             "inertia_phase_start": self.inertia_phase_start,
+            "band_first_slip": self.band_first_slip,
             "first_lock": self.first_lock,
             "lockup": self.lockup,
             "stick_slip": [e.to_dict() for e in self.stick_slip_events],
@@ -244,9 +246,13 @@ def shift_report(events: tuple[TransitionEvent, ...] | list[TransitionEvent],
                  ) -> ShiftReport:
     ev = list(events)
     tp = next((e.time for e in ev if e.element == C1_INPUT and e.kind == EventKind.CLOSE), None)
-    ip = next((e.time for e in ev if e.element == B1_INPUT
-               and e.kind in (EventKind.BREAK_AWAY, EventKind.OPEN)
-               and (tp is None or e.time >= tp)), None)
+    # inertia phase: the band starts to slip *forwards* (the upshift direction, Tint > 0) or is
+    # released; a backward slip (the 2nd-gear reaction exceeding the de-energized capacity
+    # before C1 has taken the torque over: a flare) is reported as band_first_slip only
+    after = [e for e in ev if e.element == B1_INPUT and (tp is None or e.time >= tp)]
+    ip = next((e.time for e in after if (e.kind == EventKind.BREAK_AWAY and e.tint > 0)
+               or e.kind == EventKind.OPEN), None)
+    b1_first = next((e.time for e in after if e.kind == EventKind.BREAK_AWAY), None)
     c1_locks = [e for e in ev if e.element == C1_INPUT and e.kind == EventKind.LOCK]
     first = c1_locks[0].time if c1_locks else None
     last_c1 = [e for e in ev if e.element == C1_INPUT and e.kind in
@@ -257,7 +263,7 @@ def shift_report(events: tuple[TransitionEvent, ...] | list[TransitionEvent],
     nb = sum(1 for e in ev if e.element == C1_INPUT and e.kind == EventKind.BREAK_AWAY
              and first is not None and e.time >= first)
     ca = closest_approach(result) if result is not None else None
-    return ShiftReport(tp, ip, first, lockup, ss, nb, ca, wall, options)
+    return ShiftReport(tp, ip, first, lockup, ss, nb, ca, wall, options, b1_first)
 
 
 def run_shift(options: ShiftOptions | None = None, progress: Callable[[float], None] | None = None

@@ -204,7 +204,8 @@ def judder_run(dt: float = 5e-5, progress: Progress = None) -> dict[str, Any]:
     for curve in ("negative", "positive"):
         rep, res = _run(ShiftOptions(friction=curve, damping=False, dt=dt),  # type: ignore[arg-type]
                         progress)
-        t_ip = float(rep.inertia_phase_start or 0.69)
+        # the torque phase proper: B1 held (it ends at the band's first slip, either way)
+        t_ip = float(rep.band_first_slip or rep.inertia_phase_start or 0.69)
         t_tp = float(rep.torque_phase_start or 0.45)
         _grid, ip = uniform(res, t_tp + 0.005, t_ip, dt)
         drum = ip(res.alpha[:, res.coord("drum")])
