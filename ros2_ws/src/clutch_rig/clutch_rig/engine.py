@@ -45,7 +45,14 @@ import numpy as np
 
 from .assembly import Assembly, Propagator, assemble, propagator
 from .errors import ConfigError, InputValidationError, SolverDivergence, UnknownElementError
-from .friction import ClutchGeometry, ConstantMu, LinearMu, TabulatedMu, friction_slope
+from .friction import (
+    BandGeometry,
+    ClutchGeometry,
+    ConstantMu,
+    LinearMu,
+    TabulatedMu,
+    friction_slope,
+)
 from .network import Network, SpeedTable
 from .profiles import Constant, PiecewiseLinear
 from .result import EnergyTerms, SimulationResult, TransitionEvent
@@ -185,8 +192,8 @@ def initial_state(asm: Assembly) -> np.ndarray:
 class _Elem:
     """Precomputed per-element data for the hot loop."""
 
-    __slots__ = ("area", "b", "capacity", "cf", "col", "dcap", "friction", "ia", "ib", "mu_s",
-                 "mu_tab", "name", "pa", "pb", "profile", "pwl", "qa", "qb", "xa", "xb")
+    __slots__ = ("area", "b", "capacity", "cf", "col", "dcap", "friction", "hold", "ia", "ib",
+                 "mu_s", "mu_tab", "name", "pa", "pb", "profile", "pwl", "qa", "qb", "xa", "xb")
 
     def __init__(self, asm: Assembly, j: int) -> None:
         e = asm.network.frictions[j]
@@ -215,6 +222,15 @@ class _Elem:
                        if type(f) is TabulatedMu else None)
         g = e.geometry
         self.cf = g._factor if type(g) is ClutchGeometry else None  # type: ignore[attr-defined]
+        # holding torque capacity(mu_s, F, d) for F > 0 as coefficients of F (the factors
+        # capacity() computes per call): clutch (factor mu_s) F; band r F (e^{mu_s beta} - 1)
+        # energized, r F (1 - e^{-mu_s beta}) not
+        self.hold: tuple[float, float, float, float] | None = None
+        if type(g) is ClutchGeometry:
+            self.hold = (0.0, g._factor * self.mu_s, 0.0, 0.0)  # type: ignore[attr-defined]
+        elif type(g) is BandGeometry:
+            self.hold = (g.energizing_direction, g.radius, math.exp(self.mu_s * g.wrap_angle) - 1.0,
+                         1.0 - math.exp(-self.mu_s * g.wrap_angle))
         # positions of the element's nodes in the engine's list of input-relevant speeds
         # [predicted (pa, pb); midpoint (qa, qb)]
         self.pa = self.pb = self.qa = self.qb = -1
@@ -675,7 +691,18 @@ class Simulator:
         tl = tint.tolist() if tint_list is None else tint_list
         for j, tk in zip(self._cfg.stuck_order, tl, strict=True):
             el = elems[j]
-            tst[j] = el.capacity(el.mu_s, Fs[j], 1.0 if tk >= 0 else -1.0)
+            F = Fs[j]
+            hc = el.hold
+            if hc is None:
+                tst[j] = el.capacity(el.mu_s, F, 1.0 if tk >= 0 else -1.0)
+            elif F <= 0.0:
+                tst[j] = 0.0
+            else:  # ClutchGeometry / BandGeometry.capacity(mu_s, F, d) inlined
+                e, a, ep, em = hc
+                if e == 0.0:
+                    tst[j] = a * F
+                else:
+                    tst[j] = a * F * (ep if (1.0 if tk >= 0 else -1.0) * e > 0.0 else em)
 
     def _tint(self, X: np.ndarray, u: np.ndarray, alpha_prev: np.ndarray) -> np.ndarray:
         cfg = self._cfg
