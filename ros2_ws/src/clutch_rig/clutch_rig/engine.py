@@ -285,6 +285,7 @@ class Simulator:
         self._ovr_elem: list[float | None] = [None] * len(self._elems)
         self._ovr_src: list[float | None] = [None] * len(self._src)
         self._dt = self.options.dt
+        self._record = self.options.record
         self._paper = self.options.tint_method == "paper"
         self._arm_slip = self.options.arm_slip
         self._xl: tuple[np.ndarray | None, list[float]] = (None, [])
@@ -815,11 +816,12 @@ class Simulator:
         return f  # type: ignore[return-value]
 
     def _trial(self, X0: np.ndarray, u0: np.ndarray, t0: float, h: float, prop: Propagator
-               ) -> tuple[np.ndarray, np.ndarray, list[float], list[float], np.ndarray,
+               ) -> tuple[np.ndarray, np.ndarray, list[float], list[float], np.ndarray | None,
                           np.ndarray, np.ndarray]:
         """One step: predictor with u frozen, inputs at the end (and midpoint), corrector with
-        the linear (or quadratic) hold; returns X1, u1, forces, holding torques, u_mid, and the
-        step-end accelerations and (exact method, stuck elements) constraint torques."""
+        the linear (or quadratic) hold; returns X1, u1, forces, holding torques, u_mid (None
+        when not recording), and the step-end accelerations and (exact method, stuck elements)
+        constraint torques."""
         f: tuple[np.ndarray, np.ndarray] = (prop.aux.get(self._fused_key)  # type: ignore[assignment]
                                             or self._fused(prop))
         Fz, Fp = f
@@ -833,13 +835,14 @@ class Simulator:
         if self._quad:
             u1l, Fs, tst, uml = self._inputs_pair(t0 + h, t0 + 0.5 * h, wv)
             z[n2 + m:] = uml + u1l
-            um = z[n2 + m:n2 + 2 * m].copy()
+            # u_mid is kept for the recorded samples only (the energy bookkeeping)
+            um = z[n2 + m:n2 + 2 * m].copy() if self._record else None
         else:
             r = self._nrows
             wp = None if wv is None else wv[:r]
             u1l, Fs, tst = self._inputs_w(t0 + h, wp)
             z[n2 + 2 * m:] = u1l  # the u_mid columns of Fz are zero for the linear hold
-            um = 0.5 * (u0 + z[n2 + 2 * m:])
+            um = 0.5 * (u0 + z[n2 + 2 * m:]) if self._record else None
         y = Fz.dot(z)
         n3 = n2 + self._n
         self._y = y
@@ -958,7 +961,7 @@ class Simulator:
 
     def _accept(self, t: float, X: np.ndarray, u: np.ndarray, Fs: list[float], tst: list[float],
                 a: np.ndarray | None, tint: np.ndarray, a_prev: np.ndarray | None,
-                um: np.ndarray, tint_list: list[float] | None = None) -> None:
+                um: np.ndarray | None, tint_list: list[float] | None = None) -> None:
         # 0 * x is 0 for every finite x and NaN for inf / NaN: one cheap finiteness test
         if not math.isfinite(X.dot(self._zero_x)):
             raise SolverDivergence(f"non-finite state at t={t:.9g} s")
@@ -976,7 +979,7 @@ class Simulator:
             self._tint_el = te
         else:
             self._tint_el = self._nan_el
-        if self.options.record:
+        if self._record:
             self._rec.append((t, X, u, self._mode_t, Fs, tst, self._tint_el, um))
         self._nstep += 1
         if self._nstep & 127 == 0 and self._energy(X) > self._limit:
