@@ -748,12 +748,6 @@ class Simulator:
         with np.errstate(all="ignore"):
             return 0.5 * float(w @ (self.asm.J * w)) + 0.5 * float(q @ (self.asm.K @ q))
 
-    def _shaft_torques(self, q: np.ndarray, w: np.ndarray) -> np.ndarray:
-        a, b, k, c = self._shaft_idx
-        qe = np.append(q, 0.0)  # index -1 = ground
-        we = np.append(w, 0.0)
-        return k * (qe[a] - qe[b]) + c * (we[a] - we[b])
-
     def _x_list(self, X: np.ndarray) -> list[float]:
         """``X.tolist()``, reused when X is the last step's end state."""
         Xc, xl = self._xl
