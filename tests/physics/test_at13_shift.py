@@ -243,3 +243,12 @@ def test_study_at13_runner_writes_png_and_json(tmp_path, capsys) -> None:
     assert data["burst"] == [200.0, 80.0, 0.95, 0.25]
     assert (tmp_path / "at13_fig15.png").stat().st_size > 1000
     capsys.readouterr()
+
+
+def test_cli_study_at13_route(tmp_path, capsys) -> None:
+    from clutch_rig.cli import main
+
+    assert main(["study", "at13", "fig15", "--out", str(tmp_path), "--quiet"]) == 0
+    assert (tmp_path / "at13_fig15.png").exists()
+    assert main(["study", "fourdof", "fig15", "--out", str(tmp_path)]) == 2   # not a 4-DOF figure
+    capsys.readouterr()

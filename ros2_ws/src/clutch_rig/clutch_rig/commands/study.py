@@ -1,4 +1,7 @@
-"""``clutch-rig study fourdof fig3|fig4|fig5|fig6 --out DIR``: PNG + JSON summary."""
+"""``clutch-rig study fourdof fig3|fig4|fig5|fig6 --out DIR``: PNG + JSON summary.
+
+``clutch-rig study at13 fig10 ... fig20 --out DIR`` runs the 13-DOF studies
+(:mod:`clutch_rig.commands.at13_study`)."""
 
 from __future__ import annotations
 
@@ -7,14 +10,15 @@ import json
 from typing import Any
 
 from . import progress_bar
+from .at13_study import FIGURES as AT13_FIGURES
 
 __all__ = ["register"]
 
 
 def register(sub: Any) -> None:
     p = sub.add_parser("study", help="paper studies (figures + JSON summaries)")
-    p.add_argument("model", choices=["fourdof"])
-    p.add_argument("figure", choices=["fig3", "fig4", "fig5", "fig6"])
+    p.add_argument("model", choices=["fourdof", "at13"])
+    p.add_argument("figure", choices=["fig3", "fig4", "fig5", "fig6", *AT13_FIGURES])
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--dt", type=float, default=2e-4, help="step (s), default 2e-4")
     p.add_argument("--t-end", type=float, default=1.2, help="simulated time per run (s)")
@@ -24,6 +28,15 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
+
+    from ..errors import ConfigError
+
+    if args.model == "at13":
+        from .at13_study import run as run_at13
+
+        return run_at13(args)
+    if args.figure not in ("fig3", "fig4", "fig5", "fig6"):
+        raise ConfigError("study fourdof: figure must be fig3, fig4, fig5 or fig6")
 
     from ..studies import fourdof as s4
 
