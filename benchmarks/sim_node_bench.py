@@ -59,6 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0, help="measured window, s")
     ap.add_argument("--rate", type=float, default=1000.0, help="publication rate, Hz")
+    ap.add_argument("--spin-margin", type=float, default=0.0,
+                    help="sim parameter spin_margin (s): spin the last part of each wait")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)),
@@ -69,7 +71,8 @@ def main(argv: list[str] | None = None) -> int:
                                    env=env)
         time.sleep(1.0)
         sim = subprocess.Popen([str(SIM), "--ros-args", "-p", f"publish_rate:={args.rate}",
-                                "-p", f"duration:={args.duration + 30}"], env=env,
+                                "-p", f"duration:={args.duration + 30}",
+                                "-p", f"spin_margin:={args.spin_margin}"], env=env,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         time.sleep(2.0)  # start-up (imports, model assembly) is not part of the window
         cpu0, wall0 = cpu_seconds(sim.pid), time.monotonic()

@@ -17,3 +17,4 @@
     duration: 0.0               # s of sim time, then stop advancing (0: forever)
     exit_on_finish: false
     diagnostics_rate: 10.0      # Hz
+    spin_margin: 0.0            # s: spin (instead of sleep) this long before each deadline

@@ -115,6 +115,7 @@ class SimNode(Node):
         self._duration = float(p("duration", 0.0).value)
         self._exit_on_finish = bool(p("exit_on_finish", False).value)
         diag_rate = float(p("diagnostics_rate", 10.0).value)
+        self._spin_margin = float(p("spin_margin", 0.0).value)
 
         model = build_rig_model(self._model_name, self._friction, self._damping, physics_dt)
         self._phase = model.phase
@@ -229,7 +230,7 @@ class SimNode(Node):
 
     # -- the real-time loop ---------------------------------------------------------------------
     def _loop(self) -> None:
-        clock = DeadlineClock(self._period, self._rtf)
+        clock = DeadlineClock(self._period, self._rtf, spin_margin=self._spin_margin)
         k = 0
         state = self._runtime.sim.state
         while not self._stop.is_set():

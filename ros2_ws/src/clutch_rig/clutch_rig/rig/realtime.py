@@ -3,6 +3,7 @@
 The loop's k-th period ends at ``start + k * period / real_time_factor`` on the monotonic clock —
 an absolute deadline, so jitter in one period does not accumulate into drift. A period whose work
 finishes after its deadline is a deadline miss. ``real_time_factor == 0`` runs as fast as possible.
+``spin_margin`` trades CPU for punctuality: the last part of each wait is spent spinning.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ class DeadlineClock:
         real_time_factor: float = 1.0,
         now: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
+        spin_margin: float = 0.0,
     ) -> None:
         if period <= 0.0:
             raise ValueError(f"period must be positive, got {period}")
@@ -57,6 +59,7 @@ class DeadlineClock:
             raise ValueError(f"real_time_factor must be >= 0, got {real_time_factor}")
         self.period = period
         self.real_time_factor = real_time_factor
+        self.spin_margin = spin_margin
         self._now = now
         self._sleep = sleep
         self._start = now()
@@ -80,5 +83,10 @@ class DeadlineClock:
         if now > deadline:
             return True
         if deadline != float("inf"):
-            self._sleep(deadline - now)
+            # sleep in the kernel up to spin_margin before the deadline, then spin: the kernel's
+            # wake-up latency (often > 0.1 ms on a VM) would otherwise make the next period late
+            if deadline - now > self.spin_margin:
+                self._sleep(deadline - now - self.spin_margin)
+            while self._now() < deadline:
+                pass
         return False
