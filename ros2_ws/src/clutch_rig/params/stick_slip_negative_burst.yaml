@@ -4,4 +4,4 @@
   ros__parameters:
     friction: negative
     ramp_at: 1.58
-    pressure_burst: "200@80:1.10:0.25"
+    pressure_burst: "200@80:0.95:0.25"

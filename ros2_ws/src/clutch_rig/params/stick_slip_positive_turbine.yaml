@@ -4,5 +4,5 @@
   ros__parameters:
     friction: positive
     ramp_at: 1.58
-    pressure_burst: "200@80:1.10:0.25"
+    pressure_burst: "200@80:0.95:0.25"
     turbine_oscillation: 10.0
