@@ -442,6 +442,13 @@ class Simulator:
         n_before = len(self._events)
         t_target = self.t + duration
         dt = self._dt
+        # A target that is a grid point up to rounding lands exactly on it. Without this, many
+        # short calls (the real-time node advances by one step at a time) accumulate rounding in
+        # t, fall off the grid by more than eps after ~1e5 calls and then take a sliver step plus
+        # an off-size step per call, each needing a fresh matrix exponential (10x slower).
+        grid = round(t_target / dt) * dt
+        if abs(t_target - grid) <= 1e-9 * dt:
+            t_target = grid
         eps = 1e-12 * max(1.0, abs(t_target))
         t_stop = t_target - eps
         step = self._step
