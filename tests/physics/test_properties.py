@@ -47,4 +47,6 @@ def test_invariants(J, k, c, F, amp, freq, mu_s, T, slope):
     assert times == sorted(times)
     for e in res.events:
         if e.kind is EventKind.BREAK_AWAY:
-            assert abs(abs(e.tint) - e.tst) <= 1e-6 * e.tst
+            # located to event_tol (1e-9 s): |Tint| - Tst is zero up to event_tol * dTint/dt,
+            # which reaches ~1e-3 N m on stiff draws (the same allowance as for the samples)
+            assert abs(abs(e.tint) - e.tst) <= 1e-6 * e.tst + 1e-3
