@@ -24,22 +24,13 @@ from clutch_msgs.msg import (
 )
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-    qos_profile_sensor_data,
-)
+from rclpy.qos import qos_profile_sensor_data
 
 from ..powertrain.shift import ShiftOptions, parse_burst, parse_oscillation
 from ..rig.shift_law import ShiftLaw
+from .qos import RELIABLE
 
 __all__ = ["ShiftControllerNode", "main"]
-
-RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
-                      history=HistoryPolicy.KEEP_LAST, depth=1000)
-
 
 class ShiftControllerNode(Node):
     def __init__(self) -> None:

@@ -39,13 +39,7 @@ from clutch_msgs.msg import (
 )
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-    qos_profile_sensor_data,
-)
+from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
@@ -57,28 +51,10 @@ from ..rig.model import build_rig_model
 from ..rig.realtime import DeadlineClock, StepStats
 from ..rig.runtime import RigRuntime, RuntimeOptions, TimeoutBehaviour
 from ..state import ClutchState, EventKind
+from .qos import COMMANDS, LATCHED
 
 __all__ = ["SimNode", "main"]
 
-RELIABLE = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-)
-# commands: every one must be seen (and counted), so the reader keeps all until drained
-COMMANDS_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-    history=HistoryPolicy.KEEP_ALL,
-)
-# events and diagnostics are also kept for late joiners (a recorder or a viewer started later)
-LATCHED = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-)
 _STATE_CODE = {
     ClutchState.STUCK: FrictionElementState.STUCK,
     ClutchState.SLIPPING: FrictionElementState.SLIPPING,
@@ -153,9 +129,9 @@ class SimNode(Node):
                                          context=self.context)
         self._command_subs = [
             self._intake.create_subscription(ApplyPressureCommand, "cmd/apply_pressure",
-                                             self._on_pressure, COMMANDS_QOS),
+                                             self._on_pressure, COMMANDS),
             self._intake.create_subscription(TurbineTorqueCommand, "cmd/turbine_torque",
-                                             self._on_torque, COMMANDS_QOS),
+                                             self._on_torque, COMMANDS),
         ]
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(Trigger, "~/start_shift", self._on_start)
