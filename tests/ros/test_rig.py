@@ -46,15 +46,20 @@ def finish(proc: subprocess.Popen[str], timeout: float = 30) -> tuple[str, str]:
         return proc.communicate()
 
 
-def start_paused_sim(spawn, python, n_subscribers: int, *args: str,
-                     topic: str = "/clutch_rig/state") -> subprocess.Popen[str]:
-    """The sim waits for ~/start_shift; it is called once the test's own subscribers of the
-    state topic (probes, controllers) are connected, so none of them misses the start."""
+def start_paused_sim(spawn, python, waits: dict[str, int], *args: str) -> subprocess.Popen[str]:
+    """The sim waits for ~/start_shift; it is called once every topic in ``waits`` has the test's
+    own subscribers (probes, controllers) connected, so none of them misses the start or a
+    once-only message such as the final diagnostics."""
     sim = spawn(SIM, *args, "-p", "auto_start:=false")
-    starter = spawn(python, PEERS / "start_when_ready.py", str(n_subscribers), "60", topic)
+    starter = spawn(python, PEERS / "start_when_ready.py", "60",
+                    *(f"/clutch_rig/{topic}:{n}" for topic, n in waits.items()))
     _o, err = finish(starter, 90)
     assert starter.returncode == 0, err
     return sim
+
+
+#: what tests/ros/peers/state_probe.py subscribes to
+PROBE = {"state": 1, "friction": 1, "events": 1, "diagnostics": 1}
 
 
 def test_installed_executables_are_where_ros2_run_looks() -> None:
@@ -70,7 +75,8 @@ def test_shift_sequence_matches_offline_run(spawn, python, tmp_path: Path, ros_d
     out = tmp_path / "probe.json"
     probe = spawn(python, PEERS / "state_probe.py", out, "60")
     controller = spawn(CONTROLLER)
-    sim = start_paused_sim(spawn, python, 2, *ros_args(duration=2.5))
+    sim = start_paused_sim(spawn, python, {**PROBE, "state": 2, "friction": 2},
+                           *ros_args(duration=2.5))
     finish(probe, 90)
     s = json.loads(out.read_text())
     sim.terminate()
@@ -97,8 +103,8 @@ def test_shift_sequence_matches_offline_run(spawn, python, tmp_path: Path, ros_d
 def test_hil_outside_controller_is_followed(spawn, python, tmp_path: Path) -> None:
     out = tmp_path / "hil.json"
     hil = spawn(python, PEERS / "hil_controller.py", out, "60")
-    sim = start_paused_sim(spawn, python, 1, *ros_args(duration=2.0, command_timeout=0.0),
-                           topic="/clutch_rig/friction")
+    sim = start_paused_sim(spawn, python, {"friction": 1, "diagnostics": 1},
+                           *ros_args(duration=2.0, command_timeout=0.0))
     finish(hil, 90)
     sim.terminate()
     finish(sim)
@@ -119,7 +125,7 @@ def test_fuzzed_commands_are_rejected_and_counted(spawn, python, tmp_path: Path)
     fuzz_out, probe_out = tmp_path / "fuzz.json", tmp_path / "probe.json"
     stop = tmp_path / "stop"
     probe = spawn(python, PEERS / "state_probe.py", probe_out, "90", stop)
-    sim = start_paused_sim(spawn, python, 1, *ros_args(duration=8.0, command_timeout=0.5))
+    sim = start_paused_sim(spawn, python, PROBE, *ros_args(duration=8.0, command_timeout=0.5))
     fuzz = spawn(python, PEERS / "fuzz_commands.py", "10000", fuzz_out)
     _fo, fuzz_err = finish(fuzz, 60)
     assert fuzz.returncode == 0, fuzz_err[-2000:]
@@ -157,7 +163,7 @@ def test_divergence_stops_with_clear_error(spawn, python, tmp_path: Path) -> Non
     path.write_text(yaml.safe_dump(cfg))
     out = tmp_path / "probe.json"
     probe = spawn(python, PEERS / "state_probe.py", out, "40")
-    sim = start_paused_sim(spawn, python, 1, *ros_args(model=str(path), duration=5.0))
+    sim = start_paused_sim(spawn, python, PROBE, *ros_args(model=str(path), duration=5.0))
     _o, err = finish(sim, 60)
     finish(probe, 60)
     s = json.loads(out.read_text())

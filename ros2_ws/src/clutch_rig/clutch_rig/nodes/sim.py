@@ -37,6 +37,7 @@ from clutch_msgs.msg import (
     StickSlipEvent,
     TurbineTorqueCommand,
 )
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -249,6 +250,10 @@ class SimNode(Node):
 
     def _request_exit(self, code: int) -> None:
         self._exit_code = code
+        # the last events and diagnostics (status "finished" / "diverged: ...") are reliable:
+        # let the subscribers acknowledge them before the process, and its writers, go away
+        for pub in (self._pub_events, self._pub_diag):
+            pub.wait_for_all_acked(Duration(seconds=1.0))
         ctx = self.context
         if ctx.ok():
             ctx.try_shutdown()
