@@ -58,10 +58,24 @@ def wait_for(pred, timeout: float, what: str) -> None:
 
 
 def call_start_shift(env: dict[str, str]) -> None:
+    """Call ~/start_shift once the sim itself reports its state publisher matched by the
+    controller and the recorder and its events publisher by the recorder (its diagnostics carry
+    the counts: a reader seen in the graph may not be matched by the sim's writer yet)."""
     code = (
-        "import rclpy, sys\n"
+        "import rclpy, sys, time\n"
+        "from clutch_msgs.msg import RigDiagnostics\n"
+        "from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy\n"
         "from std_srvs.srv import Trigger\n"
         "rclpy.init(); n = rclpy.create_node('demo_starter')\n"
+        "last = []\n"
+        "q = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,\n"
+        "               durability=DurabilityPolicy.TRANSIENT_LOCAL)\n"
+        "n.create_subscription(RigDiagnostics, '/clutch_rig/diagnostics', last.append, q)\n"
+        "end = time.monotonic() + 30\n"
+        "ok = lambda d: d.state_subscribers >= 2 and d.event_subscribers >= 1\n"
+        "while not (last and ok(last[-1])):\n"
+        "    assert time.monotonic() < end, 'the sim never saw the controller and the recorder'\n"
+        "    rclpy.spin_once(n, timeout_sec=0.05)\n"
         "c = n.create_client(Trigger, '/clutch_rig/clutch_rig_sim/start_shift')\n"
         "assert c.wait_for_service(timeout_sec=20), 'start_shift service not found'\n"
         "f = c.call_async(Trigger.Request())\n"
@@ -93,7 +107,6 @@ def main() -> int:
     try:
         wait_for(lambda: all(any(f"recording {t} " in ln for ln in rec_log) for t in RIG_TOPICS),
                  60, "the recorder to subscribe to the rig's topics")
-        time.sleep(0.5)
         say("starting the 2-3 upshift")
         t0 = time.monotonic()
         call_start_shift(env)

@@ -36,17 +36,29 @@ def _net(J, k, c, F, amp, freq, mu_s, T, slope=0.0):
        T=st.tuples(st.floats(50.0, 250.0), st.floats(50.0, 250.0)),
        slope=st.sampled_from([0.0, 1e-4, -1e-4, -2e-4]))
 def test_invariants(J, k, c, F, amp, freq, mu_s, T, slope):
-    res = simulate(_net(J, k, c, F, amp, freq, mu_s, T, slope), 0.8, SolverOptions(dt=5e-4))
+    opts = SolverOptions(dt=5e-4)
+    res = simulate(_net(J, k, c, F, amp, freq, mu_s, T, slope), 0.8, opts)
     assert res.energy.relative_error < 1e-5
     stuck = res.element_state[:, 0] == 2
+    # |Tint| <= Tst while stuck. A break-away is located to event_tol in time, so its sample may
+    # be past |Tint| = Tst by event_tol x d(|Tint| - Tst)/dt; that rate is estimated by the secant
+    # from the preceding stuck sample (x3 for curvature within the step: a location error of
+    # even 1e-7 s would exceed the allowance 30-fold).
+    g = np.where(stuck, np.abs(res.tint[:, 0]) - res.tst[:, 0], -np.inf)
+    allow = 1e-9 * np.abs(res.tst[:, 0]) + 1e-9
+    prev = np.r_[False, stuck[:-1]] & stuck
+    dt = np.diff(res.t, prepend=res.t[0])
+    rate = np.zeros_like(g)
+    ok = prev & (dt > 0)
+    rate[ok] = np.maximum(0.0, (g[ok] - np.r_[0.0, g[:-1]][ok]) / dt[ok])
+    allow += 3.0 * opts.event_tol * rate
     if stuck.any():
-        # the located break-away sample may be past |Tint| = Tst by event_tol * dTint/dt
-        assert np.all(np.abs(res.tint[stuck, 0]) <= res.tst[stuck, 0] * (1 + 1e-6) + 1e-3)
+        assert np.all(g[stuck] <= allow[stuck]), np.max(g[stuck] - allow[stuck])
         assert np.max(np.abs(res.slip[stuck, 0])) < 1e-6
     times = [e.time for e in res.events]
     assert times == sorted(times)
     for e in res.events:
         if e.kind is EventKind.BREAK_AWAY:
-            # located to event_tol (1e-9 s): |Tint| - Tst is zero up to event_tol * dTint/dt,
-            # which reaches ~1e-3 N m on stiff draws (the same allowance as for the samples)
-            assert abs(abs(e.tint) - e.tst) <= 1e-6 * e.tst + 1e-3
+            # located to event_tol: |Tint| - Tst is zero up to the same allowance as its sample
+            i = int(np.nonzero(stuck & (res.t == e.time))[0][-1])
+            assert abs(abs(e.tint) - e.tst) <= allow[i], (abs(e.tint) - e.tst, allow[i])

@@ -85,7 +85,7 @@ def test_shift_sequence_matches_offline_run(spawn, python, tmp_path: Path, ros_d
     assert s["diagnostics"]["status"] == "finished", sim_err[-2000:]
     # the state stream shows 2nd -> torque phase -> inertia phase -> 3rd gear
     order = [p for p, _t in s["phases"]]
-    assert order[0] == SECOND and order[-1] == THIRD, order
+    assert order[0] == SECOND and order[-1] == THIRD, (s["phases"], s["n_state"], sim_err[-3000:])
     firsts = [order.index(c) for c in (SECOND, TORQUE, INERTIA, THIRD)]
     assert firsts == sorted(firsts), order
     # event times within +-0.05 s of the offline `clutch-rig shift` run of the same inputs

@@ -2,35 +2,56 @@
 
 Usage: start_when_ready.py TIMEOUT_S TOPIC:N [TOPIC:N ...]
 Waits until every TOPIC has at least N subscribers, so a test's probes and controllers are
-connected on all the topics they read (state, events, diagnostics, ...) before the paused sim
-starts its run and publishes something that only happens once.
+connected on all the topics they read before the paused sim starts its run and publishes
+something that only happens once. For the sim's state, events and diagnostics topics the count is
+the sim's own (the matched subscriptions its diagnostics report: a reader this process sees in
+the graph may not be matched by the sim's writer yet); for other topics it is the graph's.
 """
 
 import sys
 import time
 
 import rclpy
+from clutch_msgs.msg import RigDiagnostics
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
+
+LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     history=HistoryPolicy.KEEP_LAST, depth=10)
+SIM_VIEW = {"/clutch_rig/state": "state_subscribers", "/clutch_rig/events": "event_subscribers",
+            "/clutch_rig/diagnostics": "diagnostics_subscribers"}
 
 
 def main() -> int:
     timeout = float(sys.argv[1])
     wanted = [(t, int(n)) for t, n in (a.rsplit(":", 1) for a in sys.argv[2:])]
+    last: list[RigDiagnostics] = []
     with rclpy.init():
         node = rclpy.create_node("start_when_ready")
+        node.create_subscription(RigDiagnostics, "/clutch_rig/diagnostics",
+                                 lambda m: last.append(m), LATCHED)
         client = node.create_client(Trigger, "/clutch_rig/clutch_rig_sim/start_shift")
         deadline = time.monotonic() + timeout
         if not client.wait_for_service(timeout_sec=timeout):
             print("start_shift service not found", file=sys.stderr)
             return 2
+
+        def count(topic: str) -> int:
+            field = SIM_VIEW.get(topic)
+            if field is None:
+                return node.count_subscribers(topic)
+            if not last:
+                return 0
+            # this process's own diagnostics subscription is one of the sim's matches
+            return getattr(last[-1], field) - (field == "diagnostics_subscribers")
+
         for topic, need in wanted:
-            while node.count_subscribers(topic) < need:
+            while count(topic) < need:
                 if time.monotonic() > deadline:
-                    print(f"only {node.count_subscribers(topic)} subscribers of {topic}",
-                          file=sys.stderr)
+                    print(f"only {count(topic)} subscribers of {topic}", file=sys.stderr)
                     return 2
-                time.sleep(0.05)
-        time.sleep(0.2)  # discovery seen here; give the sim's own endpoints the same chance
+                rclpy.spin_once(node, timeout_sec=0.05)
         future = client.call_async(Trigger.Request())
         rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
         ok = future.result() is not None and future.result().success

@@ -2,11 +2,14 @@
 std_msgs/Header header          # stamp: wall time of publication
 float64 sim_time                # simulation time [s]
 float64 real_time_factor        # configured factor (0 = as fast as possible)
-uint64 steps                    # physics steps taken since start
-uint64 deadline_misses          # physics steps that finished after their absolute deadline
-float64 step_time_p50           # median wall time of one physics step [s]
-float64 step_time_p99           # 99th percentile wall time of one physics step [s]
+uint64 steps                    # loop periods run since start (one state publication each)
+uint64 deadline_misses          # loop periods whose work ended after the period's absolute deadline
+float64 step_time_p50           # median wall time of one loop period's work [s]
+float64 step_time_p99           # 99th percentile wall time of one loop period's work [s]
 uint64 commands_accepted        # commands that reached the integrator
 uint64 commands_rejected        # commands rejected (non-finite, negative, above limit, unknown element)
 bool command_timeout            # true while the sim runs its safe fallback after a command timeout
 string status                   # free text: "running", "diverged: ...", ...
+uint32 state_subscribers        # subscriptions matched by the state publisher (the sim's view)
+uint32 event_subscribers        # subscriptions matched by the events publisher
+uint32 diagnostics_subscribers  # subscriptions matched by this diagnostics publisher

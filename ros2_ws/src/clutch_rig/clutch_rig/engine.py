@@ -434,9 +434,12 @@ class Simulator:
             "source_torque": self._u[:asm.n_sources].copy(), "elements": tuple(elems),
             "stuck": self._cfg.stuck})
 
-    def advance(self, duration: float, progress: Callable[[float], None] | None = None
-                ) -> list[TransitionEvent]:
-        """Advance the model by ``duration`` seconds; return the transitions located inside."""
+    def advance(self, duration: float, progress: Callable[[float], None] | None = None,
+                before_step: Callable[[], None] | None = None) -> list[TransitionEvent]:
+        """Advance the model by ``duration`` seconds; return the transitions located inside.
+
+        ``progress(t)`` is called every 256 steps and at the end; ``before_step()`` before every
+        physics step (the real-time runtime applies the commands received meanwhile there)."""
         if not (math.isfinite(duration) and duration >= 0):
             raise InputValidationError("advance: duration must be finite and >= 0")
         n_before = len(self._events)
@@ -462,6 +465,8 @@ class Simulator:
             h = t_next - t
             if abs(h - dt) <= eps:
                 h = dt
+            if before_step is not None:
+                before_step()
             step(h, t_next)
             k += 1
             if progress is not None and (k & 255) == 0:

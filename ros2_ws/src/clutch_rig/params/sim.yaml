@@ -18,3 +18,4 @@
     exit_on_finish: false
     diagnostics_rate: 10.0      # Hz
     spin_margin: 0.0            # s: spin (instead of sleep) this long before each deadline
+    cpu_dma_latency: 0          # us, PM QoS wake-up latency request while running (-1: none)

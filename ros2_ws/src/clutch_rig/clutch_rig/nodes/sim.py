@@ -12,9 +12,19 @@ Topics (names relative to the node namespace; defaults under ``/clutch_rig``):
 * ``events`` (clutch_msgs/StickSlipEvent, reliable, transient local) on every transition;
 * ``diagnostics`` (clutch_msgs/RigDiagnostics, reliable, transient local) at
   ``diagnostics_rate``;
-* ``/clock`` (rosgraph_msgs/Clock) with the simulation time, every loop period;
+* ``/clock`` (rosgraph_msgs/Clock) with the simulation time, every loop period while anything
+  subscribes to it (looked up every 100 periods);
 * subscribed: ``cmd/apply_pressure`` (clutch_msgs/ApplyPressureCommand, reliable) and
   ``cmd/turbine_torque`` (clutch_msgs/TurbineTorqueCommand, reliable).
+
+Commands are taken by a :class:`~clutch_rig.nodes.intake.CommandIntake` thread blocked on a wait
+set of the two command subscriptions: it validates each command as it arrives and queues the
+accepted ones, and the physics thread applies what is queued before every physics step.
+
+With ``real_time_factor`` > 0 the node holds a PM QoS wake-up latency request
+(``cpu_dma_latency`` us, default 0; -1: none) while it runs, see
+:class:`clutch_rig.rig.realtime.WakeupLatency`; where it is not permitted the node says so and
+runs without it.
 
 Services: ``~/reset`` and ``~/start_shift`` (std_srvs/Trigger). Before the shift starts (with
 ``auto_start`` false, or after a reset) the model holds its initial steady 2nd-gear state and the
@@ -23,11 +33,14 @@ state is still published, with ``sim_time`` frozen at 0.
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
+from collections.abc import Callable
 
 import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
 from clutch_msgs.msg import (
     ApplyPressureCommand,
     FrictionElementState,
@@ -49,9 +62,10 @@ from ..errors import ClutchRigError
 from ..result import TransitionEvent
 from ..rig.commands import CommandGate, CommandLimits
 from ..rig.model import build_rig_model
-from ..rig.realtime import DeadlineClock, StepStats
+from ..rig.realtime import DeadlineClock, StepStats, WakeupLatency
 from ..rig.runtime import RigRuntime, RuntimeOptions, TimeoutBehaviour
 from ..state import ClutchState, EventKind
+from .intake import CommandIntake
 from .qos import COMMANDS, LATCHED
 
 __all__ = ["SimNode", "main"]
@@ -93,6 +107,7 @@ class SimNode(Node):
         self._exit_on_finish = bool(p("exit_on_finish", False).value)
         diag_rate = float(p("diagnostics_rate", 10.0).value)
         self._spin_margin = float(p("spin_margin", 0.0).value)
+        dma_latency = int(p("cpu_dma_latency", 0).value)
 
         model = build_rig_model(self._model_name, self._friction, self._damping, physics_dt)
         self._phase = model.phase
@@ -105,7 +120,6 @@ class SimNode(Node):
             RuntimeOptions(period=self._period, physics_dt=physics_dt, command_timeout=timeout,
                            timeout_behaviour=behaviour),
             on_timeout=self._timeout_warning,
-            before_step=self._drain_commands,
         )
         self._has_torque_cmd = model.torque_input is not None
         self._diag_every = max(1, round(publish_rate / diag_rate))
@@ -115,6 +129,7 @@ class SimNode(Node):
         self._status = "running" if self._running else "waiting for start_shift"
         self._exit_code = 0
         self._stop = threading.Event()
+        self._last_warning: dict[str, float] = {}
         self._state_lock = threading.Lock()
 
         self._pub_state = self.create_publisher(PowertrainState, "state", qos_profile_sensor_data)
@@ -123,17 +138,22 @@ class SimNode(Node):
         self._pub_events = self.create_publisher(StickSlipEvent, "events", LATCHED)
         self._pub_diag = self.create_publisher(RigDiagnostics, "diagnostics", LATCHED)
         self._pub_clock = self.create_publisher(Clock, "/clock", 10)
-        # Command subscriptions live on an intake node that no executor spins: the physics thread
-        # drains them before every physics step (a rclpy executor manages about 1 kHz of
-        # callbacks here, too slow for a 10 kHz command flood; a direct take costs ~2 us).
-        self._intake = rclpy.create_node("clutch_rig_sim_commands", namespace="/clutch_rig",
+        self._msg_clock = Clock()
+        self._clock_check, self._clock_wanted = 0, False
+        # stamps: the system clock read directly unless the node runs on simulated time
+        self._wall_stamps = not self.get_parameter("use_sim_time").value
+        # Command subscriptions live on an intake node that no executor spins: the intake thread
+        # takes them (a rclpy executor manages about 1 kHz of callbacks here, too slow for a
+        # 10 kHz command flood; a direct take costs ~2 us).
+        self._intake_node = rclpy.create_node("clutch_rig_sim_commands", namespace="/clutch_rig",
                                          context=self.context)
         self._command_subs = [
-            self._intake.create_subscription(ApplyPressureCommand, "cmd/apply_pressure",
-                                             self._on_pressure, COMMANDS),
-            self._intake.create_subscription(TurbineTorqueCommand, "cmd/turbine_torque",
-                                             self._on_torque, COMMANDS),
+            self._intake_node.create_subscription(ApplyPressureCommand, "cmd/apply_pressure",
+                                                  self._on_pressure, COMMANDS),
+            self._intake_node.create_subscription(TurbineTorqueCommand, "cmd/turbine_torque",
+                                                  self._on_torque, COMMANDS),
         ]
+        self._intake = CommandIntake(self.context, self._command_subs)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(Trigger, "~/start_shift", self._on_start)
 
@@ -148,6 +168,17 @@ class SimNode(Node):
             f"model {self._model_name} ({self._friction} C1 curve, damping "
             f"{'on' if self._damping else 'off'}), physics dt {physics_dt:g} s, publishing at "
             f"{publish_rate:g} Hz, real-time factor {self._rtf:g}")
+        self._wakeup: WakeupLatency | None = None
+        if self._rtf > 0.0 and dma_latency >= 0:
+            try:
+                self._wakeup = WakeupLatency.request(dma_latency)
+                self.get_logger().info(
+                    f"holding a {dma_latency} us CPU wake-up latency request (PM QoS)")
+            except OSError as exc:
+                self.get_logger().info(
+                    f"no CPU wake-up latency request ({WakeupLatency.DEVICE}: {exc.strerror}); "
+                    "deadlines depend on the kernel's idle states")
+        self._intake.start()
         self._thread = threading.Thread(target=self._loop, name="physics", daemon=True)
         self._thread.start()
 
@@ -155,23 +186,33 @@ class SimNode(Node):
     def _on_pressure(self, msg: ApplyPressureCommand) -> None:
         verdict = self._runtime.submit_pressure(msg.element, msg.pressure)
         if not verdict.accepted:
-            assert verdict.reason is not None
-            self.get_logger().warning(
-                f"rejected apply-pressure command for {msg.element!r}: {verdict.reason.value} "
-                f"({verdict.detail}); {self._gate.rejected} rejected so far",
-                throttle_duration_sec=1.0)
+            reason = verdict.reason
+            assert reason is not None
+            self._throttled_warning("pressure", lambda: (
+                f"rejected apply-pressure command for {msg.element!r}: {reason.value} "
+                f"({verdict.detail}); {self._gate.rejected} rejected so far"), 1.0)
 
     def _on_torque(self, msg: TurbineTorqueCommand) -> None:
         if not self._has_torque_cmd:
-            self.get_logger().warning("this model takes no turbine-torque command",
-                                      throttle_duration_sec=5.0)
+            self._throttled_warning("no torque input",
+                                    lambda: "this model takes no turbine-torque command", 5.0)
             return
         verdict = self._runtime.submit_turbine_torque(msg.torque)
         if not verdict.accepted:
-            assert verdict.reason is not None
-            self.get_logger().warning(
-                f"rejected turbine-torque command: {verdict.reason.value} ({verdict.detail}); "
-                f"{self._gate.rejected} rejected so far", throttle_duration_sec=1.0)
+            reason = verdict.reason
+            assert reason is not None
+            self._throttled_warning("torque", lambda: (
+                f"rejected turbine-torque command: {reason.value} ({verdict.detail}); "
+                f"{self._gate.rejected} rejected so far"), 1.0)
+
+    def _throttled_warning(self, key: str, text: Callable[[], str], period: float) -> None:
+        """At most one warning per ``key`` and ``period`` (s). Checked here, before the logger:
+        rclpy's own throttle looks the caller up (inspect, ~0.1 ms) on every call, which a
+        10 kHz flood of bad commands cannot afford."""
+        now = time.monotonic()
+        if now - self._last_warning.get(key, -math.inf) >= period:
+            self._last_warning[key] = now
+            self.get_logger().warning(text())
 
     def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         with self._state_lock:
@@ -191,16 +232,6 @@ class SimNode(Node):
             self._status = "running"
         resp.success, resp.message = True, "shift started"
         return resp
-
-    def _drain_commands(self) -> None:
-        """Deliver every command waiting in the intake subscriptions to its callback."""
-        for sub in self._command_subs:
-            while True:
-                with sub.handle:
-                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
-                if taken is None:
-                    break
-                sub.callback(taken[0])  # type: ignore[call-arg]
 
     def _timeout_warning(self, text: str) -> None:
         self.get_logger().warning(text)
@@ -223,7 +254,6 @@ class SimNode(Node):
                             self.get_logger().info(f"finished at sim time {state.t:.4f} s")
                         idle = False
                     else:
-                        self._drain_commands()  # keep the intake empty while idle
                         state, events, idle = self._runtime.sim.state, [], True
                 if not self.context.ok():
                     return
@@ -266,8 +296,14 @@ class SimNode(Node):
         self._publish_diagnostics(float("nan"))
         self._request_exit(3)
 
+    def _stamp(self) -> TimeMsg:
+        if self._wall_stamps:  # the node's clock is the system clock: read it directly
+            sec, nsec = divmod(time.time_ns(), 1_000_000_000)
+            return TimeMsg(sec=sec, nanosec=nsec)
+        return self.get_clock().now().to_msg()
+
     def _publish(self, state: SimState, events: list[TransitionEvent]) -> None:
-        stamp = self.get_clock().now().to_msg()
+        stamp = self._stamp()
         m = self._msg_state
         m.header.stamp = stamp
         m.sim_time = state.t
@@ -305,9 +341,14 @@ class SimNode(Node):
                 f"{ev.kind.value} {ev.element} at {ev.time:.6f} s "
                 f"(Tint {ev.tint:.1f} N m, Tst {ev.tst:.1f} N m)")
 
-        clk = Clock()
-        clk.clock.sec, clk.clock.nanosec = divmod(round(state.t * 1e9), 1_000_000_000)
-        self._pub_clock.publish(clk)
+        self._clock_check -= 1
+        if self._clock_check <= 0:  # who listens to /clock is looked up every 100 periods
+            self._clock_check = 100
+            self._clock_wanted = self._pub_clock.get_subscription_count() > 0
+        if self._clock_wanted:
+            clk = self._msg_clock
+            clk.clock.sec, clk.clock.nanosec = divmod(round(state.t * 1e9), 1_000_000_000)
+            self._pub_clock.publish(clk)
 
     def _publish_diagnostics(self, sim_time: float) -> None:
         p50, p99 = self._stats.percentiles()
@@ -323,12 +364,18 @@ class SimNode(Node):
         d.commands_rejected = self._gate.rejected
         d.command_timeout = self._runtime.timed_out
         d.status = self._status
+        d.state_subscribers = self._pub_state.get_subscription_count()
+        d.event_subscribers = self._pub_events.get_subscription_count()
+        d.diagnostics_subscribers = self._pub_diag.get_subscription_count()
         self._pub_diag.publish(d)
 
     def stop(self) -> None:
         self._stop.set()
+        self._intake.stop()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout=2.0)
+        if self._wakeup is not None:
+            self._wakeup.release()
 
 
 def main(args: list[str] | None = None) -> None:
@@ -336,7 +383,7 @@ def main(args: list[str] | None = None) -> None:
     try:
         with rclpy.init(args=args):
             node = SimNode()
-            executor = SingleThreadedExecutor()  # services only; commands: see _drain_commands
+            executor = SingleThreadedExecutor()  # services only; commands: CommandIntake
             executor.add_node(node)
             try:
                 while node.context.ok():  # in slices, so a shutdown from the loop ends it

@@ -4,10 +4,22 @@ The loop's k-th period ends at ``start + k * period / real_time_factor`` on the 
 an absolute deadline, so jitter in one period does not accumulate into drift. A period whose work
 finishes after its deadline is a deadline miss. ``real_time_factor == 0`` runs as fast as possible.
 ``spin_margin`` trades CPU for punctuality: the last part of each wait is spent spinning.
+
+:class:`WakeupLatency` is the Linux PM QoS request a real-time loop makes while it runs (as
+cyclictest does): writing a latency bound to ``/dev/cpu_dma_latency`` and keeping the file open
+keeps the CPUs out of idle states slower to leave than that bound; closing it withdraws the
+request. On a VM whose idle driver is ``haltpoll`` a 0 us bound makes an idle vCPU poll in the
+guest instead of halting to the host, so a loop that sleeps ~0.8 ms of every 1 ms period wakes up
+on a warm CPU: measured on this project's 2-vCPU VM, a paced 1 ms period of the 13-DOF model cost
+~350 us of CPU with the halt and ~160 us with the request (~135 us when never sleeping). The price
+is an idle vCPU that keeps polling (host CPU, not this process's), which is what a dedicated rig
+wants and a laptop on battery does not: the sim's ``cpu_dma_latency`` parameter (-1 = no request).
 """
 
 from __future__ import annotations
 
+import os
+import struct
 import threading
 import time
 from collections import deque
@@ -15,7 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["DeadlineClock", "StepStats"]
+__all__ = ["DeadlineClock", "StepStats", "WakeupLatency"]
 
 
 class StepStats:
@@ -90,3 +102,41 @@ class DeadlineClock:
             while self._now() < deadline:
                 pass
         return False
+
+
+class WakeupLatency:
+    """A PM QoS CPU wake-up latency request, held until :meth:`release` (or garbage collection).
+
+    ``WakeupLatency.request(us)`` returns the held request, or raises ``OSError`` when the request
+    cannot be made (no ``/dev/cpu_dma_latency``, or not permitted: it is root-only by default).
+    """
+
+    DEVICE = "/dev/cpu_dma_latency"
+
+    def __init__(self, fd: int, microseconds: int) -> None:
+        self._fd: int | None = fd
+        self.microseconds = microseconds
+
+    @classmethod
+    def request(cls, microseconds: int, device: str = DEVICE) -> WakeupLatency:
+        if microseconds < 0:
+            raise ValueError(f"latency bound must be >= 0 us, got {microseconds}")
+        fd = os.open(device, os.O_WRONLY)
+        try:
+            os.write(fd, struct.pack("i", microseconds))
+        except OSError:
+            os.close(fd)
+            raise
+        return cls(fd, microseconds)
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def release(self) -> None:
+        fd, self._fd = self._fd, None
+        if fd is not None:
+            os.close(fd)
+
+    def __del__(self) -> None:
+        self.release()

@@ -30,8 +30,6 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 
-import numpy as np
-
 from ..engine import SimState, Simulator
 from ..errors import ConfigError, SolverDivergence
 from ..result import TransitionEvent
@@ -103,7 +101,6 @@ class RigRuntime:
         self._commanded: set[str] = set()
         self._last_command: float | None = None
         self.timed_out = False
-        self._substeps = round(self.options.period / self.options.physics_dt)
 
     # -- commands (any thread) ------------------------------------------------------------------
     def submit_pressure(self, element: str, pressure: float) -> Verdict:
@@ -136,7 +133,15 @@ class RigRuntime:
         self.timed_out = False
         self.sim.reset()
 
+    def _before_each(self) -> None:
+        if self._before_step is not None:
+            self._before_step()
+        if self._pending:  # the common case (nothing queued) costs this test only
+            self._apply_pending()
+
     def _apply_pending(self) -> None:
+        if not self._pending:  # the common case, read without the lock (an atomic dict read)
+            return
         with self._lock:
             if not self._pending:
                 return
@@ -171,19 +176,12 @@ class RigRuntime:
     def step(self) -> StepOutput:
         """Integrate one loop period (several physics steps) and return the new state."""
         self._check_timeout()
-        events: list[TransitionEvent] = []
-        dt = self.options.physics_dt
-        for _ in range(self._substeps):
-            if self._before_step is not None:
-                self._before_step()
-            self._apply_pending()
-            events.extend(self.sim.advance(dt))
+        events = self.sim.advance(self.options.period, before_step=self._before_each)
         state = self.sim.state
-        if not (
-            np.all(np.isfinite(state.omega))
-            and np.all(np.isfinite(state.q))
-            and np.all(np.isfinite(state.alpha))
-            and all(math.isfinite(e.torque) for e in state.elements)
-        ):
+        # one finiteness test for all of them: a sum is finite iff every term is (it overflows
+        # to inf only for terms ~1e308, a diverged model anyway)
+        total = (float(state.omega.sum()) + float(state.q.sum()) + float(state.alpha.sum())
+                 + sum(e.torque for e in state.elements))
+        if not math.isfinite(total):
             raise SolverDivergence(f"non-finite state at t = {state.t:.6f} s")
         return StepOutput(state, events)
