@@ -10,7 +10,9 @@ domain with a separate subscriber process, and prints:
 * the **peer**: a null loop -- the same absolute-deadline pacing (``DeadlineClock``, same period,
   same wake-up latency request) doing no work at all -- run in its own process over the same
   window. Its misses are what this machine does to any 1 kHz loop (timer slack, vCPU preemption
-  by the host); the node's misses are printed as a ratio against it.
+  by the host); the node's misses are printed as a ratio against it. Its CPU share is what
+  merely sleeping and waking 1000 times a second costs here (on the project's VM ~8-12 % of a
+  core: each wake-up is charged ~100 us), a floor inside the node's share too.
 
 The subscriber takes every message with one wait-set wake-up per burst (not an executor round per
 message) so that it disturbs the node as little as a subscriber can, and keeps 1000 samples of
@@ -82,12 +84,14 @@ clock = DeadlineClock(period, 1.0, spin_margin=margin)
 misses = n = 0
 worst = 0.0
 t_end = time.monotonic() + window
+cpu0 = time.process_time()
 while time.monotonic() < t_end:
     late = time.monotonic() - clock.next_deadline()
     worst = max(worst, late)
     misses += clock.wait()
     n += 1
 json.dump({"periods": n, "misses": misses, "worst_lateness_s": worst,
+           "cpu_share": (time.process_time() - cpu0) / window,
            "wakeup_request": hold is not None}, open(out, "w"))
 '''
 
@@ -172,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
         "wakeup_latency_request": wakeup,
         "peer_null_loop_periods": nl["periods"],
         "peer_null_loop_misses": nl["misses"],
+        "peer_null_loop_cpu_share_pct": 100.0 * nl["cpu_share"],
         "peer_null_loop_worst_lateness_ms": 1e3 * nl["worst_lateness_s"],
         "misses_ratio_node_to_peer": (d["misses"] / nl["misses"]) if d and nl["misses"]
         else None,
