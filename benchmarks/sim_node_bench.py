@@ -7,12 +7,17 @@ domain with a separate subscriber process, and prints:
 * the publication rate a subscriber achieved against the nominal rate;
 * the node's CPU share (user + system time from /proc over wall time), its busiest threads, and
   the whole machine's busy share (/proc/stat) over the same window;
-* the **peer**: a null loop -- the same absolute-deadline pacing (``DeadlineClock``, same period,
-  same wake-up latency request) doing no work at all -- run in its own process over the same
-  window. Its misses are what this machine does to any 1 kHz loop (timer slack, vCPU preemption
-  by the host); the node's misses are printed as a ratio against it. Its CPU share is what
+* the lateness of every state message at the subscriber (arrival against the wall time its
+  sim time is due at), and which runs of late states lie entirely in time when every peer was on
+  time (the node's own) rather than containing a stall some peer saw (the machine's);
+* the **peers**: null loops, one pinned to each CPU -- the same absolute-deadline pacing
+  (``DeadlineClock``, same period, same wake-up latency request) doing no work at all -- each in
+  its own process over the same window. Their misses are what this machine does to any 1 kHz
+  loop (timer slack, vCPU preemption by the host); the node's misses are printed as a ratio
+  against the worst of them. Their CPU share is what
   merely sleeping and waking 1000 times a second costs here (on the project's VM ~8-12 % of a
-  core: each wake-up is charged ~100 us), a floor inside the node's share too.
+  core: each wake-up is charged ~100 us), a floor inside the node's share too. See
+  ``benchmarks/_peer.py``.
 
 The subscriber takes every message with one wait-set wake-up per burst (not an executor round per
 message) so that it disturbs the node as little as a subscriber can, and keeps 1000 samples of
@@ -34,6 +39,9 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+from _peer import load_peer, quiet, start_peers, summary
+
 REPO = Path(__file__).resolve().parents[1]
 SIM = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig" / "sim"
 
@@ -45,13 +53,15 @@ from clutch_rig.nodes.intake import CommandIntake
 out, window = sys.argv[1], float(sys.argv[2])
 rclpy.init()
 n = rclpy.create_node("bench_counter")
-st = {"first": None, "count": 0, "diag": None}
+st = {"first": None, "count": 0, "diag": None, "rx": [], "sim": []}
 def on_state(m):
     now = time.monotonic()
     if st["first"] is None:
         st["first"] = now
     if now - st["first"] <= window:
         st["count"] += 1
+        st["rx"].append(now)
+        st["sim"].append(m.sim_time)
 def on_diag(m):
     st["diag"] = dict(steps=m.steps, misses=m.deadline_misses, p50=m.step_time_p50,
                       p99=m.step_time_p99, sim_time=m.sim_time, status=m.status)
@@ -69,31 +79,7 @@ intake.stop()
 json.dump(st, open(out, "w"))
 '''
 
-NULL_LOOP = r'''
-import json, sys, time
-from clutch_rig.rig.realtime import DeadlineClock, WakeupLatency
-out, window, period, margin, dma = (sys.argv[1], float(sys.argv[2]), float(sys.argv[3]),
-                                    float(sys.argv[4]), int(sys.argv[5]))
-hold = None
-if dma >= 0:
-    try:
-        hold = WakeupLatency.request(dma)
-    except OSError:
-        pass
-clock = DeadlineClock(period, 1.0, spin_margin=margin)
-misses = n = 0
-worst = 0.0
-t_end = time.monotonic() + window
-cpu0 = time.process_time()
-while time.monotonic() < t_end:
-    late = time.monotonic() - clock.next_deadline()
-    worst = max(worst, late)
-    misses += clock.wait()
-    n += 1
-json.dump({"periods": n, "misses": misses, "worst_lateness_s": worst,
-           "cpu_share": (time.process_time() - cpu0) / window,
-           "wakeup_request": hold is not None}, open(out, "w"))
-'''
+
 
 
 def cpu_seconds(pid: int) -> float:
@@ -134,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     with tempfile.TemporaryDirectory() as tmp:
-        out, peer_out = Path(tmp, "count.json"), Path(tmp, "peer.json")
+        out = Path(tmp, "count.json")
         counter = subprocess.Popen([sys.executable, "-c", COUNTER, str(out), str(args.duration)],
                                    env=env)
         time.sleep(1.0)
@@ -144,23 +130,39 @@ def main(argv: list[str] | None = None) -> int:
                                 "-p", f"cpu_dma_latency:={args.cpu_dma_latency}"], env=env,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         time.sleep(2.0)  # start-up (imports, model assembly) is not part of the window
-        peer = subprocess.Popen([sys.executable, "-c", NULL_LOOP, str(peer_out),
-                                 str(args.duration), str(1.0 / args.rate),
-                                 str(args.spin_margin), str(args.cpu_dma_latency)], env=env)
+        peers = start_peers(Path(tmp), args.duration, 1.0 / args.rate, args.spin_margin,
+                            args.cpu_dma_latency, env)
         cpu0, wall0, thr0, mach0 = cpu_seconds(sim.pid), time.monotonic(), \
             thread_cpu(sim.pid), machine_busy()
         counter.wait(timeout=args.duration + 60)
         cpu1, wall1, thr1, mach1 = cpu_seconds(sim.pid), time.monotonic(), \
             thread_cpu(sim.pid), machine_busy()
-        peer.wait(timeout=30)
+        for proc, _path in peers:
+            proc.wait(timeout=30)
         sim.terminate()
         _o, err = sim.communicate(timeout=10)
         st = json.loads(out.read_text())
-        nl = json.loads(peer_out.read_text())
+        timelines = [load_peer(path) for _proc, path in peers]
     wall = wall1 - wall0
     d = st["diag"] or {}
     threads = sorted(((thr1[k] - thr0.get(k, 0.0)) / wall, k) for k in thr1)[::-1][:3]
     wakeup = "holding a" in err
+    # Publication lateness of every state message: arrival minus the wall time its sim time is
+    # due at (sim time runs 1:1 from the start; the constant offset is the median)
+    rx, sim_t = np.asarray(st["rx"]), np.asarray(st["sim"])
+    lateness = (rx - sim_t) - np.median(rx - sim_t) if rx.size else np.zeros(0)
+    calm = quiet(rx, timelines)
+    late_all = lateness > 1e-3
+    # a stall leaves a run of late states behind it while the loop catches up (back to back
+    # periods); a run of late states that contains an instant some peer was stalled is the
+    # machine's, a run entirely inside quiet time is the node's own
+    own = np.zeros_like(late_all)
+    edges = np.flatnonzero(np.diff(np.r_[0, late_all.astype(np.int8), 0]))
+    own_runs = 0
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        if calm[a:b].all():
+            own[a:b] = True
+            own_runs += 1
     result = {
         "window_s": args.duration,
         "nominal_rate_hz": args.rate,
@@ -170,16 +172,21 @@ def main(argv: list[str] | None = None) -> int:
         "loop_iterations": d.get("steps"),
         "step_time_p50_ms": 1e3 * d["p50"] if d else None,
         "step_time_p99_ms": 1e3 * d["p99"] if d else None,
+        "state_lateness_p50_ms": 1e3 * float(np.percentile(lateness, 50)) if rx.size else None,
+        "state_lateness_p99_ms": 1e3 * float(np.percentile(lateness, 99)) if rx.size else None,
+        "states_over_1ms_late": int(late_all.sum()),
+        "states_while_peers_on_time": int(calm.sum()),
+        "late_runs": int(edges.size // 2),
+        "late_runs_entirely_while_peers_on_time": own_runs,
+        "states_in_those_runs": int(own.sum()),
+        "worst_lateness_in_those_runs_ms": 1e3 * float(lateness[own].max()) if own.any() else 0.0,
         "node_cpu_share_pct": 100.0 * (cpu1 - cpu0) / wall,
         "node_threads_pct": {k: round(100.0 * v, 1) for v, k in threads},
         "machine_busy_pct": 100.0 * (mach1[0] - mach0[0]) / max(1, mach1[1] - mach0[1]),
         "wakeup_latency_request": wakeup,
-        "peer_null_loop_periods": nl["periods"],
-        "peer_null_loop_misses": nl["misses"],
-        "peer_null_loop_cpu_share_pct": 100.0 * nl["cpu_share"],
-        "peer_null_loop_worst_lateness_ms": 1e3 * nl["worst_lateness_s"],
-        "misses_ratio_node_to_peer": (d["misses"] / nl["misses"]) if d and nl["misses"]
-        else None,
+        **summary(timelines),
+        "misses_ratio_node_to_peers": (d["misses"] / max(p.misses for p in timelines))
+        if d and max(p.misses for p in timelines) else None,
     }
     if args.json:
         print(json.dumps(result))

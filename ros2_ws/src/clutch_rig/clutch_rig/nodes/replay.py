@@ -41,6 +41,12 @@ def build_parser() -> argparse.ArgumentParser:
              "priority N (1-99; needs root or CAP_SYS_NICE); on a busy machine this is what "
              "keeps the timing within a few ms. Default 0: normal scheduling",
     )
+    p.add_argument(
+        "--cpu-dma-latency", type=int, default=0, metavar="US",
+        help="hold a PM QoS CPU wake-up latency request of US microseconds while replaying "
+             "(clutch_rig.rig.realtime.WakeupLatency; needs /dev/cpu_dma_latency, root); "
+             "-1: none. Default 0",
+    )
     p.add_argument("--quiet", action="store_true")
     return p
 
@@ -68,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from clutch_rig.bag.qos import profiles_from_yaml
     from clutch_rig.bag.reader import BagReadResult, NotAnMcapFileError, iter_raw
+    from clutch_rig.rig.realtime import WakeupLatency
 
     from .record import dict_to_qos, import_message_type
 
@@ -116,6 +123,13 @@ def main(argv: list[str] | None = None) -> int:
         except (PermissionError, OSError) as exc:
             log(f"warning: cannot use SCHED_FIFO priority {args.rt_priority} ({exc}); "
                 "normal scheduling")
+    wakeup = None
+    if args.cpu_dma_latency >= 0:
+        try:
+            wakeup = WakeupLatency.request(args.cpu_dma_latency)
+            log(f"holding a {args.cpu_dma_latency} us CPU wake-up latency request (PM QoS)")
+        except OSError as exc:
+            log(f"no CPU wake-up latency request ({WakeupLatency.DEVICE}: {exc.strerror})")
     rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("clutch_rig_replay")
 
@@ -191,6 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     time.sleep(0.3)  # let reliable data drain
     node.destroy_node()
     rclpy.try_shutdown()
+    if wakeup is not None:
+        wakeup.release()
     return 0
 
 

@@ -33,6 +33,7 @@ state is still published, with ``sim_time`` frozen at 0.
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import threading
@@ -178,6 +179,10 @@ class SimNode(Node):
                 self.get_logger().info(
                     f"no CPU wake-up latency request ({WakeupLatency.DEVICE}: {exc.strerror}); "
                     "deadlines depend on the kernel's idle states")
+        # everything built so far (modules, model, matrices: ~10^5 objects) lives as long as the
+        # node: keep it out of the cyclic collector, whose full passes over it would stall the
+        # physics loop for milliseconds
+        gc.freeze()
         self._intake.start()
         self._thread = threading.Thread(target=self._loop, name="physics", daemon=True)
         self._thread.start()
