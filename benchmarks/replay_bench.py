@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         "bag_s": args.duration, "rate": args.rate,
         "messages_recorded": len(recorded), "messages_received": len(got),
         "timing_error_all": stats(err_ms),
-        "timing_error_while_peer_on_time": stats(err_ms[calm]),
+        "timing_error_while_peers_on_time": stats(err_ms[calm]),
         **summary(timelines),
     }
     if args.json:

@@ -1,0 +1,144 @@
+"""The real-time runtime without ROS: a command takes effect from the next physics step, a
+rejected one never reaches the integrator, the timeout falls back, divergence stops the run.
+
+The reference for each case is the bare engine driven the same way (closed form of what the
+runtime promises: same steps, same override at the same step), so equality is exact."""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from clutch_rig.engine import Simulator, SolverOptions
+from clutch_rig.errors import SolverDivergence
+from clutch_rig.network import network_from_dict, packaged_config
+from clutch_rig.rig.commands import CommandGate, CommandLimits
+from clutch_rig.rig.model import build_rig_model
+from clutch_rig.rig.realtime import WakeupLatency
+from clutch_rig.rig.runtime import RigRuntime, RuntimeOptions, TimeoutBehaviour
+
+DT = 1e-4
+PERIOD = 1e-3
+
+
+def _runtime(clock=None, timeout=0.0, behaviour=TimeoutBehaviour.PROFILE, before_step=None,
+             network=None):
+    model = build_rig_model("fourdof", physics_dt=DT)
+    sim = Simulator(network or model.network, SolverOptions(dt=DT, record=False))
+    kw = {} if clock is None else {"clock": clock}
+    rt = RigRuntime(sim, model.element_inputs, model.torque_input,
+                    CommandGate(frozenset(model.element_inputs), CommandLimits(max_pressure=1e5)),
+                    RuntimeOptions(period=PERIOD, physics_dt=DT, command_timeout=timeout,
+                                   timeout_behaviour=behaviour),
+                    before_step=before_step, **kw)
+    return rt
+
+
+def _reference() -> Simulator:
+    return Simulator(build_rig_model("fourdof", physics_dt=DT).network,
+                     SolverOptions(dt=DT, record=False))
+
+
+def test_period_is_ten_physics_steps_of_the_bare_engine() -> None:
+    rt, ref = _runtime(), _reference()
+    for _ in range(50):
+        rt.step()
+        for _ in range(10):
+            ref.advance(DT)
+    assert rt.sim.t == pytest.approx(ref.t, abs=1e-12)
+    np.testing.assert_array_equal(rt.sim.state.omega, ref.state.omega)
+
+
+def test_command_from_the_next_physics_step_on() -> None:
+    """A command arriving while physics step j of a period is due (delivered by the before-step
+    hook, as the intake thread's queue is) acts from step j on, not from the next period."""
+    rt: RigRuntime
+    calls = {"n": 0}
+
+    def deliver() -> None:
+        calls["n"] += 1
+        if calls["n"] == 104:  # step 4 (0-based 3) of the 11th period
+            assert rt.submit_pressure("clutch", 2500.0).accepted
+
+    rt = _runtime(before_step=deliver)
+    ref = _reference()
+    for _ in range(20):
+        rt.step()
+    for _ in range(103):
+        ref.advance(DT)
+    ref.set_override("clutch", 2500.0)
+    for _ in range(97):
+        ref.advance(DT)
+    np.testing.assert_array_equal(rt.sim.state.omega, ref.state.omega)
+    # and it made a difference: the unperturbed run differs
+    plain = _reference()
+    plain.advance(200 * DT)
+    assert not np.array_equal(plain.state.omega, ref.state.omega)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, -1.0, 2e5])
+def test_rejected_command_never_reaches_the_integrator(bad: float) -> None:
+    rt, ref = _runtime(), _reference()
+    for _ in range(5):
+        assert not rt.submit_pressure("clutch", bad).accepted
+        assert not rt.submit_pressure("no_such_element", 100.0).accepted
+        rt.step()
+    ref.advance(5 * PERIOD)
+    np.testing.assert_array_equal(rt.sim.state.omega, ref.state.omega)
+    assert rt.gate.rejected == 10 and rt.gate.accepted == 0
+
+
+def test_timeout_falls_back_to_the_profile_and_says_so() -> None:
+    now = {"t": 0.0}
+    said: list[str] = []
+    rt = _runtime(clock=lambda: now["t"], timeout=0.5)
+    rt._on_timeout = said.append  # the node passes its logger here
+    assert rt.submit_pressure("clutch", 2500.0).accepted
+    rt.step()
+    now["t"] = 0.4
+    rt.step()
+    assert not rt.timed_out
+    now["t"] = 0.61
+    rt.step()
+    assert rt.timed_out and len(said) == 1 and "falling back to 'profile'" in said[0]
+    # the fallback (profile) restored the element's built-in normal force ...
+    assert rt.sim.state.elements[0].normal_force == pytest.approx(
+        _reference().state.elements[0].normal_force)
+    # ... and a new command ends it
+    assert rt.submit_pressure("clutch", 3000.0).accepted
+    rt.step()
+    assert not rt.timed_out
+
+
+def test_divergence_raises() -> None:
+    cfg = yaml.safe_load(packaged_config("fourdof").read_text())
+    cfg["sources"][0] = {"name": "T1", "node": "engine",
+                         "speed_table": {"speed": [0.0, 1e12], "torque": [0.0, 1e15]}}
+    rt = _runtime(network=network_from_dict(cfg))
+    with pytest.raises(SolverDivergence):
+        for _ in range(5000):
+            rt.step()
+
+
+def test_wakeup_latency_request_writes_the_bound_and_releases(tmp_path: Path) -> None:
+    dev = tmp_path / "cpu_dma_latency"  # the PM QoS device takes a native int32
+    dev.write_bytes(b"")
+    req = WakeupLatency.request(7, device=str(dev))
+    assert req.held
+    assert struct.unpack("i", dev.read_bytes()) == (7,)
+    fd = req._fd
+    req.release()
+    assert not req.held
+    with pytest.raises(OSError):
+        os.fstat(fd)  # type: ignore[arg-type]
+    req.release()  # idempotent
+    with pytest.raises(ValueError):
+        WakeupLatency.request(-1, device=str(dev))
+    with pytest.raises(OSError):
+        WakeupLatency.request(0, device=str(tmp_path / "missing"))
