@@ -6,7 +6,7 @@ separate raw listener process (``tests/ros/peers/raw_listener.py``) on an isolat
 domain, and prints the timing error of every replayed message -- its arrival against the
 recorded ``log_time`` scaled by 1/R, the constant offset removed (median) -- p50 / p99 / max, over
 all messages and over the messages that arrived while the null-loop peers
-(``benchmarks/_peer.py``, one pinned to each CPU, run alongside) were all on time, plus the peers'
+(``clutch_rig.bench.peer``, one pinned to each CPU, run alongside) were all on time, plus the peers'
 own lateness.
 Both the replay and the listener run as the replay tests run them (``--rt-priority 10``).
 
@@ -27,7 +27,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _peer import load_peer, quiet, start_peers, summary
+
+from clutch_rig.bench.peer import load_peer, quiet, start_peers, summary
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))

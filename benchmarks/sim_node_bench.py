@@ -17,7 +17,7 @@ domain with a separate subscriber process, and prints:
   against the worst of them. Their CPU share is what
   merely sleeping and waking 1000 times a second costs here (on the project's VM ~8-12 % of a
   core: each wake-up is charged ~100 us), a floor inside the node's share too. See
-  ``benchmarks/_peer.py``.
+  ``clutch_rig.bench.peer``.
 
 The subscriber takes every message with one wait-set wake-up per burst (not an executor round per
 message) so that it disturbs the node as little as a subscriber can, and keeps 1000 samples of
@@ -40,7 +40,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _peer import load_peer, quiet, start_peers, summary
+
+from clutch_rig.bench.peer import load_peer, quiet, start_peers, summary
 
 REPO = Path(__file__).resolve().parents[1]
 SIM = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig" / "sim"

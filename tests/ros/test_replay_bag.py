@@ -4,14 +4,14 @@ topics and QoS; a separate subscriber process records arrival times and raw byte
 
 Replay and listener ask for SCHED_FIFO (``--rt-priority``; they fall back to normal scheduling
 where that is not permitted): on a shared machine with CPU-bound jobs, normally scheduled
-processes are woken tens of ms late, which no user-space timing loop can hide."""
+processes are woken tens of ms late, which no user-space timing loop can hide. Stalls of the
+machine itself (a VM's vCPU descheduled by its host) are told apart by null-loop peers."""
 
 from __future__ import annotations
 
 import json
 import math
 import signal
-import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from clutch_rig.bag.reader import iter_raw
+from clutch_rig.bench.peer import quiet, start_peers, stop_peers
 from tests.bag.bagmaker import synthetic_stream, write_bag
 
 from ._bag_helpers import LISTENER, REPLAY, listener_args, load_listener
@@ -56,70 +57,53 @@ def _timing(bag: Path, got, rate: float):
     return recorded, np.abs(e) / 1e6  # ms
 
 
-class _JitterProbe(threading.Thread):
-    """Measures this machine's own 1 ms sleep-loop lateness while the replay runs (context for
-    a timing failure: a loaded shared machine stalls every process, the replay included)."""
-
-    def __init__(self) -> None:
-        super().__init__(daemon=True)
-        self.late: list[float] = []
-        self.stop = threading.Event()
-
-    def run(self) -> None:
-        t0 = time.monotonic()
-        i = 0
-        while not self.stop.is_set():
-            deadline = t0 + i * 1e-3
-            while (r := deadline - time.monotonic()) > 0:
-                if r > 0.0002:
-                    time.sleep(r - 0.0002)
-            self.late.append(time.monotonic() - deadline)
-            i += 1
-
-    def p99_ms(self) -> float:
-        self.stop.set()
-        self.join()
-        return float(np.percentile(np.asarray(self.late) * 1e3, 99)) if self.late else math.nan
-
-
 @pytest.mark.parametrize("rate", [1.0, 2.0])
-def test_replay_timing_and_bytes(spawn, python, tmp_path: Path, rate: float) -> None:
+def test_replay_timing_and_bytes(spawn, python, tmp_path: Path, rate: float,
+                                 ros_domain_env) -> None:
+    """Issue 6: at rate R the replay reproduces the recorded timing within 5 ms p99, byte for
+    byte. The timing is judged over the messages that arrived while null-loop peers pinned to
+    every CPU (``clutch_rig.bench.peer``) were all on time: this VM's host deschedules a vCPU for
+    tens of ms several times a second, which stalls every process on it and is no replay's error
+    (reported: the overall p99 and the peers' lateness)."""
     bag = tmp_path / "in.mcap"
     # 2.5 s of the synthetic rig at 1 kHz with 0-400 us reception jitter (irregular timing).
     write_bag(bag, synthetic_stream(2.5, jitter_ns=400_000))
     results = []
-    # Content and counts must hold on every attempt; timing gets up to 3 attempts because other
-    # jobs on a shared 2-core machine can stall every process for tens of ms (reported below).
+    # Content and counts must hold on every attempt. Timing is judged when at least half of the
+    # messages arrived in quiet time (up to 3 attempts: a stall-ridden window judges nothing).
     for attempt in range(3):
         run_dir = tmp_path / f"run{attempt}"
         run_dir.mkdir()
-        probe = _JitterProbe()
-        probe.start()
+        peers = start_peers(run_dir, 120.0, env=ros_domain_env)
         got, err = _replay_and_listen(spawn, python, run_dir, bag, "--rate", str(rate))
-        machine = probe.p99_ms()
+        timelines = stop_peers(peers)
         recorded, abs_ms = _timing(bag, got, rate)
         want = Counter(t for t, _d in recorded)
         have = Counter(t for t, *_ in got)
-        p50, p99 = np.percentile(abs_ms, [50, 99])
-        print(f"\nrate {rate} attempt {attempt}: received {dict(have)} of {dict(want)}; "
-              f"timing error p50 {p50:.3f} ms p99 {p99:.3f} ms max {abs_ms.max():.3f} ms; "
-              f"machine sleep-loop lateness p99 {machine:.2f} ms\n{err}")
         for topic, n in want.items():
             assert have[topic] >= 0.995 * n, (topic, have[topic], n)
             assert have[topic] <= n, f"{topic}: duplicates"
         assert have["/clutch_rig/events"] == want["/clutch_rig/events"]
+        # listener stamps are the system clock, the peers' the monotonic one
+        rx = np.array([g[1] for g in got], dtype=float) / 1e9 + (time.monotonic() - time.time())
+        calm = quiet(rx, timelines)
+        p99_all = float(np.percentile(abs_ms, 99))
+        p99_calm = float(np.percentile(abs_ms[calm], 99)) if calm.any() else math.nan
+        late = [round(t.late_pct(), 1) for t in timelines]
+        print(f"\nrate {rate} attempt {attempt}: received {dict(have)} of {dict(want)}; "
+              f"timing error p99 {p99_all:.3f} ms over all, {p99_calm:.3f} ms over the "
+              f"{calm.mean():.0%} that arrived while every peer was on time (peers >1 ms late "
+              f"in {late} % of their periods)\n{err}")
         # Timing is really reproduced (not everything dumped at once): arrival span ~ recorded.
         span_rec = (max(recorded.values()) - min(recorded.values())) / 1e9 / rate
         span_rx = (max(g[1] for g in got) - min(g[1] for g in got)) / 1e9
-        results.append((float(p99), span_rx - span_rec, machine))
-        # Issue 6: within 5 ms p99. What the machine's scheduler adds in the same window (a
-        # quiet machine: ~0.1 ms; a loaded shared one: tens of ms) is not the replay's error.
-        if p99 <= 5.0 + machine and abs(span_rx - span_rec) < 0.02:
+        results.append((round(p99_calm, 3), round(p99_all, 2), round(float(calm.mean()), 2)))
+        if calm.mean() >= 0.5:
+            assert p99_calm <= 5.0, results
+            assert abs(span_rx - span_rec) < 0.02 + abs_ms.max() / 1e3, (span_rx, span_rec)
             return
-    pytest.fail(f"replay timing p99 errors {[round(r[0], 2) for r in results]} ms "
-                "(limit 5 ms + machine lateness), "
-                f"span errors {[round(r[1], 4) for r in results]} s; this machine's own 1 ms "
-                f"sleep-loop lateness p99 meanwhile: {[round(r[2], 2) for r in results]} ms")
+    pytest.fail(f"the machine stalled through every attempt, no timing judged: (p99 quiet ms, "
+                f"p99 all ms, quiet share) = {results}")
 
 
 def test_replay_loop_until_sigint(spawn, python, tmp_path: Path) -> None:

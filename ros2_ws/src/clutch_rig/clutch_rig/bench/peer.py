@@ -16,6 +16,7 @@ benchmark can print its timing over all instants *and* over those the machine le
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from collections.abc import Mapping, Sequence
@@ -23,10 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["NULL_LOOP", "PeerTimeline", "load_peer", "quiet", "start_peers", "summary"]
+__all__ = ["NULL_LOOP", "PeerTimeline", "load_peer", "quiet", "start_peers", "stop_peers",
+           "summary"]
 
 NULL_LOOP = r'''
-import sys, time
+import signal, sys, time
 import numpy as np
 from clutch_rig.rig.realtime import DeadlineClock, WakeupLatency
 import os
@@ -40,6 +42,9 @@ if dma >= 0:
         hold = WakeupLatency.request(dma)
     except OSError:
         pass
+stop = []
+signal.signal(signal.SIGINT, lambda *_: stop.append(1))  # stop early, still save the record
+signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
 clock = DeadlineClock(period, 1.0, spin_margin=margin)
 n_max = int(window / period) + 10
 deadlines = np.empty(n_max)
@@ -47,14 +52,15 @@ late = np.empty(n_max)
 misses = n = 0
 cpu0 = time.process_time()
 t_end = time.monotonic() + window
-while time.monotonic() < t_end and n < n_max:
+while time.monotonic() < t_end and n < n_max and not stop:
     d = clock.next_deadline()
     misses += clock.wait()
     deadlines[n] = d
     late[n] = time.monotonic() - d
     n += 1
 np.savez(out, deadlines=deadlines[:n], late=late[:n], misses=misses,
-         cpu_share=(time.process_time() - cpu0) / window, wakeup_request=hold is not None)
+         cpu_share=(time.process_time() - cpu0) / max(1e-9, n * period),
+         wakeup_request=hold is not None)
 '''
 
 
@@ -96,6 +102,17 @@ def start_peers(directory: Path, window: float, period: float = 1e-3, margin: fl
                                 env=None if env is None else dict(env))
         out.append((proc, path))
     return out
+
+
+def stop_peers(peers: Sequence[tuple[subprocess.Popen[bytes], Path]], timeout: float = 10.0
+               ) -> list[PeerTimeline]:
+    """Stop the null loops (SIGINT: each saves its record so far) and load their records."""
+    for proc, _path in peers:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    for proc, _path in peers:
+        proc.wait(timeout=timeout)
+    return [load_peer(path) for _proc, path in peers]
 
 
 def quiet(times: np.ndarray, peers: Sequence[PeerTimeline], threshold: float = 1e-3,
