@@ -196,6 +196,16 @@ def main(argv: list[str] | None = None) -> int:
               f"(machine busy share is of all {os.cpu_count()} CPUs)")
         for k, v in result.items():
             print(f"  {k:34s} {v:.3f}" if isinstance(v, float) else f"  {k:34s} {v}")
+        worst_peer = max(p.misses for p in timelines)
+        print("targets (issue 5):")
+        print(f"  0 missed 1 ms deadlines     {'met' if d.get('misses') == 0 else 'NOT met'}"
+              f" ({d.get('misses')}; a null loop on this machine missed {worst_peer})")
+        print(f"  publication >= 99.5 %       "
+              f"{'met' if result['achieved_rate_pct'] >= 99.5 else 'NOT met'}"
+              f" ({result['achieved_rate_pct']:.3f} %)")
+        print(f"  node CPU under half a core  "
+              f"{'met' if result['node_cpu_share_pct'] < 50.0 else 'NOT met'}"
+              f" ({result['node_cpu_share_pct']:.1f} %)")
     return 0
 
 
