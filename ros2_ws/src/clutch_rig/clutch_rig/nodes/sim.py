@@ -61,7 +61,7 @@ from std_srvs.srv import Trigger
 from ..engine import SimState, Simulator, SolverOptions
 from ..errors import ClutchRigError
 from ..result import TransitionEvent
-from ..rig.commands import CommandGate, CommandLimits
+from ..rig.commands import CommandGate, CommandLimits, Verdict
 from ..rig.model import build_rig_model
 from ..rig.realtime import DeadlineClock, StepStats, WakeupLatency
 from ..rig.runtime import RigRuntime, RuntimeOptions, TimeoutBehaviour
@@ -191,11 +191,8 @@ class SimNode(Node):
     def _on_pressure(self, msg: ApplyPressureCommand) -> None:
         verdict = self._runtime.submit_pressure(msg.element, msg.pressure)
         if not verdict.accepted:
-            reason = verdict.reason
-            assert reason is not None
-            self._throttled_warning("pressure", lambda: (
-                f"rejected apply-pressure command for {msg.element!r}: {reason.value} "
-                f"({verdict.detail}); {self._gate.rejected} rejected so far"), 1.0)
+            self._warn_rejected("pressure", f"apply-pressure command for {msg.element!r}",
+                                verdict)
 
     def _on_torque(self, msg: TurbineTorqueCommand) -> None:
         if not self._has_torque_cmd:
@@ -204,11 +201,14 @@ class SimNode(Node):
             return
         verdict = self._runtime.submit_turbine_torque(msg.torque)
         if not verdict.accepted:
-            reason = verdict.reason
-            assert reason is not None
-            self._throttled_warning("torque", lambda: (
-                f"rejected turbine-torque command: {reason.value} ({verdict.detail}); "
-                f"{self._gate.rejected} rejected so far"), 1.0)
+            self._warn_rejected("torque", "turbine-torque command", verdict)
+
+    def _warn_rejected(self, key: str, what: str, verdict: Verdict) -> None:
+        reason = verdict.reason
+        assert reason is not None
+        self._throttled_warning(key, lambda: (
+            f"rejected {what}: {reason.value} ({verdict.detail}); "
+            f"{self._gate.rejected} rejected so far"), 1.0)
 
     def _throttled_warning(self, key: str, text: Callable[[], str], period: float) -> None:
         """At most one warning per ``key`` and ``period`` (s). Checked here, before the logger:

@@ -136,12 +136,11 @@ class RigRuntime:
     def _before_each(self) -> None:
         if self._before_step is not None:
             self._before_step()
-        if self._pending:  # the common case (nothing queued) costs this test only
+        # the common case (nothing queued) costs this test only: an atomic dict read, no lock
+        if self._pending:
             self._apply_pending()
 
     def _apply_pending(self) -> None:
-        if not self._pending:  # the common case, read without the lock (an atomic dict read)
-            return
         with self._lock:
             if not self._pending:
                 return
