@@ -44,6 +44,7 @@ from typing import Literal
 import numpy as np
 
 from .assembly import Assembly, Propagator, assemble, propagator
+from .divergence import DEFAULT_SPEED_LIMIT, divergence
 from .errors import ConfigError, InputValidationError, SolverDivergence, UnknownElementError
 from .friction import (
     BandGeometry,
@@ -87,7 +88,9 @@ class SolverOptions:
     dt: fixed step (s); event_tol: event-time tolerance (s); tint_method: "exact" (Lagrange
     multiplier) or "paper" (eqs 19-20 estimate); arm_slip: slip (rad/s) an element must reach
     after break-away before it may lock again; energy_limit: stored energy (J) above which the
-    run is declared divergent (None: 1e6 x the initial energy + 1e9 J); record: keep samples.
+    run is declared divergent (None: 1e6 x the initial energy + 1e9 J); speed_limit: |omega|
+    (rad/s) beyond which the run is declared divergent; record: keep samples. Both limits are
+    checked every 128 steps and at the end of every ``advance``, see :mod:`clutch_rig.divergence`.
     """
 
     dt: float = 5e-4
@@ -95,6 +98,7 @@ class SolverOptions:
     tint_method: Literal["exact", "paper"] = "exact"
     arm_slip: float = 1e-7
     energy_limit: float | None = None
+    speed_limit: float = DEFAULT_SPEED_LIMIT
     record: bool = True
     max_event_iterations: int = 60
     input_hold: Literal["quadratic", "linear"] = "quadratic"
@@ -104,6 +108,10 @@ class SolverOptions:
             raise ConfigError("SolverOptions.dt must be > 0")
         if not (self.event_tol > 0):
             raise ConfigError("SolverOptions.event_tol must be > 0")
+        if not (self.speed_limit > 0):
+            raise ConfigError("SolverOptions.speed_limit must be > 0")
+        if self.energy_limit is not None and not (self.energy_limit > 0):
+            raise ConfigError("SolverOptions.energy_limit must be > 0")
         if self.tint_method not in ("exact", "paper"):
             raise ConfigError("SolverOptions.tint_method must be 'exact' or 'paper'")
         if self.input_hold not in ("quadratic", "linear"):
@@ -471,9 +479,17 @@ class Simulator:
             k += 1
             if progress is not None and (k & 255) == 0:
                 progress(self.t)
+        if k:
+            self._check_divergence()
         if progress is not None:
             progress(self.t)
         return self._events[n_before:]
+
+    def _check_divergence(self) -> None:
+        X = self._X
+        why = divergence(self._energy(X), self._limit, X[self._n:], self.options.speed_limit)
+        if why is not None:
+            raise SolverDivergence(f"diverged at t={self.t:.9g} s: {why}")
 
     # ------------------------------------------------------------------ internals ------------
     def _force(self, j: int, t: float) -> float:
@@ -970,7 +986,7 @@ class Simulator:
                 um: np.ndarray | None, tint_list: list[float] | None = None) -> None:
         # 0 * x is 0 for every finite x and NaN for inf / NaN: one cheap finiteness test
         if not math.isfinite(X.dot(self._zero_x)):
-            raise SolverDivergence(f"non-finite state at t={t:.9g} s")
+            raise SolverDivergence(f"diverged at t={t:.9g} s: non-finite state")
         self.t = float(t)
         self._X, self._u, self._F, self._tst = X, u, Fs, tst
         self._alpha_prev = a_prev
@@ -988,8 +1004,8 @@ class Simulator:
         if self._record:
             self._rec.append((t, X, u, self._mode_t, Fs, tst, self._tint_el, um))
         self._nstep += 1
-        if self._nstep & 127 == 0 and self._energy(X) > self._limit:
-            raise SolverDivergence(f"energy blow-up at t={t:.9g} s")
+        if self._nstep & 127 == 0:
+            self._check_divergence()
 
     # ---------------------------------------------------------------- event location --------
     def _event_gd(self, kind: str, j: int, X: np.ndarray, u: np.ndarray, Fs: list[float],
