@@ -1,0 +1,1 @@
+"""Golden regression data of every paper case (see cases.py, make_golden.py)."""
