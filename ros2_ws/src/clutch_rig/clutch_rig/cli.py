@@ -3,6 +3,11 @@
 A later issue adds a subcommand by writing ``clutch_rig/commands/<name>.py`` with a
 ``register(subparsers)`` function (which sets ``func`` via ``set_defaults``) and adding its module
 name to :data:`COMMANDS`.
+
+Exit codes (every subcommand): 0 success; 2 bad configuration or usage (:class:`ConfigError`,
+:class:`UnknownElementError`, :class:`InputValidationError`, argparse errors); 3 the run diverged
+(:class:`SolverDivergence`); 1 any other clutch_rig error or an OS error (a file that cannot be
+read or written); 130 interrupted.  An error is reported as one line on stderr, no traceback.
 """
 
 from __future__ import annotations
@@ -12,9 +17,22 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from .errors import ClutchRigError
+from .errors import (
+    ClutchRigError,
+    ConfigError,
+    InputValidationError,
+    SolverDivergence,
+    UnknownElementError,
+)
 
-__all__ = ["COMMANDS", "build_parser", "main"]
+__all__ = ["COMMANDS", "EXIT_DIVERGED", "EXIT_FAILURE", "EXIT_USAGE", "build_parser",
+           "error_line", "exit_code", "main"]
+
+EXIT_FAILURE = 1
+EXIT_USAGE = 2
+EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130
+_MAX_MESSAGE = 2000  # characters of an error message printed (a YAML excerpt can be long)
 
 COMMANDS: tuple[str, ...] = ("stability", "simulate", "study", "modes", "shift", "analyze")
 
@@ -31,14 +49,36 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def exit_code(exc: BaseException) -> int:
+    """The process exit code for an error (see the module docstring)."""
+    if isinstance(exc, SolverDivergence):
+        return EXIT_DIVERGED
+    if isinstance(exc, ConfigError | UnknownElementError | InputValidationError):
+        return EXIT_USAGE
+    return EXIT_FAILURE
+
+
+def error_line(command: str, exc: BaseException) -> str:
+    """One line: ``clutch-rig <command>: <what>: <message>`` (newlines folded, length bounded)."""
+    what = ("the run diverged" if isinstance(exc, SolverDivergence)
+            else "error" if isinstance(exc, ClutchRigError) else type(exc).__name__)
+    msg = " | ".join(part.strip() for part in str(exc).splitlines() if part.strip())
+    if len(msg) > _MAX_MESSAGE:
+        msg = msg[:_MAX_MESSAGE] + f"... ({len(msg) - _MAX_MESSAGE} more characters)"
+    return f"clutch-rig {command}: {what}: {msg or type(exc).__name__}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         rc = args.func(args)
-    except ClutchRigError as exc:
-        print(f"clutch-rig: error: {exc}", file=sys.stderr)
-        return 2
+    except (ClutchRigError, OSError) as exc:
+        print(error_line(args.command, exc), file=sys.stderr)
+        return exit_code(exc)
+    except KeyboardInterrupt:
+        print(f"clutch-rig {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return int(rc or 0)
 
 

@@ -20,9 +20,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from .config_keys import check_keys, child, unknown_choice
 from .errors import ConfigError
 
 __all__ = [
+    "FRICTION_MODEL_KEYS",
     "BandGeometry",
     "ClutchGeometry",
     "ConstantMu",
@@ -196,12 +198,24 @@ class BandGeometry:
 Geometry = ClutchGeometry | BandGeometry
 
 
-def friction_model_from_dict(spec: Any, resolve: Callable[[Any], float]) -> FrictionModel:
+#: the keys each friction-model ``type`` reads (besides ``type``); any other key is an error
+FRICTION_MODEL_KEYS: dict[str, tuple[str, ...]] = {
+    "constant": ("mu",),
+    "linear": ("mu0", "slope"),
+    "table": ("slip", "mu"),
+}
+
+
+def friction_model_from_dict(spec: Any, resolve: Callable[[Any], float],
+                             path: str = "friction") -> FrictionModel:
     """YAML: a number (constant), {type: constant, mu}, {type: linear, mu0, slope},
-    {type: table, slip: [...], mu: [...]}."""
+    {type: table, slip: [...], mu: [...]}; ``path`` locates ``spec`` for key errors."""
     if not isinstance(spec, Mapping):
         return ConstantMu(resolve(spec))
     kind = spec.get("type")
+    if not isinstance(kind, str) or kind not in FRICTION_MODEL_KEYS:
+        raise unknown_choice(child(path, "type"), kind, FRICTION_MODEL_KEYS, "friction model type")
+    check_keys(spec, ("type", *FRICTION_MODEL_KEYS[kind]), path, f"a {kind} friction model")
     try:
         if kind == "constant":
             return ConstantMu(resolve(spec["mu"]))
@@ -211,5 +225,5 @@ def friction_model_from_dict(spec: Any, resolve: Callable[[Any], float]) -> Fric
             return TabulatedMu(tuple(resolve(v) for v in spec["slip"]),
                                tuple(resolve(v) for v in spec["mu"]))
     except KeyError as exc:
-        raise ConfigError(f"friction model {kind!r} is missing {exc.args[0]!r}") from exc
+        raise ConfigError(f"{path}: friction model {kind!r} is missing {exc.args[0]!r}") from exc
     raise ConfigError(f"unknown friction model type {kind!r}")

@@ -36,6 +36,12 @@ YAML layout (numbers may be parameter names or arithmetic of them, e.g. ``"J10A 
       omega: {engine: 630, ...}
       angle: {engine: 0.0}                     # optional
       equilibrium_mu: {clutch: 0.0881}         # optional: shaft twists for quasi-static sliding
+
+Keys are strict: an unknown or misspelt key anywhere (``peak_factr``, a top-level section the
+loader does not read) is a :class:`ConfigError` naming its path (``frictions[0].peak_factr``) and
+the nearest valid key, and so are two keys of which one would be ignored (``normal_force`` and
+``pressure``, ``mu_static`` and ``peak_factor``, ``torque`` and ``speed_table``, ``area`` without
+``pressure``).
 """
 
 from __future__ import annotations
@@ -44,7 +50,7 @@ import ast
 import bisect
 import math
 import operator
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -52,6 +58,7 @@ from typing import Any, Literal
 
 import yaml
 
+from .config_keys import check_keys, child, item, nearest_hint, unknown_choice
 from .errors import ConfigError, UnknownElementError
 from .friction import (
     BandGeometry,
@@ -379,17 +386,45 @@ def _list(data: Mapping[str, Any], key: str) -> list[Any]:
     v = data.get(key) or []
     if not isinstance(v, list):
         raise ConfigError(f"{key!r} must be a list")
-    for item in v:
-        if not isinstance(item, Mapping):
-            raise ConfigError(f"every entry of {key!r} must be a mapping, got {item!r}")
+    for i, entry in enumerate(v):
+        if not isinstance(entry, Mapping):
+            raise ConfigError(f"{item(key, i)}: every entry of {key!r} must be a mapping, "
+                              f"got {entry!r}")
     return v
 
 
-def network_from_dict(data: Mapping[str, Any], overrides: Mapping[str, float] | None = None
-                      ) -> Network:
-    """Build a :class:`Network` from its YAML mapping; ``overrides`` replace named parameters."""
+def _exclusive(d: Mapping[str, Any], path: str, *keys: str) -> None:
+    given = [k for k in keys if k in d]
+    if len(given) > 1:
+        raise ConfigError(f"{path}: give only one of {', '.join(given)} (one would be ignored)")
+
+
+#: the keys a network description may have, per section (docs: the module docstring)
+TOP_KEYS = ("name", "description", "parameters", "inertias", "shafts", "gears", "frictions",
+            "sources", "initial")
+INERTIA_KEYS = ("name", "J")
+SHAFT_KEYS = ("name", "a", "b", "k", "c")
+GEAR_KEYS = ("name", "terms")
+FRICTION_ELEMENT_KEYS = ("name", "kind", "a", "b", "geometry", "friction", "mu_static",
+                         "peak_factor", "normal_force", "pressure", "area", "input")
+CLUTCH_GEOMETRY_KEYS = ("ro", "ri", "surfaces")
+BAND_GEOMETRY_KEYS = ("radius", "wrap_angle_deg", "wrap_angle", "energizing_direction")
+SOURCE_KEYS = ("name", "node", "torque", "gain", "speed_table")
+SPEED_TABLE_KEYS = ("speed", "torque")
+INITIAL_KEYS = ("omega", "angle", "equilibrium_mu", "stuck")
+
+
+def network_from_dict(data: Mapping[str, Any], overrides: Mapping[str, float] | None = None,
+                      *, extra_keys: Iterable[str] = ()) -> Network:
+    """Build a :class:`Network` from its YAML mapping; ``overrides`` replace named parameters.
+
+    Every key is checked: an unknown or misspelt one is a :class:`ConfigError` naming its path
+    (``frictions[1].peak_factr``) and the nearest valid key.  ``extra_keys`` are further
+    top-level sections the caller reads itself (e.g. ``torque_converter`` of the at13 file).
+    """
     if not isinstance(data, Mapping):
         raise ConfigError("a network description must be a mapping")
+    check_keys(data, (*TOP_KEYS, *extra_keys), "", "the network description (top level)")
     raw_params = data.get("parameters") or {}
     if not isinstance(raw_params, Mapping):
         raise ConfigError("'parameters' must be a mapping")
@@ -399,73 +434,35 @@ def network_from_dict(data: Mapping[str, Any], overrides: Mapping[str, float] | 
         params[str(k)] = resolve0(v)
     for k, v in (overrides or {}).items():
         if k not in params:
-            raise ConfigError(f"unknown parameter {k!r} (known: {sorted(params)})")
+            raise ConfigError(f"unknown parameter {k!r} ({nearest_hint(k, params)})")
         params[k] = float(v)
     r = _make_resolver(params)
 
-    inertias = tuple(Inertia(str(_req(d, "name", "inertia")), r(_req(d, "J", "inertia")))
-                     for d in _list(data, "inertias"))
-    shafts = tuple(
-        Shaft(str(_req(d, "name", "shaft")), str(_req(d, "a", "shaft")), _node(d.get("b")),
-              r(d.get("k", 0.0)), r(d.get("c", 0.0)))
-        for d in _list(data, "shafts"))
+    inertias = []
+    for i, d in enumerate(_list(data, "inertias")):
+        check_keys(d, INERTIA_KEYS, item("inertias", i), "an inertia")
+        inertias.append(Inertia(str(_req(d, "name", "inertia")), r(_req(d, "J", "inertia"))))
+    shafts = []
+    for i, d in enumerate(_list(data, "shafts")):
+        check_keys(d, SHAFT_KEYS, item("shafts", i), "a shaft")
+        shafts.append(Shaft(str(_req(d, "name", "shaft")), str(_req(d, "a", "shaft")),
+                            _node(d.get("b")), r(d.get("k", 0.0)), r(d.get("c", 0.0))))
     gears = []
-    for d in _list(data, "gears"):
+    for i, d in enumerate(_list(data, "gears")):
+        check_keys(d, GEAR_KEYS, item("gears", i), "a gear constraint")
         terms = _req(d, "terms", "gear")
         try:
             tt = tuple((str(n), r(c)) for n, c in terms)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"gear {d.get('name')!r}: terms must be [[node, coef], ...]") from exc
         gears.append(GearConstraint(str(_req(d, "name", "gear")), tt))
-    frictions = []
-    for d in _list(data, "frictions"):
-        name = str(_req(d, "name", "friction element"))
-        what = f"friction element {name!r}"
-        kind = d.get("kind", "clutch")
-        geo = _req(d, "geometry", what)
-        if not isinstance(geo, Mapping):
-            raise ConfigError(f"{what}: geometry must be a mapping")
-        geometry: Geometry
-        if kind == "clutch":
-            geometry = ClutchGeometry(r(_req(geo, "ro", what)), r(_req(geo, "ri", what)),
-                                      r(_req(geo, "surfaces", what)))
-        elif kind == "band":
-            if "wrap_angle_deg" in geo:
-                beta = math.radians(r(geo["wrap_angle_deg"]))
-            else:
-                beta = r(_req(geo, "wrap_angle", what))
-            geometry = BandGeometry(r(_req(geo, "radius", what)), beta,
-                                    r(geo.get("energizing_direction", 1.0)))
-        else:
-            raise ConfigError(f"{what}: kind must be 'clutch' or 'band', got {kind!r}")
-        if "pressure" in d:
-            prof = profile_from_dict(d["pressure"], r)
-            area: float | None = r(_req(d, "area", what))
-        else:
-            prof = profile_from_dict(_req(d, "normal_force", what), r)
-            area = None
-        frictions.append(FrictionElement(
-            name=name, a=str(_req(d, "a", what)), b=_node(d.get("b")), kind=kind,
-            geometry=geometry, friction=friction_model_from_dict(_req(d, "friction", what), r),
-            normal_force=prof, input=str(d.get("input", "")),
-            mu_static=None if d.get("mu_static") is None else r(d["mu_static"]),
-            peak_factor=None if d.get("peak_factor") is None else r(d["peak_factor"]),
-            area=area))
-    sources = []
-    for d in _list(data, "sources"):
-        name = str(_req(d, "name", "torque source"))
-        model: Profile | SpeedTable
-        if "speed_table" in d:
-            st = d["speed_table"]
-            model = SpeedTable(tuple(r(v) for v in _req(st, "speed", name)),
-                               tuple(r(v) for v in _req(st, "torque", name)))
-        else:
-            model = profile_from_dict(_req(d, "torque", f"torque source {name!r}"), r)
-        sources.append(TorqueSource(name, str(_req(d, "node", name)), model,
-                                    r(d.get("gain", 1.0))))
+    frictions = [_friction_element(d, item("frictions", i), r)
+                 for i, d in enumerate(_list(data, "frictions"))]
+    sources = [_source(d, item("sources", i), r) for i, d in enumerate(_list(data, "sources"))]
     ini = data.get("initial") or {}
     if not isinstance(ini, Mapping):
         raise ConfigError("'initial' must be a mapping")
+    check_keys(ini, INITIAL_KEYS, "initial", "the initial state")
 
     def pairs(key: str) -> tuple[tuple[str, float], ...]:
         m = ini.get(key) or {}
@@ -474,12 +471,80 @@ def network_from_dict(data: Mapping[str, Any], overrides: Mapping[str, float] | 
         return tuple((str(k), r(v)) for k, v in m.items())
 
     stuck = ini.get("stuck") or []
+    if not isinstance(stuck, list):
+        raise ConfigError(f"initial.stuck must be a list of friction elements, got {stuck!r}")
     initial = InitialState(pairs("omega"), pairs("angle"), pairs("equilibrium_mu"),
                            tuple(str(s) for s in stuck))
     return Network(
-        name=str(data.get("name", "network")), inertias=inertias, shafts=shafts,
+        name=str(data.get("name", "network")), inertias=tuple(inertias), shafts=tuple(shafts),
         gears=tuple(gears), frictions=tuple(frictions), sources=tuple(sources), initial=initial,
         parameters=tuple(params.items()), description=str(data.get("description", "")))
+
+
+def _friction_element(d: Mapping[str, Any], path: str, r: Callable[[Any], float]
+                      ) -> FrictionElement:
+    name = str(_req(d, "name", f"{path} (friction element)"))
+    what = f"friction element {name!r}"
+    check_keys(d, FRICTION_ELEMENT_KEYS, path, what)
+    _exclusive(d, path, "normal_force", "pressure")
+    _exclusive(d, path, "mu_static", "peak_factor")
+    if "area" in d and "pressure" not in d:
+        raise ConfigError(f"{child(path, 'area')}: area is only read with a pressure profile "
+                          f"(F = pressure * area); {what} has none")
+    kind = d.get("kind", "clutch")
+    geo = _req(d, "geometry", what)
+    if not isinstance(geo, Mapping):
+        raise ConfigError(f"{what}: geometry must be a mapping")
+    gpath = child(path, "geometry")
+    geometry: Geometry
+    if kind == "clutch":
+        check_keys(geo, CLUTCH_GEOMETRY_KEYS, gpath, f"the clutch geometry of {name!r}")
+        geometry = ClutchGeometry(r(_req(geo, "ro", what)), r(_req(geo, "ri", what)),
+                                  r(_req(geo, "surfaces", what)))
+    elif kind == "band":
+        check_keys(geo, BAND_GEOMETRY_KEYS, gpath, f"the band geometry of {name!r}")
+        _exclusive(geo, gpath, "wrap_angle_deg", "wrap_angle")
+        if "wrap_angle_deg" in geo:
+            beta = math.radians(r(geo["wrap_angle_deg"]))
+        else:
+            beta = r(_req(geo, "wrap_angle", what))
+        geometry = BandGeometry(r(_req(geo, "radius", what)), beta,
+                                r(geo.get("energizing_direction", 1.0)))
+    else:
+        raise unknown_choice(child(path, "kind"), kind, ("clutch", "band"),
+                             f"kind of {what}")
+    if "pressure" in d:
+        prof = profile_from_dict(d["pressure"], r, child(path, "pressure"))
+        area: float | None = r(_req(d, "area", what))
+    else:
+        prof = profile_from_dict(_req(d, "normal_force", what), r, child(path, "normal_force"))
+        area = None
+    return FrictionElement(
+        name=name, a=str(_req(d, "a", what)), b=_node(d.get("b")), kind=kind,
+        geometry=geometry,
+        friction=friction_model_from_dict(_req(d, "friction", what), r, child(path, "friction")),
+        normal_force=prof, input=str(d.get("input", "")),
+        mu_static=None if d.get("mu_static") is None else r(d["mu_static"]),
+        peak_factor=None if d.get("peak_factor") is None else r(d["peak_factor"]),
+        area=area)
+
+
+def _source(d: Mapping[str, Any], path: str, r: Callable[[Any], float]) -> TorqueSource:
+    name = str(_req(d, "name", f"{path} (torque source)"))
+    check_keys(d, SOURCE_KEYS, path, f"torque source {name!r}")
+    _exclusive(d, path, "torque", "speed_table")
+    model: Profile | SpeedTable
+    if "speed_table" in d:
+        st = d["speed_table"]
+        if not isinstance(st, Mapping):
+            raise ConfigError(f"{child(path, 'speed_table')}: must be a mapping {{speed, torque}}")
+        check_keys(st, SPEED_TABLE_KEYS, child(path, "speed_table"), f"the speed table of {name!r}")
+        model = SpeedTable(tuple(r(v) for v in _req(st, "speed", name)),
+                           tuple(r(v) for v in _req(st, "torque", name)))
+    else:
+        model = profile_from_dict(_req(d, "torque", f"torque source {name!r}"), r,
+                                  child(path, "torque"))
+    return TorqueSource(name, str(_req(d, "node", name)), model, r(d.get("gain", 1.0)))
 
 
 def load_network(path: str | Path, overrides: Mapping[str, float] | None = None) -> Network:

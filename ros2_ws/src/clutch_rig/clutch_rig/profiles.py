@@ -25,9 +25,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
+from .config_keys import check_keys, child, item, unknown_choice
 from .errors import ConfigError
 
 __all__ = [
+    "PROFILE_KEYS",
     "Burst",
     "Constant",
     "Fluctuation",
@@ -206,15 +208,32 @@ def _default_resolve(v: Any) -> float:
         raise ConfigError(f"expected a number, got {v!r}") from exc
 
 
-def profile_from_dict(spec: Any, resolve: Callable[[Any], float] | None = None) -> Profile:
+#: the keys each profile ``type`` reads (besides ``type``); any other key is an error
+PROFILE_KEYS: dict[str, tuple[str, ...]] = {
+    "constant": ("value",),
+    "piecewise_linear": ("times", "values"),
+    "ramp": ("t0", "t1", "v0", "v1"),
+    "fluctuation": ("base", "amplitude_pct", "frequency", "phase", "t_start"),
+    "sine": ("amplitude", "frequency", "phase", "offset", "t_start"),
+    "burst": ("amplitude", "frequency", "t0", "duration", "phase"),
+    "sum": ("terms",),
+}
+
+
+def profile_from_dict(spec: Any, resolve: Callable[[Any], float] | None = None,
+                      path: str = "profile") -> Profile:
     """Build a profile from its YAML description (see module docstring).
 
-    ``resolve`` turns a scalar YAML value (a number or a parameter name) into a float.
+    ``resolve`` turns a scalar YAML value (a number or a parameter name) into a float; ``path``
+    locates ``spec`` in its document for the error of an unknown key or type.
     """
     r = resolve or _default_resolve
     if not isinstance(spec, Mapping):
         return Constant(r(spec))
     kind = spec.get("type")
+    if not isinstance(kind, str) or kind not in PROFILE_KEYS:
+        raise unknown_choice(child(path, "type"), kind, PROFILE_KEYS, "profile type")
+    check_keys(spec, ("type", *PROFILE_KEYS[kind]), path, f"a {kind} profile")
     if kind == "constant":
         return Constant(_num(spec, "value", r))
     if kind == "piecewise_linear":
@@ -227,7 +246,8 @@ def profile_from_dict(spec: Any, resolve: Callable[[Any], float] | None = None) 
     if kind == "fluctuation":
         if "base" not in spec:
             raise ConfigError("fluctuation needs 'base'")
-        return Fluctuation(profile_from_dict(spec["base"], r), _num(spec, "amplitude_pct", r),
+        return Fluctuation(profile_from_dict(spec["base"], r, child(path, "base")),
+                           _num(spec, "amplitude_pct", r),
                            _num(spec, "frequency", r), _num(spec, "phase", r, 0.0),
                            _num(spec, "t_start", r, 0.0))
     if kind == "sine":
@@ -241,5 +261,6 @@ def profile_from_dict(spec: Any, resolve: Callable[[Any], float] | None = None) 
         terms = spec.get("terms")
         if not isinstance(terms, list) or not terms:
             raise ConfigError("sum needs a non-empty list 'terms'")
-        return Sum(tuple(profile_from_dict(t, r) for t in terms))
+        return Sum(tuple(profile_from_dict(t, r, item(child(path, "terms"), i))
+                         for i, t in enumerate(terms)))
     raise ConfigError(f"unknown profile type {kind!r}")

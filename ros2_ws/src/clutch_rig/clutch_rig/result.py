@@ -11,19 +11,24 @@
   ``kinetic``, ``potential``, ``input_work``, ``viscous_dissipation``, ``friction_dissipation``,
   ``lock_loss``; name arrays ``coordinate_names``, ``shaft_names``, ``element_names``,
   ``source_names``;
-* ``events.json``: the list of transitions {time, element, kind, tint, tst};
+* ``events.json``: the list of transitions {time, element, kind, tint, tst} (``tint`` is null
+  when there is no shearing torque, e.g. at a CLOSE of an open element);
 * ``summary.json``: network name, duration, sample count, event count, energy-balance error.
+
+Both JSON files are strict JSON (:mod:`clutch_rig.jsonio`): a missing or non-finite value is null.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .jsonio import write_json
 from .state import EventKind
 
 __all__ = ["EnergyTerms", "SimulationResult", "TransitionEvent"]
@@ -43,8 +48,13 @@ class TransitionEvent:
 
     @staticmethod
     def from_dict(d: dict[str, Any]) -> TransitionEvent:
+        """Inverse of :meth:`to_dict` after a JSON round trip (null torques read back as NaN)."""
         return TransitionEvent(float(d["time"]), str(d["element"]), EventKind(d["kind"]),
-                               float(d["tint"]), float(d["tst"]))
+                               _float_or_nan(d["tint"]), _float_or_nan(d["tst"]))
+
+
+def _float_or_nan(v: Any) -> float:
+    return math.nan if v is None else float(v)
 
 
 @dataclass(frozen=True)
@@ -170,8 +180,8 @@ class SimulationResult:
         for k in ("coordinate_names", "shaft_names", "element_names", "source_names"):
             arrays[k] = np.array(getattr(self, k), dtype=str)
         np.savez_compressed(d / "result.npz", **arrays)
-        (d / "events.json").write_text(json.dumps([e.to_dict() for e in self.events], indent=1))
-        (d / "summary.json").write_text(json.dumps(_jsonable(self.summary()), indent=1))
+        write_json(d / "events.json", [e.to_dict() for e in self.events])
+        write_json(d / "summary.json", self.summary())
         return d
 
     @staticmethod
@@ -191,14 +201,3 @@ class SimulationResult:
             energy=EnergyTerms(*(a[k] for k in _ENERGY)), events=events, meta=meta,
             **{k: a[k] for k in _ARRAYS})
 
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x

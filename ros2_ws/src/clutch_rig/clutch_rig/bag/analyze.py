@@ -20,7 +20,6 @@ Outputs in DIR:
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -30,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from ..jsonio import to_jsonable, write_json
 from .reader import BagReadResult, NotAnMcapFileError, iter_decoded
 
 T_STATE = "clutch_msgs/msg/PowertrainState"
@@ -388,18 +388,6 @@ def plot_spectra(path: Path, spec: dict[str, Any], note: str) -> None:
 
 
 # -- driver ------------------------------------------------------------------------------------
-def _json_safe(x: Any) -> Any:
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, np.generic):
-        return _json_safe(x.item())
-    return x
-
-
 def analyze(
     bag: str | os.PathLike[str],
     out_dir: str | os.PathLike[str],
@@ -486,8 +474,8 @@ def analyze(
         "plots": plots,
         "notes": notes,
     }
-    doc = _json_safe(doc)
-    (out / "analysis.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    doc = to_jsonable(doc)
+    write_json(out / "analysis.json", doc, indent=2)
     doc["plots"]["json"] = str(out / "analysis.json")
     return doc
 

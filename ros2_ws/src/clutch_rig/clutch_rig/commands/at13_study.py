@@ -6,10 +6,9 @@ Called by :mod:`clutch_rig.commands.study` for ``model == "at13"``.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
-from typing import Any
 
+from ..jsonio import dumps, write_json
 from . import progress_bar
 
 __all__ = ["FIGURES", "run"]
@@ -42,25 +41,10 @@ def run(args: argparse.Namespace) -> int:
         data = at13.run(args.figure, out, prog)
     finally:
         bar.close()
-    clean = _clean(data)
-    (out / f"at13_{args.figure}.json").write_text(json.dumps(clean, indent=1))
-    print(json.dumps(clean, indent=1))
+    from ..studies.fourdof import strip_private
+
+    summary = strip_private(data)
+    write_json(out / f"at13_{args.figure}.json", summary)
+    print(dumps(summary))
     return 0
 
-
-def _clean(x: Any) -> Any:
-    import math
-
-    import numpy as np
-
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items() if not str(k).startswith("_")}
-    if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
+
+from ..jsonio import dumps
 
 __all__ = ["register", "run"]
 
@@ -39,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     if args.gear == "2" and not args.damping:
         data["paper_table5_hz"] = [f for f, _ in PAPER_TABLE5]
     if args.json:
-        print(json.dumps(data, indent=1))
+        print(dumps(data))
         return 0
     print(f"at13 gear state {args.gear}: stuck {data['stuck']}, g(C1) = {data['g']:.4g} Nms/rad, "
           f"damping {'on' if args.damping else 'off'}, rigid-body modes {data['rigid_body_modes']}")

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
+from pathlib import Path
 from typing import Any
 
+from ..jsonio import dumps, write_json
 from . import parse_sets, progress_bar
 
 __all__ = ["register", "run"]
@@ -52,7 +53,7 @@ def options_from_args(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import ConfigError
-    from ..powertrain.shift import run_shift, write_shift
+    from ..powertrain.shift import run_shift
 
     try:
         opts = options_from_args(args)
@@ -65,11 +66,15 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
     data = report.to_dict()
     if args.out:
-        d = write_shift(report, result, args.out)
+        # result.npz / events.json / summary.json, then shift.json, all strict JSON (jsonio)
+        d = Path(args.out)
+        d.mkdir(parents=True, exist_ok=True)
+        if result is not None:
+            result.save(d)
+        write_json(d / "shift.json", data)
         data["result_dir"] = str(d)
-    text = json.dumps(data, indent=1, default=float)
     if args.json:
-        print(text)
+        print(dumps(data))
     else:
         print(f"torque phase {data['torque_phase_start']}, inertia phase "
               f"{data['inertia_phase_start']}, lock-up {data['lockup']} s; "

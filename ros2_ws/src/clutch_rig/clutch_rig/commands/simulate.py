@@ -6,6 +6,7 @@ import argparse
 import json
 from typing import Any
 
+from ..jsonio import dumps
 from . import parse_sets, progress_bar
 
 __all__ = ["register"]
@@ -44,8 +45,6 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
     out = res.save(args.out)
     summ = json.loads((out / "summary.json").read_text())
-    print(json.dumps({"out": str(out), "events": summ["events"],
-                      "stick_slip": summ["stick_slip"],
-                      "energy_balance_relative_error": summ["energy_balance_relative_error"]},
-                     indent=1))
+    print(dumps({"out": str(out), "events": summ["events"], "stick_slip": summ["stick_slip"],
+                 "energy_balance_relative_error": summ["energy_balance_relative_error"]}))
     return 0

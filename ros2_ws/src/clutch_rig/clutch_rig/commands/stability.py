@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
+from ..jsonio import dumps
 from . import parse_sets
 
 __all__ = ["register"]
@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
                              "frequency_hz": r["frequency_hz"]} for r in rows],
             "modes": rows}
     if args.json:
-        print(json.dumps(data, indent=1))
+        print(dumps(data))
         return 0
     print(f"4-DOF stability, mu' = {args.friction_slope:g}, overrides {overrides or 'none'}")
     print(f"{'real (1/s)':>14} {'imag (rad/s)':>14} {'freq (Hz)':>10} {'zeta':>10}  shares")

@@ -6,9 +6,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
+from ..jsonio import dumps, write_json
 from . import progress_bar
 from .at13_study import FIGURES as AT13_FIGURES
 
@@ -77,22 +77,7 @@ def run(args: argparse.Namespace) -> int:
     s4.plot_runs(res, title, str(png))
     summary = s4.strip_private(data)
     summary["figure"] = str(png)
-    (out / f"fourdof_{args.figure}.json").write_text(json.dumps(_clean(summary), indent=1))
-    print(json.dumps(_clean(summary), indent=1))
+    write_json(out / f"fourdof_{args.figure}.json", summary)
+    print(dumps(summary))
     return 0
 
-
-def _clean(x: Any) -> Any:
-    import math
-
-    import numpy as np
-
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x

@@ -8,6 +8,11 @@ The YAML is an ordinary network description plus three sections the engine does 
   become speed tables of half of eq 32 per wheel coordinate;
 * ``friction_curves`` -- the positive / negative Fig 9 curves; ``friction=`` picks one for C1.
 
+Its keys are as strict as a network file's (:func:`~clutch_rig.network.network_from_dict`):
+an unknown or misspelt key in these sections, in a ``generated:`` source or in ``initial`` (which
+holds only ``stuck``: the rest of the initial state is computed) is a :class:`ConfigError` naming
+its path and the nearest valid key.
+
 The initial state is the steady 2nd-gear state: B1 stuck, C1 open, every coordinate at its
 2nd-gear kinematic speed for ``omega_turbine_0`` and every shaft twisted for the uniformly
 accelerating (quasi-static) equilibrium under the t = 0 turbine torque and road load -- the
@@ -27,7 +32,9 @@ import numpy as np
 import yaml
 
 from ..assembly import assemble
+from ..config_keys import check_keys, child, item, unknown_choice
 from ..errors import ConfigError
+from ..friction import friction_model_from_dict
 from ..network import InitialState, Network, _make_resolver, network_from_dict
 from .ravigneaux import RavigneauxSet
 from .torque_converter import StaticTorqueConverter, torque_converter_from_dict
@@ -75,6 +82,50 @@ class At13Model:
         self.params = dict(params)
 
 
+#: top-level sections of the at13 file read here, not by network_from_dict
+AT13_SECTIONS = ("torque_converter", "vehicle", "friction_curves")
+_TC_KEYS = {"engine": ("speed_rpm", "torque"), "converter": ("sr", "K_rpm", "TR"),
+            "table": ("speed_max", "step")}
+_VEHICLE_KEYS = ("rolling_resistance", "drag_coefficient", "frontal_area", "air_density", "mass")
+_CURVE_KEYS = ("slip", "mu", "mu_static")
+_GENERATED_SOURCE_KEYS = ("name", "node", "gain", "generated")
+_GENERATORS = ("torque_converter", "vehicle")
+
+
+def _mapping(d: Mapping[str, Any], key: str, path: str) -> Mapping[str, Any]:
+    v = d.get(key)
+    if not isinstance(v, Mapping):
+        raise ConfigError(f"{child(path, key)}: missing or not a mapping")
+    return v
+
+
+def check_at13_keys(raw: Mapping[str, Any]) -> None:
+    """Refuse unknown keys in the at13-specific parts of the file (the network part is checked
+    by :func:`network_from_dict`)."""
+    tc = _mapping(raw, "torque_converter", "")
+    check_keys(tc, tuple(_TC_KEYS), "torque_converter", "the torque converter")
+    for key, allowed in _TC_KEYS.items():
+        if key in tc:
+            sec = _mapping(tc, key, "torque_converter")
+            check_keys(sec, allowed, child("torque_converter", key))
+    check_keys(_mapping(raw, "vehicle", ""), _VEHICLE_KEYS, "vehicle", "the vehicle")
+    curves = _mapping(raw, "friction_curves", "")
+    for name in curves:
+        check_keys(_mapping(curves, name, "friction_curves"), _CURVE_KEYS,
+                   child("friction_curves", str(name)), f"friction curve {name!r}")
+    for i, s in enumerate(raw.get("sources") or []):
+        if isinstance(s, Mapping) and "generated" in s:
+            check_keys(s, _GENERATED_SOURCE_KEYS, item("sources", i),
+                       f"generated source {s.get('name')!r}")
+            if s["generated"] not in _GENERATORS:
+                raise unknown_choice(child(item("sources", i), "generated"), s["generated"],
+                                     _GENERATORS, "generator")
+    ini = raw.get("initial") or {}
+    if isinstance(ini, Mapping):
+        check_keys(ini, ("stuck",), "initial",
+                   "an at13 initial state (only 'stuck': speeds and twists are computed)")
+
+
 def _resolved_params(data: Mapping[str, Any], overrides: Mapping[str, float]) -> dict[str, float]:
     # resolve the parameter expressions with the engine's own resolver via a tiny network
     probe = {"name": "probe", "parameters": data.get("parameters") or {},
@@ -92,8 +143,17 @@ def load_at13(path: str | Path | None = None, *, friction: FrictionCurve = "posi
     ``friction`` selects the Fig 9 curve for C1; ``damping=False`` zeroes every damper (the
     paper's judder runs); ``overrides`` replace named parameters (e.g. ``C1_t_ramp``).
     """
+    where = "at13 data" if data is not None else str(path if path is not None else at13_path())
     raw = copy.deepcopy(dict(data) if data is not None else load_at13_dict(path))
-    ov = dict(overrides or {})
+    try:
+        return _load_at13(raw, friction, damping, dict(overrides or {}), initial_gear_state)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from exc
+
+
+def _load_at13(raw: dict[str, Any], friction: FrictionCurve, damping: bool,
+               ov: dict[str, float], initial_gear_state: bool) -> At13Model:
+    check_at13_keys(raw)
     if not damping:
         ov["damping"] = 0.0
     params = _resolved_params(raw, ov)
@@ -116,15 +176,18 @@ def load_at13(path: str | Path | None = None, *, friction: FrictionCurve = "posi
             s["speed_table"] = {"speed": list(v_speed), "torque": list(v_torque)}
         elif gen is not None:
             raise ConfigError(f"source {s.get('name')!r}: unknown generator {gen!r}")
-    for fr in raw.get("frictions") or []:
-        if fr.get("name") == "C1":
+    for i, fr in enumerate(raw.get("frictions") or []):
+        if isinstance(fr, Mapping) and fr.get("name") == "C1":
+            if "friction" in fr:  # replaced by the curve: still refuse a misspelt block
+                friction_model_from_dict(fr["friction"], res,
+                                         child(item("frictions", i), "friction"))
             fr["friction"] = {"type": "table", "slip": [res(v) for v in curve["slip"]],
                               "mu": [res(v) for v in curve["mu"]]}
             fr["mu_static"] = res(curve["mu_static"])
     ini = raw.get("initial") or {}
     stuck = list(ini.get("stuck") or [])
     raw["initial"] = {"stuck": stuck}
-    net = network_from_dict(raw, ov)
+    net = network_from_dict(raw, ov, extra_keys=AT13_SECTIONS)
     gearset = RavigneauxSet(params["ZR_over_ZSf"], params["ZR_over_ZSr"])
     if initial_gear_state:
         w = gear_speeds(net, frozenset(stuck), "turbine", params["omega_turbine_0"])

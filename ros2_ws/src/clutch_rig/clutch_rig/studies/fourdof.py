@@ -17,7 +17,6 @@ Assumptions where the paper is silent (stated in docs/physics.md):
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -333,10 +332,10 @@ def plot_runs(results: Mapping[str, SimulationResult], title: str, path: str) ->
 
 
 def strip_private(d: Any) -> Any:
+    """``d`` without its private (``_``-prefixed) keys, at any depth; write the rest with
+    :func:`clutch_rig.jsonio.write_json` (which turns NaN / inf into null)."""
     if isinstance(d, dict):
         return {k: strip_private(v) for k, v in d.items() if not str(k).startswith("_")}
-    if isinstance(d, list):
+    if isinstance(d, list | tuple):
         return [strip_private(v) for v in d]
-    if isinstance(d, float) and not math.isfinite(d):
-        return None
     return d
