@@ -4,8 +4,9 @@
 
 Publishes at ``--rate`` with absolute deadlines: ``<prefix>/state`` (PowertrainState) and
 ``<prefix>/friction`` (FrictionElementStates) with sensor-data QoS, ``<prefix>/diagnostics``
-(RigDiagnostics, reliable, 10 Hz) and ``<prefix>/events`` (StickSlipEvent, reliable, at the
-event times of tests/bag/synthetic.py).  Message ``i`` is ``synthetic.powertrain_state(i)``
+(RigDiagnostics, reliable, transient local, 10 Hz) and ``<prefix>/events`` (StickSlipEvent,
+reliable, transient local, at the event times of tests/bag/synthetic.py) -- the sim's QoS
+(nodes/qos.py LATCHED).  Message ``i`` is ``synthetic.powertrain_state(i)``
 etc., so receivers can regenerate what was sent.  Before publishing it waits until every
 publisher has ``--wait-subs`` matched subscriptions; it prints ``PUBLISHING`` when it starts
 and one JSON line with the counts at the end.
@@ -30,7 +31,7 @@ from clutch_msgs.msg import (
     RigDiagnostics,
     StickSlipEvent,
 )
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from tests.bag import synthetic
 
@@ -62,7 +63,8 @@ def main() -> int:
 
     rclpy.init()
     node = rclpy.create_node("synthetic_rig")
-    reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     pubs = {
         "state": node.create_publisher(PowertrainState, f"{args.prefix}/state",
                                        qos_profile_sensor_data),

@@ -7,6 +7,9 @@ What the file holds (the ``ros2`` profile as rosbag2's MCAP storage plugin write
 * one channel per topic, message encoding ``cdr``, metadata ``offered_qos_profiles`` (rosbag2 YAML)
   and ``topic_type_hash`` (``RIHS01_...``);
 * messages with ``log_time`` = receive time and ``publish_time`` = the sender's source timestamp;
+  within a chunk in non-decreasing ``log_time`` (a message older than the newest one in the open
+  chunk closes that chunk first, so no chunk ever holds an inversion; the recorder merges its
+  subscriptions through :class:`LogTimeOrder` so that this is rare);
 * zstd chunks with message indexes, statistics and summary, plus a ``rosbag2`` metadata record
   whose ``serialized_metadata`` is the rosbag2 ``metadata.yaml`` document.
 
@@ -18,6 +21,7 @@ chunk is handed to the kernel at once, so a killed recorder loses at most the op
 from __future__ import annotations
 
 import contextlib
+import heapq
 import os
 import stat
 import time
@@ -81,6 +85,47 @@ def _open_checked(path: Path, overwrite: bool, min_free_bytes: int) -> BinaryIO:
         raise RecorderStartError(f"cannot record to {path}: {exc.strerror or exc}") from exc
 
 
+class LogTimeOrder:
+    """Merges messages taken from several subscriptions into log-time order.
+
+    A recorder takes one subscription after the other, so a pass can take a message of one topic
+    that was received after a message of another topic that it only takes in its next pass.
+    Messages are pushed as taken and released only once no earlier one can still turn up: those
+    received at least ``holdback_ns`` before the start of the current pass (every message the
+    middleware had received by then is taken during that pass).  Released messages come out in
+    ``(log_time, push order)`` order.
+    """
+
+    def __init__(self, holdback_ns: int) -> None:
+        if holdback_ns < 0:
+            raise ValueError(f"holdback_ns must be >= 0, got {holdback_ns}")
+        self.holdback_ns = int(holdback_ns)
+        self._heap: list[tuple[int, int, int, int, bytes]] = []
+        self._n = 0
+
+    def __len__(self) -> int:
+        return len(self._heap)
+
+    def push(self, log_time: int, channel_id: int, publish_time: int, data: bytes) -> None:
+        self._n += 1
+        heapq.heappush(self._heap, (log_time, self._n, channel_id, publish_time, data))
+
+    def release(self, pass_start_ns: int | None) -> list[tuple[int, int, int, bytes]]:
+        """``(channel_id, log_time, publish_time, data)`` of every message received at or before
+        ``pass_start_ns - holdback_ns``, oldest first (``None``: everything held)."""
+        heap = self._heap
+        out: list[tuple[int, int, int, bytes]] = []
+        if pass_start_ns is None:
+            limit = None
+        else:
+            limit = pass_start_ns - self.holdback_ns
+        pop = heapq.heappop
+        while heap and (limit is None or heap[0][0] <= limit):
+            log_time, _n, cid, pub, data = pop(heap)
+            out.append((cid, log_time, pub, data))
+        return out
+
+
 class BagWriter:
     """Writes serialized CDR messages into a rosbag2-compatible MCAP file."""
 
@@ -122,6 +167,8 @@ class BagWriter:
         self._last_flush = self._clock()
         self._last_space_check = self._last_flush
         self._unflushed = 0
+        self._chunk_max_log = -1  # newest log_time in the open chunk (an upper bound)
+        self.order_breaks = 0  # chunks closed early so that a late message starts a new one
         self.closed = False
 
     # -- channels --------------------------------------------------------------------------
@@ -163,6 +210,12 @@ class BagWriter:
 
     # -- messages --------------------------------------------------------------------------
     def write(self, channel_id: int, log_time: int, publish_time: int, data: bytes) -> None:
+        """Append one message; one older than the open chunk's newest closes that chunk first."""
+        if log_time < self._chunk_max_log:
+            self.order_breaks += 1
+            self.flush()
+        if log_time > self._chunk_max_log:
+            self._chunk_max_log = log_time
         seq = self._seq[channel_id] + 1
         self._seq[channel_id] = seq
         try:
@@ -209,6 +262,7 @@ class BagWriter:
         except OSError as exc:
             raise RecorderWriteError(f"writing {self.path} failed: {exc.strerror or exc}") from exc
         self._unflushed = 0
+        self._chunk_max_log = -1
         self._last_flush = self._clock()
 
     @property

@@ -1,25 +1,37 @@
 """Recorder node: ``record -o PATH.mcap [topics...]`` writes the rig's topics to MCAP.
 
-Without topics it records every ``/clutch_rig/...`` topic and ``/clock``, discovering them by graph
-introspection while it runs.  Messages are taken raw (``raw=True``) and written as the serialized
-CDR bytes they arrived as; see :mod:`clutch_rig.bag.writer` for what the file contains.  The
-subscriptions are polled (every ``--poll-period`` when idle) rather than run by an executor, which
-keeps the recorder's CPU cost per message low; the time stamps come from the middleware.
+Without topics it records every ``/clutch_rig/...`` topic, ``/clock`` and ``/rosout``.  The rig's
+own topics (:data:`KNOWN_TOPICS`: the sim's state, friction, events and diagnostics, the two
+command topics, ``/clock``, ``/rosout``) are subscribed at start with their known types and a QoS
+that matches what the rig's publishers offer, so nothing is lost while discovery catches up;
+graph introspection adds any other topic while it runs.  Once every known topic has a matched
+publisher the recorder logs ``all N rig topics matched`` (and ``matched TOPIC: K publisher(s)``
+whenever a count changes, ``first message on TOPIC`` once per topic): starters wait for that line
+before they start the shift.  Messages are taken raw (``raw=True``) and written as the serialized
+CDR bytes they arrived as, merged across topics into log-time order
+(:class:`clutch_rig.bag.writer.LogTimeOrder`); see :mod:`clutch_rig.bag.writer` for what the file
+contains.  The subscriptions are polled (every ``--poll-period`` when idle) rather than run by an
+executor, which keeps the recorder's CPU cost per message low; the time stamps come from the
+middleware.  Incompatible QoS or types on any of its subscriptions are logged and counted
+(:mod:`.endpoint_events`); the counts go into the bag's rosbag2 ``custom_data``.
 
 SIGINT / SIGTERM: stop taking new work, drain what the middleware has already received, finalize
-the file (summary, statistics, rosbag2 metadata) and exit 0.  A file that cannot be written (no
-such directory, not writable, existing file without ``--overwrite``, too little free space, a test
-write failing) is refused at start with exit code 2; a write failure while recording ends the run
-with a clear error and exit code 3 after finalizing what it can.
+the file (summary, statistics, rosbag2 metadata) and exit 0.  Bad arguments and a file that cannot
+be written (no such directory, not writable, existing file without ``--overwrite``, too little free
+space, a test write failing) are refused at start with one line and exit code 2; a write failure
+while recording ends the run with a clear error and exit code 3 after finalizing what it can.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import signal
 import sys
 import time
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, NoReturn
 
 from clutch_rig.bag.qos import INFINITE_NS
 
@@ -104,30 +116,124 @@ def import_message_type(type_name: str) -> Any:
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
+
 DEFAULT_PREFIX = "/clutch_rig/"
-EXTRA_TOPICS = ("/clock",)
+EXTRA_TOPICS = ("/clock", "/rosout")
+
+
+@dataclass(frozen=True)
+class KnownTopic:
+    """A rig topic subscribed at start: its type and the QoS kind its publishers offer."""
+
+    name: str
+    type_name: str
+    qos: str  # "sensor" (best effort), "reliable", "latched" (reliable, transient local), "rosout"
+
+
+#: the rig's topics (nodes/sim.py, nodes/shift_controller.py, nodes/qos.py) plus /clock, /rosout
+KNOWN_TOPICS = (
+    KnownTopic("/clutch_rig/state", "clutch_msgs/msg/PowertrainState", "sensor"),
+    KnownTopic("/clutch_rig/friction", "clutch_msgs/msg/FrictionElementStates", "sensor"),
+    KnownTopic("/clutch_rig/events", "clutch_msgs/msg/StickSlipEvent", "latched"),
+    KnownTopic("/clutch_rig/diagnostics", "clutch_msgs/msg/RigDiagnostics", "latched"),
+    KnownTopic("/clutch_rig/cmd/apply_pressure", "clutch_msgs/msg/ApplyPressureCommand",
+               "reliable"),
+    KnownTopic("/clutch_rig/cmd/turbine_torque", "clutch_msgs/msg/TurbineTorqueCommand",
+               "reliable"),
+    KnownTopic("/clock", "rosgraph_msgs/msg/Clock", "clock"),
+    KnownTopic("/rosout", "rcl_interfaces/msg/Log", "rosout"),
+)
+
+#: how long a taken message is held back for messages of other topics received before it
+HOLDBACK_NS = 20_000_000
+
+
+def offered_profile(kind: str) -> Any:
+    """What the rig's publisher of a known topic offers (channel metadata if the graph has none)."""
+    from rclpy.qos import QoSProfile, qos_profile_rosout_default, qos_profile_sensor_data
+
+    from .qos import LATCHED, RELIABLE
+
+    return {"sensor": qos_profile_sensor_data, "reliable": RELIABLE, "latched": LATCHED,
+            "clock": QoSProfile(depth=10), "rosout": qos_profile_rosout_default}[kind]
+
+
+def requested_profile(kind: str, depth: int) -> Any:
+    """The recorder's subscription for a known topic: compatible with the rig's publisher, and
+    latched topics (events, diagnostics, /rosout) also deliver what was published before."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    reliable = kind != "sensor"
+    latched = kind in ("latched", "rosout")
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+class OneLineArgumentParser(argparse.ArgumentParser):
+    """argparse that reports a bad command line in one line (``[prog] error: ...``), exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"[{self.prog}] error: {message} (see --help)\n")
+
+
+def positive_float(text: str) -> float:
+    v = _float(text)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return v
+
+
+def nonnegative_float(text: str) -> float:
+    v = _float(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return v
+
+
+def _float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return v
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="record", description=__doc__.splitlines()[0])
+    p = OneLineArgumentParser(prog="record", description=__doc__.splitlines()[0])
     p.add_argument("-o", "--output", required=True, help="output file (.mcap)")
     p.add_argument("topics", nargs="*", help="topics to record (default: all rig topics)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing file")
     p.add_argument(
-        "--chunk-interval", type=float, default=0.5,
+        "--chunk-interval", type=positive_float, default=0.5,
         help="close the open chunk after this many seconds (default 0.5; a crash loses <= this)",
     )
-    p.add_argument("--chunk-size", type=int, default=1024 * 1024, help="chunk size limit [bytes]")
+    p.add_argument("--chunk-size", type=positive_int, default=1024 * 1024,
+                   help="chunk size limit [bytes]")
     p.add_argument(
-        "--min-free-mb", type=float, default=64.0,
+        "--min-free-mb", type=nonnegative_float, default=64.0,
         help="refuse to start below this much free disk space (default 64 MB)",
     )
+    p.add_argument("--discovery-period", type=positive_float, default=0.2,
+                   help="graph poll period [s] (default 0.2)")
+    p.add_argument("--depth", type=positive_int, default=1000, help="subscription history depth")
     p.add_argument(
-        "--discovery-period", type=float, default=0.2, help="graph poll period [s] (default 0.2)"
-    )
-    p.add_argument("--depth", type=int, default=1000, help="subscription history depth")
-    p.add_argument(
-        "--poll-period", type=float, default=0.002,
+        "--poll-period", type=positive_float, default=0.002,
         help="sleep between polls of the subscriptions when idle [s] (default 0.002)",
     )
     p.add_argument("--quiet", action="store_true")
@@ -140,33 +246,54 @@ def _wanted(topic: str, explicit: set[str] | None) -> bool:
     return topic.startswith(DEFAULT_PREFIX) or topic in EXTRA_TOPICS
 
 
+class _Stream:
+    """One recorded topic: its subscription, channel (registered at its first message) and the
+    number of publishers its subscription has matched."""
+
+    __slots__ = ("cid", "known", "publishers", "qos_kind", "sub", "topic", "type_name")
+
+    def __init__(self, topic: str, type_name: str, sub: Any, qos_kind: str | None) -> None:
+        self.topic = topic
+        self.type_name = type_name
+        self.sub = sub
+        self.qos_kind = qos_kind
+        self.known = qos_kind is not None
+        self.cid: int | None = None
+        self.publishers = 0
+
+
 def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
     from clutch_rig.bag.schema import installed_type_hash
-    from clutch_rig.bag.writer import BagWriter, RecorderStartError, RecorderWriteError
+    from clutch_rig.bag.writer import (
+        BagWriter,
+        LogTimeOrder,
+        RecorderStartError,
+        RecorderWriteError,
+    )
+
+    from .endpoint_events import NO_DEFAULT_SUBSCRIPTION_EVENTS, EndpointEvents
 
     raw_argv = sys.argv if argv is None else ["record", *argv]
-    args = build_parser().parse_args(remove_ros_args(raw_argv)[1:])
+    parser = build_parser()
+    args = parser.parse_args(remove_ros_args(raw_argv)[1:])
     explicit = {t if t.startswith("/") else "/" + t for t in args.topics} or None
+    if explicit is not None:
+        from rclpy.exceptions import InvalidTopicNameException
+        from rclpy.validate_full_topic_name import validate_full_topic_name
+
+        for topic in sorted(explicit):
+            try:
+                validate_full_topic_name(topic)
+            except InvalidTopicNameException as exc:
+                parser.error(f"invalid topic name {topic!r}: {str(exc).splitlines()[0]}")
 
     def log(msg: str) -> None:
-        if not args.quiet:
+        if not args.quiet or msg.startswith(("warning", "error")):
             print(f"[record] {msg}", file=sys.stderr, flush=True)
-
-    try:
-        writer = BagWriter(
-            args.output,
-            overwrite=args.overwrite,
-            min_free_bytes=int(args.min_free_mb * 1e6),
-            chunk_interval=args.chunk_interval,
-            chunk_size=args.chunk_size,
-        )
-    except RecorderStartError as exc:
-        print(f"[record] error: {exc}", file=sys.stderr, flush=True)
-        return 2
 
     stop: dict[str, Any] = {"requested": False, "signal": None}
 
@@ -177,18 +304,66 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
 
-    rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # malformed --ros-args
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"[record] error: cannot start ROS: {reason}", file=sys.stderr, flush=True)
+        return 2
+    try:
+        writer = BagWriter(
+            args.output,
+            overwrite=args.overwrite,
+            min_free_bytes=int(args.min_free_mb * 1e6),
+            chunk_interval=args.chunk_interval,
+            chunk_size=args.chunk_size,
+        )
+    except RecorderStartError as exc:
+        print(f"[record] error: {exc}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
+
     node = rclpy.create_node("clutch_rig_recorder")
+    events = EndpointEvents(node, log)
     failure: dict[str, str | None] = {"error": None}
-    subs: dict[str, Any] = {}
-    active: list[tuple[int, Any]] = []  # (channel id, subscription)
+    streams: list[_Stream] = []
+    by_topic: dict[str, _Stream | None] = {}
+    order = LogTimeOrder(HOLDBACK_NS)
+    matched_at: dict[str, int | None] = {"ns": None}
 
     def ignore(_msg: Any, _info: Any) -> None:  # never called: subscriptions are polled
         return None
 
+    def subscribe(topic: str, type_name: str, qos: Any, kind: str | None) -> None:
+        msg_type = import_message_type(type_name)
+        sub = node.create_subscription(msg_type, topic, ignore, qos, raw=True,
+                                       event_callbacks=NO_DEFAULT_SUBSCRIPTION_EVENTS)
+        events.watch_subscription(sub, topic)
+        st = _Stream(topic, type_name, sub, kind)
+        streams.append(st)
+        by_topic[topic] = st
+        log(f"recording {topic} [{type_name}] ({qos.reliability.name.lower()}"
+            f"{', transient local' if qos.durability.name == 'TRANSIENT_LOCAL' else ''})")
+
+    def register(st: _Stream) -> int:
+        """The topic's channel, at its first message: the offered QoS as the graph shows it."""
+        infos = [i for i in node.get_publishers_info_by_topic(st.topic)
+                 if i.topic_type == st.type_name]
+        if infos:
+            offers = [qos_to_dict(i.qos_profile) for i in infos]
+            hashes = [str(i.topic_type_hash) for i in infos]
+            type_hash = next((h for h in hashes if h.startswith("RIHS")), "")
+        else:  # the graph has not caught up: what the rig's publisher of this topic offers
+            offers = [qos_to_dict(offered_profile(st.qos_kind))] if st.qos_kind else []
+            type_hash = ""
+        st.cid = writer.add_channel(st.topic, st.type_name, offers,
+                                    type_hash or installed_type_hash(st.type_name))
+        log(f"first message on {st.topic}")
+        return st.cid
+
     def discover() -> None:
         for topic, types in node.get_topic_names_and_types():
-            if topic in subs or not _wanted(topic, explicit):
+            if topic in by_topic or not _wanted(topic, explicit):
                 continue
             infos = node.get_publishers_info_by_topic(topic)
             if not infos:
@@ -198,74 +373,104 @@ def main(argv: list[str] | None = None) -> int:
                 log(f"warning: {topic} has several types {types}; recording {type_name}")
             infos = [i for i in infos if i.topic_type == type_name] or infos
             try:
-                msg_type = import_message_type(type_name)
-                hashes = [str(i.topic_type_hash) for i in infos]
-                type_hash = next((h for h in hashes if h.startswith("RIHS")), "")
-                cid = writer.add_channel(
-                    topic,
-                    type_name,
-                    [qos_to_dict(i.qos_profile) for i in infos],
-                    type_hash or installed_type_hash(type_name),
-                )
+                qos = request_qos_for_offers([i.qos_profile for i in infos], depth=args.depth)
+                subscribe(topic, type_name, qos, None)
             except Exception as exc:
                 log(f"warning: cannot record {topic} ({type_name}): {exc}")
-                subs[topic] = None
-                continue
-            qos = request_qos_for_offers([i.qos_profile for i in infos], depth=args.depth)
-            sub = node.create_subscription(msg_type, topic, ignore, qos, raw=True)
-            subs[topic] = sub
-            active.append((cid, sub))
-            log(f"recording {topic} [{type_name}] ({qos.reliability.name.lower()})")
+                by_topic[topic] = None
 
-    def drain() -> int:
-        """Take every message the middleware holds for each subscription and write it.
+    known = [k for k in KNOWN_TOPICS if _wanted(k.name, explicit)]
+
+    def check_matched() -> bool:
+        """Log publisher-count changes of the known topics; True once all have one."""
+        for st in streams:
+            if not st.known:
+                continue
+            n = st.sub.get_publisher_count()
+            if n != st.publishers:
+                st.publishers = n
+                log(f"matched {st.topic}: {n} publisher(s)")
+        all_matched = all(st.publishers > 0 for st in streams if st.known)
+        if all_matched and matched_at["ns"] is None:
+            matched_at["ns"] = time.time_ns()
+            log(f"all {len(known)} rig topics matched")
+        return all_matched
+
+    def drain(pass_start: int) -> int:
+        """Take every message the middleware holds for each subscription, then write, in log-time
+        order, those no other subscription can still precede (:class:`LogTimeOrder`).
 
         The subscriptions are polled instead of run through an rclpy executor: a wait-set
         round trip per message is most of rclpy's per-message cost.  ``log_time`` is the
         middleware's reception timestamp, so the poll period does not affect it."""
         n = 0
-        write = writer.write
-        for cid, sub in active:
-            handle = sub.handle
+        push = order.push
+        for st in streams:
+            sub = st.sub
+            handle, msg_type = sub.handle, sub.msg_type
             for _ in range(args.depth):
                 with handle:
-                    taken = handle.take_message(sub.msg_type, True)
+                    taken = handle.take_message(msg_type, True)
                 if taken is None:
                     break
                 data, info = taken
-                write(cid, info["received_timestamp"], info["source_timestamp"], data)
+                cid = st.cid if st.cid is not None else register(st)
+                push(info["received_timestamp"], cid, info["source_timestamp"], data)
                 n += 1
+        write = writer.write
+        for cid, log_time, publish_time, data in order.release(pass_start):
+            write(cid, log_time, publish_time, data)
         return n
 
     log(f"writing {writer.path}" + (f" (topics {sorted(explicit)})" if explicit else ""))
+    try:
+        for k in known:
+            subscribe(k.name, k.type_name, requested_profile(k.qos, args.depth), k.qos)
+    except Exception as exc:
+        print(f"[record] error: cannot subscribe to the rig's topics: {exc}", file=sys.stderr,
+              flush=True)
+        stop["requested"] = True
+        failure["error"] = str(exc)
     next_discovery = 0.0
     try:
         while not stop["requested"]:
             now = time.monotonic()
             if now >= next_discovery:
                 discover()
-                next_discovery = now + args.discovery_period
-            if drain() == 0:
+                # until every known topic is matched, look four times as often
+                period = args.discovery_period if check_matched() else args.discovery_period / 4
+                next_discovery = now + period
+            if drain(time.time_ns()) == 0:
                 time.sleep(args.poll_period)
             writer.flush_if_due()
         # Stop requested: take what the middleware has already received, then finalize.
         idle_since = time.monotonic()
         while time.monotonic() - idle_since < 0.2:
-            if drain():
+            if drain(time.time_ns()):
                 idle_since = time.monotonic()
             else:
                 time.sleep(0.01)
+        for cid, log_time, publish_time, data in order.release(None):
+            writer.write(cid, log_time, publish_time, data)
     except RecorderWriteError as exc:
         failure["error"] = str(exc)
     code = 0
+    incompatible = events.summary()
     try:
-        counts = writer.close()
+        counts = writer.close(custom_data={
+            "clutch_rig.all_topics_matched_ns": str(matched_at["ns"] or ""),
+            "clutch_rig.incompatible_endpoints": json.dumps(incompatible, sort_keys=True),
+            "clutch_rig.chunks_closed_for_order": str(writer.order_breaks),
+        })
         log(f"closed {writer.path}: {sum(counts.values())} messages " + str(counts))
+        if incompatible:
+            log(f"warning: incompatible endpoints seen: {incompatible}")
     except RecorderWriteError as exc:
         failure["error"] = failure["error"] or str(exc)
     if failure["error"] is not None:
         print(f"[record] error: {failure['error']}", file=sys.stderr, flush=True)
         code = 3
+    events.close()
     node.destroy_node()
     rclpy.try_shutdown()
     return code

@@ -6,7 +6,10 @@ exactly what was recorded.  Timing follows the recorded ``log_time`` (receive ti
 ``1/R``: each message has an absolute deadline ``t0 + (log_time - first_log_time) / R`` on the
 monotonic clock and the loop sleeps to it (coarse sleep, then a short spin), so errors do not
 accumulate.  ``--loop`` starts over after the last message.  Works on complete and truncated
-(crash-cut) bags alike.
+(crash-cut) bags alike.  A subscription that requests what a publisher does not offer (say a
+reliable reader of a best-effort topic) is logged and counted (:mod:`.endpoint_events`).  Bad
+arguments, a missing or unreadable bag and a bag with nothing to publish are refused with one line
+and exit code 2.
 """
 
 from __future__ import annotations
@@ -17,32 +20,50 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 
+def _int_in(lo: int, hi: int | None) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        if v < lo or (hi is not None and v > hi):
+            raise argparse.ArgumentTypeError(
+                f"must be >= {lo}" + (f" and <= {hi}" if hi is not None else "") + f", got {v}")
+        return v
+
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="replay", description=__doc__.splitlines()[0])
+    from .record import OneLineArgumentParser, nonnegative_float, positive_float
+
+    p = OneLineArgumentParser(prog="replay", description=__doc__.splitlines()[0])
     p.add_argument("bag", help="MCAP file written by the recorder (or any ros2 MCAP bag)")
-    p.add_argument("--rate", type=float, default=1.0, help="playback rate factor (default 1)")
+    p.add_argument("--rate", type=positive_float, default=1.0,
+                   help="playback rate factor (default 1)")
     p.add_argument("--loop", action="store_true", help="start over at the end")
     p.add_argument("--topics", nargs="*", default=None, help="only these topics")
     p.add_argument(
-        "--delay", type=float, default=0.5,
+        "--delay", type=nonnegative_float, default=0.5,
         help="seconds between creating the publishers and the first message (discovery)",
     )
     p.add_argument(
-        "--wait-subscribers", type=int, default=0, metavar="N",
+        "--wait-subscribers", type=_int_in(0, None), default=0, metavar="N",
         help="before starting, wait (up to --wait-timeout) until every topic has N subscribers",
     )
-    p.add_argument("--wait-timeout", type=float, default=30.0)
+    p.add_argument("--wait-timeout", type=positive_float, default=30.0)
     p.add_argument(
-        "--rt-priority", type=int, default=0, metavar="N",
+        "--rt-priority", type=_int_in(0, 99), default=0, metavar="N",
         help="run the replay (its timed loop and the middleware threads) with SCHED_FIFO "
              "priority N (1-99; needs root or CAP_SYS_NICE); on a busy machine this is what "
              "keeps the timing within a few ms. Default 0: normal scheduling",
     )
     p.add_argument(
-        "--cpu-dma-latency", type=int, default=0, metavar="US",
+        "--cpu-dma-latency", type=_int_in(-1, None), default=0, metavar="US",
         help="hold a PM QoS CPU wake-up latency request of US microseconds while replaying "
              "(clutch_rig.rig.realtime.WakeupLatency; needs /dev/cpu_dma_latency, root); "
              "-1: none. Default 0",
@@ -76,13 +97,11 @@ def main(argv: list[str] | None = None) -> int:
     from clutch_rig.bag.reader import BagReadResult, NotAnMcapFileError, iter_raw
     from clutch_rig.rig.realtime import WakeupLatency
 
+    from .endpoint_events import NO_DEFAULT_PUBLISHER_EVENTS, EndpointEvents
     from .record import dict_to_qos, import_message_type
 
     raw_argv = sys.argv if argv is None else ["replay", *argv]
     args = build_parser().parse_args(remove_ros_args(raw_argv)[1:])
-    if args.rate <= 0:
-        print("[replay] error: --rate must be > 0", file=sys.stderr)
-        return 2
 
     def log(msg: str) -> None:
         if not args.quiet:
@@ -98,13 +117,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[replay] error: cannot read {args.bag}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     except NotAnMcapFileError as exc:
-        print(f"[replay] error: {exc}", file=sys.stderr)
+        print(f"[replay] error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
     if res.truncated:
         log(f"bag is truncated ({res.error or 'no footer'}); replaying the {len(messages)} "
             "messages before the cut")
     if not messages:
-        print(f"[replay] error: no messages in {args.bag}", file=sys.stderr)
+        which = f" on the topics {args.topics}" if args.topics else ""
+        print(f"[replay] error: no messages in {args.bag}{which}", file=sys.stderr)
         return 2
     messages.sort(key=lambda x: x[0])
 
@@ -130,8 +150,16 @@ def main(argv: list[str] | None = None) -> int:
             log(f"holding a {args.cpu_dma_latency} us CPU wake-up latency request (PM QoS)")
         except OSError as exc:
             log(f"no CPU wake-up latency request ({WakeupLatency.DEVICE}: {exc.strerror})")
-    rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # malformed --ros-args
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"[replay] error: cannot start ROS: {reason}", file=sys.stderr, flush=True)
+        if wakeup is not None:
+            wakeup.release()
+        return 2
     node = rclpy.create_node("clutch_rig_replay")
+    events = EndpointEvents(node, log)
 
     publishers: dict[str, Any] = {}
     used = {topic for _t, topic, _d in messages}
@@ -153,11 +181,14 @@ def main(argv: list[str] | None = None) -> int:
             from rclpy.qos import QoSProfile
 
             qos = QoSProfile(depth=100)
-        publishers[ch.topic] = node.create_publisher(msg_type, ch.topic, qos)
+        publishers[ch.topic] = node.create_publisher(
+            msg_type, ch.topic, qos, event_callbacks=NO_DEFAULT_PUBLISHER_EVENTS)
+        events.watch_publisher(publishers[ch.topic], ch.topic)
         log(f"publishing {ch.topic} [{schema.name}] ({qos.reliability.name.lower()})")
     messages = [m for m in messages if m[1] in publishers]
     if not messages:
         print("[replay] error: no topic of the bag can be published here", file=sys.stderr)
+        events.close()
         node.destroy_node()
         rclpy.try_shutdown()
         return 2
@@ -203,6 +234,10 @@ def main(argv: list[str] | None = None) -> int:
     log(f"published {published} messages; worst lateness {late_max * 1e3:.2f} ms, "
         f"{n_late} later than 2 ms")
     time.sleep(0.3)  # let reliable data drain
+    incompatible = events.summary()
+    if incompatible:
+        log(f"warning: incompatible endpoints seen: {incompatible}")
+    events.close()
     node.destroy_node()
     rclpy.try_shutdown()
     if wakeup is not None:
