@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -11,6 +12,15 @@ from clutch_rig.bag import analyze
 
 from . import synthetic
 from .bagmaker import synthetic_bag
+
+
+def _refuse(name: str) -> Any:
+    raise ValueError(f"analysis.json is not strict JSON: {name}")
+
+
+def _strict_json(text: str) -> Any:
+    """analysis.json must parse with a strict parser (no NaN / Infinity; issue 9 item 10)."""
+    return json.loads(text, parse_constant=_refuse)
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +34,7 @@ def test_analyze_outputs(bag: Path, tmp_path: Path, capsys: pytest.CaptureFixtur
     out = tmp_path / "out"
     assert analyze.main([str(bag), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    doc = json.loads((out / "analysis.json").read_text())
+    doc = _strict_json((out / "analysis.json").read_text())
     for name in ("shaft_velocities", "shaft_torques", "engagement", "accel_spectra"):
         png = Path(doc["plots"][name])
         assert png.is_file() and png.stat().st_size > 20_000, name
@@ -79,7 +89,7 @@ def test_registers_as_subcommand(bag: Path, tmp_path: Path) -> None:
     args = parser.parse_args(["analyze", str(bag), "--out", str(tmp_path / "cli"),
                               "--spectrum-coordinates", "c1_hub"])
     assert args.func(args) == 0
-    doc = json.loads((tmp_path / "cli" / "analysis.json").read_text())
+    doc = _strict_json((tmp_path / "cli" / "analysis.json").read_text())
     assert list(doc["spectra"]) == ["c1_hub"]
 
 

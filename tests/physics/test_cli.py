@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import json
+import os
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from clutch_rig.cli import main
+import clutch_rig
+from clutch_rig.cli import EXIT_DIVERGED, EXIT_USAGE, main
 from clutch_rig.result import SimulationResult
 
 
@@ -68,3 +72,58 @@ def test_python_dash_m(tmp_path):
                        capture_output=True, text=True, check=True,
                        env={"PYTHONPATH": "ros2_ws/src/clutch_rig", "PATH": "/usr/bin:/bin"})
     assert json.loads(r.stdout)["eigenvalues"]
+
+
+# -- errors: one line on stderr, no traceback, exit 2 (config / usage) or 3 (divergence) --------
+_PKG = str(Path(clutch_rig.__file__).resolve().parents[1])
+
+
+def _cli(*argv: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    """The real ``clutch-rig`` process (python -m), so exit code and stderr are the user's."""
+    env = {**os.environ, "PYTHONPATH": _PKG}
+    return subprocess.run([sys.executable, "-m", "clutch_rig.cli", *argv], capture_output=True,
+                          text=True, cwd=cwd, env=env, timeout=600)
+
+
+def test_divergence_exits_3_with_one_line_saying_when(tmp_path):
+    # issue 9 item 1: T1 = 1e200 Nm on the 4-DOF network blows the state up within ms
+    r = _cli("simulate", "fourdof", "--set", "T1=1e200", "--out", str(tmp_path / "o"),
+             "--quiet", cwd=tmp_path)
+    assert r.returncode == EXIT_DIVERGED == 3, r.stderr
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("clutch-rig simulate: the run diverged: ")
+    assert re.search(r"at t=[0-9.eE+-]+ s", lines[0]), lines[0]
+    assert r.stdout == ""
+
+
+def test_config_error_exits_2_in_one_line_in_a_real_process(tmp_path):
+    r = _cli("shift", "--set", "C1_slop=5e4", "--t-end", "0.1", "--quiet", cwd=tmp_path)
+    assert r.returncode == EXIT_USAGE == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert "unknown parameter 'C1_slop' (did you mean 'C1_slope'?)" in r.stderr
+
+
+@pytest.mark.parametrize(("argv", "code", "needle"), [
+    (["stability", "fourdof", "--set", "Fx=3"], 2, "unknown parameter 'Fx'"),
+    (["stability", "fourdof", "--set", "F"], 2, "--set expects NAME=VALUE"),
+    (["simulate", "/nonexistent/net.yaml", "--out", "{tmp}/o"], 2, "cannot read network file"),
+    (["simulate", "{tmp}/broken.yaml", "--out", "{tmp}/o"], 2, "invalid YAML"),
+    (["simulate", "fourdof", "--out", "{tmp}/o", "--dt", "-1"], 2, "dt"),
+    (["simulate", "fourdof", "--out", "{tmp}/file/o"], 1, "NotADirectoryError"),
+    (["study", "fourdof", "fig10", "--out", "{tmp}/o"], 2, "figure must be fig3"),
+    (["study", "at13", "fig3", "--out", "{tmp}/o"], 2, "figure must be one of"),
+    (["shift", "--pressure-burst", "lots", "--t-end", "0.1"], 2, "lots"),
+    (["shift", "--set", "nope=1", "--t-end", "0.1"], 2, "unknown parameter 'nope'"),
+    (["analyze", "{tmp}/missing.mcap"], 2, "no such file"),
+    (["analyze", "{tmp}/broken.yaml"], 2, "error"),
+])
+def test_every_subcommand_reports_errors_in_one_line(argv, code, needle, tmp_path, capsys):
+    (tmp_path / "broken.yaml").write_text("inertias: [{name: a, J: 1}\n  bad: [\n")
+    (tmp_path / "file").write_text("a file, not a directory")
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    assert main([*argv, "--quiet"] if argv[0] in ("simulate", "study", "shift") else argv) == code
+    cap = capsys.readouterr()
+    assert cap.err.count("\n") == 1, cap.err
+    assert needle in cap.err and "Traceback" not in cap.err
+    assert cap.out == ""

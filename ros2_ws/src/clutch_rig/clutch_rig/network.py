@@ -512,7 +512,7 @@ def _friction_element(d: Mapping[str, Any], path: str, r: Callable[[Any], float]
                                 r(geo.get("energizing_direction", 1.0)))
     else:
         raise unknown_choice(child(path, "kind"), kind, ("clutch", "band"),
-                             f"kind of {what}")
+                             "friction element kind")
     if "pressure" in d:
         prof = profile_from_dict(d["pressure"], r, child(path, "pressure"))
         area: float | None = r(_req(d, "area", what))
@@ -557,11 +557,20 @@ def load_network(path: str | Path, overrides: Mapping[str, float] | None = None)
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: invalid YAML: {exc}") from exc
+        raise ConfigError(f"{p}: invalid YAML{yaml_error_text(exc)}") from exc
     try:
         return network_from_dict(data, overrides)
     except ConfigError as exc:
         raise ConfigError(f"{p}: {exc}") from exc
+
+
+def yaml_error_text(exc: yaml.YAMLError) -> str:
+    """``" at line L, column C: <problem>"`` of a YAML error (its excerpt spans lines)."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None)
+    if mark is None or problem is None:
+        return ": " + " ".join(str(exc).split())
+    return f" at line {mark.line + 1}, column {mark.column + 1}: {problem}"
 
 
 def packaged_config(name: str) -> Path:

@@ -35,7 +35,13 @@ from ..assembly import assemble
 from ..config_keys import check_keys, child, item, unknown_choice
 from ..errors import ConfigError
 from ..friction import friction_model_from_dict
-from ..network import InitialState, Network, _make_resolver, network_from_dict
+from ..network import (
+    InitialState,
+    Network,
+    _make_resolver,
+    network_from_dict,
+    yaml_error_text,
+)
 from .ravigneaux import RavigneauxSet
 from .torque_converter import StaticTorqueConverter, torque_converter_from_dict
 from .vehicle import Vehicle, vehicle_from_dict
@@ -60,8 +66,10 @@ def load_at13_dict(path: str | Path | None = None) -> dict[str, Any]:
     p = Path(path) if path is not None else at13_path()
     try:
         data = yaml.safe_load(p.read_text())
-    except (OSError, yaml.YAMLError) as exc:
+    except OSError as exc:
         raise ConfigError(f"cannot load {p}: {exc}") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: invalid YAML{yaml_error_text(exc)}") from exc
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: not a mapping")
     return data
@@ -177,7 +185,7 @@ def _load_at13(raw: dict[str, Any], friction: FrictionCurve, damping: bool,
         elif gen is not None:
             raise ConfigError(f"source {s.get('name')!r}: unknown generator {gen!r}")
     for i, fr in enumerate(raw.get("frictions") or []):
-        if isinstance(fr, Mapping) and fr.get("name") == "C1":
+        if isinstance(fr, dict) and fr.get("name") == "C1":
             if "friction" in fr:  # replaced by the curve: still refuse a misspelt block
                 friction_model_from_dict(fr["friction"], res,
                                          child(item("frictions", i), "friction"))
