@@ -1,0 +1,159 @@
+"""Where the points run: a local process pool or a Dask distributed cluster.
+
+Both receive point configurations (JSON text) and call :func:`clutch_rig.atlas.runner.run_point`
+in the worker; rows stream back as they finish (``as_completed``), in completion order.
+A worker process that dies takes no row with it: the pool is restarted and the points still
+pending are resubmitted (Dask reschedules them itself); a point that keeps killing its worker
+becomes a ``crashed`` row.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from .point import PointConfig
+from .runner import failed_row, run_point
+
+__all__ = ["Backend", "DaskBackend", "PoolBackend", "default_workers"]
+
+#: single-threaded BLAS in the workers: the points are the parallelism
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+MAX_POOL_RESTARTS = 3
+
+
+def default_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def _init_worker() -> None:
+    for v in _THREAD_VARS:
+        os.environ.setdefault(v, "1")
+
+
+class Backend:
+    """``run(points)`` yields ``(point, row)`` as points finish."""
+
+    description = ""
+
+    def run(self, points: Sequence[PointConfig]) -> Iterator[tuple[PointConfig, dict[str, Any]]]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release what the backend started (pool, LocalCluster)."""
+
+
+class PoolBackend(Backend):
+    def __init__(self, workers: int | None = None,
+                 log: Callable[[str], None] | None = None) -> None:
+        self.workers = workers or default_workers()
+        if self.workers < 1:
+            from ..errors import ConfigError
+
+            raise ConfigError(f"--workers must be >= 1 (got {self.workers})")
+        self.description = f"process pool, {self.workers} worker(s)"
+        self._log = log or (lambda s: print(s, file=sys.stderr))
+
+    def _pool(self) -> ProcessPoolExecutor:
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["clutch_rig.atlas.runner"])
+        return ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker)
+
+    def run(self, points: Sequence[PointConfig]) -> Iterator[tuple[PointConfig, dict[str, Any]]]:
+        pending = {p.hash: p for p in points}
+        restarts = 0
+        while pending:
+            pool = self._pool()
+            futs: dict[Future[dict[str, Any]], PointConfig] = {}
+            broken = False
+            try:
+                # a bounded queue: points are handed out as workers free up, so a broken pool
+                # only takes the points in flight
+                queue = list(pending.values())
+                queue.reverse()
+                limit = 2 * self.workers
+                while queue or futs:
+                    while queue and len(futs) < limit and not broken:
+                        try:
+                            futs[pool.submit(run_point, queue[-1].config)] = queue[-1]
+                        except BrokenProcessPool:
+                            broken = True
+                            break
+                        queue.pop()
+                    if not futs:
+                        break
+                    done, _ = wait(list(futs), return_when=FIRST_COMPLETED)
+                    for f in done:
+                        p = futs.pop(f)
+                        try:
+                            row = f.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            continue
+                        del pending[p.hash]
+                        yield p, row
+                    if broken:
+                        break
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
+            if broken:
+                restarts += 1
+                self._log(f"atlas: a pool worker died; restarting the pool "
+                          f"({len(pending)} point(s) left)")
+                if restarts > MAX_POOL_RESTARTS:
+                    for p in list(pending.values()):
+                        yield p, failed_row(p.config, "crashed",
+                                            "worker process died (pool broke "
+                                            f"{restarts} times)")
+                    return
+
+
+class DaskBackend(Backend):
+    """``address``: ``tcp://HOST:PORT`` of a running scheduler, or ``local`` (a LocalCluster of
+    ``workers`` single-threaded worker processes)."""
+
+    def __init__(self, address: str, workers: int | None = None,
+                 log: Callable[[str], None] | None = None) -> None:
+        from distributed import Client, LocalCluster
+
+        self._log = log or (lambda s: print(s, file=sys.stderr))
+        self._cluster: Any = None
+        if address == "local":
+            n = workers or default_workers()
+            self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                         dashboard_address=":0")
+            self.client = Client(self._cluster)
+            self.description = f"Dask LocalCluster, {n} worker(s)"
+        else:
+            self.client = Client(address, timeout="60s")
+            self.description = f"Dask cluster at {address}"
+        link = self.client.dashboard_link
+        self._log(f"atlas: Dask dashboard: {link}")
+        self.dashboard = link
+
+    def run(self, points: Sequence[PointConfig]) -> Iterator[tuple[PointConfig, dict[str, Any]]]:
+        from distributed import as_completed
+
+        futs = {self.client.submit(run_point, p.config, key=f"atlas-{p.hash}", pure=False,
+                                   retries=1): p for p in points}
+        for fut in as_completed(list(futs)):
+            p = futs[fut]
+            try:
+                row = fut.result()
+            except Exception as exc:  # KilledWorker etc.: the point itself is the suspect
+                row = failed_row(p.config, "crashed", f"{type(exc).__name__}: {exc}")
+            fut.release()
+            yield p, row
+
+    def close(self) -> None:
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()

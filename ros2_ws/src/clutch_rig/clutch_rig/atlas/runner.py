@@ -1,0 +1,101 @@
+"""One atlas point: a pure function of its configuration (JSON text) -> one table row.
+
+``run_point`` never raises for a bad point: divergence, an invalid parameter or any other error
+becomes a row with ``status`` and ``error`` (metrics NaN).  Only ``wall_time`` depends on the
+machine.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from typing import Any
+
+__all__ = ["STATUSES", "failed_row", "run_point"]
+
+#: ok | diverged (SolverDivergence) | invalid (bad parameter value) | error (anything else) |
+#: crashed (the worker process died while running the point)
+STATUSES = ("ok", "diverged", "invalid", "error", "crashed")
+
+
+def failed_row(config: str, status: str, error: str, wall: float = math.nan) -> dict[str, Any]:
+    from ..metrics import METRIC_NAMES
+
+    return {"metrics": dict.fromkeys(METRIC_NAMES, math.nan), "events": [], "status": status,
+            "error": error, "wall_time": wall, "config": config}
+
+
+def _events(result: Any) -> list[dict[str, Any]]:
+    return [{"time": float(e.time), "element": str(e.element), "kind": str(e.kind.value),
+             "tint": float(e.tint), "tst": float(e.tst)} for e in result.events]
+
+
+def _run_shift(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
+    from ..metrics import AT13_ROLES, Roles, friction_area, trace_from_result
+    from ..powertrain.shift import ShiftOptions, run_shift
+
+    po = opts.get("pressure_oscillation")
+    pb = opts.get("pressure_burst")
+    so = ShiftOptions(
+        friction=opts["friction"], damping=bool(opts["damping"]),
+        pressure_oscillation=None if po is None else (po["amplitude_pct"], po["frequency_hz"]),
+        pressure_burst=None if pb is None else (pb["kpa"], pb["frequency_hz"], pb["t0"],
+                                                pb["duration"]),
+        ramp_at=opts["ramp_at"], turbine_oscillation=opts["turbine_oscillation"],
+        t_end=float(opts["t_end"]), dt=float(opts["dt"]), event_tol=float(opts["event_tol"]),
+        tint_method=opts["tint"], record=True, overrides=sets)
+    _report, result, sim = run_shift(so)
+    net = sim.network
+    roles = Roles(**{**AT13_ROLES.__dict__,
+                     "wheel_radius": float(sets.get("r_w", AT13_ROLES.wheel_radius or 0.31))})
+    area = friction_area(net.friction(roles.oncoming).geometry)
+    return result, trace_from_result(result, roles, area)
+
+
+def _run_fourdof(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
+    from ..engine import SolverOptions, simulate
+    from ..metrics import FOURDOF_ROLES, friction_area, trace_from_result
+    from ..studies.fourdof import fig4_network
+
+    po = opts.get("pressure_oscillation")
+    if po is None:
+        net = fig4_network(None, overrides=sets)
+    else:
+        net = fig4_network(po["frequency_hz"], po["amplitude_pct"], overrides=sets)
+    so = SolverOptions(dt=float(opts["dt"]), event_tol=float(opts["event_tol"]),
+                       tint_method=opts["tint"])
+    result = simulate(net, float(opts["t_end"]), so)
+    area = friction_area(net.friction(FOURDOF_ROLES.oncoming).geometry)
+    return result, trace_from_result(result, FOURDOF_ROLES, area)
+
+
+def run_point(config: str) -> dict[str, Any]:
+    """Run the point described by ``config`` (canonical JSON, :mod:`clutch_rig.atlas.point`)."""
+    from ..errors import ConfigError, InputValidationError, SolverDivergence
+
+    t0 = time.perf_counter()
+    try:
+        cfg = json.loads(config)
+        from ..metrics import MetricOptions, shift_metrics
+
+        opts, sets = cfg["options"], cfg["set"]
+        po = opts.get("pressure_oscillation")
+        mopts = MetricOptions(**cfg["metrics"],
+                              forcing_hz=None if po is None else float(po["frequency_hz"]))
+        run = _run_shift if cfg["model"] == "shift" else _run_fourdof
+        result, trace = run(opts, sets)
+        metrics = shift_metrics(trace, mopts)
+        return {"metrics": metrics, "events": _events(result), "status": "ok", "error": None,
+                "wall_time": time.perf_counter() - t0, "config": config}
+    except SolverDivergence as exc:
+        return failed_row(config, "diverged", _one_line(exc), time.perf_counter() - t0)
+    except (ConfigError, InputValidationError, ValueError, KeyError, TypeError) as exc:
+        return failed_row(config, "invalid", _one_line(exc), time.perf_counter() - t0)
+    except Exception as exc:  # a point's failure is a row, never the sweep's crash
+        return failed_row(config, "error", _one_line(exc), time.perf_counter() - t0)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}"[:2000]

@@ -1,0 +1,175 @@
+"""The atlas table (Parquet, pyarrow): one row per point, written incrementally.
+
+Layout of ``DIR``:
+
+* ``parts/<hash>.parquet`` -- one file per finished point, written to a temporary name, fsynced
+  and renamed, so a killed sweep leaves only complete parts (a stray ``*.tmp`` is ignored);
+* ``atlas.parquet`` -- the whole table sorted by point index, written (same way) when the sweep
+  ends; the parts it contains are then removed.
+
+Columns: ``point`` (int64, spec order), ``hash``, one ``p.<path>`` per axis parameter,
+``m.<metric>`` (float64, NaN when undefined or failed), ``events`` (list of {time, element, kind,
+tint, tst}), ``status``, ``error``, ``wall_time`` (s; the only machine-dependent column) and
+``config`` (the point's canonical JSON).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from ..errors import ConfigError
+from .point import PointConfig
+from .spec import AtlasSpec
+
+__all__ = ["PARTS", "TABLE", "AtlasTable", "comparable", "row_record", "table_schema"]
+
+TABLE = "atlas.parquet"
+PARTS = "parts"
+EVENT_TYPE = pa.struct([("time", pa.float64()), ("element", pa.string()),
+                        ("kind", pa.string()), ("tint", pa.float64()), ("tst", pa.float64())])
+MACHINE_COLUMNS = ("wall_time",)
+
+
+def _param_type(values: Iterable[Any]) -> pa.DataType:
+    vals = [v for v in values if v is not None]
+    if vals and all(isinstance(v, bool) for v in vals):
+        return pa.bool_()
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+        return pa.float64()
+    return pa.string()
+
+
+def table_schema(spec: AtlasSpec) -> pa.Schema:
+    from ..metrics import METRIC_NAMES
+
+    fields = [pa.field("point", pa.int64()), pa.field("hash", pa.string())]
+    for a in spec.axes:
+        for j, p in enumerate(a.params):
+            fields.append(pa.field(f"p.{p}", _param_type(v[j] for v in a.values)))
+    fields += [pa.field(f"m.{m}", pa.float64()) for m in METRIC_NAMES]
+    fields += [pa.field("events", pa.list_(EVENT_TYPE)), pa.field("status", pa.string()),
+               pa.field("error", pa.string()), pa.field("wall_time", pa.float64()),
+               pa.field("config", pa.string())]
+    return pa.schema(fields)
+
+
+def row_record(schema: pa.Schema, point: PointConfig, row: Mapping[str, Any]) -> dict[str, Any]:
+    rec: dict[str, Any] = {"point": point.index, "hash": point.hash}
+    for f in schema:
+        if f.name.startswith("p."):
+            v = point.params[f.name[2:]]
+            rec[f.name] = (v if f.type != pa.string() or v is None or isinstance(v, str)
+                           else str(v))
+    for k, v in row["metrics"].items():
+        rec[f"m.{k}"] = float(v)
+    rec["events"] = list(row["events"])
+    rec["status"] = row["status"]
+    rec["error"] = row["error"]
+    rec["wall_time"] = float(row["wall_time"])
+    rec["config"] = row["config"]
+    return rec
+
+
+def _fsync_dir(d: Path) -> None:
+    fd = os.open(d, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _write_atomic(table: pa.Table, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        pq.write_table(table, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class AtlasTable:
+    """The table of one spec in ``out``: which points are done, appending, compacting."""
+
+    def __init__(self, out: str | Path, spec: AtlasSpec) -> None:
+        self.out = Path(out)
+        self.spec = spec
+        self.schema = table_schema(spec)
+        self.parts = self.out / PARTS
+
+    # -- reading -------------------------------------------------------------------------------
+    def _read(self, path: Path) -> pa.Table:
+        try:
+            t = pq.read_table(path)
+        except (OSError, pa.ArrowInvalid) as exc:
+            raise ConfigError(f"{path}: unreadable atlas table ({exc})") from exc
+        if t.schema.remove_metadata() != self.schema:
+            raise ConfigError(f"{path}: its columns do not match this spec's table; "
+                              "use a new --out directory")
+        return t
+
+    def existing(self) -> dict[str, dict[str, Any]]:
+        """Rows already on disk, by hash (final table and parts)."""
+        rows: dict[str, dict[str, Any]] = {}
+        main = self.out / TABLE
+        if main.exists():
+            for r in self._read(main).to_pylist():
+                rows[r["hash"]] = r
+        if self.parts.is_dir():
+            for p in sorted(self.parts.glob("*.parquet")):
+                for r in self._read(p).to_pylist():
+                    rows[r["hash"]] = r
+        return rows
+
+    def check_same_spec(self, points: list[PointConfig], rows: Mapping[str, Any]) -> None:
+        known = {p.hash for p in points}
+        foreign = [h for h in rows if h not in known]
+        if foreign:
+            raise ConfigError(f"{self.out} holds {len(foreign)} row(s) of points not in this "
+                              "spec (another spec's table?); use a new --out directory")
+
+    # -- writing -------------------------------------------------------------------------------
+    def append(self, point: PointConfig, row: Mapping[str, Any]) -> None:
+        """Write one finished point durably (its own part file)."""
+        self.parts.mkdir(parents=True, exist_ok=True)
+        t = pa.Table.from_pylist([row_record(self.schema, point, row)], schema=self.schema)
+        _write_atomic(t, self.parts / f"{point.hash}.parquet")
+
+    def compact(self, points: list[PointConfig]) -> pa.Table:
+        """Write ``atlas.parquet`` (every point present, sorted by point index) and remove the
+        parts; returns the table."""
+        rows = self.existing()
+        order = [rows[p.hash] for p in points if p.hash in rows]
+        for p, r in zip((p for p in points if p.hash in rows), order, strict=True):
+            r["point"] = p.index
+        table = pa.Table.from_pylist(order, schema=self.schema)
+        self.out.mkdir(parents=True, exist_ok=True)
+        _write_atomic(table, self.out / TABLE)
+        _fsync_dir(self.out)
+        if self.parts.is_dir():
+            for p in self.parts.iterdir():
+                p.unlink()
+            self.parts.rmdir()
+        return table
+
+
+def comparable(table: pa.Table) -> list[dict[str, Any]]:
+    """Rows without the machine-dependent columns, NaN as None: equal for equal sweeps."""
+    keep = [c for c in table.column_names if c not in MACHINE_COLUMNS]
+
+    def clean(v: Any) -> Any:
+        if isinstance(v, float) and math.isnan(v):
+            return None
+        if isinstance(v, list):
+            return [clean(x) for x in v]
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        return v
+
+    return [clean(r) for r in table.select(keep).to_pylist()]
