@@ -107,6 +107,8 @@ def test_config_error_exits_2_in_one_line_in_a_real_process(tmp_path):
 @pytest.mark.parametrize(("argv", "code", "needle"), [
     (["stability", "fourdof", "--set", "Fx=3"], 2, "unknown parameter 'Fx'"),
     (["stability", "fourdof", "--set", "F"], 2, "--set expects NAME=VALUE"),
+    (["stability", "fourdof", "--set", "F=nan"], 2, "'nan' is not a finite number"),
+    (["simulate", "fourdof", "--out", "{tmp}/o", "--set", "T1=-inf"], 2, "not a finite number"),
     (["simulate", "/nonexistent/net.yaml", "--out", "{tmp}/o"], 2, "cannot read network file"),
     (["simulate", "{tmp}/broken.yaml", "--out", "{tmp}/o"], 2, "invalid YAML"),
     (["simulate", "fourdof", "--out", "{tmp}/o", "--dt", "-1"], 2, "dt"),

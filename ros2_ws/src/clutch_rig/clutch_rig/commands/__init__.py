@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -20,9 +21,12 @@ def parse_sets(items: Sequence[str] | None) -> dict[str, float]:
             raise ConfigError(f"--set expects NAME=VALUE, got {item!r}")
         k, v = item.split("=", 1)
         try:
-            out[k.strip()] = float(v)
+            x = float(v)
         except ValueError as exc:
             raise ConfigError(f"--set {k}: {v!r} is not a number") from exc
+        if not math.isfinite(x):
+            raise ConfigError(f"--set {k}: {v!r} is not a finite number")
+        out[k.strip()] = x
     return out
 
 
