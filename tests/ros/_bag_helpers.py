@@ -77,3 +77,46 @@ def wait_line(proc: subprocess.Popen[str], needle: str, timeout: float = 60.0) -
         elif proc.poll() is not None:
             break
     raise AssertionError(f"{needle!r} not printed within {timeout} s; got {lines}")
+
+
+class StderrLines:
+    """Collects a process's stderr lines in a thread, so a test can wait for one while the
+    process runs (and the pipe never fills up)."""
+
+    def __init__(self, proc: subprocess.Popen[str]) -> None:
+        import threading
+
+        assert proc.stderr is not None
+        self.proc = proc
+        self.lines: list[str] = []
+        self._thread = threading.Thread(target=self._pump, daemon=True)
+        self._thread.start()
+
+    def _pump(self) -> None:
+        assert self.proc.stderr is not None
+        for line in self.proc.stderr:
+            self.lines.append(line)
+
+    def text(self) -> str:
+        return "".join(self.lines)
+
+    def wait(self, needle: str, timeout: float = 60.0) -> str:
+        """The first line containing ``needle`` (fails after ``timeout`` s or if the process
+        ends without printing it)."""
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            for line in list(self.lines):
+                if needle in line:
+                    return line
+            if self.proc.poll() is not None and not self._thread.is_alive():
+                break
+            time.sleep(0.05)
+        raise AssertionError(f"{needle!r} not printed within {timeout} s:\n{self.text()[-3000:]}")
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 30.0) -> str:
+        """Signal the process, wait for it to exit and return its whole stderr."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        self.proc.wait(timeout=timeout)
+        self._thread.join(timeout=10)
+        return self.text()

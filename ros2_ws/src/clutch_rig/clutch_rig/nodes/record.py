@@ -180,6 +180,19 @@ class OneLineArgumentParser(argparse.ArgumentParser):
         self.exit(2, f"[{self.prog}] error: {message} (see --help)\n")
 
 
+def parse_command_line(parser: argparse.ArgumentParser, raw_argv: list[str]) -> Any:
+    """Parse ``raw_argv`` (with ``argv[0]``) after removing the ROS arguments; malformed
+    ``--ros-args`` are a one-line error with exit code 2 like any other bad argument."""
+    from rclpy.utilities import remove_ros_args
+
+    try:
+        own = remove_ros_args(raw_argv)[1:]
+    except Exception as exc:  # rclpy's RCLInvalidROSArgsError
+        text = str(exc).strip() or type(exc).__name__
+        parser.error(f"bad ROS arguments: {text.split(', at ')[0].splitlines()[0]}")
+    return parser.parse_args(own)
+
+
 def positive_float(text: str) -> float:
     v = _float(text)
     if v <= 0:
@@ -265,7 +278,6 @@ class _Stream:
 def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    from rclpy.utilities import remove_ros_args
 
     from clutch_rig.bag.schema import installed_type_hash
     from clutch_rig.bag.writer import (
@@ -279,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
 
     raw_argv = sys.argv if argv is None else ["record", *argv]
     parser = build_parser()
-    args = parser.parse_args(remove_ros_args(raw_argv)[1:])
+    args = parse_command_line(parser, raw_argv)
     explicit = {t if t.startswith("/") else "/" + t for t in args.topics} or None
     if explicit is not None:
         from rclpy.exceptions import InvalidTopicNameException

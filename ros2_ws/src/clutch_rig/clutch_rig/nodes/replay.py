@@ -91,17 +91,16 @@ def _sleep_until(deadline: float) -> None:
 def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    from rclpy.utilities import remove_ros_args
 
     from clutch_rig.bag.qos import profiles_from_yaml
     from clutch_rig.bag.reader import BagReadResult, NotAnMcapFileError, iter_raw
     from clutch_rig.rig.realtime import WakeupLatency
 
     from .endpoint_events import NO_DEFAULT_PUBLISHER_EVENTS, EndpointEvents
-    from .record import dict_to_qos, import_message_type
+    from .record import dict_to_qos, import_message_type, parse_command_line
 
     raw_argv = sys.argv if argv is None else ["replay", *argv]
-    args = build_parser().parse_args(remove_ros_args(raw_argv)[1:])
+    args = parse_command_line(build_parser(), raw_argv)
 
     def log(msg: str) -> None:
         if not args.quiet:
