@@ -85,16 +85,25 @@ def _cli(*argv: str, cwd: Path) -> subprocess.CompletedProcess[str]:
                           text=True, cwd=cwd, env=env, timeout=600)
 
 
-def test_divergence_exits_3_with_one_line_saying_when(tmp_path):
-    # issue 9 item 1: T1 = 1e200 Nm on the 4-DOF network blows the state up within ms
-    r = _cli("simulate", "fourdof", "--set", "T1=1e200", "--out", str(tmp_path / "o"),
-             "--quiet", cwd=tmp_path)
+@pytest.mark.parametrize("out", [False, True])
+def test_divergence_exits_3_with_one_line_saying_when(tmp_path, out):
+    # issue 9 item 1: `clutch-rig simulate fourdof --set T1=1e200` (T1 = 1e200 Nm on the 4-DOF
+    # network blows the state up within ms) exits non-zero with one line: diverged, and when
+    argv = ["simulate", "fourdof", "--set", "T1=1e200"]
+    r = _cli(*argv, *(["--out", str(tmp_path / "o")] if out else []), cwd=tmp_path)
     assert r.returncode == EXIT_DIVERGED == 3, r.stderr
     lines = r.stderr.splitlines()
     assert len(lines) == 1, r.stderr
     assert lines[0].startswith("clutch-rig simulate: the run diverged: ")
     assert re.search(r"at t=[0-9.eE+-]+ s", lines[0]), lines[0]
-    assert r.stdout == ""
+    assert r.stdout == "" and not (tmp_path / "o").exists()  # no result of a diverged run
+
+
+def test_simulate_without_out_prints_the_summary_only(tmp_path, capsys):
+    assert main(["simulate", "fourdof", "--t-end", "0.2", "--quiet"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["out"] is None and isinstance(doc["energy_balance_relative_error"], float)
+    assert set(doc["stick_slip"]) == {"clutch"}
 
 
 def test_config_error_exits_2_in_one_line_in_a_real_process(tmp_path):

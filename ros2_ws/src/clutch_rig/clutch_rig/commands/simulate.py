@@ -1,9 +1,13 @@
-"""``clutch-rig simulate CONFIG.yaml --out DIR [--t-end S] [--dt S] [--set NAME=VALUE]``."""
+"""``clutch-rig simulate CONFIG.yaml [--out DIR] [--t-end S] [--dt S] [--set NAME=VALUE]``.
+
+Prints the events, stick-slip statistics and energy-balance error as JSON; with ``--out`` also
+writes result.npz, events.json and summary.json there.  A diverging run ends with exit code 3
+and one line saying when (:mod:`clutch_rig.cli`).
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
 from ..jsonio import dumps
@@ -14,10 +18,12 @@ __all__ = ["register"]
 
 def register(sub: Any) -> None:
     p = sub.add_parser("simulate", help="simulate a network description",
-                       description="Run a network YAML with its inputs; writes result.npz, "
-                       "events.json and summary.json into DIR (see clutch_rig.result).")
+                       description="Run a network YAML with its inputs and print a JSON "
+                       "summary; with --out DIR also write result.npz, events.json and "
+                       "summary.json there (see clutch_rig.result).")
     p.add_argument("config", help="network YAML (or the name of a packaged config, e.g. fourdof)")
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--out", default=None,
+                   help="output directory for result.npz, events.json, summary.json")
     p.add_argument("--t-end", type=float, default=1.0, help="simulated time (s), default 1")
     p.add_argument("--dt", type=float, default=2e-4, help="step (s), default 2e-4")
     p.add_argument("--event-tol", type=float, default=1e-9, help="event time tolerance (s)")
@@ -43,8 +49,8 @@ def run(args: argparse.Namespace) -> int:
         res = simulate(net, args.t_end, opts, bar.callback())
     finally:
         bar.close()
-    out = res.save(args.out)
-    summ = json.loads((out / "summary.json").read_text())
-    print(dumps({"out": str(out), "events": summ["events"], "stick_slip": summ["stick_slip"],
+    summ = res.summary()
+    out = str(res.save(args.out)) if args.out else None
+    print(dumps({"out": out, "events": summ["events"], "stick_slip": summ["stick_slip"],
                  "energy_balance_relative_error": summ["energy_balance_relative_error"]}))
     return 0
