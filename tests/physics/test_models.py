@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 
@@ -14,6 +15,7 @@ from clutch_rig.friction import (
     TabulatedMu,
     band_capacity,
     clutch_torque,
+    friction_model_from_dict,
     mean_radius,
 )
 from clutch_rig.network import load_network, network_from_dict, packaged_config
@@ -95,6 +97,27 @@ def test_profiles():
     assert p(0.25) == pytest.approx(155.0)
     with pytest.raises(ConfigError):
         profile_from_dict({"type": "nope"})
+
+
+def test_profile_and_friction_keys_are_strict():
+    with pytest.raises(ConfigError, match=re.escape(
+            "profile.v_1: unknown key in a ramp profile (did you mean 'v1'?)")):
+        profile_from_dict({"type": "ramp", "t0": 0, "t1": 1, "v0": 0, "v_1": 1})
+    with pytest.raises(ConfigError, match=re.escape(
+            "p.terms[0].type: unknown profile type 'sine_wave' (did you mean 'sine'?)")):
+        profile_from_dict({"type": "sum", "terms": [{"type": "sine_wave"}]}, path="p")
+    with pytest.raises(ConfigError, match=re.escape("profile.type: missing profile type")):
+        profile_from_dict({"value": 3.0})
+    with pytest.raises(ConfigError, match=re.escape(
+            "friction.slope_: unknown key in a linear friction model (did you mean 'slope'?)")):
+        friction_model_from_dict({"type": "linear", "mu0": 0.1, "slope_": 0.0}, float)
+    with pytest.raises(ConfigError, match=re.escape(
+            "f.type: unknown friction model type 'tables' (did you mean 'table'?)")):
+        friction_model_from_dict({"type": "tables"}, float, "f")
+    # every key each type reads is accepted
+    assert profile_from_dict({"type": "sine", "amplitude": 1, "frequency": 2, "phase": 0,
+                              "offset": 1, "t_start": 0})(0.0) == 1.0
+    assert friction_model_from_dict({"type": "linear", "mu0": 0.1, "slope": 0.0}, float)(5) == 0.1
 
 
 def test_fourdof_yaml_is_table1():
