@@ -3,8 +3,12 @@ real time, a clean stop, then the bag analysis. Run through ``scripts/demo``.
 
 1. start the installed ``sim`` (waiting for ~/start_shift, steady 2nd gear), ``shift_controller``
    and ``record -o OUT/rig.mcap`` on a private, localhost-only ROS domain;
-2. when the recorder has subscribed to the rig's topics, call ``/clutch_rig/clutch_rig_sim/
-   start_shift``; the sim runs ``--duration`` seconds of simulated time in real time, then stops;
+2. when the recorder reports all the rig's topics matched (``all N rig topics matched``: it
+   subscribes them at start, the line says each has a publisher) and has received the
+   controller's first command (so the controller's command writer has matched the recorder's
+   reader too), and the sim itself sees the controller and the recorder on its topics, call
+   ``/clutch_rig/clutch_rig_sim/start_shift``; the sim runs ``--duration`` seconds of simulated
+   time in real time, then stops;
 3. SIGINT to the controller and the recorder (the recorder finalizes the MCAP file);
 4. ``clutch-rig analyze OUT/rig.mcap --out OUT/analysis`` and print the paths and event table.
 """
@@ -23,8 +27,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
-RIG_TOPICS = ("/clutch_rig/state", "/clutch_rig/friction", "/clutch_rig/events",
-              "/clutch_rig/diagnostics")
+#: the recorder's lines the shift waits for (clutch_rig/nodes/record.py)
+RECORDER_READY = ("rig topics matched", "first message on /clutch_rig/cmd/apply_pressure")
 
 
 def say(text: str) -> None:
@@ -96,17 +100,17 @@ def main() -> int:
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 100)),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
 
-    say(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only); starting sim, shift controller "
-        "and recorder")
+    say(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only); starting recorder, sim and "
+        "shift controller")
+    rec, rec_log = start([str(LIB / "record"), "-o", str(bag), "--overwrite"], env, "record")
     sim, _sim_log = start([str(LIB / "sim"), "--ros-args", "-p", "auto_start:=false",
                           "-p", f"duration:={args.duration}", "-p", "exit_on_finish:=true"],
                          env, "sim")
     ctl, _ = start([str(LIB / "shift_controller")], env, "controller", echo=False)
-    rec, rec_log = start([str(LIB / "record"), "-o", str(bag), "--overwrite"], env, "record")
     procs = [sim, ctl, rec]
     try:
-        wait_for(lambda: all(any(f"recording {t} " in ln for ln in rec_log) for t in RIG_TOPICS),
-                 60, "the recorder to subscribe to the rig's topics")
+        wait_for(lambda: all(any(w in ln for ln in rec_log) for w in RECORDER_READY),
+                 60, "the recorder to match the rig's topics and receive the first command")
         say("starting the 2-3 upshift")
         t0 = time.monotonic()
         call_start_shift(env)

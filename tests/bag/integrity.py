@@ -4,7 +4,7 @@
 * :func:`chunk_order`: log-time order inside every chunk (each chunk record is decompressed
   and walked in file order: what a streaming reader sees);
 * :func:`stamp_clock`: every ``header.stamp`` against the latest ``/clock`` at the message's
-  log time;
+  log time, per topic;
 * :func:`command_accounting`: the command messages in the bag against the sim's own counters
   (``RigDiagnostics.commands_accepted`` / ``commands_rejected``).
 
@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import bisect
 import json
 import os
 import sys
@@ -27,7 +28,10 @@ from mcap_ros2.decoder import DecoderFactory
 
 COMMAND_TOPICS = ("/clutch_rig/cmd/apply_pressure", "/clutch_rig/cmd/turbine_torque")
 DIAGNOSTICS = "/clutch_rig/diagnostics"
+STATE = "/clutch_rig/state"
 CLOCK = "/clock"
+#: what the sim publishes in the same loop period as /clock, with that period's stamp
+SIM_TOPICS = (STATE, "/clutch_rig/friction", "/clutch_rig/events", DIAGNOSTICS)
 
 
 @dataclass(frozen=True)
@@ -71,47 +75,93 @@ def _ns(t: Any) -> int:
 
 
 @dataclass(frozen=True)
-class StampCheck:
-    clock_messages: int
-    checked: int  # stamped messages with a /clock before them
+class TopicStamps:
+    messages: int  # stamped messages with a /clock logged before them
     before_clock: int  # stamped messages logged before the first /clock
-    outside: int  # checked messages more than the tolerance away from /clock
-    worst_ns: int  # the largest |stamp - clock|
-    worst_by_topic: dict[str, int]
+    ahead_ns: int  # the largest stamp - clock (a stamp in the future of /clock), >= 0
+    behind_ns: int  # the largest clock - stamp, >= 0
+    behind_p99_ns: int
+    unanswered: int  # commands stamped later than every state published before them
+
+    @property
+    def worst_ns(self) -> int:
+        return max(self.ahead_ns, self.behind_ns)
 
 
-def stamp_clock(path: str | os.PathLike[str], tolerance_ns: int) -> StampCheck:
-    """Each message with a ``header.stamp`` against the newest ``/clock`` logged at or before
-    its log time (the clock a replay with ``--clock`` would have published by then)."""
+def stamp_clock(path: str | os.PathLike[str]) -> dict[str, TopicStamps]:
+    """Per topic, each message's ``header.stamp`` against the newest ``/clock`` logged at or
+    before its log time (the clock a replay with its clock would have published by then).
+
+    For the command topics it also counts the commands stamped later than the newest state
+    published before them (by the source timestamps, which are causal across processes, unlike
+    the recorder's reception times): the controller stamps a command with the stamp of the
+    state it answers, which it can only have received if it was published before."""
     clock: int | None = None
-    n_clock = checked = before = outside = 0
-    worst: dict[str, int] = {}
-    for _schema, channel, _message, msg in _decoded(path):
-        if channel.topic == CLOCK:
+    states: list[tuple[int, int]] = []  # (publish_time, stamp)
+    commands: list[tuple[str, int, int]] = []
+    offsets: dict[str, list[int]] = {}
+    before: Counter[str] = Counter()
+    for _schema, channel, message, msg in _decoded(path):
+        topic = channel.topic
+        if topic == CLOCK:
             clock = _ns(msg.clock)
-            n_clock += 1
             continue
         header = getattr(msg, "header", None)
         if header is None:
             continue
+        stamp = _ns(header.stamp)
+        if topic == STATE:
+            states.append((message.publish_time, stamp))
+        elif topic in COMMAND_TOPICS:
+            commands.append((topic, message.publish_time, stamp))
         if clock is None:
-            before += 1
+            before[topic] += 1
             continue
-        checked += 1
-        off = abs(_ns(header.stamp) - clock)
-        outside += off > tolerance_ns
-        worst[channel.topic] = max(worst.get(channel.topic, 0), off)
-    return StampCheck(n_clock, checked, before, outside, max(worst.values(), default=0), worst)
+        offsets.setdefault(topic, []).append(clock - stamp)
+    states.sort()
+    published = [p for p, _s in states]
+    newest: list[int] = []
+    for _p, stamp in states:
+        newest.append(max(stamp, newest[-1]) if newest else stamp)
+    unanswered: Counter[str] = Counter()
+    for topic, pub, stamp in commands:
+        k = bisect.bisect_right(published, pub)
+        if k > 0 and stamp > newest[k - 1]:  # (k == 0: before the first recorded state)
+            unanswered[topic] += 1
+    out: dict[str, TopicStamps] = {}
+    for topic in sorted(set(offsets) | set(before)):
+        off = sorted(offsets.get(topic, []))
+        out[topic] = TopicStamps(
+            messages=len(off),
+            before_clock=before[topic],
+            ahead_ns=max(0, -off[0]) if off else 0,
+            behind_ns=max(0, off[-1]) if off else 0,
+            behind_p99_ns=max(0, off[min(len(off) - 1, int(0.99 * len(off)))]) if off else 0,
+            unanswered=unanswered[topic],
+        )
+    return out
+
+
+def clock_messages(path: str | os.PathLike[str]) -> int:
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    if summary is None:
+        raise AssertionError(f"{path}: no summary")
+    ids = [c.id for c in summary.channels.values() if c.topic == CLOCK]
+    return sum(summary.statistics.channel_message_counts.get(i, 0) for i in ids) \
+        if summary.statistics else 0
 
 
 @dataclass(frozen=True)
 class CommandAccounting:
     bag_commands: dict[str, int]  # per command topic, the whole bag
     sim_total: int  # the sim's last diagnostics: accepted + rejected
-    first_command_ns: int | None  # log time of the first command in the bag
-    window_start_ns: int  # log time of the diagnostics message that opens the window
-    bag_in_window: int  # commands logged after window_start_ns up to the last diagnostics
-    sim_in_window: int  # the sim's accepted + rejected over the same diagnostics interval
+    first_command_ns: int | None  # publish time of the first command in the bag
+    window: tuple[int, int]  # publish times of the two diagnostics messages bounding it
+    bag_in_window: int  # recorded commands published inside the window
+    sim_in_window: int  # the sim's accepted + rejected over the same two diagnostics
+    in_flight: int  # recorded commands published within one worst transit before either end
+    worst_transit_ns: int  # the largest log_time - publish_time of a recorded command
     all_matched_ns: int | None  # the recorder's "all rig topics matched" time, from custom_data
 
     @property
@@ -131,40 +181,47 @@ def _custom_data(path: str | os.PathLike[str]) -> dict[str, str]:
 
 
 def command_accounting(path: str | os.PathLike[str]) -> CommandAccounting:
-    """The commands the recorder logged against the ones the sim took, over the window from the
-    first diagnostics message *published* after the first recorded command to the last
-    diagnostics message (both ends by the recorder's log time).
+    """The commands the recorder logged against the ones the sim took, between two of the sim's
+    diagnostics messages: the first one published after the first recorded command (from then
+    on the recorder has every command: reliable, in order) and the last one.
 
-    The sim counts a command when its intake takes it, and publishes the count in its next
-    diagnostics (10 Hz); the recorder logs the same command when it receives it.  So over a
-    window between two diagnostics messages the counts agree up to the commands in flight at
-    the window's ends: none at the end of a run that finishes (the controller only answers
-    state messages, and the last diagnostics follows the last state), a few at its start.
+    Both sides by source timestamps (publish times: one clock, causal across processes).  The
+    sim counts a command when its intake takes it and reports the count in its next diagnostics
+    (10 Hz), so the two counts agree up to the commands in flight at the window's two ends --
+    published before a diagnostics message, taken by the sim after it.  ``in_flight`` bounds
+    those from the data: recorded commands published within one worst transit time (as the
+    recorder saw it) before either end.
     """
-    diags: list[tuple[int, int, int]] = []  # (log_time, publish_time, accepted + rejected)
-    cmds: list[int] = []
+    diags: list[tuple[int, int]] = []  # (publish_time, accepted + rejected)
+    cmds: list[tuple[int, int]] = []  # (publish_time, log_time)
     per_topic: Counter[str] = Counter()
     for _schema, channel, message, msg in _decoded(path):
         if channel.topic in COMMAND_TOPICS:
-            cmds.append(message.log_time)
+            cmds.append((message.publish_time, message.log_time))
             per_topic[channel.topic] += 1
         elif channel.topic == DIAGNOSTICS:
-            diags.append((message.log_time, message.publish_time,
+            diags.append((message.publish_time,
                           int(msg.commands_accepted) + int(msg.commands_rejected)))
     if not diags:
         raise AssertionError(f"{path}: no diagnostics recorded")
-    first = min(cmds) if cmds else None
-    start = next((d for d in diags if first is not None and d[1] > first), diags[0])
-    end = max(diags, key=lambda d: d[0])
-    bag_in = sum(1 for t in cmds if start[0] < t <= end[0])
+    diags.sort()
+    first = min(p for p, _l in cmds) if cmds else None
+    start = next((d for d in diags if first is not None and d[0] > first), diags[0])
+    end = diags[-1]
+    transit = max((lt - p for p, lt in cmds), default=0)
+    bag_in = sum(1 for p, _l in cmds if start[0] < p <= end[0])
+    in_flight = sum(1 for p, _l in cmds
+                    if any(edge - transit < p <= edge for edge in (start[0], end[0])))
     matched = _custom_data(path).get("clutch_rig.all_topics_matched_ns") or ""
     return CommandAccounting(
         bag_commands={t: per_topic[t] for t in COMMAND_TOPICS},
-        sim_total=end[2],
+        sim_total=end[1],
         first_command_ns=first,
-        window_start_ns=start[0],
+        window=(start[0], end[0]),
         bag_in_window=bag_in,
-        sim_in_window=end[2] - start[2],
+        sim_in_window=end[1] - start[1],
+        in_flight=in_flight,
+        worst_transit_ns=transit,
         all_matched_ns=int(matched) if matched else None,
     )
 
@@ -175,14 +232,15 @@ def main(argv: list[str]) -> int:
         return 2
     bag = argv[0]
     chunks = chunk_order(bag)
-    stamps = stamp_clock(bag, 1_000_000)
+    stamps = stamp_clock(bag)
     acc = command_accounting(bag)
     print(json.dumps({
         "chunks": len(chunks),
         "chunks_with_inversions": sum(c.inversions > 0 for c in chunks),
         "inversions": sum(c.inversions for c in chunks),
         "worst_inversion_ms": max((c.worst_ns for c in chunks), default=0) / 1e6,
-        "stamps": {**stamps.__dict__, "worst_ms": stamps.worst_ns / 1e6},
+        "clock_messages": clock_messages(bag),
+        "stamps": {t: {**v.__dict__, "worst_ms": v.worst_ns / 1e6} for t, v in stamps.items()},
         "commands": {**acc.__dict__, "difference": acc.difference},
     }, indent=2, default=str))
     return 0

@@ -1,0 +1,154 @@
+"""The recorder on the real rig (issue 9, items 2 and 3): a demo-style run of the installed
+recorder, sim and shift controller, started the way ``scripts/demo`` starts them -- the shift
+only once the recorder reports ``all N rig topics matched`` and has the controller's first
+command, and the sim itself sees its readers -- and the bag read back with the independent
+``mcap`` reader (tests/bag/integrity.py)."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.bag.integrity import chunk_order, command_accounting, stamp_clock
+
+from ._bag_helpers import RECORD, StderrLines
+from .conftest import INSTALL, PEERS, _require_ros
+
+pytestmark = pytest.mark.ros
+
+LIB = INSTALL / "clutch_rig" / "lib" / "clutch_rig"
+#: the sim's loop period at its default publish_rate of 1 kHz (params/sim.yaml)
+PERIOD_NS = 1_000_000
+DURATION = 1.5  # simulated seconds: through the torque and inertia phases of the 2-3 shift
+
+
+@dataclass(frozen=True)
+class RigRun:
+    bag: Path
+    sim_code: int | None
+    sim_log: str
+    rec_log: str
+
+
+@pytest.fixture(scope="module")
+def rig_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RigRun]:
+    _require_ros()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 100)),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
+               PYTHONUNBUFFERED="1")
+    d = tmp_path_factory.mktemp("rig")
+    bag = d / "rig.mcap"
+    procs: list[subprocess.Popen[str]] = []
+    files: list[Any] = []
+
+    def start(cmd: list[str | Path], log: Path | None) -> subprocess.Popen[str]:
+        err: Any = subprocess.PIPE
+        if log is not None:
+            err = open(log, "w")  # closed at the end of the module
+            files.append(err)
+        p = subprocess.Popen([str(c) for c in cmd], env=env, stdout=subprocess.DEVNULL,
+                             stderr=err, text=True)
+        procs.append(p)
+        return p
+
+    try:
+        rec = start([RECORD, "-o", bag], None)
+        rec_err = StderrLines(rec)
+        sim = start([LIB / "sim", "--ros-args", "-p", "auto_start:=false",
+                     "-p", f"duration:={DURATION}", "-p", "exit_on_finish:=true"], d / "sim.log")
+        ctl = start([LIB / "shift_controller"], d / "ctl.log")
+        rec_err.wait("all 8 rig topics matched", 90)
+        rec_err.wait("first message on /clutch_rig/cmd/apply_pressure", 90)
+        starter = subprocess.run(
+            [sys.executable, str(PEERS / "start_when_ready.py"), "60", "/clutch_rig/state:2",
+             "/clutch_rig/friction:2", "/clutch_rig/events:1", "/clutch_rig/diagnostics:1"],
+            env=env, capture_output=True, text=True, timeout=120)
+        assert starter.returncode == 0, starter.stderr
+        sim.wait(timeout=DURATION * 30 + 60)
+        ctl.send_signal(signal.SIGINT)
+        ctl.wait(timeout=30)
+        rec_log = rec_err.stop(signal.SIGINT)
+        assert rec.returncode == 0, rec_log
+        yield RigRun(bag, sim.returncode, (d / "sim.log").read_text(), rec_log)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        for f in files:
+            f.close()
+
+
+def test_run_finished_and_recorded(rig_run: RigRun) -> None:
+    assert rig_run.sim_code == 0, rig_run.sim_log[-3000:]
+    for topic in ("/clutch_rig/state", "/clutch_rig/friction", "/clutch_rig/events",
+                  "/clutch_rig/diagnostics", "/clutch_rig/cmd/apply_pressure", "/clock",
+                  "/rosout"):
+        assert f"first message on {topic}" in rig_run.rec_log, (topic, rig_run.rec_log)
+
+
+def test_bag_commands_match_the_sims_count(rig_run: RigRun) -> None:
+    """Issue 9 item 2 over a demo-style run: the apply-pressure (and turbine-torque) commands the
+    recorder logged equal the ones the sim counted (accepted + rejected) between two of its
+    diagnostics messages, up to the commands in flight at the two ends
+    (tests/bag/integrity.py command_accounting).
+
+    Why not the whole run: the controller answers every state message, also while the sim waits
+    for start_shift, so commands flow before the recorder has matched the controller; the sim
+    counted those and they are not in the bag. The shift is only started once the recorder has
+    them, so every command of the shift is (test_bag_holds_every_command_from_the_first shows
+    "from the first one" exactly, with a publisher that starts on the recorder's word). At the
+    window's ends a command published just before a diagnostics message may be taken by the sim
+    just after it: the bound is the recorded commands published within one worst transit time
+    before either end (computed from the bag, not assumed)."""
+    acc = command_accounting(rig_run.bag)
+    print(f"\n{acc}\ndifference {acc.difference}")
+    assert acc.first_command_ns is not None and acc.all_matched_ns is not None
+    assert acc.bag_in_window > 1000 * DURATION  # 2 per period, through the whole run
+    assert abs(acc.difference) <= acc.in_flight, acc
+
+
+def test_log_time_order_within_every_chunk(rig_run: RigRun) -> None:
+    chunks = chunk_order(rig_run.bag)
+    print(f"\n{len(chunks)} chunks, {sum(c.messages for c in chunks)} messages")
+    assert len(chunks) >= 3
+    bad = [c for c in chunks if c.inversions]
+    assert not bad, bad
+
+
+def test_stamps_agree_with_clock(rig_run: RigRun) -> None:
+    """Issue 9 acceptance: a stamped message is within one period (1 ms) of /clock at its log
+    time, or /clock is absent. Strictly so for what the sim publishes with /clock in the same
+    loop period (state, friction, events, diagnostics). A command is stamped by the controller
+    with the stamp of the state it answers (nodes/shift_controller.py), so it is logged when
+    /clock has moved on by the controller's reaction time -- ~1 ms, more while this shared
+    machine stalls the controller; asserting that would assert speed (and the recorder's
+    reception times of two processes' messages are not even causal: a command can be logged
+    a few ms before the state it answers). For the commands the test asserts the timebase
+    instead: no command is stamped later than the newest state published before it (source
+    timestamps), and none is stamped before the run (printed: how far behind /clock they were)."""
+    from tests.bag.integrity import COMMAND_TOPICS, SIM_TOPICS, clock_messages
+
+    n_clock = clock_messages(rig_run.bag)
+    stamps = stamp_clock(rig_run.bag)
+    for topic, st in stamps.items():
+        print(f"\n{topic}: {st}")
+    assert n_clock > 1000 * DURATION, "the sim publishes /clock every period while recorded"
+    for topic in SIM_TOPICS:
+        st = stamps[topic]
+        assert st.messages > 0 and st.worst_ns <= PERIOD_NS, (topic, st)
+    assert stamps["/clutch_rig/state"].messages > 1000 * DURATION
+    for topic in COMMAND_TOPICS:
+        if topic in stamps:
+            st = stamps[topic]
+            assert st.unanswered == 0, (topic, st)
+            assert st.behind_ns <= 1e9 * DURATION, (topic, st)  # not another timebase
