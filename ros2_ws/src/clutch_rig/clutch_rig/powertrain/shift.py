@@ -22,13 +22,11 @@ Inputs (names accepted by ``Simulator.set_override``; the built-in profiles are 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from enum import IntEnum
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -286,18 +284,3 @@ def run_shift(options: ShiftOptions | None = None, progress: Callable[[float], N
     wall = time.perf_counter() - t0
     result = sim.result() if setup.solver.record else None
     return shift_report(sim.events, result, wall, setup.options), result, sim
-
-
-def write_shift(report: ShiftReport, result: SimulationResult | None, out: str | Path
-                ) -> Path:
-    import json
-
-    d = Path(out)
-    d.mkdir(parents=True, exist_ok=True)
-    if result is not None:
-        result.save(d)
-    (d / "shift.json").write_text(json.dumps(report.to_dict(), indent=1, default=float))
-    return d
-
-
-_ = dataclasses
