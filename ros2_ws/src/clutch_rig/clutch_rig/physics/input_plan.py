@@ -1,0 +1,221 @@
+"""The inputs of a network encoded as plain arrays for the compiled kernel (:mod:`.kernel`).
+
+What the kernel evaluates per step, read from the public fields of the model classes:
+
+* time profiles (``clutch_rig.profiles``: Constant, PiecewiseLinear, Ramp, Sine, Burst,
+  Fluctuation, Sum, nested in any way) as post-order programs over a small value stack;
+* clamped linear tables (PiecewiseLinear, ``TabulatedMu``, ``SpeedTable`` -- the tabulated torque
+  converter) as one table type: rows xs, ys, dy, dx concatenated in ``tab``;
+* friction laws (ConstantMu, LinearMu, TabulatedMu), capacities (ClutchGeometry factor
+  Ns Rm; BandGeometry radius, wrap angle, energizing direction) and the holding-torque
+  coefficients of mu_static = max(static mu, mu(0));
+* torque sources: fixed (constant or overridden: gain x value), speed table, time program.
+
+A model the encoding does not know is refused with a :class:`~clutch_rig.errors.ConfigError`
+naming it; there is no slower evaluation path beside the kernel. Overrides change a row in place
+(``override_source`` / ``override_element``), so a command per step costs O(1).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..assembly import Assembly
+from ..errors import ConfigError
+from ..friction import BandGeometry, ClutchGeometry, ConstantMu, LinearMu, TabulatedMu
+from ..network import SpeedTable
+from ..profiles import Burst, Constant, Fluctuation, PiecewiseLinear, Ramp, Sine, Sum
+from . import kernel as kn
+
+__all__ = ["InputPlan"]
+
+
+class _Builder:
+    def __init__(self) -> None:
+        self.ops: list[tuple[int, int, tuple[float, ...]]] = []
+        self.tab: list[list[float]] = [[], [], [], []]
+        self.depth = 1
+
+    def table(self, xs: tuple[float, ...], ys: tuple[float, ...]) -> tuple[int, int]:
+        off = len(self.tab[0])
+        self.tab[0].extend(float(x) for x in xs)
+        self.tab[1].extend(float(y) for y in ys)
+        self.tab[2].extend([0.0, *(ys[i] - ys[i - 1] for i in range(1, len(ys)))])
+        self.tab[3].extend([1.0, *(xs[i] - xs[i - 1] for i in range(1, len(xs)))])
+        return off, len(xs)
+
+    def program(self, profile: Any, where: str) -> tuple[int, int]:
+        start = len(self.ops)
+        self._emit(profile, where, 0)
+        return start, len(self.ops) - start
+
+    def _emit(self, p: Any, where: str, sp: int) -> int:
+        """Append the ops of ``p``; returns the stack height after it (sp + 1)."""
+        t = type(p)
+        if t is Constant:
+            self.ops.append((kn.OP_CONST, 0, (float(p.value),)))
+        elif t is PiecewiseLinear:
+            off, ln = self.table(p.times, p.values)
+            self.ops.append((kn.OP_TABLE, off, (float(ln),)))
+        elif t is Ramp:
+            self.ops.append((kn.OP_RAMP, 0, (p.t0, p.t1, p.v0, p.v1)))
+        elif t is Sine:
+            self.ops.append((kn.OP_SINE, 0, (p.amplitude, p.frequency, p.phase, p.offset,
+                                            p.t_start)))
+        elif t is Burst:
+            self.ops.append((kn.OP_BURST, 0, (p.amplitude, p.frequency, p.t0, p.duration,
+                                             p.phase)))
+        elif t is Fluctuation:
+            self._emit(p.base, where, sp)
+            self.ops.append((kn.OP_FLUCT, 0, (p.amplitude_pct, p.frequency, p.phase,
+                                             p.t_start)))
+        elif t is Sum:
+            if not p.terms:
+                raise ConfigError(f"{where}: a sum profile needs at least one term")
+            for i, term in enumerate(p.terms):
+                self._emit(term, where, sp + i)
+            self.ops.append((kn.OP_SUM, len(p.terms), ()))
+        else:
+            raise ConfigError(f"{where}: profile type {t.__name__} is not supported by the "
+                              "engine (known: Constant, PiecewiseLinear, Ramp, Sine, Burst, "
+                              "Fluctuation, Sum)")
+        self.depth = max(self.depth, sp + 1)
+        return sp + 1
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = max(len(self.ops), 1)
+        prog_i = np.zeros((n, 2), dtype=np.int64)
+        prog_f = np.zeros((n, kn.PROG_NF))
+        for k, (op, arg, vals) in enumerate(self.ops):
+            prog_i[k] = (op, arg)
+            prog_f[k, :len(vals)] = vals
+        tab = np.array(self.tab, dtype=float) if self.tab[0] else np.zeros((4, 1))
+        return np.ascontiguousarray(tab), prog_i, prog_f
+
+
+class InputPlan:
+    """Encoded inputs of an assembled network (see the module docstring).
+
+    ``rows``: the coordinates whose speeds the inputs can depend on (speed-table nodes and the
+    friction elements' sides), in the order of the kernel's predicted-speed vector."""
+
+    def __init__(self, asm: Assembly) -> None:
+        net = asm.network
+        ns, ne = len(net.sources), len(net.frictions)
+        idx = net.index
+        speed_nodes = {idx(s.node) for s in net.sources if isinstance(s.model, SpeedTable)}
+        side = {idx(e.a) for e in net.frictions} | {idx(e.b) for e in net.frictions
+                                                     if e.b is not None}
+        self.rows: tuple[int, ...] = tuple(sorted(speed_nodes | side))
+        nrows = len(self.rows)
+        pos = {node: i for i, node in enumerate(self.rows)}
+        self.speed_sources = bool(speed_nodes)
+        b = _Builder()
+        el_i = np.full((ne, kn.E_NI), -1, dtype=np.int64)
+        el_f = np.zeros((ne, kn.EF_NF))
+        self.areas: list[float] = []
+        for j, e in enumerate(net.frictions):
+            where = f"friction element {e.name!r}"
+            ia = idx(e.a)
+            ib = -1 if e.b is None else idx(e.b)
+            el_i[j, kn.E_IA], el_i[j, kn.E_IB] = ia, ib
+            el_i[j, kn.E_XA], el_i[j, kn.E_XB] = asm.n + ia, (asm.n + ib if ib >= 0 else -1)
+            el_i[j, kn.E_COL] = ns + j
+            el_i[j, kn.E_PA] = pos[ia]
+            el_i[j, kn.E_PB] = pos[ib] if ib >= 0 else -1
+            el_i[j, kn.E_QA] = pos[ia] + nrows
+            el_i[j, kn.E_QB] = pos[ib] + nrows if ib >= 0 else -1
+            self._friction(b, el_i, el_f, j, e.friction, where)
+            mu_s = max(e.static_mu, e.friction(0.0))
+            el_f[j, kn.EF_MU_S] = mu_s
+            self._geometry(el_i, el_f, j, e.geometry, mu_s, where)
+            area = 1.0 if e.area is None else float(e.area)
+            self.areas.append(area)
+            el_f[j, kn.EF_AREA] = area
+            if type(e.normal_force) is Constant:
+                el_i[j, kn.E_PROG], el_i[j, kn.E_PROG_LEN] = 0, 0
+                el_f[j, kn.EF_F_CONST] = e.normal_force.value * area
+            else:
+                el_i[j, kn.E_PROG], el_i[j, kn.E_PROG_LEN] = b.program(e.normal_force, where)
+        src_i = np.full((ns, kn.S_NI), -1, dtype=np.int64)
+        src_f = np.zeros((ns, kn.S_NF))
+        for j, s in enumerate(net.sources):
+            src_f[j, kn.SF_GAIN] = s.gain
+            model = s.model
+            if type(model) is SpeedTable:
+                src_i[j, kn.S_KIND] = kn.SRC_SPEED
+                src_i[j, kn.S_POS] = pos[idx(s.node)]
+                src_i[j, kn.S_POSM] = pos[idx(s.node)] + nrows
+                src_i[j, kn.S_TAB], src_i[j, kn.S_TAB_LEN] = b.table(model.speed, model.torque)
+            elif type(model) is Constant:
+                src_i[j, kn.S_KIND] = kn.SRC_FIXED
+                src_f[j, kn.SF_BASE] = s.gain * model.value
+            else:
+                src_i[j, kn.S_KIND] = kn.SRC_TIME
+                src_i[j, kn.S_PROG], src_i[j, kn.S_PROG_LEN] = b.program(
+                    model, f"torque source {s.name!r}")
+        self.tab, self.prog_i, self.prog_f = b.arrays()
+        self.stack = b.depth
+        self.el_i, self.el_f, self.src_i, self.src_f = el_i, el_f, src_i, src_f
+        # the rows as built (the overrides change copies of these in place)
+        self._el_base = (el_i.copy(), el_f.copy())
+        self._src_base = (src_i.copy(), src_f.copy())
+
+    @staticmethod
+    def _friction(b: _Builder, el_i: np.ndarray, el_f: np.ndarray, j: int, f: Any,
+                  where: str) -> None:
+        t = type(f)
+        if t is ConstantMu:
+            el_i[j, kn.E_MU_KIND] = kn.MU_CONST
+            el_f[j, kn.EF_MU_A] = f.mu
+        elif t is LinearMu:
+            el_i[j, kn.E_MU_KIND] = kn.MU_LINEAR
+            el_f[j, kn.EF_MU_A], el_f[j, kn.EF_MU_B] = f.mu0, f.slope
+        elif t is TabulatedMu:
+            el_i[j, kn.E_MU_KIND] = kn.MU_TABLE
+            el_i[j, kn.E_MU_TAB], el_i[j, kn.E_MU_LEN] = b.table(f.slip, f.mu)
+        else:
+            raise ConfigError(f"{where}: friction model {t.__name__} is not supported by the "
+                              "engine (known: ConstantMu, LinearMu, TabulatedMu)")
+
+    @staticmethod
+    def _geometry(el_i: np.ndarray, el_f: np.ndarray, j: int, g: Any, mu_s: float,
+                  where: str) -> None:
+        t = type(g)
+        if t is ClutchGeometry:
+            cf = g.surfaces * g.mean_radius
+            el_i[j, kn.E_GEOM] = kn.GEOM_CLUTCH
+            el_f[j, kn.EF_CF] = cf
+            el_f[j, kn.EF_HOLD_E], el_f[j, kn.EF_HOLD_A] = 0.0, cf * mu_s
+        elif t is BandGeometry:
+            el_i[j, kn.E_GEOM] = kn.GEOM_BAND
+            el_f[j, kn.EF_BAND_R], el_f[j, kn.EF_BAND_BETA] = g.radius, g.wrap_angle
+            el_f[j, kn.EF_BAND_E] = g.energizing_direction
+            el_f[j, kn.EF_HOLD_E], el_f[j, kn.EF_HOLD_A] = g.energizing_direction, g.radius
+            el_f[j, kn.EF_HOLD_EP] = math.exp(mu_s * g.wrap_angle) - 1.0
+            el_f[j, kn.EF_HOLD_EM] = 1.0 - math.exp(-mu_s * g.wrap_angle)
+        else:
+            raise ConfigError(f"{where}: geometry {t.__name__} is not supported by the engine "
+                              "(known: ClutchGeometry, BandGeometry)")
+
+    def override_source(self, j: int, value: float | None) -> None:
+        """Source ``j`` fixed at gain x value from now on (None: its model again)."""
+        bi, bf = self._src_base
+        self.src_i[j] = bi[j]
+        self.src_f[j] = bf[j]
+        if value is not None:
+            self.src_i[j, kn.S_KIND] = kn.SRC_FIXED
+            self.src_f[j, kn.SF_BASE] = self.src_f[j, kn.SF_GAIN] * value
+
+    def override_element(self, j: int, value: float | None) -> None:
+        """Element ``j``'s normal force (or pressure, x area) fixed from now on (None: its
+        profile again)."""
+        bi, bf = self._el_base
+        self.el_i[j] = bi[j]
+        self.el_f[j] = bf[j]
+        if value is not None:
+            self.el_i[j, kn.E_PROG_LEN] = 0
+            self.el_f[j, kn.EF_F_CONST] = value * self.areas[j]

@@ -1,0 +1,62 @@
+"""The one place numba is configured and imported (import this module, never numba itself).
+
+The kernel is compiled in nopython mode with numba's on-disk cache. The cache must live where the
+user may write, not beside the installed sources (an install may be read-only): unless
+``NUMBA_CACHE_DIR`` is set, it is ``$XDG_CACHE_HOME/clutch_rig/numba`` (default
+``~/.cache/clutch_rig/numba``), or a per-user directory under the system temporary directory when
+neither can be created. ``NUMBA_DISABLE_JIT=1`` runs the same kernel source interpreted (coverage,
+debugging).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+__all__ = ["CACHE_DIR", "jit", "jit_enabled"]
+
+
+def _writable(path: Path) -> bool:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".probe-"):
+            pass
+    except OSError:
+        return False
+    return True
+
+
+def _cache_dir() -> str:
+    given = os.environ.get("NUMBA_CACHE_DIR")
+    if given:
+        return given
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    path = Path(base) / "clutch_rig" / "numba"
+    if not _writable(path):
+        uid = os.getuid() if hasattr(os, "getuid") else os.getpid()
+        path = Path(tempfile.gettempdir()) / f"clutch_rig-numba-{uid}"
+        path.mkdir(parents=True, exist_ok=True)
+    return str(path)
+
+
+CACHE_DIR = _cache_dir()
+os.environ["NUMBA_CACHE_DIR"] = CACHE_DIR
+_already = "numba" in sys.modules
+
+import numba  # noqa: E402
+
+if _already:  # numba read its configuration before we could set the variable
+    numba.config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]
+
+
+def jit_enabled() -> bool:
+    return not numba.config.DISABLE_JIT  # type: ignore[attr-defined]
+
+
+def jit(nogil: bool = False):  # type: ignore[no-untyped-def]
+    """``numba.njit`` as the kernel uses it: nopython, cached, numpy error model (a division by
+    zero gives inf / NaN as in numpy; the divergence guard reports it), optionally without the
+    GIL."""
+    return numba.njit(cache=True, nogil=nogil, error_model="numpy")

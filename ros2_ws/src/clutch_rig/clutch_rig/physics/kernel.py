@@ -1,0 +1,676 @@
+"""The compiled stepping kernel: the engine's steps between events, over plain arrays.
+
+Written once for speed (numba nopython, cached, see :mod:`.jit`); ``NUMBA_DISABLE_JIT=1`` runs
+this same source interpreted. The engine (:mod:`clutch_rig.engine`) enters it for every step and
+comes back only at an event candidate, a step that is not a full grid step, a full recording
+buffer, the divergence guard, or after ``max_steps`` (progress / ``before_step`` callbacks).
+
+One step (``step_once``) is the engine's exponential-integrator step: the predicted speeds the
+inputs depend on (``Fp @ [X0; u0]``), the inputs at the step end and midpoint (``eval_inputs``:
+time programs, tables, friction laws and capacities of :mod:`.input_plan`), the fused product
+``[X1; alpha1; Tint1] = Fz @ [X0; u0; u_mid; u1]``, the holding torques, and the event guards
+(slip sign change or Hermite dip, |Tint| - Tst sign change or Hermite peak, normal force sign);
+without a candidate the step is accepted (state, sample, divergence check every 128 steps).
+
+Layouts (offsets in ``ctl``, built by :func:`layout`):
+
+* ``fst`` float state: t, X = [q; omega], u, alpha, alpha_prev, F, tst, tint_vec (stuck order),
+  tint_el (per element, NaN unless stuck), dirs, gmem (previous |Tint| - Tst of stuck elements);
+* ``ist`` int state: steps taken, recorded rows, modes, armed flags, gmem-valid flags;
+* ``rec`` one row per sample: t, X, u, u_mid, modes, F, tst, tint_el.
+
+The codes in this module (status, candidate kinds, layout slots, program opcodes) are the
+kernel's interface; the element-state codes come in through ``ctl`` (so the compiled cache never
+holds a stale copy of :class:`clutch_rig.state.ClutchState`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .jit import jit
+
+# ---- return status of run / step_once
+ACCEPTED, DONE, MAXSTEPS, PARTIAL, EVENT, FULL, DIVERGED, NONFINITE = range(8)
+# ---- event candidates (kind, element) written to the work array
+CAND_LOCK, CAND_BREAK, CAND_OPEN, CAND_CLOSE = range(4)
+
+# ---- ctl slots (int64)
+(C_OPEN, C_SLIP, C_STUCK, C_QUAD, C_PAPER, C_RECORD, C_DEP, C_N, C_M, C_NE, C_NS, C_NROWS,
+ C_K, C_NY, C_REC_W,
+ O_T, O_X, O_U, O_A, O_AP, O_F, O_TST, O_TV, O_TE, O_DIR, O_GM, O_FST_END,
+ O_NSTEP, O_NREC, O_MODE, O_ARM, O_GMH, O_IST_END,
+ O_Z, O_Y, O_WV, O_U1, O_UM, O_F1, O_TST1, O_TI1, O_STK, O_CAND, O_WK_END,
+ C_STACK, C_SIZE) = range(46)
+# ---- fpar slots
+P_ARM, P_ELIMIT, P_SLIMIT, P_SIZE = range(4)
+# ---- element int columns
+(E_IA, E_IB, E_XA, E_XB, E_COL, E_PA, E_PB, E_QA, E_QB, E_MU_KIND, E_MU_TAB, E_MU_LEN,
+ E_GEOM, E_PROG, E_PROG_LEN, E_NI) = range(16)
+# ---- element float columns
+(EF_AREA, EF_MU_S, EF_MU_A, EF_MU_B, EF_CF, EF_BAND_R, EF_BAND_BETA, EF_BAND_E, EF_HOLD_E,
+ EF_HOLD_A, EF_HOLD_EP, EF_HOLD_EM, EF_F_CONST, EF_NF) = range(14)
+# friction law kinds, geometry kinds
+MU_CONST, MU_LINEAR, MU_TABLE = range(3)
+GEOM_CLUTCH, GEOM_BAND = range(2)
+# ---- source int / float columns; source kinds
+S_KIND, S_POS, S_POSM, S_TAB, S_TAB_LEN, S_PROG, S_PROG_LEN, S_NI = range(8)
+SF_GAIN, SF_BASE, S_NF = range(3)
+SRC_FIXED, SRC_SPEED, SRC_TIME = range(3)
+# ---- profile program opcodes (post-order, evaluated on a stack); prog_i = [op, int arg]
+OP_CONST, OP_TABLE, OP_RAMP, OP_SINE, OP_BURST, OP_FLUCT, OP_SUM = range(7)
+PROG_NF = 5
+
+TWO_PI = 2.0 * math.pi
+
+
+def layout(n: int, m: int, ne: int, ns: int, nrows: int, stack: int) -> np.ndarray:
+    """The ``ctl`` array of a network's sizes (the element-state codes and flags are filled in
+    by the engine)."""
+    ctl = np.zeros(C_SIZE, dtype=np.int64)
+    ctl[C_N], ctl[C_M], ctl[C_NE], ctl[C_NS], ctl[C_NROWS] = n, m, ne, ns, nrows
+    ctl[C_STACK] = stack
+    n2 = 2 * n
+    o = 0
+    for slot, size in ((O_T, 1), (O_X, n2), (O_U, m), (O_A, n), (O_AP, n), (O_F, ne),
+                       (O_TST, ne), (O_TV, ne), (O_TE, ne), (O_DIR, ne), (O_GM, ne)):
+        ctl[slot] = o
+        o += size
+    ctl[O_FST_END] = o
+    o = 0
+    for slot, size in ((O_NSTEP, 1), (O_NREC, 1), (O_MODE, ne), (O_ARM, ne), (O_GMH, ne)):
+        ctl[slot] = o
+        o += size
+    ctl[O_IST_END] = o
+    o = 0
+    for slot, size in ((O_Z, n2 + 3 * m), (O_Y, 3 * n + ne), (O_WV, 2 * nrows), (O_U1, m),
+                       (O_UM, m), (O_F1, ne), (O_TST1, ne), (O_TI1, ne), (O_STK, stack),
+                       (O_CAND, 2 * ne + 2)):
+        ctl[slot] = o
+        o += size
+    ctl[O_WK_END] = o
+    ctl[C_REC_W] = 1 + n2 + 2 * m + 4 * ne
+    return ctl
+
+
+# ------------------------------------------------------------------------ inputs ---------------
+
+@jit()
+def lookup(tab: np.ndarray, off: int, ln: int, x: float) -> float:
+    """Clamped linear table (rows xs, ys, dy, dx of ``tab`` from ``off``); an interval of zero
+    width (a step of a piecewise-linear profile) takes the value at its right end."""
+    xs = tab[0]
+    ys = tab[1]
+    if x <= xs[off]:
+        return ys[off]
+    if x >= xs[off + ln - 1]:
+        return ys[off + ln - 1]
+    lo, hi = 0, ln  # bisect_right: first index with xs > x
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x < xs[off + mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    i = off + lo
+    d = tab[3, i]
+    if d == 0.0:
+        return ys[i]
+    return ys[i - 1] + tab[2, i] * (x - xs[i - 1]) / d
+
+
+@jit()
+def eval_program(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, start: int, ln: int,
+                 t: float, stack: np.ndarray) -> float:
+    """Value at ``t`` of a profile program (see :mod:`.input_plan`)."""
+    sp = 0
+    for k in range(start, start + ln):
+        op = prog_i[k, 0]
+        p = prog_f[k]
+        if op == OP_CONST:
+            stack[sp] = p[0]
+            sp += 1
+        elif op == OP_TABLE:
+            stack[sp] = lookup(tab, prog_i[k, 1], int(p[0]), t)
+            sp += 1
+        elif op == OP_RAMP:  # t0, t1, v0, v1
+            if t <= p[0]:
+                v = p[2]
+            elif t >= p[1]:
+                v = p[3]
+            else:
+                v = p[2] + (p[3] - p[2]) * (t - p[0]) / (p[1] - p[0])
+            stack[sp] = v
+            sp += 1
+        elif op == OP_SINE:  # amplitude, frequency, phase, offset, t_start
+            if t < p[4]:
+                v = p[3]
+            else:
+                v = p[3] + p[0] * math.sin(TWO_PI * p[1] * (t - p[4]) + p[2])
+            stack[sp] = v
+            sp += 1
+        elif op == OP_BURST:  # amplitude, frequency, t0, duration, phase
+            s = t - p[2]
+            if s <= 0.0 or s >= p[3]:
+                v = 0.0
+            else:
+                env = math.sin(math.pi * s / p[3]) ** 2
+                v = p[0] * env * math.sin(TWO_PI * p[1] * s + p[4])
+            stack[sp] = v
+            sp += 1
+        elif op == OP_FLUCT:  # amplitude_pct, frequency, phase, t_start; scales the top
+            if t >= p[3]:
+                b = stack[sp - 1]
+                stack[sp - 1] = b * (1.0 + 0.01 * p[0] * math.sin(TWO_PI * p[1] * (t - p[3])
+                                                                    + p[2]))
+        else:  # OP_SUM of the top prog_i[k, 1] values, left to right
+            nt = prog_i[k, 1]
+            acc = 0.0
+            for q in range(sp - nt, sp):
+                acc += stack[q]
+            sp -= nt
+            stack[sp] = acc
+            sp += 1
+    return stack[0]
+
+
+@jit()
+def friction_mu(el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, j: int, s: float) -> float:
+    kind = el_i[j, E_MU_KIND]
+    if kind == MU_CONST:
+        return el_f[j, EF_MU_A]
+    if kind == MU_LINEAR:
+        v = el_f[j, EF_MU_A] + el_f[j, EF_MU_B] * s
+        return v if v > 0.0 else 0.0
+    return lookup(tab, el_i[j, E_MU_TAB], el_i[j, E_MU_LEN], s)
+
+
+@jit()
+def capacity(el_i: np.ndarray, el_f: np.ndarray, j: int, mu: float, F: float,
+             d: float) -> float:
+    """Torque magnitude at coefficient ``mu`` (clutch eqs 8/18, band eqs 28/29; 0 for F <= 0)."""
+    if F <= 0.0:
+        return 0.0
+    if el_i[j, E_GEOM] == GEOM_CLUTCH:
+        return el_f[j, EF_CF] * mu * F
+    r = el_f[j, EF_BAND_R]
+    beta = el_f[j, EF_BAND_BETA]
+    if d * el_f[j, EF_BAND_E] > 0.0:
+        return r * F * (math.exp(mu * beta) - 1.0)
+    return r * F * (1.0 - math.exp(-mu * beta))
+
+
+@jit()
+def normal_force(el_i: np.ndarray, el_f: np.ndarray, prog_i: np.ndarray, prog_f: np.ndarray,
+                 tab: np.ndarray, j: int, t: float, stack: np.ndarray) -> float:
+    """Normal / apply force of element ``j`` at ``t`` (a constant or override is precomputed)."""
+    ln = el_i[j, E_PROG_LEN]
+    if ln == 0:
+        return el_f[j, EF_F_CONST]
+    return eval_program(prog_i, prog_f, tab, el_i[j, E_PROG], ln, t, stack) * el_f[j, EF_AREA]
+
+
+@jit()
+def eval_inputs(t1: float, tm: float, wv: np.ndarray, has_w: bool, mid: bool,
+                mode: np.ndarray, dirs: np.ndarray, ctl: np.ndarray, el_i: np.ndarray,
+                el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray,
+                prog_i: np.ndarray, prog_f: np.ndarray, stack: np.ndarray, u1: np.ndarray,
+                um: np.ndarray, Fs: np.ndarray, tst: np.ndarray) -> None:
+    """Inputs u(t1) (and, with ``mid``, u(tm)), normal forces and holding torques for the
+    current modes. ``wv`` holds the input-relevant speeds at t1 (rows ``E_PA``/``S_POS``) and at
+    tm (``E_QA``/``S_POSM``); ``has_w`` False: the inputs do not depend on the state (slip 0).
+    Stuck elements get tst = -1 (filled by :func:`holding` once Tint is known)."""
+    slip_c = ctl[C_SLIP]
+    stuck_c = ctl[C_STUCK]
+    for j in range(ctl[C_NS]):
+        kind = src_i[j, S_KIND]
+        g = src_f[j, SF_GAIN]
+        if kind == SRC_FIXED:
+            u1[j] = src_f[j, SF_BASE]
+            um[j] = src_f[j, SF_BASE]
+        elif kind == SRC_SPEED:
+            off, ln = src_i[j, S_TAB], src_i[j, S_TAB_LEN]
+            u1[j] = g * lookup(tab, off, ln, wv[src_i[j, S_POS]])
+            if mid:
+                um[j] = g * lookup(tab, off, ln, wv[src_i[j, S_POSM]])
+        else:
+            st, ln = src_i[j, S_PROG], src_i[j, S_PROG_LEN]
+            u1[j] = g * eval_program(prog_i, prog_f, tab, st, ln, t1, stack)
+            if mid:
+                um[j] = g * eval_program(prog_i, prog_f, tab, st, ln, tm, stack)
+    ns = ctl[C_NS]
+    for j in range(ctl[C_NE]):
+        col = ns + j
+        F = normal_force(el_i, el_f, prog_i, prog_f, tab, j, t1, stack)
+        Fs[j] = F
+        md = mode[j]
+        if md == slip_c:
+            d = dirs[j]
+            s1 = 0.0
+            sm = 0.0
+            if has_w:
+                pb = el_i[j, E_PB]
+                s1 = d * (wv[el_i[j, E_PA]] - (wv[pb] if pb >= 0 else 0.0))
+                if mid:
+                    qb = el_i[j, E_QB]
+                    sm = d * (wv[el_i[j, E_QA]] - (wv[qb] if qb >= 0 else 0.0))
+            s1 = s1 if s1 > 0.0 else 0.0
+            u1[col] = d * capacity(el_i, el_f, j, friction_mu(el_i, el_f, tab, j, s1), F, d)
+            tst[j] = capacity(el_i, el_f, j, el_f[j, EF_MU_S], F, d)
+            if mid:
+                Fm = normal_force(el_i, el_f, prog_i, prog_f, tab, j, tm, stack)
+                sm = sm if sm > 0.0 else 0.0
+                um[col] = d * capacity(el_i, el_f, j, friction_mu(el_i, el_f, tab, j, sm), Fm,
+                                       d)
+        else:
+            u1[col] = 0.0
+            um[col] = 0.0
+            tst[j] = -1.0 if md == stuck_c else 0.0
+
+
+@jit()
+def holding(tint: np.ndarray, k: int, Fs: np.ndarray, tst: np.ndarray, so: np.ndarray,
+            el_i: np.ndarray, el_f: np.ndarray) -> None:
+    """Holding torques capacity(mu_s, F, sgn Tint) of the stuck elements ``so[:k]``."""
+    for q in range(k):
+        j = so[q]
+        F = Fs[j]
+        if F <= 0.0:
+            tst[j] = 0.0
+            continue
+        e = el_f[j, EF_HOLD_E]
+        a = el_f[j, EF_HOLD_A]
+        if e == 0.0:
+            tst[j] = a * F
+        else:
+            sg = 1.0 if tint[q] >= 0 else -1.0
+            tst[j] = a * F * (el_f[j, EF_HOLD_EP] if sg * e > 0.0 else el_f[j, EF_HOLD_EM])
+
+
+@jit()
+def paper_tint(X: np.ndarray, u: np.ndarray, ap: np.ndarray, k: int, so: np.ndarray,
+               pk: np.ndarray, S: np.ndarray, J: np.ndarray, el_i: np.ndarray,
+               out: np.ndarray) -> None:
+    """The paper's Tint estimate (eqs 19-20): mean of the left and right balances with the
+    previous step's accelerations ``ap``."""
+    for q in range(k):
+        j = so[q]
+        ia = el_i[j, E_IA]
+        ib = el_i[j, E_IB]
+        pa = 0.0
+        for c in range(X.shape[0]):
+            pa += pk[ia, c] * X[c]
+        for c in range(u.shape[0]):
+            pa += S[ia, c] * u[c]
+        left = pa - J[ia] * ap[ia]
+        if ib >= 0:
+            pb = 0.0
+            for c in range(X.shape[0]):
+                pb += pk[ib, c] * X[c]
+            for c in range(u.shape[0]):
+                pb += S[ib, c] * u[c]
+            out[q] = 0.5 * (left + (J[ib] * ap[ib] - pb))
+        else:
+            out[q] = left
+
+
+# ------------------------------------------------------------------------ the step -------------
+
+@jit()
+def _matvec(A: np.ndarray, x: np.ndarray, nx: int, y: np.ndarray) -> None:
+    for i in range(A.shape[0]):
+        acc = 0.0
+        for c in range(nx):
+            acc += A[i, c] * x[c]
+        y[i] = acc
+
+
+@jit()
+def trial(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray, Fp: np.ndarray,
+          mode: np.ndarray, dirs: np.ndarray, ctl: np.ndarray, el_i: np.ndarray,
+          el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray,
+          prog_i: np.ndarray, prog_f: np.ndarray, wk: np.ndarray) -> None:
+    """One step without acceptance: predictor with u frozen, inputs at the end (and midpoint),
+    corrector with the quadratic (or linear) hold, fused with the step-end accelerations and
+    exact constraint torques. Results in ``wk``: y = [X1; alpha1; Tint1] at O_Y, u1, u_mid, F,
+    tst (stuck: -1)."""
+    n2 = 2 * ctl[C_N]
+    m = ctl[C_M]
+    z = wk[ctl[O_Z]:ctl[O_Z] + n2 + 3 * m]
+    z[:n2] = X0
+    z[n2:n2 + m] = u0
+    wv = wk[ctl[O_WV]:ctl[O_WV] + 2 * ctl[C_NROWS]]
+    dep = ctl[C_DEP] != 0
+    if dep:
+        _matvec(Fp, z, n2 + m, wv)
+    u1 = wk[ctl[O_U1]:ctl[O_U1] + m]
+    um = wk[ctl[O_UM]:ctl[O_UM] + m]
+    Fs = wk[ctl[O_F1]:ctl[O_F1] + ctl[C_NE]]
+    tst = wk[ctl[O_TST1]:ctl[O_TST1] + ctl[C_NE]]
+    stack = wk[ctl[O_STK]:ctl[O_STK] + ctl[C_STACK]]
+    quad = ctl[C_QUAD] != 0
+    eval_inputs(t0 + h, t0 + 0.5 * h, wv, dep, quad, mode, dirs, ctl, el_i, el_f, src_i, src_f,
+                tab, prog_i, prog_f, stack, u1, um, Fs, tst)
+    if quad:
+        z[n2 + m:n2 + 2 * m] = um
+    else:
+        z[n2 + m:n2 + 2 * m] = 0.0
+        for c in range(m):
+            um[c] = 0.5 * (u0[c] + u1[c])
+    z[n2 + 2 * m:] = u1
+    ny = Fz.shape[0]
+    _matvec(Fz, z, n2 + 3 * m, wk[ctl[O_Y]:ctl[O_Y] + ny])
+
+
+@jit()
+def _hermite_min(y0: float, m0: float, y1: float, m1: float) -> float:
+    """Minimum over [0, 1] of the cubic Hermite interpolant (values y, scaled slopes m)."""
+    a = 2 * y0 + m0 - 2 * y1 + m1
+    b = -3 * y0 - 2 * m0 + 3 * y1 - m1
+    best = min(y0, y1)
+    if abs(a) < 1e-300:
+        if abs(b) > 1e-300:
+            s = -m0 / (2 * b)
+            if 0 < s < 1:
+                best = min(best, b * s * s + m0 * s + y0)
+        return best
+    disc = 4 * b * b - 12 * a * m0
+    if disc < 0:
+        return best
+    r = math.sqrt(disc)
+    for s in ((-2 * b + r) / (6 * a), (-2 * b - r) / (6 * a)):
+        if 0 < s < 1:
+            best = min(best, ((a * s + b) * s + m0) * s + y0)
+    return best
+
+
+@jit()
+def _guards(h: float, X0: np.ndarray, a0: np.ndarray, u0: np.ndarray, X1: np.ndarray,
+            a1: np.ndarray, u1: np.ndarray, Fs1: np.ndarray, tst1: np.ndarray,
+            tint1: np.ndarray, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray,
+            fpar: np.ndarray, el_i: np.ndarray, so: np.ndarray, tx: np.ndarray,
+            tu: np.ndarray, cand: np.ndarray) -> int:
+    """Event candidates of a trial step (kind, element pairs in ``cand``, as floats); their
+    number."""
+    n = ctl[C_N]
+    ne = ctl[C_NE]
+    open_c, slip_c, stuck_c = ctl[C_OPEN], ctl[C_SLIP], ctl[C_STUCK]
+    mode = ist[ctl[O_MODE]:ctl[O_MODE] + ne]
+    armed = ist[ctl[O_ARM]:ctl[O_ARM] + ne]
+    dirs = fst[ctl[O_DIR]:ctl[O_DIR] + ne]
+    arm_slip = fpar[P_ARM]
+    nc = 0
+    for j in range(ne):
+        md = mode[j]
+        if md == open_c:
+            if Fs1[j] > 0.0:
+                cand[2 * nc], cand[2 * nc + 1] = CAND_CLOSE, j
+                nc += 1
+            continue
+        if Fs1[j] <= 0.0:
+            cand[2 * nc], cand[2 * nc + 1] = CAND_OPEN, j
+            nc += 1
+            continue
+        if md != slip_c:
+            continue
+        xa, xb = el_i[j, E_XA], el_i[j, E_XB]
+        ia, ib = el_i[j, E_IA], el_i[j, E_IB]
+        d = dirs[j]
+        s1 = d * (X1[xa] - (X1[xb] if xb >= 0 else 0.0))
+        if armed[j] == 0:
+            # just broken away / reversed: the slip starts at ~0 (within the event tolerance,
+            # possibly a hair on the old side); re-lock only if it moves the wrong way beyond
+            # arm_slip
+            if s1 > arm_slip:
+                armed[j] = 1
+            elif s1 < -arm_slip:
+                s0 = d * (X0[xa] - (X0[xb] if xb >= 0 else 0.0))
+                if s1 < s0:
+                    cand[2 * nc], cand[2 * nc + 1] = CAND_LOCK, j
+                    nc += 1
+            continue
+        if s1 <= 0.0:
+            cand[2 * nc], cand[2 * nc + 1] = CAND_LOCK, j
+            nc += 1
+            continue
+        s0 = d * (X0[xa] - (X0[xb] if xb >= 0 else 0.0))
+        if s1 >= s0 and s0 > 4.0 * abs(s1 - s0):
+            continue  # rising slip far from zero: no dip possible within the step
+        ds0 = d * (a0[ia] - (a0[ib] if ib >= 0 else 0.0))
+        if ds0 >= 0.0 or s1 > s0 - ds0 * h:
+            continue  # no dip possible: slip rising at start, or end above the tangent
+        ds1 = d * (a1[ia] - (a1[ib] if ib >= 0 else 0.0))
+        if ds1 > 0.0 and _hermite_min(s0, ds0 * h, s1, ds1 * h) < 0.0:
+            cand[2 * nc], cand[2 * nc + 1] = CAND_LOCK, j
+            nc += 1
+    k = ctl[C_K]
+    if k:
+        paper = ctl[C_PAPER] != 0
+        tint0 = fst[ctl[O_TV]:ctl[O_TV] + ne]
+        tst0 = fst[ctl[O_TST]:ctl[O_TST] + ne]
+        gm = fst[ctl[O_GM]:ctl[O_GM] + ne]
+        gmh = ist[ctl[O_GMH]:ctl[O_GMH] + ne]
+        m = ctl[C_M]
+        for q in range(k):
+            j = so[q]
+            if mode[j] != stuck_c or Fs1[j] <= 0.0:
+                continue
+            g1 = abs(tint1[q]) - tst1[j]
+            g0 = abs(tint0[q]) - tst0[j]
+            gm1 = gm[j] if gmh[j] else g0
+            gm[j] = g0
+            gmh[j] = 1
+            if g1 > 0.0:
+                cand[2 * nc], cand[2 * nc + 1] = CAND_BREAK, j
+                nc += 1
+                continue
+            if paper or max(g0, g1) + abs(g1 - g0) + abs(g1 - 2.0 * g0 + gm1) < 0.0:
+                continue
+            # derivative estimates for the Hermite interior check
+            sg = 1.0 if tint1[q] >= 0 else -1.0
+            dT1 = 0.0
+            dT0 = 0.0
+            for c in range(n):
+                dT1 += tx[q, c] * X1[n + c]
+                dT0 += tx[q, c] * X0[n + c]
+            for c in range(n):
+                dT1 += tx[q, n + c] * a1[c]
+                dT0 += tx[q, n + c] * a0[c]
+            for c in range(m):
+                du = (u1[c] - u0[c]) / h
+                dT1 += tu[q, c] * du
+                dT0 += tu[q, c] * du
+            dst = (tst1[j] - tst0[j]) / h
+            dg0 = sg * dT0 - dst
+            dg1 = sg * dT1 - dst
+            if dg0 > 0.0 and dg1 < 0.0 and -_hermite_min(-g0, -dg0 * h, -g1, -dg1 * h) > 0:
+                cand[2 * nc], cand[2 * nc + 1] = CAND_BREAK, j
+                nc += 1
+    return nc
+
+
+@jit()
+def energy(X: np.ndarray, J: np.ndarray, K: np.ndarray) -> float:
+    """Stored energy 0.5 w J w + 0.5 q K q."""
+    n = J.shape[0]
+    ke = 0.0
+    for i in range(n):
+        ke += X[n + i] * (J[i] * X[n + i])
+    pe = 0.0
+    for i in range(n):
+        acc = 0.0
+        for c in range(n):
+            acc += K[i, c] * X[c]
+        pe += X[i] * acc
+    return 0.5 * ke + 0.5 * pe
+
+
+@jit()
+def diverged(X: np.ndarray, J: np.ndarray, K: np.ndarray, fpar: np.ndarray) -> bool:
+    """The divergence guard's test (clutch_rig.divergence): not (energy <= limit) or a speed
+    beyond the bound (both written so that NaN trips them)."""
+    if not (energy(X, J, K) <= fpar[P_ELIMIT]):
+        return True
+    n = J.shape[0]
+    lim = fpar[P_SLIMIT]
+    for i in range(n):
+        if not (abs(X[n + i]) <= lim):
+            return True
+    return False
+
+
+@jit()
+def record(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, um: np.ndarray,
+           rec: np.ndarray) -> bool:
+    """Append the current state as a sample row (u_mid of the step that led to it); False when
+    the buffer is full."""
+    r = ist[ctl[O_NREC]]
+    if r >= rec.shape[0]:
+        return False
+    n2 = 2 * ctl[C_N]
+    m = ctl[C_M]
+    ne = ctl[C_NE]
+    row = rec[r]
+    row[0] = fst[ctl[O_T]]
+    row[1:1 + n2] = fst[ctl[O_X]:ctl[O_X] + n2]
+    o = 1 + n2
+    row[o:o + m] = fst[ctl[O_U]:ctl[O_U] + m]
+    row[o + m:o + 2 * m] = um
+    o += 2 * m
+    md = ist[ctl[O_MODE]:ctl[O_MODE] + ne]
+    for j in range(ne):
+        row[o + j] = md[j]
+    o += ne
+    row[o:o + ne] = fst[ctl[O_F]:ctl[O_F] + ne]
+    row[o + ne:o + 2 * ne] = fst[ctl[O_TST]:ctl[O_TST] + ne]
+    row[o + 2 * ne:o + 3 * ne] = fst[ctl[O_TE]:ctl[O_TE] + ne]
+    ist[ctl[O_NREC]] = r + 1
+    return True
+
+
+@jit()
+def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.ndarray,
+           tint1: np.ndarray, so: np.ndarray, J: np.ndarray, K: np.ndarray, fpar: np.ndarray,
+           rec: np.ndarray) -> int:
+    """Accept the trial in ``wk`` (X1, alpha1, u1, u_mid, F, tst; Tint ``tint1``) at ``t1``:
+    ACCEPTED, or NONFINITE (nothing changed), or DIVERGED (accepted; the 128-step guard
+    tripped)."""
+    n = ctl[C_N]
+    n2 = 2 * n
+    m = ctl[C_M]
+    ne = ctl[C_NE]
+    y = wk[ctl[O_Y]:]
+    for c in range(n2):
+        if not math.isfinite(y[c]):
+            return NONFINITE
+    fst[ctl[O_T]] = t1
+    fst[ctl[O_X]:ctl[O_X] + n2] = y[:n2]
+    fst[ctl[O_U]:ctl[O_U] + m] = wk[ctl[O_U1]:ctl[O_U1] + m]
+    fst[ctl[O_F]:ctl[O_F] + ne] = wk[ctl[O_F1]:ctl[O_F1] + ne]
+    fst[ctl[O_TST]:ctl[O_TST] + ne] = wk[ctl[O_TST1]:ctl[O_TST1] + ne]
+    fst[ctl[O_AP]:ctl[O_AP] + n] = fst[ctl[O_A]:ctl[O_A] + n]
+    fst[ctl[O_A]:ctl[O_A] + n] = y[n2:n2 + n]
+    k = ctl[C_K]
+    te = fst[ctl[O_TE]:ctl[O_TE] + ne]
+    te[:] = np.nan
+    for q in range(k):
+        fst[ctl[O_TV] + q] = tint1[q]
+        te[so[q]] = tint1[q]
+    if ctl[C_RECORD]:
+        record(fst, ist, ctl, wk[ctl[O_UM]:ctl[O_UM] + m], rec)
+    ist[ctl[O_NSTEP]] += 1
+    if ist[ctl[O_NSTEP]] & 127 == 0 and diverged(fst[ctl[O_X]:ctl[O_X] + n2], J, K, fpar):
+        return DIVERGED
+    return ACCEPTED
+
+
+@jit()
+def step_once(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray,
+              tx: np.ndarray, tu: np.ndarray, fst: np.ndarray, ist: np.ndarray,
+              ctl: np.ndarray, fpar: np.ndarray, el_i: np.ndarray, el_f: np.ndarray,
+              src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray, prog_i: np.ndarray,
+              prog_f: np.ndarray, pk: np.ndarray, S: np.ndarray, J: np.ndarray,
+              K: np.ndarray, wk: np.ndarray, rec: np.ndarray) -> int:
+    """One step of size ``h`` ending at ``t1`` from the current state: ACCEPTED (or DIVERGED /
+    NONFINITE), or EVENT with the candidates at ``wk[O_CAND:]`` (count first) and the trial
+    left in ``wk`` (nothing accepted)."""
+    n = ctl[C_N]
+    n2 = 2 * n
+    m = ctl[C_M]
+    ne = ctl[C_NE]
+    t0 = fst[ctl[O_T]]
+    X0 = fst[ctl[O_X]:ctl[O_X] + n2]
+    u0 = fst[ctl[O_U]:ctl[O_U] + m]
+    a0 = fst[ctl[O_A]:ctl[O_A] + n]
+    mode = ist[ctl[O_MODE]:ctl[O_MODE] + ne]
+    dirs = fst[ctl[O_DIR]:ctl[O_DIR] + ne]
+    trial(t0, h, X0, u0, Fz, Fp, mode, dirs, ctl, el_i, el_f, src_i, src_f, tab, prog_i, prog_f,
+          wk)
+    y = wk[ctl[O_Y]:ctl[O_Y] + Fz.shape[0]]
+    X1 = y[:n2]
+    a1 = y[n2:n2 + n]
+    u1 = wk[ctl[O_U1]:ctl[O_U1] + m]
+    Fs1 = wk[ctl[O_F1]:ctl[O_F1] + ne]
+    tst1 = wk[ctl[O_TST1]:ctl[O_TST1] + ne]
+    tint1 = wk[ctl[O_TI1]:ctl[O_TI1] + ne]
+    k = ctl[C_K]
+    if k:
+        if ctl[C_PAPER]:
+            paper_tint(X1, u1, a0, k, so, pk, S, J, el_i, tint1)
+        else:
+            tint1[:k] = y[n2 + n:n2 + n + k]
+        holding(tint1, k, Fs1, tst1, so, el_i, el_f)
+    cand = wk[ctl[O_CAND]:ctl[O_CAND] + 2 * ne + 2]
+    nc = _guards(h, X0, a0, u0, X1, a1, u1, Fs1, tst1, tint1, fst, ist, ctl, fpar, el_i, so, tx,
+                 tu, cand[1:])
+    if nc:
+        cand[0] = nc
+        return EVENT
+    return accept(t1, fst, ist, ctl, wk, tint1, so, J, K, fpar, rec)
+
+
+@jit(nogil=True)
+def run(t_stop: float, t_target: float, dt: float, eps: float, max_steps: int,
+        Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray, tx: np.ndarray, tu: np.ndarray,
+        fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, fpar: np.ndarray, el_i: np.ndarray,
+        el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray,
+        prog_i: np.ndarray, prog_f: np.ndarray, pk: np.ndarray, S: np.ndarray, J: np.ndarray,
+        K: np.ndarray, wk: np.ndarray, rec: np.ndarray, out: np.ndarray) -> int:
+    """Full grid steps (t = i dt, anchored at 0) of the matrices ``Fz``/``Fp`` (step dt) until
+    ``t_stop``; returns the status, with ``out`` = [steps taken, h, t_next] (h, t_next of the
+    step that is not a full one for PARTIAL). The GIL is released."""
+    k = 0
+    status = DONE
+    while True:
+        t = fst[ctl[O_T]]
+        if not (t < t_stop):
+            status = DONE
+            break
+        if k >= max_steps:
+            status = MAXSTEPS
+            break
+        t_next = (math.floor((t + eps) / dt) + 1) * dt
+        if t_next > t_stop:
+            t_next = t_target
+        h = t_next - t
+        if abs(h - dt) <= eps:
+            h = dt
+        if h != dt:
+            out[1], out[2] = h, t_next
+            status = PARTIAL
+            break
+        if ctl[C_RECORD] and ist[ctl[O_NREC]] >= rec.shape[0]:
+            status = FULL
+            break
+        s = step_once(h, t_next, Fz, Fp, so, tx, tu, fst, ist, ctl, fpar, el_i, el_f, src_i,
+                      src_f, tab, prog_i, prog_f, pk, S, J, K, wk, rec)
+        k += 1
+        if s != ACCEPTED:
+            out[1], out[2] = h, t_next
+            status = s
+            break
+    out[0] = k
+    return status
+
