@@ -46,6 +46,7 @@ def _run_shift(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
         t_end=float(opts["t_end"]), dt=float(opts["dt"]), event_tol=float(opts["event_tol"]),
         tint_method=opts["tint"], record=True, overrides=sets)
     _report, result, sim = run_shift(so)
+    assert result is not None  # record=True
     net = sim.network
     roles = Roles(**{**AT13_ROLES.__dict__,
                      "wheel_radius": float(sets.get("r_w", AT13_ROLES.wheel_radius or 0.31))})

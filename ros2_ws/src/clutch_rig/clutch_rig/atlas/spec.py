@@ -38,7 +38,7 @@ from ..config_keys import check_keys, child, item, nearest_hint, unknown_choice
 from ..errors import ConfigError
 from .point import PointConfig, point_config
 
-__all__ = ["OPTION_KEYS", "Axis", "AtlasSpec", "MapSpec", "load_spec", "parse_spec"]
+__all__ = ["OPTION_KEYS", "AtlasSpec", "Axis", "MapSpec", "load_spec", "parse_spec"]
 
 MODELS = ("shift", "fourdof")
 TOP_KEYS = ("model", "base", "metrics", "axes", "maps", "title", "description")

@@ -153,8 +153,8 @@ class AtlasTable:
         _write_atomic(table, self.out / TABLE)
         _fsync_dir(self.out)
         if self.parts.is_dir():
-            for p in self.parts.iterdir():
-                p.unlink()
+            for f in self.parts.iterdir():
+                f.unlink()
             self.parts.rmdir()
         return table
 

@@ -1,0 +1,317 @@
+"""The atlas (clutch_rig.atlas): strict specs, point hashes, a 3 x 3 sweep through the process
+pool and on a real Dask cluster (``dask scheduler`` / ``dask worker`` processes on localhost),
+a worker killed mid-sweep, the sweep process killed mid-run and resumed, failed points as rows,
+maps.  Base case: the 4-DOF rig (cheap, with stick-slip in part of the grid)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+import clutch_rig
+from clutch_rig.atlas.backends import DaskBackend, PoolBackend
+from clutch_rig.atlas.spec import load_spec, parse_spec
+from clutch_rig.atlas.sweep import run_sweep
+from clutch_rig.atlas.table import PARTS, TABLE, comparable
+from clutch_rig.errors import ConfigError
+
+SRC = str(Path(clutch_rig.__file__).resolve().parents[1])
+VENV_BIN = Path(sys.executable).parent
+TIMEOUT = 240.0  # generous: the machine is shared and loaded
+
+# 3 x 3: static coefficient x oscillation frequency; 3 s at dt 2e-4 (~0.2-0.5 s of CPU per
+# point) so that a sweep lasts long enough to be interrupted
+SPEC: dict[str, Any] = {
+    "model": "fourdof",
+    "base": {"t_end": 3.0, "dt": 2.0e-4,
+             "pressure_oscillation": {"amplitude_pct": 10, "frequency_hz": 88.5}},
+    "axes": [{"param": "set.mu_static", "values": [0.13, 0.14, 0.15]},
+             {"param": "pressure_oscillation.frequency_hz", "values": [35.6, 60.0, 88.5]}],
+    "maps": [{"metric": "stick_slip_burst_span", "x": "pressure_oscillation.frequency_hz",
+              "y": "set.mu_static"},
+             {"metric": "break_aways", "x": "pressure_oscillation.frequency_hz"}],
+}
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = SRC + os.pathsep + env.get("PYTHONPATH", "")
+    env["OMP_NUM_THREADS"] = "1"
+    return env
+
+
+@pytest.fixture(scope="module")
+def spec_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    p = tmp_path_factory.mktemp("spec") / "spec.yaml"
+    p.write_text(yaml.safe_dump(SPEC))
+    return p
+
+
+@pytest.fixture(scope="module")
+def reference(spec_file: Path, tmp_path_factory: pytest.TempPathFactory) -> list[dict[str, Any]]:
+    """The uninterrupted pool sweep (2 workers)."""
+    out = tmp_path_factory.mktemp("ref")
+    rep = run_sweep(load_spec(spec_file), out, PoolBackend(2), progress=False)
+    assert (rep.points, rep.present, rep.ran, rep.failed) == (9, 0, 9, 0)
+    table = pq.read_table(out / TABLE)
+    assert table.column("point").to_pylist() == list(range(9))
+    assert not (out / PARTS).exists()
+    rows = comparable(table)
+    # the grid has both sides of the stick-slip boundary
+    assert {r["m.stick_slip"] for r in rows} == {0.0, 1.0}
+    return rows
+
+
+def _same(rows: list[dict[str, Any]], reference: list[dict[str, Any]]) -> None:
+    assert len(rows) == len(reference)
+    for a, b in zip(rows, reference, strict=True):
+        diff = {k: (a[k], b[k]) for k in b if a[k] != b[k]}
+        assert not diff, f"point {b['point']}: {diff}"
+
+
+def _parts(out: Path) -> int:
+    d = out / PARTS
+    return len(list(d.glob("*.parquet"))) if d.is_dir() else 0
+
+
+def _wait(cond: Any, timeout: float, what: str) -> None:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if cond():
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+# ------------------------------------------------------------------------ spec ----------------
+
+def test_spec_points_hashes_and_order() -> None:
+    s = parse_spec(SPEC)
+    pts = s.points()
+    assert len(pts) == 9 and [p.index for p in pts] == list(range(9))
+    # last axis fastest
+    assert [p.params["pressure_oscillation.frequency_hz"] for p in pts[:3]] == [35.6, 60.0, 88.5]
+    assert len({p.hash for p in pts}) == 9
+    assert [p.hash for p in parse_spec(SPEC).points()] == [p.hash for p in pts]
+    cfg = json.loads(pts[4].config)
+    assert cfg["set"] == {"mu_static": 0.14}
+    assert cfg["options"]["pressure_oscillation"] == {"amplitude_pct": 10.0, "frequency_hz": 60.0}
+
+
+def test_spec_axes_kinds_and_lhs() -> None:
+    s = parse_spec({"model": "shift", "base": {"pressure_oscillation":
+                                               {"amplitude_pct": 2.5, "frequency_hz": 80}},
+                    "axes": [{"param": "pressure_oscillation.frequency_hz",
+                              "logspace": [10, 1000, 3]},
+                             {"param": "ramp_at", "linspace": [1.2, 1.6, 5]},
+                             {"lhs": {"samples": 8, "seed": 3,
+                                      "params": {"set.neg_slope": [-1e-4, 0.0],
+                                                 "set.C1_slope": [2e5, 3e5]}}}]})
+    assert [v[0] for v in s.axes[0].values] == pytest.approx([10.0, 100.0, 1000.0])
+    assert [v[0] for v in s.axes[1].values] == pytest.approx([1.2, 1.3, 1.4, 1.5, 1.6])
+    lhs = s.axes[2].values
+    assert len(lhs) == 8
+    # Latin hypercube: exactly one sample in each of the 8 strata of every parameter
+    for j, (lo, hi) in enumerate([(-1e-4, 0.0), (2e5, 3e5)]):
+        strata = sorted(int((v[j] - lo) / (hi - lo) * 8) for v in lhs)
+        assert strata == list(range(8))
+    again = parse_spec({"model": "shift", "axes": [{"lhs": {"samples": 8, "seed": 3, "params": {
+        "set.neg_slope": [-1e-4, 0.0], "set.C1_slope": [2e5, 3e5]}}}]})
+    assert again.axes[0].values == lhs  # same seed, same samples
+    assert len(s.points()) == 3 * 5 * 8
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"modle": "shift"}, r"modle: unknown key.*did you mean 'model'"),
+    ({"base": {"t_edn": 1.0}}, r"base\.t_edn: unknown key.*did you mean 't_end'"),
+    ({"base": {"set": {"mu_statc": 0.1}}}, r"base\.set\.mu_statc.*did you mean 'mu_static'"),
+    ({"axes": [{"param": "set.mu_statik", "values": [1]}]}, r"axes\[0\]\.param.*'set.mu_static'"),
+    ({"axes": [{"param": "set.F", "linspace": [1, 2]}]}, r"axes\[0\]\.linspace.*\[start, stop"),
+    ({"axes": [{"param": "set.F", "values": [1], "valus": [2]}]}, r"valus.*did you mean"),
+    ({"base": {}, "axes": [{"param": "pressure_oscillation.frequency_hz", "values": [1]}]},
+     r"needs base\.pressure_oscillation"),
+    ({"maps": [{"metric": "brake_aways", "x": "set.mu_static"}]}, r"did you mean 'break_aways'"),
+    ({"base": {"tint": "exakt"}}, r"base\.tint: unknown tint 'exakt'"),
+])
+def test_spec_refuses_bad_keys_with_path_and_nearest(change: dict[str, Any], message: str
+                                                     ) -> None:
+    doc = {**SPEC, **change}
+    if "modle" in change:
+        doc.pop("model")
+    with pytest.raises(ConfigError, match=message):
+        parse_spec(doc)
+
+
+# ------------------------------------------------------------------------ sweeps --------------
+
+def test_failed_point_is_a_row_not_a_crash(tmp_path: Path) -> None:
+    doc = {"model": "fourdof", "base": {"t_end": 0.3, "dt": 1e-3},
+           "axes": [{"param": "dt", "values": [1e-3, 0.0]}]}
+    rep = run_sweep(parse_spec(doc), tmp_path, PoolBackend(1), progress=False)
+    assert (rep.ran, rep.failed) == (2, 1)
+    rows = pq.read_table(tmp_path / TABLE).to_pylist()
+    assert rows[0]["status"] == "ok" and rows[0]["error"] is None
+    assert rows[1]["status"] == "invalid" and "dt" in rows[1]["error"]
+    assert rows[1]["m.lockup"] != rows[1]["m.lockup"]  # NaN metrics
+    # a rerun keeps the failed row (it is in the table) unless asked to retry it
+    again = run_sweep(parse_spec(doc), tmp_path, PoolBackend(1), progress=False)
+    assert (again.present, again.ran) == (2, 0)
+    retry = run_sweep(parse_spec(doc), tmp_path, PoolBackend(1), progress=False,
+                      retry_failed=True)
+    assert (retry.present, retry.ran, retry.failed) == (1, 1, 1)
+
+
+def test_other_spec_in_out_dir_is_refused(tmp_path: Path) -> None:
+    axis: dict[str, Any] = {"param": "set.mu_static", "values": [0.13]}
+    doc = {"model": "fourdof", "base": {"t_end": 0.2, "dt": 1e-3}, "axes": [axis]}
+    run_sweep(parse_spec(doc), tmp_path, PoolBackend(1), progress=False)
+    axis["values"] = [0.14]
+    with pytest.raises(ConfigError, match="not in this spec"):
+        run_sweep(parse_spec(doc), tmp_path, PoolBackend(1), progress=False)
+
+
+def test_cli_command_and_maps(spec_file: Path, reference: list[dict[str, Any]], tmp_path: Path,
+                              capsys: pytest.CaptureFixture[str]) -> None:
+    import argparse
+
+    from clutch_rig.commands import atlas as cmd
+
+    parser = argparse.ArgumentParser(prog="clutch-rig")
+    cmd.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["atlas", str(spec_file), "--out", str(tmp_path), "--workers", "2",
+                              "--quiet"])
+    assert args.func(args) == 0
+    printed = capsys.readouterr().out
+    assert "9 point(s): 0 already in the table, 9 run now" in printed
+    _same(comparable(pq.read_table(tmp_path / TABLE)), reference)
+    index = (tmp_path / "maps" / "index.md").read_text()
+    pngs = sorted((tmp_path / "maps").glob("*.png"))
+    assert len(pngs) == 2
+    for p in pngs:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.name in index
+    # --maps overrides the spec's maps; --maps-only runs nothing
+    args = parser.parse_args(["atlas", str(spec_file), "--out", str(tmp_path), "--maps-only",
+                              "--maps", "min_holding_margin:set.mu_static"])
+    assert args.func(args) == 0
+    assert "min_holding_margin" in (tmp_path / "maps" / "index.md").read_text()
+    with pytest.raises(ConfigError, match="not an axis"):
+        cmd.parse_map_arg("break_aways:set.F", load_spec(spec_file))
+
+
+@pytest.fixture()
+def dask_cluster(tmp_path: Path) -> Iterator[tuple[str, list[subprocess.Popen[bytes]]]]:
+    """A scheduler and two single-threaded workers, each its own process (the dask CLI), on
+    random free localhost ports; yields (address, [worker processes])."""
+    sched_file = tmp_path / "scheduler.json"
+    env = _env()
+    log = open(tmp_path / "dask.log", "wb")
+    procs: list[subprocess.Popen[bytes]] = []
+    try:
+        procs.append(subprocess.Popen(
+            [str(VENV_BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
+             "--no-dashboard", "--scheduler-file", str(sched_file)],
+            env=env, stdout=log, stderr=log))
+        _wait(lambda: sched_file.exists() and sched_file.stat().st_size > 0, TIMEOUT,
+              "the scheduler file")
+        address = json.loads(sched_file.read_text())["address"]
+        workers = [subprocess.Popen(
+            [str(VENV_BIN / "dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
+             "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"],
+            env=env, stdout=log, stderr=log) for _ in range(2)]
+        procs += workers
+        from distributed import Client
+
+        with Client(address, timeout="60s") as c:
+            c.wait_for_workers(2, timeout=TIMEOUT)
+        yield address, workers
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        log.close()
+
+
+def test_dask_cluster_gives_the_pool_table(spec_file: Path, reference: list[dict[str, Any]],
+                                           dask_cluster: Any, tmp_path: Path) -> None:
+    address, _workers = dask_cluster
+    backend = DaskBackend(address)
+    try:
+        rep = run_sweep(load_spec(spec_file), tmp_path / "out", backend, progress=False)
+    finally:
+        backend.close()
+    assert (rep.ran, rep.failed) == (9, 0)
+    _same(comparable(pq.read_table(tmp_path / "out" / TABLE)), reference)
+
+
+def test_killing_a_dask_worker_mid_sweep(spec_file: Path, reference: list[dict[str, Any]],
+                                         dask_cluster: Any, tmp_path: Path) -> None:
+    address, workers = dask_cluster
+    out = tmp_path / "out"
+    backend = DaskBackend(address)
+    result: dict[str, Any] = {}
+
+    def sweep() -> None:
+        try:
+            result["report"] = run_sweep(load_spec(spec_file), out, backend, progress=False)
+        except BaseException as exc:  # pragma: no cover - reported by the assertion below
+            result["error"] = exc
+
+    th = threading.Thread(target=sweep)
+    th.start()
+    try:
+        _wait(lambda: _parts(out) >= 2 or not th.is_alive(), TIMEOUT, "two finished points")
+        done_at_kill = _parts(out)
+        workers[0].send_signal(signal.SIGKILL)
+        workers[0].wait(timeout=30)
+        th.join(TIMEOUT)
+        assert not th.is_alive(), "the sweep did not finish after a worker was killed"
+    finally:
+        backend.close()
+    assert "error" not in result, result.get("error")
+    assert done_at_kill < 9, "the sweep finished before the worker could be killed"
+    assert (result["report"].ran, result["report"].failed) == (9, 0)
+    _same(comparable(pq.read_table(out / TABLE)), reference)
+
+
+def test_killed_sweep_resumes_only_missing_points(spec_file: Path,
+                                                  reference: list[dict[str, Any]],
+                                                  tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "clutch_rig.commands.atlas", str(spec_file), "--out", str(out),
+         "--workers", "1", "--quiet", "--maps", "none"],
+        env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        _wait(lambda: _parts(out) >= 3 or proc.poll() is not None, TIMEOUT,
+              "three finished points")
+        assert proc.poll() is None, proc.communicate()
+        os.killpg(proc.pid, signal.SIGKILL)  # the sweep, its forkserver and its pool worker
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    done = _parts(out)
+    assert 3 <= done < 9 and not (out / TABLE).exists()
+    rep = run_sweep(load_spec(spec_file), out, PoolBackend(2), progress=False)
+    assert (rep.present, rep.ran) == (done, 9 - done)
+    _same(comparable(pq.read_table(out / TABLE)), reference)
