@@ -10,12 +10,13 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={PACKAGE: ["configs/*.yaml", "params/*.yaml", "layouts/*.json"]},
+    package_data={PACKAGE: ["configs/*.yaml", "params/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
         (f"share/{PACKAGE}/params", glob("params/*.yaml")),
+        (f"share/{PACKAGE}/layouts", glob("layouts/*.json")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
@@ -30,6 +31,7 @@ setup(
             "shift_controller = clutch_rig.nodes.shift_controller:main",
             "record = clutch_rig.nodes.record:main",
             "replay = clutch_rig.nodes.replay:main",
+            "live = clutch_rig.nodes.live:main",
         ],
     },
 )

@@ -1,0 +1,199 @@
+"""The live view in a real browser, during a demo run.
+
+Real parts only: the installed ``sim`` (paused, then one 2.5 s 2-3 upshift in real time),
+``shift_controller`` and ``live`` on a private localhost-only ROS domain; headless Debian
+Chromium loads a page (served over HTTP on localhost) that uses the Foxglove WebSocket protocol
+client from npm (@foxglove/ws-protocol) and a ROS 2 CDR decoder from npm
+(@foxglove/rosmsg2-serialization with @foxglove/rosmsg for the schema text), connects to the live
+server, subscribes to the state, friction and diagnostics topics and decodes them in the page.
+
+1. Before the controller runs, the page advertises a topic it may not publish (refused), sends a
+   malformed message on the apply-pressure channel (dropped) and one well-formed apply-pressure
+   command: with no other command source on the domain, the sim's own counters (its
+   RigDiagnostics, decoded in the page) must go from 0 accepted to exactly 1 accepted, 0 rejected.
+2. Then the controller starts and the shift runs; the page must see the phase sequence
+   2nd -> torque -> inertia -> 3rd (PowertrainState.PHASE_* = 0, 1, 2, 3) in messages whose values
+   are all finite, and draw them; the test saves a screenshot of that plot.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.live.browser import (
+    WEB,
+    build_page,
+    chromium,
+    http_server,
+    require_browser_tools,
+)
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+REPO = Path(__file__).resolve().parents[2]
+LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
+PEERS = Path(__file__).parent / "peers"
+NS = "/clutch_rig"
+REMAP = ("--ros-args", "-r", f"__ns:={NS}")
+DURATION = 2.5  # simulated seconds of the demo run (scripts/lib/demo.py default)
+PUBLISH_RATE = 1000.0  # Hz: the sim's default publish_rate (nodes/sim.py)
+# the page must decode at least a tenth of the run's states (2500 at 1 kHz): the state topic is
+# best effort, and a loaded machine may drop some, but not most
+MIN_STATES = int(DURATION * PUBLISH_RATE / 10)
+PHASES = [0, 1, 2, 3]  # clutch_msgs/PowertrainState: PHASE_SECOND_GEAR .. PHASE_THIRD_GEAR
+TIMEOUT = 180.0  # s for each wait: generous, the machine is shared and may be loaded
+OUT = REPO / "out" / "live"
+
+
+class Lines:
+    """Lines of a process's stream, collected by a thread."""
+
+    def __init__(self, stream: Any) -> None:
+        self.lines: list[str] = []
+        self.queue: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._pump, args=(stream,), daemon=True).start()
+
+    def _pump(self, stream: Any) -> None:
+        for line in stream:
+            self.lines.append(line)
+            self.queue.put(line)
+
+    def text(self) -> str:
+        return "".join(self.lines)
+
+    def wait_for(self, text: str, timeout: float, proc: subprocess.Popen[str] | None = None,
+                 context: str = "") -> str:
+        """The first line containing ``text``; fails on the timeout or when ``proc`` ends."""
+        deadline = time.monotonic() + timeout
+        for line in list(self.lines):
+            if text in line:
+                return line
+        while True:
+            try:
+                line = self.queue.get(timeout=0.2)
+            except queue.Empty:
+                ended = proc is not None and proc.poll() is not None
+                if ended or time.monotonic() > deadline:
+                    why = f"exit {proc.returncode}" if ended and proc else "timed out"
+                    raise AssertionError(f"{why} waiting for {text!r}:\n{self.text()[-4000:]}"
+                                         f"\n{context}") from None
+                continue
+            if text in line:
+                return line
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _png_colour_counts(path: Path) -> tuple[tuple[int, int], int, int]:
+    from PIL import Image
+
+    with Image.open(path) as img:
+        assert img.format == "PNG"
+        rgb = img.convert("RGB")
+        colours = rgb.getcolors(maxcolors=1 << 20) or []
+        size = rgb.size
+
+    def near(c: tuple[int, int, int], ref: tuple[int, int, int]) -> bool:
+        return all(abs(a - b) <= 40 for a, b in zip(c, ref, strict=True))
+
+    red = sum(n for n, c in colours if near(c, (0xD6, 0x27, 0x28)))  # the page's C1 slip line
+    blue = sum(n for n, c in colours if near(c, (0x1F, 0x77, 0xB4)))  # its turbine line
+    return size, red, blue
+
+
+def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path) -> None:
+    require_browser_tools()
+    site = build_page(tmp_path / "site")
+
+    sim = spawn(LIB / "sim", *REMAP, "-p", "auto_start:=false", "-p", f"duration:={DURATION}",
+                "-p", "exit_on_finish:=true")
+    live = spawn(LIB / "live", "--port", "0", *REMAP)
+    live_log = Lines(live.stderr)
+    line = live_log.wait_for("serving ws://", TIMEOUT, live)
+    ws_url = line.split("serving ", 1)[1].split()[0]
+    assert ws_url.startswith("ws://127.0.0.1:"), line
+
+    shot = tmp_path / "live_plot.png"
+    with http_server(site) as base, chromium(tmp_path / "profile") as cdp:
+        page_url = (f"{base}/index.html?ws={ws_url}&ns={NS}&until={DURATION - 0.05}"
+                    "&pressure=0.0")
+        driver = subprocess.Popen(
+            ["node", str(WEB / "drive.mjs"), cdp, page_url, str(shot), str(3 * TIMEOUT)],
+            cwd=WEB, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            out = Lines(driver.stdout)
+            # 1. client publish while nothing else commands the sim
+            out.wait_for('"stage":"command_accepted"', TIMEOUT, driver, live_log.text())
+            spawn(LIB / "shift_controller", *REMAP)
+            # 2. the shift, once the sim sees both readers of its state (live and controller)
+            cpu0, t0 = _cpu_seconds(live.pid), time.monotonic()
+            starter = spawn(python, PEERS / "start_shift.py", NS, "2", str(TIMEOUT))
+            assert starter.wait(timeout=TIMEOUT + 30) == 0, starter.stderr.read()
+            assert sim.wait(timeout=TIMEOUT) == 0, sim.stderr.read()[-3000:]
+            cpu1, t1 = _cpu_seconds(live.pid), time.monotonic()
+            assert driver.wait(timeout=TIMEOUT) == 0, out.text()[-4000:] + driver.stderr.read()
+        finally:
+            if driver.poll() is None:
+                driver.kill()
+                driver.wait()
+    final = [json.loads(ln) for ln in out.lines if ln.startswith('{"result"')]
+    assert final, out.text()[-4000:]
+    result = final[-1]["result"]
+
+    # the same schemas and encodings as the rig's bags
+    assert result["schemas"][f"{NS}/state"] == {
+        "name": "clutch_msgs/msg/PowertrainState", "encoding": "ros2msg",
+        "messageEncoding": "cdr"}
+    assert "clientPublish" in result["serverCapabilities"]
+    state = result["state"]
+    assert state["count"] >= MIN_STATES, state
+    assert state["nonFinite"] == 0 and state["finite"] == state["count"], state
+    # 2nd -> torque -> inertia -> 3rd: each phase first appears in that order, the run starts in
+    # 2nd and ends in 3rd (as tests/ros/test_rig.py judges the sim's own stream: a controller
+    # stalled by a loaded machine may make a phase boundary flicker, not reorder the phases)
+    phases = state["phases"]
+    assert phases[0] == PHASES[0] and phases[-1] == PHASES[-1], state
+    assert [p for i, p in enumerate(phases) if p not in phases[:i]] == PHASES, state
+    assert state["lastSimTime"] >= DURATION - 0.05, state
+    assert result["friction"]["c1Found"] >= MIN_STATES, result["friction"]
+
+    # the page's command reached the sim's gate and was accepted; the malformed one never did
+    cmd = result["command"]
+    assert (cmd["baselineAccepted"], cmd["baselineRejected"]) == (0, 0), cmd
+    assert (cmd["acceptedAfter"], cmd["rejectedAfter"]) == (1, 0), cmd
+    log = live_log.text()
+    assert "refused client" in log and f"advertisement of '{NS}/state'" in log, log
+    assert f"may publish {NS}/cmd/apply_pressure" in log, log
+    assert "dropped a malformed cdr message" in log, log
+
+    # the live node is still up after the bad input; it stops cleanly
+    assert live.poll() is None, log
+    live.send_signal(signal.SIGINT)
+    assert live.wait(timeout=30) == 0, live_log.text()[-3000:]
+
+    size, red, blue = _png_colour_counts(shot)
+    assert size == (980, 540)
+    assert red > 200 and blue > 200, (red, blue)  # both plot lines were drawn
+    OUT.mkdir(parents=True, exist_ok=True)
+    shutil.copy(shot, OUT / "live_plot.png")
+    cpu = 100.0 * (cpu1 - cpu0) / (t1 - t0)
+    (OUT / "live_cpu.txt").write_text(
+        f"live node CPU {cpu:.1f} % of one core over {t1 - t0:.1f} s wall (the shift, one "
+        f"browser client on state, friction, diagnostics); {state['count']} states decoded\n")
+    print(f"\nlive node CPU {cpu:.1f} % over {t1 - t0:.1f} s; screenshot {OUT / 'live_plot.png'}",
+          file=sys.stderr)
