@@ -7,10 +7,12 @@ client from npm (@foxglove/ws-protocol) and a ROS 2 CDR decoder from npm
 (@foxglove/rosmsg2-serialization with @foxglove/rosmsg for the schema text), connects to the live
 server, subscribes to the state, friction and diagnostics topics and decodes them in the page.
 
-1. Before the controller runs, the page advertises a topic it may not publish (refused), sends a
-   malformed message on the apply-pressure channel (dropped) and one well-formed apply-pressure
-   command: with no other command source on the domain, the sim's own counters (its
-   RigDiagnostics, decoded in the page) must go from 0 accepted to exactly 1 accepted, 0 rejected.
+1. Before the controller runs, the page advertises a topic it may not publish (refused), and on
+   the apply-pressure topic, once as CDR and once as JSON, sends a malformed message (dropped by
+   live with a log line) and a well-formed command (0 Pa for C1: accepted by the gate, and no
+   change to the shift, whose C1 is open in 2nd gear): with no other command source on the
+   domain, the sim's own counters (its RigDiagnostics, decoded in the page) must go from 0
+   accepted to exactly 2 accepted, 0 rejected.
 2. Then the controller starts and the shift runs; the page must see the phase sequence
    2nd -> torque -> inertia -> 3rd (PowertrainState.PHASE_* = 0, 1, 2, 3) in messages whose values
    are all finite, and draw them; the test saves a screenshot of that plot.
@@ -175,11 +177,14 @@ def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path)
     # the page's command reached the sim's gate and was accepted; the malformed one never did
     cmd = result["command"]
     assert (cmd["baselineAccepted"], cmd["baselineRejected"]) == (0, 0), cmd
-    assert (cmd["acceptedAfter"], cmd["rejectedAfter"]) == (1, 0), cmd
+    assert (cmd["acceptedAfter"], cmd["rejectedAfter"]) == (2, 0), cmd  # one CDR, one JSON
     log = live_log.text()
     assert "refused client" in log and f"advertisement of '{NS}/state'" in log, log
     assert f"may publish {NS}/cmd/apply_pressure" in log, log
+    assert f"may publish {NS}/cmd/apply_pressure [clutch_msgs/msg/ApplyPressureCommand] as json" \
+        in log, log
     assert "dropped a malformed cdr message" in log, log
+    assert "dropped a malformed json message" in log, log
 
     # the live node is still up after the bad input; it stops cleanly
     assert live.poll() is None, log

@@ -39,7 +39,7 @@ const result = {
   friction: { count: 0, c1Found: 0 },
   diagnostics: { count: 0, last: null },
   command: { baselineAccepted: null, baselineRejected: null, acceptedAfter: null,
-             rejectedAfter: null, pressure, sentAt: null },
+             rejectedAfter: null, pressure, sentAt: null, diagnosticsSince: 0 },
   refusedAdvertisement: null,
   plotPoints: 0,
 };
@@ -119,6 +119,7 @@ setInterval(draw, 100);
 const readers = new Map(); // subscription id -> {topic, reader}
 const channels = new Map(); // topic -> advertised channel
 let commandChannel = null;
+const COMMANDS_SENT = 2; // well-formed ones: one as CDR, one as JSON
 let turbineIndex = -1;
 
 // foxglove-sdk servers speak the same protocol under the name "foxglove.sdk.v1"; the client
@@ -212,17 +213,21 @@ function onDiagnostics(msg) {
     c.baselineAccepted = d.last.accepted;
     c.baselineRejected = d.last.rejected;
     maybeSendCommand();
-  } else if (c.sentAt !== null && c.acceptedAfter === null &&
-             (d.last.accepted !== c.baselineAccepted || d.last.rejected !== c.baselineRejected)) {
-    c.acceptedAfter = d.last.accepted;
-    c.rejectedAfter = d.last.rejected;
-    result.stage = "command_accepted";
+  } else if (c.sentAt !== null && c.acceptedAfter === null) {
+    // settled: both commands counted, or something rejected, or 2 s (20 diagnostics) passed
+    c.diagnosticsSince += 1;
+    if (d.last.accepted - c.baselineAccepted >= COMMANDS_SENT ||
+        d.last.rejected !== c.baselineRejected || c.diagnosticsSince >= 20) {
+      c.acceptedAfter = d.last.accepted;
+      c.rejectedAfter = d.last.rejected;
+      result.stage = "command_accepted";
+    }
   }
 }
 
 // Once the command topic's schema is known and a baseline of the sim's counters is in: advertise
-// a topic the server must refuse, send a malformed message on the command channel, then one
-// well-formed apply-pressure command.
+// a topic the server must refuse, then on the apply-pressure topic, as CDR and as JSON, one
+// malformed message and one well-formed command each.
 function maybeSendCommand() {
   const ch = channels.get(TOPIC.command);
   if (commandChannel !== null || !ch || result.command.baselineAccepted === null) return;
@@ -246,6 +251,16 @@ function maybeSendCommand() {
     pressure,
   });
   client.sendMessage(commandChannel, bytes);
+  // the same command as JSON (the server also offers the json encoding): one malformed, one good
+  const jsonChannel = client.advertise({ topic: TOPIC.command, encoding: "json",
+                                         schemaName: ch.schemaName });
+  const text = new TextEncoder();
+  client.sendMessage(jsonChannel, text.encode("{\"element\": \"C1\", \"pressure\": "));
+  client.sendMessage(jsonChannel, text.encode(JSON.stringify({
+    header: { stamp: { sec: Math.floor(now / 1000), nanosec: (now % 1000) * 1e6 } },
+    element: "C1",
+    pressure,
+  })));
   result.command.sentAt = now;
   result.stage = "command_sent";
 }

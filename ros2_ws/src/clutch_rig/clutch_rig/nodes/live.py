@@ -144,9 +144,37 @@ def _request_qos(offers: list[QoSProfile], depth: int) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
-def set_fields(msg: Any, values: Mapping[str, Any], where: str = "") -> None:
-    """Fill a ROS message from a JSON object (nested objects for nested messages); unknown
-    fields and wrongly typed values raise ValueError."""
+_INT_BITS = {"byte": (8, False), "octet": (8, False), "char": (8, False),
+             "int8": (8, True), "uint8": (8, False), "int16": (16, True), "uint16": (16, False),
+             "int32": (32, True), "uint32": (32, False), "int64": (64, True),
+             "uint64": (64, False)}
+
+
+def _primitive(ros_type: str, value: Any, where: str) -> Any:
+    """A JSON value checked (and converted) for a primitive ROS field type; ValueError if not."""
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if ros_type in ("float", "double"):
+        if number:
+            return float(value)
+    elif ros_type in _INT_BITS:
+        bits, signed = _INT_BITS[ros_type]
+        lo, hi = (-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if signed else (0, (1 << bits) - 1)
+        if number and isinstance(value, int) and lo <= value <= hi:
+            return value
+    elif ros_type == "boolean":
+        if isinstance(value, bool):
+            return value
+    elif ros_type.startswith(("string", "wstring")):
+        if isinstance(value, str):
+            return value
+    else:
+        raise ValueError(f"field {where}: {ros_type} fields cannot be set from JSON")
+    raise ValueError(f"field {where}: {value!r} is not a {ros_type}")
+
+
+def set_fields(msg: Any, values: Any, where: str = "") -> None:
+    """Fill a ROS message from a JSON object (nested objects for nested messages). Unknown
+    fields, values of the wrong type or range, and array fields raise ValueError."""
     if not isinstance(values, Mapping):
         raise ValueError(f"{where or 'message'}: expected a JSON object")
     fields = msg.get_fields_and_field_types()
@@ -156,13 +184,8 @@ def set_fields(msg: Any, values: Mapping[str, Any], where: str = "") -> None:
         current = getattr(msg, key)
         if hasattr(current, "get_fields_and_field_types"):
             set_fields(current, value, f"{where}{key}.")
-            continue
-        if isinstance(current, float) and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        try:
-            setattr(msg, key, value)
-        except (AssertionError, TypeError, ValueError) as exc:
-            raise ValueError(f"field {where}{key}: {value!r} not accepted ({exc})") from None
+        else:
+            setattr(msg, key, _primitive(fields[key], value, f"{where}{key}"))
 
 
 @dataclass
@@ -247,7 +270,11 @@ class _Listener(ServerListener):
                     f"{route.topic} ({len(data)} bytes; {route.bad} so far): "
                     f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
             return
-        route.publisher.publish(msg)
+        try:
+            route.publisher.publish(msg)
+        except Exception as exc:  # e.g. the context is shutting down: say so, carry on
+            self.node.get_logger().warning(f"could not republish on {route.topic}: {exc}")
+            return
         self.node.forwarded += 1
 
 

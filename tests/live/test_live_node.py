@@ -1,0 +1,70 @@
+"""The ``live`` node without a browser: bad configuration is refused, a taken port is a clear
+error, its parameters are read-only, and the JSON command decoding checks every field."""
+
+from __future__ import annotations
+
+import json
+import socket
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+REPO = Path(__file__).resolve().parents[2]
+LIVE = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig" / "live"
+PEERS = Path(__file__).parent / "peers"
+REMAP = ("--ros-args", "-r", "__ns:=/clutch_rig")
+TIMEOUT = 120.0
+
+
+@pytest.mark.parametrize("args, reason", [
+    (("--port", "70000"), "port must be in 0..65535"),
+    (("--ros-args", "-p", "poll_period:=0.0"), "poll_period must be in (0, 10] s"),
+    (("--ros-args", "-p", "max_rate:=-1.0"), "max_rate must be >= 0 Hz"),
+])
+def test_bad_configuration_is_refused(spawn, args, reason) -> None:
+    proc = spawn(LIVE, "--port", "0", *args)
+    _out, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 2, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("[live] error:")]
+    assert len(lines) == 1 and reason in lines[0], err
+
+
+def test_taken_port_is_a_clear_error(spawn) -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        proc = spawn(LIVE, "--port", str(port), *REMAP)
+        _out, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 2, err
+    assert f"[live] error: cannot serve on 127.0.0.1:{port}" in err, err
+
+
+def test_parameters_are_described_and_read_only(spawn, python) -> None:
+    live = spawn(LIVE, "--port", "0", *REMAP)
+    names = ["host", "port", "poll_period", "discovery_period", "depth", "max_rate", "topics"]
+    probe = spawn(python, PEERS / "param_probe.py", "/clutch_rig/live", str(TIMEOUT), *names)
+    out, err = probe.communicate(timeout=3 * TIMEOUT)
+    assert probe.returncode == 0, err
+    doc = json.loads(out)
+    assert [d["name"] for d in doc["descriptors"]] == names
+    assert all(d["read_only"] and d["description"] for d in doc["descriptors"]), doc
+    assert not doc["set_port"]["successful"] and "read-only" in doc["set_port"]["reason"], doc
+    assert live.poll() is None
+
+
+def test_json_commands_are_checked_field_by_field() -> None:
+    from clutch_msgs.msg import ApplyPressureCommand
+
+    from clutch_rig.nodes.live import set_fields
+
+    msg = ApplyPressureCommand()
+    set_fields(msg, {"element": "C1", "pressure": 5, "header": {"stamp": {"sec": 3}}})
+    assert (msg.element, msg.pressure, msg.header.stamp.sec) == ("C1", 5.0, 3)
+    for bad in ({"pressure": "high"}, {"pressure": True}, {"elemnt": "C1"}, {"header": 7},
+                [1, 2], {"element": 3}, {"header": {"stamp": {"sec": -1.5}}},
+                {"header": {"stamp": {"nanosec": -1}}}, {"header": {"stamp": {"sec": 2**31}}}):
+        with pytest.raises(ValueError):
+            set_fields(ApplyPressureCommand(), bad)  # type: ignore[arg-type]
