@@ -31,6 +31,22 @@ LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
 RECORDER_READY = ("rig topics matched", "first message on /clutch_rig/cmd/apply_pressure")
 
 
+def free_domain_id() -> int:
+    """A random ROS_DOMAIN_ID no process on this host uses yet (Fast DDS's first participant of
+    a domain binds UDP port 7410 + 250 * domain): a shared domain would mix two rigs."""
+    import socket
+
+    for _ in range(200):
+        domain = random.randint(1, 232)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            try:
+                sock.bind(("0.0.0.0", 7410 + 250 * domain))
+            except OSError:
+                continue
+        return domain
+    raise SystemExit("[demo] error: no free ROS domain id found")
+
+
 def say(text: str) -> None:
     print(f"[demo] {text}", file=sys.stderr, flush=True)
 
@@ -97,7 +113,7 @@ def main() -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     bag = out / "rig.mcap"
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 100)),
+    env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
 
     say(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only); starting recorder, sim and "

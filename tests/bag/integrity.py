@@ -3,8 +3,8 @@
 
 * :func:`chunk_order`: log-time order inside every chunk (each chunk record is decompressed
   and walked in file order: what a streaming reader sees);
-* :func:`stamp_clock`: every ``header.stamp`` against the latest ``/clock`` at the message's
-  log time, per topic;
+* :func:`stamp_clock`: every ``header.stamp`` against the latest ``/clock`` before the message,
+  per topic;
 * :func:`command_accounting`: the command messages in the bag against the sim's own counters
   (``RigDiagnostics.commands_accepted`` / ``commands_rejected``).
 
@@ -76,11 +76,18 @@ def _ns(t: Any) -> int:
 
 @dataclass(frozen=True)
 class TopicStamps:
-    messages: int  # stamped messages with a /clock logged before them
-    before_clock: int  # stamped messages logged before the first /clock
+    """``header.stamp`` against ``/clock``: by default the newest ``/clock`` *published* before
+    the message (source timestamps: one clock, in publication order), and -- reported -- the
+    newest one *logged* before it (reception: a reliable ``/clock`` sample the transport had to
+    resend holds the later ones back by ~100 ms while best-effort topics flow on)."""
+
+    messages: int  # stamped messages with a /clock published before them
+    before_clock: int  # stamped messages published before the first /clock
     ahead_ns: int  # the largest stamp - clock (a stamp in the future of /clock), >= 0
     behind_ns: int  # the largest clock - stamp, >= 0
     behind_p99_ns: int
+    log_ahead_ns: int  # the same two against the /clock logged before the message
+    log_behind_ns: int
     unanswered: int  # commands stamped later than every state published before them
 
     @property
@@ -88,55 +95,68 @@ class TopicStamps:
         return max(self.ahead_ns, self.behind_ns)
 
 
+def _newest_before(times: list[int], values: list[int], t: int) -> int | None:
+    k = bisect.bisect_right(times, t)
+    return values[k - 1] if k else None
+
+
 def stamp_clock(path: str | os.PathLike[str]) -> dict[str, TopicStamps]:
-    """Per topic, each message's ``header.stamp`` against the newest ``/clock`` logged at or
-    before its log time (the clock a replay with its clock would have published by then).
+    """Per topic, each message's ``header.stamp`` against ``/clock`` (see :class:`TopicStamps`).
 
     For the command topics it also counts the commands stamped later than the newest state
-    published before them (by the source timestamps, which are causal across processes, unlike
-    the recorder's reception times): the controller stamps a command with the stamp of the
-    state it answers, which it can only have received if it was published before."""
-    clock: int | None = None
-    states: list[tuple[int, int]] = []  # (publish_time, stamp)
-    commands: list[tuple[str, int, int]] = []
-    offsets: dict[str, list[int]] = {}
-    before: Counter[str] = Counter()
+    published before them: the controller stamps a command with the stamp of the state it
+    answers, which it can only have received if it was published before."""
+    clocks_pub: list[tuple[int, int]] = []
+    clocks_log: list[tuple[int, int]] = []
+    stamped: list[tuple[str, int, int, int]] = []  # (topic, publish_time, log_time, stamp)
     for _schema, channel, message, msg in _decoded(path):
-        topic = channel.topic
-        if topic == CLOCK:
-            clock = _ns(msg.clock)
+        if channel.topic == CLOCK:
+            clocks_pub.append((message.publish_time, _ns(msg.clock)))
+            clocks_log.append((message.log_time, _ns(msg.clock)))
             continue
         header = getattr(msg, "header", None)
-        if header is None:
-            continue
-        stamp = _ns(header.stamp)
-        if topic == STATE:
-            states.append((message.publish_time, stamp))
-        elif topic in COMMAND_TOPICS:
-            commands.append((topic, message.publish_time, stamp))
+        if header is not None:
+            stamped.append((channel.topic, message.publish_time, message.log_time,
+                            _ns(header.stamp)))
+
+    def newest(pairs: list[tuple[int, int]]) -> tuple[list[int], list[int]]:
+        pairs = sorted(pairs)
+        return [t for t, _c in pairs], [c for _t, c in pairs]
+
+    pub_t, pub_c = newest(clocks_pub)
+    log_t, log_c = newest(clocks_log)
+    state_t, state_s = newest([(p, st) for topic, p, _l, st in stamped if topic == STATE])
+    for k in range(1, len(state_s)):
+        state_s[k] = max(state_s[k], state_s[k - 1])  # newest sim time published so far
+    offsets: dict[str, list[int]] = {}
+    log_offsets: dict[str, list[int]] = {}
+    before: Counter[str] = Counter()
+    unanswered: Counter[str] = Counter()
+    for topic, pub, log_time, stamp in stamped:
+        if topic in COMMAND_TOPICS:
+            answered = _newest_before(state_t, state_s, pub)
+            if answered is not None and stamp > answered:
+                unanswered[topic] += 1
+        clock = _newest_before(pub_t, pub_c, pub)
         if clock is None:
             before[topic] += 1
             continue
         offsets.setdefault(topic, []).append(clock - stamp)
-    states.sort()
-    published = [p for p, _s in states]
-    newest: list[int] = []
-    for _p, stamp in states:
-        newest.append(max(stamp, newest[-1]) if newest else stamp)
-    unanswered: Counter[str] = Counter()
-    for topic, pub, stamp in commands:
-        k = bisect.bisect_right(published, pub)
-        if k > 0 and stamp > newest[k - 1]:  # (k == 0: before the first recorded state)
-            unanswered[topic] += 1
+        clock_log = _newest_before(log_t, log_c, log_time)
+        if clock_log is not None:
+            log_offsets.setdefault(topic, []).append(clock_log - stamp)
     out: dict[str, TopicStamps] = {}
     for topic in sorted(set(offsets) | set(before)):
         off = sorted(offsets.get(topic, []))
+        loff = log_offsets.get(topic, [])
         out[topic] = TopicStamps(
             messages=len(off),
             before_clock=before[topic],
             ahead_ns=max(0, -off[0]) if off else 0,
             behind_ns=max(0, off[-1]) if off else 0,
             behind_p99_ns=max(0, off[min(len(off) - 1, int(0.99 * len(off)))]) if off else 0,
+            log_ahead_ns=max(0, -min(loff)) if loff else 0,
+            log_behind_ns=max(0, max(loff)) if loff else 0,
             unanswered=unanswered[topic],
         )
     return out

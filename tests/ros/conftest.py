@@ -27,12 +27,36 @@ def _require_ros() -> None:
         )
 
 
+def _domain_in_use(domain: int) -> bool:
+    """Whether a DDS participant on this host already uses ``domain``: Fast DDS's first
+    participant of a domain binds the metatraffic unicast port 7410 + 250 * domain (RTPS port
+    mapping, participant 0)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("0.0.0.0", 7410 + 250 * domain))
+        except OSError:
+            return True
+    return False
+
+
+def free_domain_id() -> int:
+    """A random ROS_DOMAIN_ID (1-232, Fast DDS's range) no process on this host uses yet: other
+    test runs share this machine, and a shared domain mixes their rigs."""
+    for _ in range(200):
+        domain = random.randint(1, 232)
+        if not _domain_in_use(domain):
+            return domain
+    raise RuntimeError("no free ROS domain id found")
+
+
 @pytest.fixture
 def ros_domain_env() -> dict[str, str]:
     """Environment for child processes: a fresh ROS_DOMAIN_ID, discovery limited to localhost."""
     _require_ros()
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(random.randint(1, 100))
+    env["ROS_DOMAIN_ID"] = str(free_domain_id())
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
     env["PYTHONUNBUFFERED"] = "1"

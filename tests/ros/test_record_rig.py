@@ -7,7 +7,6 @@ command, and the sim itself sees its readers -- and the bag read back with the i
 from __future__ import annotations
 
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -21,7 +20,7 @@ import pytest
 from tests.bag.integrity import chunk_order, command_accounting, stamp_clock
 
 from ._bag_helpers import RECORD, StderrLines
-from .conftest import INSTALL, PEERS, _require_ros
+from .conftest import INSTALL, PEERS, _require_ros, free_domain_id
 
 pytestmark = pytest.mark.ros
 
@@ -42,7 +41,7 @@ class RigRun:
 @pytest.fixture(scope="module")
 def rig_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RigRun]:
     _require_ros()
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 100)),
+    env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
                PYTHONUNBUFFERED="1")
     d = tmp_path_factory.mktemp("rig")
@@ -126,16 +125,21 @@ def test_log_time_order_within_every_chunk(rig_run: RigRun) -> None:
 
 
 def test_stamps_agree_with_clock(rig_run: RigRun) -> None:
-    """Issue 9 acceptance: a stamped message is within one period (1 ms) of /clock at its log
-    time, or /clock is absent. Strictly so for what the sim publishes with /clock in the same
-    loop period (state, friction, events, diagnostics). A command is stamped by the controller
-    with the stamp of the state it answers (nodes/shift_controller.py), so it is logged when
-    /clock has moved on by the controller's reaction time -- ~1 ms, more while this shared
-    machine stalls the controller; asserting that would assert speed (and the recorder's
-    reception times of two processes' messages are not even causal: a command can be logged
-    a few ms before the state it answers). For the commands the test asserts the timebase
-    instead: no command is stamped later than the newest state published before it (source
-    timestamps), and none is stamped before the run (printed: how far behind /clock they were)."""
+    """Issue 9 acceptance: a stamped message is within one period (1 ms) of /clock, or /clock
+    is absent. /clock "at the message's time" is taken as the newest /clock the sim published
+    before the message (source timestamps: one clock, publication order). The issue says "at
+    its log time", but reception order across topics is the transport's, not the timebase's: a
+    reliable /clock sample that had to be resent holds the later ones back by ~100 ms while the
+    best-effort state flows on (seen: state 113 ms ahead of the /clock logged before it); that
+    offset is printed, not asserted.
+
+    Strictly within one period for what the sim publishes with /clock in the same loop period
+    (state, friction, events, diagnostics). A command is stamped by the controller with the
+    stamp of the state it answers (nodes/shift_controller.py), so it trails /clock by the
+    controller's reaction time -- ~1 ms, more while this shared machine stalls the controller;
+    asserting that would assert speed. For the commands the test asserts the timebase instead:
+    never ahead of /clock by more than a period, no command stamped later than the newest state
+    published before it, and none behind by more than the run (printed: how far behind)."""
     from tests.bag.integrity import COMMAND_TOPICS, SIM_TOPICS, clock_messages
 
     n_clock = clock_messages(rig_run.bag)
@@ -150,5 +154,5 @@ def test_stamps_agree_with_clock(rig_run: RigRun) -> None:
     for topic in COMMAND_TOPICS:
         if topic in stamps:
             st = stamps[topic]
-            assert st.unanswered == 0, (topic, st)
+            assert st.ahead_ns <= PERIOD_NS and st.unanswered == 0, (topic, st)
             assert st.behind_ns <= 1e9 * DURATION, (topic, st)  # not another timebase

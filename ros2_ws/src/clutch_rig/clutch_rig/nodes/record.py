@@ -13,7 +13,8 @@ CDR bytes they arrived as, merged across topics into log-time order
 contains.  The subscriptions are polled (every ``--poll-period`` when idle) rather than run by an
 executor, which keeps the recorder's CPU cost per message low; the time stamps come from the
 middleware.  Incompatible QoS or types on any of its subscriptions are logged and counted
-(:mod:`.endpoint_events`); the counts go into the bag's rosbag2 ``custom_data``.
+(:mod:`.endpoint_events`, polled at the discovery period); the counts go into the bag's
+rosbag2 ``custom_data``.
 
 SIGINT / SIGTERM: stop taking new work, drain what the middleware has already received, finalize
 the file (summary, statistics, rosbag2 metadata) and exit 0.  Bad arguments and a file that cannot
@@ -336,7 +337,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     node = rclpy.create_node("clutch_rig_recorder")
-    events = EndpointEvents(node, log)
+    events = EndpointEvents(log)
     failure: dict[str, str | None] = {"error": None}
     streams: list[_Stream] = []
     by_topic: dict[str, _Stream | None] = {}
@@ -448,6 +449,7 @@ def main(argv: list[str] | None = None) -> int:
         while not stop["requested"]:
             now = time.monotonic()
             if now >= next_discovery:
+                events.poll()
                 discover()
                 # until every known topic is matched, look four times as often
                 period = args.discovery_period if check_matched() else args.discovery_period / 4
@@ -467,6 +469,7 @@ def main(argv: list[str] | None = None) -> int:
     except RecorderWriteError as exc:
         failure["error"] = str(exc)
     code = 0
+    events.poll()
     incompatible = events.summary()
     try:
         counts = writer.close(custom_data={

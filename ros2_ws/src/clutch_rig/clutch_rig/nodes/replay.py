@@ -158,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
             wakeup.release()
         return 2
     node = rclpy.create_node("clutch_rig_replay")
-    events = EndpointEvents(node, log)
+    events = EndpointEvents(log)
 
     publishers: dict[str, Any] = {}
     used = {topic for _t, topic, _d in messages}
@@ -185,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         events.watch_publisher(publishers[ch.topic], ch.topic)
         log(f"publishing {ch.topic} [{schema.name}] ({qos.reliability.name.lower()})")
     messages = [m for m in messages if m[1] in publishers]
+    events.start(0.2)
     if not messages:
         print("[replay] error: no topic of the bag can be published here", file=sys.stderr)
         events.close()
