@@ -304,6 +304,11 @@ class LiveNode(Node):
                 "/diagnostics)") if t),
         )
         ns = self.get_namespace()
+        if ns == "/":
+            self.get_logger().warning(
+                "running in the root namespace: serving every topic, and viewers' commands go "
+                "to /cmd/...; the rig runs under /clutch_rig: start live with "
+                "--ros-args -r __ns:=/clutch_rig")
         self._prefix = ns.rstrip("/") + "/"
         self._explicit = frozenset(self._absolute(t) for t in self.options.topics) or None
         self._polled = _Polled()
@@ -334,6 +339,11 @@ class LiveNode(Node):
         self.get_logger().info(
             f"serving {self.url} (namespace {ns}; viewers may publish "
             f"{', '.join(sorted(self._commands))})")
+        layout = shipped_layout()
+        if layout is not None:
+            self.get_logger().info(
+                f"layout: {layout} (in Foxglove: Open connection > Foxglove WebSocket > "
+                f"{self.url}, then Layouts > Import from file)")
 
     # -- names ----------------------------------------------------------------------------------
     def _absolute(self, topic: str) -> str:
@@ -469,6 +479,19 @@ class LiveNode(Node):
 
     def close(self) -> None:
         self.server.stop()
+
+
+def shipped_layout() -> str | None:
+    """The installed Foxglove layout (``share/clutch_rig/layouts/clutch_rig.json``), if any."""
+    from pathlib import Path
+
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        path = Path(get_package_share_directory("clutch_rig")) / "layouts" / "clutch_rig.json"
+    except Exception:  # not installed through colcon (e.g. run from the source tree)
+        return None
+    return str(path) if path.is_file() else None
 
 
 def _never_called(_msg: Any) -> None:  # the subscriptions are polled, never executed
