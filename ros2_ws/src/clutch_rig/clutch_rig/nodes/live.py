@@ -222,7 +222,6 @@ class _Listener(ServerListener):
     def __init__(self, node: LiveNode) -> None:
         self.node = node
         self.routes: dict[tuple[int, int], _Route] = {}
-        self.refused: set[tuple[int, int]] = set()
         self.lock = threading.Lock()
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
@@ -235,8 +234,6 @@ class _Listener(ServerListener):
         try:
             route = self.node.route_for(channel.topic, channel.encoding, channel.schema_name)
         except ValueError as exc:
-            with self.lock:
-                self.refused.add((client.id, channel.id))
             self.node.get_logger().warning(
                 f"refused client {client.id}'s advertisement of {channel.topic!r} "
                 f"({channel.encoding}): {exc}")
@@ -250,7 +247,6 @@ class _Listener(ServerListener):
     def on_client_unadvertise(self, client: Client, client_channel_id: int) -> None:
         with self.lock:
             self.routes.pop((client.id, client_channel_id), None)
-            self.refused.discard((client.id, client_channel_id))
 
     def on_message_data(self, client: Client, client_channel_id: int, data: bytes) -> None:
         key = (client.id, client_channel_id)
@@ -313,7 +309,6 @@ class LiveNode(Node):
         self._explicit = frozenset(self._absolute(t) for t in self.options.topics) or None
         self._polled = _Polled()
         self._served: dict[str, _Served] = {}
-        self._by_channel: dict[int, _Served] = {}
         self._unservable: set[str] = set()
         self._wake = threading.Event()
         self.forwarded = 0  # client messages republished on ROS
@@ -363,8 +358,12 @@ class LiveNode(Node):
         if encoding not in CLIENT_ENCODINGS:
             raise ValueError(f"encoding must be one of {', '.join(CLIENT_ENCODINGS)}")
         type_name, msg_type, publisher = self._commands[target]
-        if schema and normalize_type_name(schema) != normalize_type_name(type_name):
-            raise ValueError(f"{target} takes {type_name}, not {schema}")
+        try:
+            same = not schema or normalize_type_name(schema) == normalize_type_name(type_name)
+        except SchemaError:
+            same = False
+        if not same:
+            raise ValueError(f"{target} takes {type_name}, not {schema!r}")
         return _Route(target, type_name, encoding, publisher, msg_type)
 
     def decode(self, route: _Route, data: bytes) -> Any:
@@ -388,7 +387,6 @@ class LiveNode(Node):
             name=schema_name(type_name), encoding="ros2msg", data=text.encode("utf-8")))
         served = _Served(topic, type_name, _import_type(type_name), channel, qos)
         self._served[topic] = served
-        self._by_channel[channel.id()] = served
 
     def discover(self) -> None:
         """New topics become channels; a channel gets a subscription while it has viewers."""
