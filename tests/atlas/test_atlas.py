@@ -63,7 +63,7 @@ def spec_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def reference(spec_file: Path, tmp_path_factory: pytest.TempPathFactory) -> list[dict[str, Any]]:
     """The uninterrupted pool sweep (2 workers)."""
     out = tmp_path_factory.mktemp("ref")
-    rep = run_sweep(load_spec(spec_file), out, PoolBackend(2), progress=False)
+    rep = _pool_sweep(load_spec(spec_file), out, 2)
     assert (rep.points, rep.present, rep.ran, rep.failed) == (9, 0, 9, 0)
     table = pq.read_table(out / TABLE)
     assert table.column("point").to_pylist() == list(range(9))
@@ -72,6 +72,11 @@ def reference(spec_file: Path, tmp_path_factory: pytest.TempPathFactory) -> list
     # the grid has both sides of the stick-slip boundary
     assert {r["m.stick_slip"] for r in rows} == {0.0, 1.0}
     return rows
+
+
+def _pool_sweep(spec: Any, out: Path, workers: int, **kw: Any) -> Any:
+    with PoolBackend(workers) as backend:
+        return run_sweep(spec, out, backend, progress=False, **kw)
 
 
 def _same(rows: list[dict[str, Any]], reference: list[dict[str, Any]]) -> None:
@@ -159,27 +164,26 @@ def test_spec_refuses_bad_keys_with_path_and_nearest(change: dict[str, Any], mes
 def test_failed_point_is_a_row_not_a_crash(tmp_path: Path) -> None:
     doc = {"model": "fourdof", "base": {"t_end": 0.3, "dt": 1e-3},
            "axes": [{"param": "dt", "values": [1e-3, 0.0]}]}
-    rep = run_sweep(parse_spec(doc), tmp_path, PoolBackend(1), progress=False)
+    rep = _pool_sweep(parse_spec(doc), tmp_path, 1)
     assert (rep.ran, rep.failed) == (2, 1)
     rows = pq.read_table(tmp_path / TABLE).to_pylist()
     assert rows[0]["status"] == "ok" and rows[0]["error"] is None
     assert rows[1]["status"] == "invalid" and "dt" in rows[1]["error"]
     assert rows[1]["m.lockup"] != rows[1]["m.lockup"]  # NaN metrics
     # a rerun keeps the failed row (it is in the table) unless asked to retry it
-    again = run_sweep(parse_spec(doc), tmp_path, PoolBackend(1), progress=False)
+    again = _pool_sweep(parse_spec(doc), tmp_path, 1)
     assert (again.present, again.ran) == (2, 0)
-    retry = run_sweep(parse_spec(doc), tmp_path, PoolBackend(1), progress=False,
-                      retry_failed=True)
+    retry = _pool_sweep(parse_spec(doc), tmp_path, 1, retry_failed=True)
     assert (retry.present, retry.ran, retry.failed) == (1, 1, 1)
 
 
 def test_other_spec_in_out_dir_is_refused(tmp_path: Path) -> None:
     axis: dict[str, Any] = {"param": "set.mu_static", "values": [0.13]}
     doc = {"model": "fourdof", "base": {"t_end": 0.2, "dt": 1e-3}, "axes": [axis]}
-    run_sweep(parse_spec(doc), tmp_path, PoolBackend(1), progress=False)
+    _pool_sweep(parse_spec(doc), tmp_path, 1)
     axis["values"] = [0.14]
     with pytest.raises(ConfigError, match="not in this spec"):
-        run_sweep(parse_spec(doc), tmp_path, PoolBackend(1), progress=False)
+        _pool_sweep(parse_spec(doc), tmp_path, 1)
 
 
 def test_cli_command_and_maps(spec_file: Path, reference: list[dict[str, Any]], tmp_path: Path,
@@ -312,6 +316,6 @@ def test_killed_sweep_resumes_only_missing_points(spec_file: Path,
     assert proc.returncode == -signal.SIGKILL
     done = _parts(out)
     assert 3 <= done < 9 and not (out / TABLE).exists()
-    rep = run_sweep(load_spec(spec_file), out, PoolBackend(2), progress=False)
+    rep = _pool_sweep(load_spec(spec_file), out, 2)
     assert (rep.present, rep.ran) == (done, 9 - done)
     _same(comparable(pq.read_table(out / TABLE)), reference)

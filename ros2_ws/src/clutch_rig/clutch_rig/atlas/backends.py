@@ -18,7 +18,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from .point import PointConfig
-from .runner import failed_row, run_point
+from .runner import failed_row, run_point, warm_up
 
 __all__ = ["Backend", "DaskBackend", "PoolBackend", "default_workers"]
 
@@ -40,7 +40,8 @@ def _init_worker() -> None:
 
 
 class Backend:
-    """``run(points)`` yields ``(point, row)`` as points finish."""
+    """``run(points)`` yields ``(point, row)`` as points finish; ``close()`` (or ``with``)
+    releases the workers."""
 
     description = ""
 
@@ -49,6 +50,12 @@ class Backend:
 
     def close(self) -> None:
         """Release what the backend started (pool, LocalCluster)."""
+
+    def __enter__(self) -> Backend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 class PoolBackend(Backend):
@@ -61,11 +68,23 @@ class PoolBackend(Backend):
             raise ConfigError(f"--workers must be >= 1 (got {self.workers})")
         self.description = f"process pool, {self.workers} worker(s)"
         self._log = log or (lambda s: print(s, file=sys.stderr))
+        self._executor: ProcessPoolExecutor | None = None
 
     def _pool(self) -> ProcessPoolExecutor:
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["clutch_rig.atlas.runner"])
-        return ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker)
+        if self._executor is None:
+            ctx = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload(["clutch_rig.atlas.warm"])
+            self._executor = ProcessPoolExecutor(self.workers, mp_context=ctx,
+                                                 initializer=_init_worker)
+        return self._executor
+
+    def _drop_pool(self) -> None:
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
+
+    def close(self) -> None:
+        self._drop_pool()
 
     def run(self, points: Sequence[PointConfig]) -> Iterator[tuple[PointConfig, dict[str, Any]]]:
         pending = {p.hash: p for p in points}
@@ -103,7 +122,10 @@ class PoolBackend(Backend):
                     if broken:
                         break
             finally:
-                pool.shutdown(wait=True, cancel_futures=True)
+                for f in futs:  # only if the consumer stopped early or the pool broke
+                    f.cancel()
+                if broken:
+                    self._drop_pool()
             if broken:
                 restarts += 1
                 self._log(f"atlas: a pool worker died; restarting the pool "
@@ -138,6 +160,8 @@ class DaskBackend(Backend):
         link = self.client.dashboard_link
         self._log(f"atlas: Dask dashboard: {link}")
         self.dashboard = link
+        # load the compiled kernel on every worker now, not inside the first points
+        self.client.run(warm_up)
 
     def run(self, points: Sequence[PointConfig]) -> Iterator[tuple[PointConfig, dict[str, Any]]]:
         from distributed import as_completed

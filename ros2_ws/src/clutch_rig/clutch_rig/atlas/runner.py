@@ -12,7 +12,7 @@ import math
 import time
 from typing import Any
 
-__all__ = ["STATUSES", "failed_row", "run_point"]
+__all__ = ["STATUSES", "failed_row", "run_point", "warm_up"]
 
 #: ok | diverged (SolverDivergence) | invalid (bad parameter value) | error (anything else) |
 #: crashed (the worker process died while running the point)
@@ -100,3 +100,18 @@ def run_point(config: str) -> dict[str, Any]:
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split())
     return f"{type(exc).__name__}: {text}"[:2000]
+
+
+def warm_up() -> None:
+    """Load (or compile) the engine's compiled kernel and the model files once: a 10 ms 4-DOF
+    run and a 10 ms shift.  The pool's fork server calls this before forking its workers
+    (:mod:`clutch_rig.atlas.warm`), so no worker pays the JIT load on its first point."""
+    from .point import canonical_json
+
+    for model, opts in (("fourdof", {"t_end": 0.01, "dt": 1e-3, "event_tol": 1e-9,
+                                      "tint": "exact", "pressure_oscillation": None}),
+                        ("shift", {"friction": "positive", "damping": True, "ramp_at": None,
+                                   "turbine_oscillation": None, "t_end": 0.01, "dt": 1e-4,
+                                   "event_tol": 1e-6, "tint": "exact",
+                                   "pressure_oscillation": None, "pressure_burst": None})):
+        run_point(canonical_json({"model": model, "options": opts, "set": {}, "metrics": {}}))

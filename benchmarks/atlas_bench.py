@@ -1,0 +1,106 @@
+"""Atlas throughput: 13-DOF 2-3 shifts per minute through the process pool at 1 and 2 workers
+(scaling ratio) and on a Dask LocalCluster of 2 workers (overhead against the pool), same sweep.
+
+Each point is a full atlas run: the shift (dt 1e-4 s, events to 1e-6 s, recorded), every metric,
+one Parquet part file.  Wall times are steady state: each backend's workers first run a short
+warm-up sweep (process start, JIT cache load), then the timed sweep runs on the same workers; the
+Dask cluster's start-up is printed separately.  Issue 12 target once the compiled engine has
+landed: >= 4000 shifts/min on the 2-core machine, 1 -> 2 workers >= 1.8x.
+
+    python benchmarks/atlas_bench.py [--shifts 24] [--t-end 2.5] [--dt 1e-4] [--event-tol 1e-6]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from clutch_rig.atlas.backends import Backend, DaskBackend, PoolBackend
+from clutch_rig.atlas.runner import run_point
+from clutch_rig.atlas.spec import AtlasSpec, parse_spec
+from clutch_rig.atlas.sweep import run_sweep
+
+TARGET_PER_MIN = 4000.0
+TARGET_SCALING = 1.8
+
+
+def bench_spec(shifts: int, t_end: float, dt: float, event_tol: float) -> AtlasSpec:
+    """The nominal shift with the C1 inertia-phase pressure slope varied (+-8 %): every point a
+    different but equally long shift."""
+    return parse_spec({
+        "model": "shift",
+        "base": {"friction": "positive", "t_end": t_end, "dt": dt, "event_tol": event_tol},
+        "axes": [{"param": "set.C1_slope", "linspace": [2.3e5, 2.7e5, shifts]}],
+    })
+
+
+def timed(spec: AtlasSpec, backend: Backend, root: Path, name: str, warm: AtlasSpec) -> float:
+    """Wall time of the sweep on a backend whose workers have already run the ``warm`` sweep
+    (steady state: process start-up and JIT cache loading are not per-point costs)."""
+    run_sweep(warm, root / f"{name}_warm", backend, progress=False)
+    t0 = time.perf_counter()
+    rep = run_sweep(spec, root / name, backend, progress=False)
+    wall = time.perf_counter() - t0
+    if rep.ran != rep.points or rep.failed:
+        import pyarrow.parquet as pq
+
+        errors = {r["error"] for r in pq.read_table(rep.table).to_pylist() if r["error"]}
+        raise SystemExit(f"{name}: {rep.ran}/{rep.points} run, {rep.failed} failed: {errors}")
+    return wall
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--shifts", type=int, default=24)
+    ap.add_argument("--t-end", type=float, default=2.5)
+    ap.add_argument("--dt", type=float, default=1e-4)
+    ap.add_argument("--event-tol", type=float, default=1e-6)
+    ap.add_argument("--no-dask", action="store_true")
+    a = ap.parse_args(argv)
+    spec = bench_spec(a.shifts, a.t_end, a.dt, a.event_tol)
+    # warm caches (YAML, JIT) once in this process so no worker pays a compile the others don't
+    t0 = time.perf_counter()
+    row = run_point(spec.points()[0].config)
+    print(f"one shift in-process (first call, incl. any JIT warm-up): "
+          f"{time.perf_counter() - t0:.3f} s, status {row['status']}")
+    row = run_point(spec.points()[0].config)
+    print(f"one shift in-process (warm): {row['wall_time']:.3f} s")
+    print(f"sweep: {a.shifts} shifts of {a.t_end} s, dt {a.dt:g} s, events to {a.event_tol:g} s, "
+          f"recorded + all metrics + one Parquet part each; cores: {os.cpu_count()}")
+    with tempfile.TemporaryDirectory(prefix="atlas_bench_") as tmp:
+        root = Path(tmp)
+        warm = bench_spec(4, 0.05, a.dt, a.event_tol)
+        with PoolBackend(1) as pool:
+            w1 = timed(spec, pool, root, "pool1", warm)
+        with PoolBackend(2) as pool:
+            w2 = timed(spec, pool, root, "pool2", warm)
+        r1, r2 = 60.0 * a.shifts / w1, 60.0 * a.shifts / w2
+        print(f"pool, 1 worker : {w1:7.2f} s  {r1:8.1f} shifts/min")
+        print(f"pool, 2 workers: {w2:7.2f} s  {r2:8.1f} shifts/min")
+        print(f"scaling 1 -> 2 workers: {w1 / w2:.2f}x  (target >= {TARGET_SCALING}x: "
+              f"{'met' if w1 / w2 >= TARGET_SCALING else 'NOT met'})")
+        print(f"target >= {TARGET_PER_MIN:.0f} shifts/min with the pool: "
+              f"{'met' if r2 >= TARGET_PER_MIN else 'NOT met'} ({r2:.0f})")
+        if not a.no_dask:
+            t0 = time.perf_counter()
+            dask = DaskBackend("local", 2, log=lambda s: print(s))
+            start = time.perf_counter() - t0
+            try:
+                wd = timed(spec, dask, root, "dask2", warm)
+            finally:
+                dask.close()
+            print(f"Dask LocalCluster, 2 workers: {wd:7.2f} s  {60.0 * a.shifts / wd:8.1f} "
+                  f"shifts/min (cluster start-up {start:.2f} s, not included)")
+            print(f"Dask overhead against the 2-worker pool: {100.0 * (wd / w2 - 1.0):+.1f} %")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
