@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,13 +37,15 @@ class RigRun:
     rec_log: str
 
 
-@pytest.fixture(scope="module")
-def rig_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RigRun]:
-    _require_ros()
+#: a second rig on the domain (another test run on this shared machine picked the same id)
+FOREIGN = ("matched /clutch_rig/state: 2", "matched /clutch_rig/diagnostics: 2",
+           "matched /clutch_rig/cmd/apply_pressure: 2")
+
+
+def _run_rig(d: Path) -> RigRun:
     env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
                PYTHONUNBUFFERED="1")
-    d = tmp_path_factory.mktemp("rig")
     bag = d / "rig.mcap"
     procs: list[subprocess.Popen[str]] = []
     files: list[Any] = []
@@ -52,7 +53,7 @@ def rig_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RigRun]:
     def start(cmd: list[str | Path], log: Path | None) -> subprocess.Popen[str]:
         err: Any = subprocess.PIPE
         if log is not None:
-            err = open(log, "w")  # closed at the end of the module
+            err = open(log, "w")  # closed below
             files.append(err)
         p = subprocess.Popen([str(c) for c in cmd], env=env, stdout=subprocess.DEVNULL,
                              stderr=err, text=True)
@@ -77,7 +78,7 @@ def rig_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RigRun]:
         ctl.wait(timeout=30)
         rec_log = rec_err.stop(signal.SIGINT)
         assert rec.returncode == 0, rec_log
-        yield RigRun(bag, sim.returncode, (d / "sim.log").read_text(), rec_log)
+        return RigRun(bag, sim.returncode, (d / "sim.log").read_text(), rec_log)
     finally:
         for p in procs:
             if p.poll() is None:
@@ -85,6 +86,21 @@ def rig_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RigRun]:
                 p.wait()
         for f in files:
             f.close()
+
+
+@pytest.fixture(scope="module")
+def rig_run(tmp_path_factory: pytest.TempPathFactory) -> RigRun:
+    """One run on a domain of its own: if the recorder saw a second publisher of the rig's
+    topics (someone else's rig on the same domain), the run is repeated on another domain
+    (up to 3 times) -- such a bag says nothing about this rig."""
+    _require_ros()
+    logs = []
+    for _attempt in range(3):
+        run = _run_rig(tmp_path_factory.mktemp("rig"))
+        if not any(f in run.rec_log for f in FOREIGN):
+            return run
+        logs.append(run.rec_log[-1500:])
+    pytest.fail("another rig shared the domain on every attempt:\n" + "\n".join(logs))
 
 
 def test_run_finished_and_recorded(rig_run: RigRun) -> None:

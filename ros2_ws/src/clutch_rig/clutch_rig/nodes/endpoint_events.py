@@ -78,7 +78,7 @@ class EndpointEvents:
     def _watch(self, parent: Any, topic: str, side: str, kind: str, event_type: Any) -> None:
         try:
             with parent:
-                handle = _rclpy.EventHandle(parent, event_type)
+                handle: Any = _rclpy.EventHandle(parent, event_type)
         except UnsupportedEventTypeError:  # the middleware does not report this event
             return
         with self._lock:
