@@ -88,7 +88,9 @@ class TopicStamps:
     behind_p99_ns: int
     log_ahead_ns: int  # the same two against the /clock logged before the message
     log_behind_ns: int
-    unanswered: int  # commands stamped later than every state published before them
+    unanswered: int  # commands stamped later than every recorded state published before them
+    first_ns: int  # the smallest and largest stamp
+    last_ns: int
 
     @property
     def worst_ns(self) -> int:
@@ -146,6 +148,10 @@ def stamp_clock(path: str | os.PathLike[str]) -> dict[str, TopicStamps]:
         if clock_log is not None:
             log_offsets.setdefault(topic, []).append(clock_log - stamp)
     out: dict[str, TopicStamps] = {}
+    extremes: dict[str, tuple[int, int]] = {}
+    for topic, _p, _l, stamp in stamped:
+        lo, hi = extremes.get(topic, (stamp, stamp))
+        extremes[topic] = (min(lo, stamp), max(hi, stamp))
     for topic in sorted(set(offsets) | set(before)):
         off = sorted(offsets.get(topic, []))
         loff = log_offsets.get(topic, [])
@@ -158,6 +164,8 @@ def stamp_clock(path: str | os.PathLike[str]) -> dict[str, TopicStamps]:
             log_ahead_ns=max(0, -min(loff)) if loff else 0,
             log_behind_ns=max(0, max(loff)) if loff else 0,
             unanswered=unanswered[topic],
+            first_ns=extremes[topic][0],
+            last_ns=extremes[topic][1],
         )
     return out
 
