@@ -1,10 +1,15 @@
 """Benchmark: the nominal 2.5 s 2-3 upshift of the 13-DOF powertrain (issue 4).
 
-Prints the engine's real-time factor (simulated / wall time, one process, one BLAS thread) with
-every transition located to <= ``--event-tol`` (default 1e-6 s, i.e. <= 1e-5 s), and the speed
-ratio against a scipy ``solve_ivp(method="BDF")`` run of the same model in the same process
+Prints, in one run (issue 10): the engine's real-time factor (simulated / wall time of
+``advance``, one process, one BLAS thread) at ``--dt`` (default 1e-4 s) with every transition
+located to ``--event-tol`` (default 1e-6 s); the speed ratio against a scipy
+``solve_ivp(method="BDF")`` run of the same model in the same process
 (:mod:`clutch_rig.powertrain.reference`: the same assembled equations, inputs and switching rule,
-events located by ``solve_ivp`` on its dense output) at matched accuracy.
+events located by ``solve_ivp`` on its dense output) at matched accuracy; the compute limit
+measured in the same run -- the bare arithmetic of a step, two compiled mat-vecs of the reduced
+state (2 x the degrees of freedom of the free configuration), no inputs, no events -- and the
+engine's ratio to it; the JIT's cold-cache compile and warm start (fresh processes) and the wall
+time of a whole warm ``clutch-rig shift``.
 
 Accuracy matching: "truth" is BDF at rtol 1e-8 (rtol 1e-9 takes minutes).  Two error measures
 against it: the event-time errors of the band slip and the C1 lock-up, and the largest turbine /
@@ -13,7 +18,7 @@ half-decade ladder whose event-time error AND speed error are both <= the engine
 (without dense output) is then compared.  Times are the best of ``--repeat`` runs.  Not a
 test: numbers depend on the machine and its load.
 
-    scripts/bench at13 [--dt 2.5e-4] [--repeat 3] [--json]
+    scripts/bench at13 [--dt 1e-4] [--repeat 3] [--no-jit-timing] [--json]
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ros2_ws" / "src" /
 
 import numpy as np  # noqa: E402
 
+from clutch_rig.bench.jit_timing import compile_and_start, compute_limit, shift_cli_wall  # noqa: E402
 from clutch_rig.engine import Simulator  # noqa: E402
 from clutch_rig.powertrain.reference import solve_bdf  # noqa: E402
 from clutch_rig.powertrain.shift import ShiftOptions, build_shift  # noqa: E402
@@ -67,8 +73,8 @@ def _engine_grid(sim: Simulator, grid: np.ndarray) -> np.ndarray:
                             for k in range(res.omega.shape[1])])
 
 
-def run_benchmark(dt: float = 2.5e-4, event_tol: float = 1e-6, repeat: int = 3
-                  ) -> dict[str, Any]:
+def run_benchmark(dt: float = 1e-4, event_tol: float = 1e-6, repeat: int = 3,
+                  jit_timing: bool = True) -> dict[str, Any]:
     setup = build_shift(ShiftOptions(t_end=T_END))
     net = setup.network
     names = net.coordinate_names
@@ -86,6 +92,9 @@ def run_benchmark(dt: float = 2.5e-4, event_tol: float = 1e-6, repeat: int = 3
     eng_speed_err = float(np.max(np.abs(_engine_grid(sim, grid)[:, cols] - w_truth)))
     walls = [engine_run(dt, event_tol, record=False)[1] for _ in range(repeat)]
     eng_wall = min(walls)
+    steps = round(T_END / dt)
+    size = 2 * sim.asm.configuration(frozenset()).dof
+    limit = compute_limit(size, steps, repeat=max(repeat, 3))
 
     # ---- BDF ladder at matched accuracy ------------------------------------------------------
     chosen = None
@@ -105,6 +114,8 @@ def run_benchmark(dt: float = 2.5e-4, event_tol: float = 1e-6, repeat: int = 3
     bdf_walls = [solve_bdf(net, T_END, rtol=chosen, atol=chosen * 1e-2).wall
                  for _ in range(repeat)]
     bdf_wall = min(bdf_walls)
+    jt = compile_and_start() if jit_timing else None
+    cli = shift_cli_wall() if jit_timing else None
     return {
         "model": "at13 nominal 2-3 shift", "t_end_s": T_END, "engine_dt_s": dt,
         "event_tol_s": event_tol, "engine_wall_s": eng_wall,
@@ -113,32 +124,55 @@ def run_benchmark(dt: float = 2.5e-4, event_tol: float = 1e-6, repeat: int = 3
         "engine_events": t_eng, "truth_events": t_truth,
         "bdf_rtol": chosen, "bdf_wall_s": bdf_wall, "speed_ratio_vs_bdf": bdf_wall / eng_wall,
         "bdf_ladder": ladder,
-        "targets": {"real_time_factor": 10.0, "speed_ratio_vs_bdf": 20.0},
+        "engine_ns_per_step": eng_wall / steps * 1e9,
+        "compute_limit": limit, "limit_real_time_factor": T_END / limit["wall_s"],
+        "ratio_to_limit": eng_wall / limit["wall_s"],
+        "jit": jt, "shift_cli_wall_s": cli,
+        "targets": {"real_time_factor": 200.0, "speed_ratio_vs_bdf": 100.0,
+                    "ratio_to_limit": 2.0, "shift_cli_wall_s": 1.5},
     }
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dt", type=float, default=2.5e-4)
+    ap.add_argument("--dt", type=float, default=1e-4)
     ap.add_argument("--event-tol", type=float, default=1e-6)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--no-jit-timing", action="store_true",
+                    help="skip the cold/warm start processes and the CLI timing")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    r = run_benchmark(a.dt, a.event_tol, a.repeat)
+    r = run_benchmark(a.dt, a.event_tol, a.repeat, not a.no_jit_timing)
     if a.json:
         print(json.dumps(r, indent=1))
         return 0
     print(f"at13 nominal 2-3 shift, {T_END} s simulated, engine dt {a.dt:g} s, events located to "
           f"{a.event_tol:g} s")
-    print(f"  engine: wall {r['engine_wall_s']:.3f} s -> real-time factor "
-          f"{r['real_time_factor']:.1f}x (target >= 10x)")
+    print(f"  engine: wall {r['engine_wall_s']:.4f} s ({r['engine_ns_per_step']:.0f} ns per step) "
+          f"-> real-time factor {r['real_time_factor']:.1f}x (target >= 200x)")
+    lim = r["compute_limit"]
+    print(f"  compute limit (two compiled {lim['size']}x{lim['size']} mat-vecs per step, no "
+          f"inputs, no events): {lim['wall_s']:.4f} s ({lim['ns_per_step']:.0f} ns per step) -> "
+          f"{r['limit_real_time_factor']:.0f}x real time; engine / limit = "
+          f"{r['ratio_to_limit']:.2f} (target <= 2)")
     print(f"  engine error vs BDF rtol 1e-8: events {r['engine_event_err_s']:.2e} s, "
           f"speeds {r['engine_speed_err_rad_s']:.2e} rad/s")
     print(f"  BDF at matched accuracy (rtol {r['bdf_rtol']:g}): wall {r['bdf_wall_s']:.3f} s -> "
-          f"engine is {r['speed_ratio_vs_bdf']:.1f}x faster (target >= 20x)")
+          f"engine is {r['speed_ratio_vs_bdf']:.1f}x faster (target >= 100x)")
     for row in r["bdf_ladder"]:
         print(f"    BDF rtol {row['rtol']:.0e}: event err {row['event_err_s']:.2e} s, speed err "
               f"{row['speed_err_rad_s']:.2e} rad/s, wall {row['wall_s']:.2f} s")
+    jt = r["jit"]
+    if jt is not None:
+        c, w = jt["cold"], jt["warm"]
+        print(f"  JIT cold cache: import {c['import_s']:.2f} s, first run {c['first_run_s']:.2f} s "
+              f"(compile ~{jt['compile_s']:.1f} s), process {c['process_wall_s']:.2f} s")
+        print(f"  JIT warm start: import {w['import_s']:.2f} s, first run "
+              f"{w['first_run_s']:.3f} s, process {w['process_wall_s']:.2f} s")
+        print(f"  warm 'clutch-rig shift' (nominal, dt 1e-4): {r['shift_cli_wall_s']:.2f} s wall "
+              f"in all (target < 1.5 s)")
+    print(f"  machine load average: {' '.join(f'{x:.1f}' for x in os.getloadavg())} "
+          f"({os.cpu_count()} CPUs; shared with other work, numbers vary)")
     return 0
 
 

@@ -684,7 +684,8 @@ class Simulator:
             Fp[:nr] = np.hstack([prop.P, prop.Q1])[rows]
             Fp[nr:] = 0.5 * Fp[:nr]
             Fp[nr + np.arange(nr), rows] += 0.5
-            f = (np.ascontiguousarray(np.vstack(blocks)), np.ascontiguousarray(Fp))
+            # stored transposed: the kernel's mat-vec runs column by column (kernel.matvec_t)
+            f = (np.ascontiguousarray(np.vstack(blocks).T), np.ascontiguousarray(Fp.T))
             prop.aux[self._fused_key] = f
         return f  # type: ignore[return-value]
 
@@ -975,7 +976,10 @@ def _build_result(sim: Simulator) -> SimulationResult:
     for j, (ia, ib) in enumerate(sim._side):
         sl = w[:, ia] - (w[:, ib] if ib >= 0 else 0.0)
         slip[:, j] = sl
-        mu[:, j] = [sim._mu[j](abs(float(x))) for x in sl]
+        mu_j = np.empty(len(t))
+        kn.friction_mu_many(sim._plan.el_i, sim._plan.el_f, sim._plan.tab, j,
+                            np.ascontiguousarray(sl), mu_j)
+        mu[:, j] = mu_j
         torque[:, j] = np.where(modes[:, j] == STUCK, tint[:, j],
                                 np.where(modes[:, j] == SLIPPING, U[:, ns + j], 0.0))
     src = U[:, :ns].copy()

@@ -1,8 +1,10 @@
 """Benchmark: the Fig 4 (35.6 Hz) run -- real-time factor and speed ratio against a scipy
 ``solve_ivp(method="BDF")`` implementation of the same equations with the paper's switching.
 
-Run: ``python -m clutch_rig.bench.fourdof [--t-end 1.0] [--repeat 5] [--json]``
+Run: ``python -m clutch_rig.bench.fourdof [--t-end 1.0] [--repeat 5] [--no-jit-timing] [--json]``
 (sets OPENBLAS_NUM_THREADS=1 etc. before numpy loads: one core, no BLAS thread contention).
+The engine's time is the whole ``simulate`` call (set-up, steps, events, result); the JIT's
+cold-cache compile and warm start are measured in fresh processes (:mod:`.jit_timing`).
 
 Accuracy matching: both solvers are compared with a fine reference (the engine at dt = 2.5e-5,
 which agrees with BDF at rtol = 1e-9 to ~1e-3 rad/s) by the maximum speed error over all four
@@ -33,6 +35,7 @@ from ..engine import SolverOptions, initial_state, simulate  # noqa: E402
 from ..result import SimulationResult  # noqa: E402
 from ..studies.fourdof import fig4_network  # noqa: E402
 from .bdf_reference import FourDofParams, run_bdf  # noqa: E402
+from .jit_timing import compile_and_start  # noqa: E402
 
 __all__ = ["main", "run_benchmark"]
 
@@ -57,7 +60,7 @@ def _on_grid(res: SimulationResult, grid: np.ndarray) -> np.ndarray:
 
 
 def run_benchmark(t_end: float = 1.0, dt: float = 2e-3, repeat: int = 5,
-                  frequency: float = 35.6) -> dict[str, Any]:
+                  frequency: float = 35.6, jit_timing: bool = True) -> dict[str, Any]:
     net = fig4_network(frequency)
     gdt = max(GRID_DT, dt)
     grid = np.arange(0, round(t_end / gdt) + 1) * gdt
@@ -98,7 +101,19 @@ def run_benchmark(t_end: float = 1.0, dt: float = 2e-3, repeat: int = 5,
         lambda: run_bdf(x0, t_end, force, params, rtol=chosen, atol=1e-2 * chosen),
         max(1, repeat // 2))
     err_bdf = float(np.max(np.abs(bres.sol(grid)[4:].T - w_ref)))
+    # where the engine's time goes: steps alone (advance) vs the whole simulate call
+    from ..engine import Simulator
+
+    def advance_only() -> float:
+        sim = Simulator(net, opts)
+        w0 = time.perf_counter()
+        sim.advance(t_end)
+        return time.perf_counter() - w0
+
+    adv = min(advance_only() for _ in range(repeat))
+    jt = compile_and_start() if jit_timing else None
     return {
+        "advance_wall_s": adv, "jit": jt,
         "case": f"Fig 4, +-10 % apply pressure at {frequency} Hz, mu' = 0, mu_static 0.13",
         "t_end_s": t_end,
         "engine": {"dt": dt, "wall_s": wall, "cpu_s": cpu, "real_time_factor": t_end / wall,
@@ -119,9 +134,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--t-end", type=float, default=1.0)
     ap.add_argument("--dt", type=float, default=2e-3)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--no-jit-timing", action="store_true",
+                    help="skip the cold/warm start processes")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    r = run_benchmark(args.t_end, args.dt, args.repeat)
+    r = run_benchmark(args.t_end, args.dt, args.repeat, jit_timing=not args.no_jit_timing)
     if args.json:
         print(json.dumps(r, indent=1))
         return 0
@@ -129,7 +146,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(r["case"], f"-- {r['t_end_s']:g} s simulated")
     print(f"engine  dt={e['dt']:g} s: {e['wall_s'] * 1e3:7.1f} ms wall ({e['cpu_s'] * 1e3:.1f} ms "
           f"CPU), real-time factor {e['real_time_factor']:6.1f}x, max speed error "
-          f"{e['max_speed_error_rad_s']:.3g} rad/s, event times +-{e['max_event_time_error_s']}")
+          f"{e['max_speed_error_rad_s']:.3g} rad/s, event times +-{e['max_event_time_error_s']} "
+          f"(target >= 1000x)")
+    print(f"        of which advance (steps + {e['events']} located events): "
+          f"{r['advance_wall_s'] * 1e3:.2f} ms ({r['t_end_s'] / r['advance_wall_s']:.0f}x real "
+          f"time); set-up and result the rest")
     print(f"BDF rtol={b['rtol']:.1e}: {b['wall_s'] * 1e3:7.1f} ms wall ({b['cpu_s'] * 1e3:.1f} ms "
           f"CPU), real-time factor {b['real_time_factor']:6.1f}x, max speed error "
           f"{b['max_speed_error_rad_s']:.3g} rad/s")
@@ -138,6 +159,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         print(f"BDF never reached the engine's accuracy; ratio against its tightest rtol "
               f"(a lower bound): {r['speed_ratio_vs_bdf']:.1f}x")
+    jt = r["jit"]
+    if jt is not None:
+        c, w = jt["cold"], jt["warm"]
+        print(f"JIT cold cache: import {c['import_s']:.2f} s, first run {c['first_run_s']:.2f} s "
+              f"(compile ~{jt['compile_s']:.1f} s), process {c['process_wall_s']:.2f} s")
+        print(f"JIT warm start: import {w['import_s']:.2f} s, first run {w['first_run_s']:.3f} s, "
+              f"process {w['process_wall_s']:.2f} s")
+    print(f"machine load average: {' '.join(f'{x:.1f}' for x in os.getloadavg())} "
+          f"({os.cpu_count()} CPUs, shared with other work: numbers vary)")
     return 0
 
 

@@ -100,78 +100,88 @@ def layout(n: int, m: int, ne: int, ns: int, nrows: int, stack: int) -> np.ndarr
 @jit()
 def lookup(tab: np.ndarray, off: int, ln: int, x: float) -> float:
     """Clamped linear table (rows xs, ys, dy, dx of ``tab`` from ``off``); an interval of zero
-    width (a step of a piecewise-linear profile) takes the value at its right end."""
-    xs = tab[0]
-    ys = tab[1]
-    if x <= xs[off]:
-        return ys[off]
-    if x >= xs[off + ln - 1]:
-        return ys[off + ln - 1]
-    lo, hi = 0, ln  # bisect_right: first index with xs > x
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if x < xs[off + mid]:
-            hi = mid
-        else:
-            lo = mid + 1
-    i = off + lo
+    width (a step of a piecewise-linear profile) takes the value at its right end.
+
+    The interval is the one of ``bisect_right`` (xs[i-1] <= x < xs[i]), found from the guess of
+    a uniform grid and a local search: O(1) for the uniform tables of the torque converter and
+    the vehicle, the same interval for any other."""
+    x0 = tab[0, off]
+    x1 = tab[0, off + ln - 1]
+    if x <= x0:
+        return tab[1, off]
+    if x >= x1:
+        return tab[1, off + ln - 1]
+    g = (x - x0) / (x1 - x0) * (ln - 1)
+    i = int(g) + 1 if g == g else 1
+    if i < 1:
+        i = 1
+    elif i > ln - 1:
+        i = ln - 1
+    while i < ln - 1 and tab[0, off + i] <= x:
+        i += 1
+    while i > 1 and tab[0, off + i - 1] > x:
+        i -= 1
+    i += off
     d = tab[3, i]
     if d == 0.0:
-        return ys[i]
-    return ys[i - 1] + tab[2, i] * (x - xs[i - 1]) / d
+        return tab[1, i]
+    return tab[1, i - 1] + tab[2, i] * (x - tab[0, i - 1]) / d
+
+
+@jit()
+def _leaf(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, k: int, t: float) -> float:
+    """Value at ``t`` of the leaf op ``k`` (constant, table, ramp, sine, burst)."""
+    op = prog_i[k, 0]
+    if op == OP_CONST:
+        return prog_f[k, 0]
+    if op == OP_TABLE:
+        return lookup(tab, prog_i[k, 1], int(prog_f[k, 0]), t)
+    if op == OP_RAMP:  # t0, t1, v0, v1
+        t0, t1, v0, v1 = prog_f[k, 0], prog_f[k, 1], prog_f[k, 2], prog_f[k, 3]
+        if t <= t0:
+            return v0
+        if t >= t1:
+            return v1
+        return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+    if op == OP_SINE:  # amplitude, frequency, phase, offset, t_start
+        if t < prog_f[k, 4]:
+            return prog_f[k, 3]
+        return prog_f[k, 3] + prog_f[k, 0] * math.sin(TWO_PI * prog_f[k, 1] * (t - prog_f[k, 4])
+                                                      + prog_f[k, 2])
+    # OP_BURST: amplitude, frequency, t0, duration, phase
+    s = t - prog_f[k, 2]
+    dur = prog_f[k, 3]
+    if s <= 0.0 or s >= dur:
+        return 0.0
+    env = math.sin(math.pi * s / dur) ** 2
+    return prog_f[k, 0] * env * math.sin(TWO_PI * prog_f[k, 1] * s + prog_f[k, 4])
 
 
 @jit()
 def eval_program(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, start: int, ln: int,
                  t: float, stack: np.ndarray) -> float:
-    """Value at ``t`` of a profile program (see :mod:`.input_plan`)."""
+    """Value at ``t`` of a profile program (see :mod:`.input_plan`): post-order ops on a value
+    stack; a one-op program (the common case: a table or a constant) is its leaf."""
+    if ln == 1:
+        return _leaf(prog_i, prog_f, tab, start, t)
     sp = 0
     for k in range(start, start + ln):
         op = prog_i[k, 0]
-        p = prog_f[k]
-        if op == OP_CONST:
-            stack[sp] = p[0]
-            sp += 1
-        elif op == OP_TABLE:
-            stack[sp] = lookup(tab, prog_i[k, 1], int(p[0]), t)
-            sp += 1
-        elif op == OP_RAMP:  # t0, t1, v0, v1
-            if t <= p[0]:
-                v = p[2]
-            elif t >= p[1]:
-                v = p[3]
-            else:
-                v = p[2] + (p[3] - p[2]) * (t - p[0]) / (p[1] - p[0])
-            stack[sp] = v
-            sp += 1
-        elif op == OP_SINE:  # amplitude, frequency, phase, offset, t_start
-            if t < p[4]:
-                v = p[3]
-            else:
-                v = p[3] + p[0] * math.sin(TWO_PI * p[1] * (t - p[4]) + p[2])
-            stack[sp] = v
-            sp += 1
-        elif op == OP_BURST:  # amplitude, frequency, t0, duration, phase
-            s = t - p[2]
-            if s <= 0.0 or s >= p[3]:
-                v = 0.0
-            else:
-                env = math.sin(math.pi * s / p[3]) ** 2
-                v = p[0] * env * math.sin(TWO_PI * p[1] * s + p[4])
-            stack[sp] = v
-            sp += 1
-        elif op == OP_FLUCT:  # amplitude_pct, frequency, phase, t_start; scales the top
-            if t >= p[3]:
+        if op == OP_FLUCT:  # amplitude_pct, frequency, phase, t_start; scales the top
+            if t >= prog_f[k, 3]:
                 b = stack[sp - 1]
-                stack[sp - 1] = b * (1.0 + 0.01 * p[0] * math.sin(TWO_PI * p[1] * (t - p[3])
-                                                                    + p[2]))
-        else:  # OP_SUM of the top prog_i[k, 1] values, left to right
+                stack[sp - 1] = b * (1.0 + 0.01 * prog_f[k, 0] * math.sin(
+                    TWO_PI * prog_f[k, 1] * (t - prog_f[k, 3]) + prog_f[k, 2]))
+        elif op == OP_SUM:  # of the top prog_i[k, 1] values, left to right
             nt = prog_i[k, 1]
             acc = 0.0
             for q in range(sp - nt, sp):
                 acc += stack[q]
             sp -= nt
             stack[sp] = acc
+            sp += 1
+        else:
+            stack[sp] = _leaf(prog_i, prog_f, tab, k, t)
             sp += 1
     return stack[0]
 
@@ -185,6 +195,14 @@ def friction_mu(el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, j: int, s: 
         v = el_f[j, EF_MU_A] + el_f[j, EF_MU_B] * s
         return v if v > 0.0 else 0.0
     return lookup(tab, el_i[j, E_MU_TAB], el_i[j, E_MU_LEN], s)
+
+
+@jit()
+def friction_mu_many(el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, j: int,
+                     s: np.ndarray, out: np.ndarray) -> None:
+    """mu(|s|) of element ``j`` for every slip in ``s`` (the recorded samples)."""
+    for i in range(s.shape[0]):
+        out[i] = friction_mu(el_i, el_f, tab, j, abs(s[i]))
 
 
 @jit()
@@ -319,12 +337,24 @@ def paper_tint(X: np.ndarray, u: np.ndarray, ap: np.ndarray, k: int, so: np.ndar
 # ------------------------------------------------------------------------ the step -------------
 
 @jit()
-def _matvec(A: np.ndarray, x: np.ndarray, nx: int, y: np.ndarray) -> None:
-    for i in range(A.shape[0]):
-        acc = 0.0
-        for c in range(nx):
-            acc += A[i, c] * x[c]
-        y[i] = acc
+def _copy(src: np.ndarray, so: int, dst: np.ndarray, do: int, n: int) -> None:
+    """dst[do:do + n] = src[so:so + n] as a plain loop (no slice objects, no overlap check)."""
+    for i in range(n):
+        dst[do + i] = src[so + i]
+
+
+@jit()
+def matvec_t(AT: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+    """y = A @ x with A given transposed (``AT`` = A.T, C-contiguous): column by column, so the
+    inner loop runs over independent outputs (vectorised) while every y[i] is still summed over
+    the columns in order -- the same rounding as the row-wise dot product."""
+    nr = AT.shape[1]
+    for i in range(nr):
+        y[i] = 0.0
+    for c in range(AT.shape[0]):
+        xc = x[c]
+        for i in range(nr):
+            y[i] += AT[c, i] * xc
 
 
 @jit()
@@ -339,12 +369,12 @@ def trial(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray, F
     n2 = 2 * ctl[C_N]
     m = ctl[C_M]
     z = wk[ctl[O_Z]:ctl[O_Z] + n2 + 3 * m]
-    z[:n2] = X0
-    z[n2:n2 + m] = u0
+    _copy(X0, 0, z, 0, n2)
+    _copy(u0, 0, z, n2, m)
     wv = wk[ctl[O_WV]:ctl[O_WV] + 2 * ctl[C_NROWS]]
     dep = ctl[C_DEP] != 0
     if dep:
-        _matvec(Fp, z, n2 + m, wv)
+        matvec_t(Fp, z, wv)
     u1 = wk[ctl[O_U1]:ctl[O_U1] + m]
     um = wk[ctl[O_UM]:ctl[O_UM] + m]
     Fs = wk[ctl[O_F1]:ctl[O_F1] + ctl[C_NE]]
@@ -354,14 +384,13 @@ def trial(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray, F
     eval_inputs(t0 + h, t0 + 0.5 * h, wv, dep, quad, mode, dirs, ctl, el_i, el_f, src_i, src_f,
                 tab, prog_i, prog_f, stack, u1, um, Fs, tst)
     if quad:
-        z[n2 + m:n2 + 2 * m] = um
+        _copy(um, 0, z, n2 + m, m)
     else:
-        z[n2 + m:n2 + 2 * m] = 0.0
         for c in range(m):
+            z[n2 + m + c] = 0.0
             um[c] = 0.5 * (u0[c] + u1[c])
-    z[n2 + 2 * m:] = u1
-    ny = Fz.shape[0]
-    _matvec(Fz, z, n2 + 3 * m, wk[ctl[O_Y]:ctl[O_Y] + ny])
+    _copy(u1, 0, z, n2 + 2 * m, m)
+    matvec_t(Fz, z, wk[ctl[O_Y]:ctl[O_Y] + Fz.shape[1]])
 
 
 @jit()
@@ -534,18 +563,18 @@ def record(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, um: np.ndarray,
     ne = ctl[C_NE]
     row = rec[r]
     row[0] = fst[ctl[O_T]]
-    row[1:1 + n2] = fst[ctl[O_X]:ctl[O_X] + n2]
+    _copy(fst, ctl[O_X], row, 1, n2)
     o = 1 + n2
-    row[o:o + m] = fst[ctl[O_U]:ctl[O_U] + m]
-    row[o + m:o + 2 * m] = um
+    _copy(fst, ctl[O_U], row, o, m)
+    _copy(um, 0, row, o + m, m)
     o += 2 * m
-    md = ist[ctl[O_MODE]:ctl[O_MODE] + ne]
+    om = ctl[O_MODE]
     for j in range(ne):
-        row[o + j] = md[j]
+        row[o + j] = ist[om + j]
     o += ne
-    row[o:o + ne] = fst[ctl[O_F]:ctl[O_F] + ne]
-    row[o + ne:o + 2 * ne] = fst[ctl[O_TST]:ctl[O_TST] + ne]
-    row[o + 2 * ne:o + 3 * ne] = fst[ctl[O_TE]:ctl[O_TE] + ne]
+    _copy(fst, ctl[O_F], row, o, ne)
+    _copy(fst, ctl[O_TST], row, o + ne, ne)
+    _copy(fst, ctl[O_TE], row, o + 2 * ne, ne)
     ist[ctl[O_NREC]] = r + 1
     return True
 
@@ -561,23 +590,25 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
     n2 = 2 * n
     m = ctl[C_M]
     ne = ctl[C_NE]
-    y = wk[ctl[O_Y]:]
+    oy = ctl[O_Y]
     for c in range(n2):
-        if not math.isfinite(y[c]):
+        if not math.isfinite(wk[oy + c]):
             return NONFINITE
     fst[ctl[O_T]] = t1
-    fst[ctl[O_X]:ctl[O_X] + n2] = y[:n2]
-    fst[ctl[O_U]:ctl[O_U] + m] = wk[ctl[O_U1]:ctl[O_U1] + m]
-    fst[ctl[O_F]:ctl[O_F] + ne] = wk[ctl[O_F1]:ctl[O_F1] + ne]
-    fst[ctl[O_TST]:ctl[O_TST] + ne] = wk[ctl[O_TST1]:ctl[O_TST1] + ne]
-    fst[ctl[O_AP]:ctl[O_AP] + n] = fst[ctl[O_A]:ctl[O_A] + n]
-    fst[ctl[O_A]:ctl[O_A] + n] = y[n2:n2 + n]
+    _copy(wk, oy, fst, ctl[O_X], n2)
+    _copy(wk, ctl[O_U1], fst, ctl[O_U], m)
+    _copy(wk, ctl[O_F1], fst, ctl[O_F], ne)
+    _copy(wk, ctl[O_TST1], fst, ctl[O_TST], ne)
+    _copy(fst, ctl[O_A], fst, ctl[O_AP], n)
+    _copy(wk, oy + n2, fst, ctl[O_A], n)
     k = ctl[C_K]
-    te = fst[ctl[O_TE]:ctl[O_TE] + ne]
-    te[:] = np.nan
+    ote = ctl[O_TE]
+    for j in range(ne):
+        fst[ote + j] = np.nan
+    otv = ctl[O_TV]
     for q in range(k):
-        fst[ctl[O_TV] + q] = tint1[q]
-        te[so[q]] = tint1[q]
+        fst[otv + q] = tint1[q]
+        fst[ote + so[q]] = tint1[q]
     if ctl[C_RECORD]:
         record(fst, ist, ctl, wk[ctl[O_UM]:ctl[O_UM] + m], rec)
     ist[ctl[O_NSTEP]] += 1
@@ -608,7 +639,7 @@ def step_once(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarra
     dirs = fst[ctl[O_DIR]:ctl[O_DIR] + ne]
     trial(t0, h, X0, u0, Fz, Fp, mode, dirs, ctl, el_i, el_f, src_i, src_f, tab, prog_i, prog_f,
           wk)
-    y = wk[ctl[O_Y]:ctl[O_Y] + Fz.shape[0]]
+    y = wk[ctl[O_Y]:ctl[O_Y] + Fz.shape[1]]
     X1 = y[:n2]
     a1 = y[n2:n2 + n]
     u1 = wk[ctl[O_U1]:ctl[O_U1] + m]
@@ -620,7 +651,7 @@ def step_once(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarra
         if ctl[C_PAPER]:
             paper_tint(X1, u1, a0, k, so, pk, S, J, el_i, tint1)
         else:
-            tint1[:k] = y[n2 + n:n2 + n + k]
+            _copy(y, n2 + n, tint1, 0, k)
         holding(tint1, k, Fs1, tst1, so, el_i, el_f)
     cand = wk[ctl[O_CAND]:ctl[O_CAND] + 2 * ne + 2]
     nc = _guards(h, X0, a0, u0, X1, a1, u1, Fs1, tst1, tint1, fst, ist, ctl, fpar, el_i, so, tx,
