@@ -15,13 +15,13 @@ base:
   pressure_oscillation: {amplitude_pct: 2.5, frequency_hz: 80}
 axes:
   - {param: pressure_oscillation.amplitude_pct, values: [1.0, 2.5, 5.0, 10.0]}
-  - {param: pressure_oscillation.frequency_hz, logspace: [10, 250, 12]}
+  - {param: pressure_oscillation.frequency_hz, logspace: [10, 250, 25]}
 maps:
   - {metric: hub_accel_amplitude, x: pressure_oscillation.frequency_hz,
      y: pressure_oscillation.amplitude_pct, title: "C1-hub acceleration amplitude at f"}
   - {metric: judder_p2p, x: pressure_oscillation.frequency_hz,
      y: pressure_oscillation.amplitude_pct, title: "post-lock judder (output-shaft torque p-p)"}
   - {metric: hub_accel_amplitude, x: pressure_oscillation.frequency_hz,
-     title: "C1-hub acceleration amplitude at f (one line per amplitude)"}
+     title: "C1-hub acceleration amplitude at f (one panel per amplitude)"}
   - {metric: break_aways, x: pressure_oscillation.frequency_hz,
      y: pressure_oscillation.amplitude_pct}

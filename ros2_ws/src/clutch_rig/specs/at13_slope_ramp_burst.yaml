@@ -15,8 +15,8 @@ base:
   pressure_burst: {kpa: 200, frequency_hz: 80, t0: 0.95, duration: 0.25}
 axes:
   - {param: pressure_burst.kpa, values: [0, 200]}
-  - {param: ramp_at, linspace: [1.28, 1.58, 4]}
-  - {param: set.neg_slope, linspace: [-1.0e-4, 5.0e-5, 7]}
+  - {param: ramp_at, linspace: [1.28, 1.58, 7]}
+  - {param: set.neg_slope, linspace: [-1.0e-4, 5.0e-5, 16]}
 maps:
   - {metric: break_aways, x: set.neg_slope, y: ramp_at, title: "C1 break-aways after first lock"}
   - {metric: min_holding_margin, x: set.neg_slope, y: ramp_at,

@@ -116,7 +116,8 @@ def _draw(spec: AtlasSpec, cols: dict[str, list[Any]], ok: np.ndarray, m: MapSpe
     n = len(combos)
     ncol = min(n, 3)
     nrow = math.ceil(n / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 4.2 * nrow), squeeze=False)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 4.2 * nrow), squeeze=False,
+                             layout="constrained")
     finite = vals[np.isfinite(vals)]
     vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     if vmin == vmax:
@@ -143,14 +144,17 @@ def _draw(spec: AtlasSpec, cols: dict[str, list[Any]], ok: np.ndarray, m: MapSpe
             mappable = _heat(ax, m, xs, ys, vals[sel], bnd[sel], ax_x, ax_y, vmin, vmax) \
                 or mappable
         ax.set_xlabel(m.x)
-        ax.set_ylabel(m.y if m.y else _label(m.metric))
+        if i % ncol == 0:
+            ax.set_ylabel(m.y if m.y else _label(m.metric))
         ax.set_title(", ".join(title) if title else (m.title or m.metric), fontsize=9)
         ax.grid(True, alpha=0.25)
+        for axis_name, a in (("x", ax_x), ("y", ax_y)):
+            if a is not None and not a.log and _numeric(a, 0):
+                ax.ticklabel_format(axis=axis_name, style="sci", scilimits=(-2, 4))
     for i in range(n, nrow * ncol):
         axes[i // ncol, i % ncol].set_visible(False)
     if mappable is not None:
-        fig.colorbar(mappable, ax=axes[:, :].ravel().tolist(), label=_label(m.metric),
-                     shrink=0.9)
+        fig.colorbar(mappable, ax=axes[:, :].ravel().tolist(), label=_label(m.metric))
     head = m.title or (f"{m.metric} over {m.x}" + (f" × {m.y}" if m.y else ""))
     fig.suptitle(head + ("  (white line: stick–slip boundary)" if m.y else ""), fontsize=11)
     name = f"{k:02d}_{_slug(m.metric)}__{_slug(m.x)}" + (f"__{_slug(m.y)}" if m.y else "")
