@@ -1,5 +1,5 @@
 # Health of the real-time simulation loop.
-std_msgs/Header header          # stamp: wall time of publication
+std_msgs/Header header          # stamp: sim time of publication (the /clock timebase)
 float64 sim_time                # simulation time [s]
 float64 real_time_factor        # configured factor (0 = as fast as possible)
 uint64 steps                    # loop periods run since start (one state publication each)
@@ -13,3 +13,7 @@ string status                   # free text: "running", "diverged: ...", ...
 uint32 state_subscribers        # subscriptions matched by the state publisher (the sim's view)
 uint32 event_subscribers        # subscriptions matched by the events publisher
 uint32 diagnostics_subscribers  # subscriptions matched by this diagnostics publisher
+uint64 commands_not_in_control  # of commands_rejected: sent while another publisher held control of their topic
+string pressure_controller      # the publisher in control of cmd/apply_pressure ("node GID"; "" = none)
+string torque_controller        # the publisher in control of cmd/turbine_torque ("" = none)
+uint32 qos_incompatible         # QoS (or type) incompatibilities seen by the sim's endpoints

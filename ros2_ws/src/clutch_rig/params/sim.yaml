@@ -8,7 +8,7 @@
     event_tol: 1.0e-6           # s, lock / break-away location tolerance
     publish_rate: 1000.0        # Hz, state publication (= loop rate)
     real_time_factor: 1.0       # 0 = as fast as possible (follow /clock)
-    command_timeout: 0.5        # s without a command before the fallback (0: never)
+    command_timeout: 0.5        # wall s without an accepted command before the fallback (0: never)
     timeout_behaviour: profile  # profile | release | hold
     max_pressure: 2.0e6         # Pa, commands above are rejected
     min_turbine_torque: -1000.0 # N m
@@ -19,3 +19,4 @@
     diagnostics_rate: 10.0      # Hz
     spin_margin: 0.0            # s: spin (instead of sleep) this long before each deadline
     cpu_dma_latency: 0          # us, PM QoS wake-up latency request while running (-1: none)
+    peer_check_time: 2.0        # s from start-up: look this long for another sim before publishing

@@ -3,7 +3,10 @@
 The sim's command subscriptions belong to a node that no executor spins. This thread waits on a
 wait set holding just those subscriptions (and a guard condition to stop it), and when any is
 ready takes *every* waiting message of every subscription and hands each to the subscription's
-callback. Compared with an executor, one wake-up serves a whole burst (a 10 kHz command flood
+callback as ``callback(msg, info)``, ``info`` being the middleware's message info (a dict with
+``publisher_gid``, ``source_timestamp``, ...).
+
+Compared with an executor, one wake-up serves a whole burst (a 10 kHz command flood
 costs one take, ~2 us, per message, instead of an executor round per message), and compared with
 polling the subscriptions from the physics thread before each physics step (20 takes per 1 ms
 loop period, ~35 us, even when nothing is sent) it costs nothing while no command arrives.
@@ -11,20 +14,33 @@ loop period, ~35 us, even when nothing is sent) it costs nothing while no comman
 The callbacks run in this thread: they must be thread-safe (the sim's validate a command and
 queue it in :class:`~clutch_rig.rig.runtime.RigRuntime`, which applies it before the next
 physics step).
+
+:func:`bound_sample_memory` keeps the process's memory flat under oversized commands (a 10 MB
+element name): by default Fast DDS keeps a reader's sample buffers at the largest size ever
+received (the ``PREALLOCATED_WITH_REALLOC`` history memory policy rmw_fastrtps sets), and glibc
+raises its mmap threshold after freeing a large block, so the next ones stay on the heap. Both
+held 10 MB per 10 MB command. It gives the command readers the ``DYNAMIC`` policy (a sample's
+buffer is freed with the sample) through a Fast DDS XML profile named by the topic, keeps
+rmw_fastrtps's own policy for every other endpoint, and fixes glibc's mmap threshold at 128 KiB
+so that large blocks go back to the system when freed.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import os
+import tempfile
 import threading
-from collections.abc import Sequence
-from contextlib import ExitStack
+from collections.abc import Callable, Sequence
+from contextlib import ExitStack, suppress
 from typing import Any
 
 from rclpy.context import Context
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 
-__all__ = ["CommandIntake"]
+__all__ = ["CommandIntake", "bound_sample_memory"]
 
 _WAIT_NS = 100_000_000  # 0.1 s: how often the thread re-checks that it should keep running
 
@@ -66,7 +82,7 @@ class CommandIntake:
                     taken = sub.handle.take_message(sub.msg_type, sub.raw)
                 if taken is None:
                     break
-                sub.callback(taken[0])  # type: ignore[call-arg]
+                sub.callback(taken[0], taken[1])  # type: ignore[call-arg]
                 n += 1
         self.taken += n
         return n
@@ -92,3 +108,66 @@ class CommandIntake:
         except Exception:  # the context went down under us (shutdown): nothing left to take
             if self._context.ok() and not self._stop.is_set():
                 raise
+
+
+# Everything rmw_fastrtps sets by code when it is not told to leave the XML in charge (its
+# participant.cpp, publisher.cpp, subscription.cpp: builtin endpoints and every reader and writer
+# PREALLOCATED_WITH_REALLOC, data sharing off, synchronous publication), so that with
+# RMW_FASTRTPS_USE_QOS_FROM_XML=1 only the command readers differ: DYNAMIC.
+_PROFILES = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com">
+  <participant profile_name="clutch_rig_participant" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <readerHistoryMemoryPolicy>PREALLOCATED_WITH_REALLOC</readerHistoryMemoryPolicy>
+        <writerHistoryMemoryPolicy>PREALLOCATED_WITH_REALLOC</writerHistoryMemoryPolicy>
+      </builtin>
+    </rtps>
+  </participant>
+  <data_writer profile_name="clutch_rig_writer" is_default_profile="true">
+    <qos>
+      <publishMode><kind>SYNCHRONOUS</kind></publishMode>
+      <data_sharing><kind>OFF</kind></data_sharing>
+    </qos>
+    <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+  </data_writer>
+  <data_reader profile_name="clutch_rig_reader" is_default_profile="true">
+    <qos><data_sharing><kind>OFF</kind></data_sharing></qos>
+    <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+  </data_reader>
+{readers}</profiles>
+"""
+_READER = """  <data_reader profile_name="{topic}">
+    <qos><data_sharing><kind>OFF</kind></data_sharing></qos>
+    <historyMemoryPolicy>DYNAMIC</historyMemoryPolicy>
+  </data_reader>
+"""
+_M_MMAP_THRESHOLD = -3  # glibc mallopt parameter
+
+
+def bound_sample_memory(topics: Sequence[str]) -> Callable[[], None]:
+    """Call before ``rclpy.init``: readers of ``topics`` (fully qualified ROS names) free each
+    sample's buffer with the sample. Returns a cleanup. Does nothing to the middleware
+    configuration when it is not Fast DDS or the user configures Fast DDS by XML already.
+    The cleanup removes the profile file: call it when the process ends (Fast DDS reads the file
+    again as entities are created)."""
+    libc_name = ctypes.util.find_library("c")
+    if libc_name is not None:
+        with suppress(OSError, AttributeError):
+            ctypes.CDLL(libc_name).mallopt(_M_MMAP_THRESHOLD, 128 * 1024)
+    if (os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp"
+            or any(k in os.environ for k in ("FASTDDS_DEFAULT_PROFILES_FILE",
+                                             "FASTRTPS_DEFAULT_PROFILES_FILE",
+                                             "RMW_FASTRTPS_USE_QOS_FROM_XML"))):
+        return lambda: None
+    fd, path = tempfile.mkstemp(prefix="clutch_rig_dds_", suffix=".xml")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(_PROFILES.format(readers="".join(_READER.format(topic=t) for t in topics)))
+    os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = path
+    os.environ["RMW_FASTRTPS_USE_QOS_FROM_XML"] = "1"
+
+    def cleanup() -> None:
+        with suppress(OSError):
+            os.unlink(path)
+
+    return cleanup

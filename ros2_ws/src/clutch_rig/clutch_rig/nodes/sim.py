@@ -12,23 +12,30 @@ Topics (names relative to the node namespace; defaults under ``/clutch_rig``):
 * ``events`` (clutch_msgs/StickSlipEvent, reliable, transient local) on every transition;
 * ``diagnostics`` (clutch_msgs/RigDiagnostics, reliable, transient local) at
   ``diagnostics_rate``;
-* ``/clock`` (rosgraph_msgs/Clock) with the simulation time, every loop period while anything
-  subscribes to it (looked up every 100 periods);
+* ``/clock`` (rosgraph_msgs/Clock) with the simulation time, every loop period;
 * subscribed: ``cmd/apply_pressure`` (clutch_msgs/ApplyPressureCommand, reliable) and
   ``cmd/turbine_torque`` (clutch_msgs/TurbineTorqueCommand, reliable).
 
+One timebase: every header stamp the sim writes is the simulation time of the loop period it
+belongs to, the same value ``/clock`` carries for that period (docs/realtime.md says why).
+
 Commands are taken by a :class:`~clutch_rig.nodes.intake.CommandIntake` thread blocked on a wait
 set of the two command subscriptions: it validates each command as it arrives and queues the
-accepted ones, and the physics thread applies what is queued before every physics step.
+accepted ones, and the physics thread applies what is queued before every physics step. Each
+command topic takes commands from one publisher at a time (:mod:`clutch_rig.rig.control`).
 
 With ``real_time_factor`` > 0 the node holds a PM QoS wake-up latency request
 (``cpu_dma_latency`` us, default 0; -1: none) while it runs, see
 :class:`clutch_rig.rig.realtime.WakeupLatency`; where it is not permitted the node says so and
 runs without it.
 
-Services: ``~/reset`` and ``~/start_shift`` (std_srvs/Trigger). Before the shift starts (with
-``auto_start`` false, or after a reset) the model holds its initial steady 2nd-gear state and the
-state is still published, with ``sim_time`` frozen at 0.
+Services: ``~/reset``, ``~/start_shift`` and ``~/release_control`` (std_srvs/Trigger). Before the
+shift starts (with ``auto_start`` false, or after a reset) the model holds its initial steady
+2nd-gear state and the state is still published, with ``sim_time`` frozen at 0.
+
+Exit codes: 0 finished (``exit_on_finish``) or stopped by a signal; 1 the physics thread failed;
+2 bad configuration (one line on stderr); 3 the model diverged; 4 another sim publishes on this
+sim's topics.
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
@@ -53,23 +61,44 @@ from clutch_msgs.msg import (
 )
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.subscription import MessageInfo
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from ..engine import SimState, Simulator, SolverOptions
-from ..errors import ClutchRigError
+from ..errors import ClutchRigError, ConfigError
 from ..result import TransitionEvent
-from ..rig.commands import CommandGate, CommandLimits, Verdict
+from ..rig.commands import CommandGate, CommandLimits, Rejection, Verdict, shorten
+from ..rig.control import Claim, ControlArbiter, Source
 from ..rig.model import build_rig_model
 from ..rig.realtime import DeadlineClock, StepStats, WakeupLatency
 from ..rig.runtime import RigRuntime, RuntimeOptions, TimeoutBehaviour
 from ..state import ClutchState, EventKind
-from .intake import CommandIntake
+from .intake import CommandIntake, bound_sample_memory
+from .params import (
+    Param,
+    at_least,
+    check_files_address_node,
+    check_parameter_files,
+    finite,
+    held_stderr,
+    one_of,
+    positive,
+    rcl_error_line,
+    read_parameters,
+)
 from .qos import COMMANDS, LATCHED
+from .qos_events import QosEventLog, adopt_event_handlers
 
-__all__ = ["SimNode", "main"]
+__all__ = ["SIM_PARAMS", "SimConflictError", "SimNode", "main"]
+
+PROG = "sim"
+EXIT_FAILED, EXIT_CONFIG, EXIT_DIVERGED, EXIT_CONFLICT = 1, 2, 3, 4
+#: the command topics under the default namespace (their readers' memory is bounded)
+COMMAND_TOPICS = ("/clutch_rig/cmd/apply_pressure", "/clutch_rig/cmd/turbine_torque")
 
 _STATE_CODE = {
     ClutchState.STUCK: FrictionElementState.STUCK,
@@ -85,45 +114,104 @@ _EVENT_CODE = {
 }
 
 
+def _model_check(v: str) -> str | None:
+    if v in ("at13", "fourdof") or Path(v).is_file():
+        return None
+    return "must be at13, fourdof or the path of a network YAML file"
+
+
+#: the sim's parameters (params/sim.yaml documents each)
+SIM_PARAMS = (
+    Param("model", "at13", "at13 | fourdof | path of a network YAML", _model_check),
+    Param("friction", "positive", "C1 curve of Fig 9", one_of("positive", "negative")),
+    Param("damping", True, "false: every damper removed"),
+    Param("physics_dt", 1e-4, "physics step [s]", positive),
+    Param("publish_rate", 1000.0, "state publication = loop rate [Hz]", positive),
+    Param("real_time_factor", 1.0, "pacing; 0 = as fast as possible", at_least(0.0)),
+    Param("event_tol", 1e-6, "event location tolerance [s]", positive),
+    Param("command_timeout", 0.5, "wall s without an accepted command before the fallback "
+          "(0: never)", at_least(0.0)),
+    Param("timeout_behaviour", "profile", "profile | release | hold",
+          one_of(*(b.value for b in TimeoutBehaviour))),
+    Param("max_pressure", 2.0e6, "apply pressure limit [Pa]", positive),
+    Param("min_turbine_torque", -1000.0, "turbine torque lower limit [N m]", finite),
+    Param("max_turbine_torque", 1000.0, "turbine torque upper limit [N m]", finite),
+    Param("auto_start", True, "false: wait for ~/start_shift"),
+    Param("duration", 0.0, "sim seconds, then stop advancing (0: forever)", at_least(0.0)),
+    Param("exit_on_finish", False, "exit once duration is reached"),
+    Param("diagnostics_rate", 10.0, "diagnostics publication [Hz]", positive),
+    Param("spin_margin", 0.0, "spin this long before each deadline [s]", at_least(0.0)),
+    Param("cpu_dma_latency", 0, "PM QoS wake-up latency request [us] (-1: none)",
+          lambda v: None if v >= -1 else "must be >= -1"),
+    Param("peer_check_time", 2.0, "wall s from start-up to look for another sim before "
+          "publishing (0: one look)", at_least(0.0)),
+)
+
+
+class SimConflictError(ClutchRigError):
+    """Another sim (another publisher) is on this sim's topics."""
+
+
+def _gid_text(gid: Source) -> str:
+    return "?" if gid is None else gid.hex(".", 1)
+
+
+def _time_msg(t: float) -> TimeMsg:
+    sec, nsec = divmod(round(t * 1e9), 1_000_000_000)
+    return TimeMsg(sec=sec, nanosec=nsec)
+
+
 class SimNode(Node):
-    def __init__(self) -> None:
-        super().__init__("clutch_rig_sim", namespace="/clutch_rig")
-        p = self.declare_parameter
-        self._model_name: str = p("model", "at13").value
-        self._friction: str = p("friction", "positive").value
-        self._damping = bool(p("damping", True).value)
-        physics_dt = float(p("physics_dt", 1e-4).value)
-        publish_rate = float(p("publish_rate", 1000.0).value)
-        self._rtf = float(p("real_time_factor", 1.0).value)
-        event_tol = float(p("event_tol", 1e-6).value)
-        timeout = float(p("command_timeout", 0.5).value)
-        behaviour = TimeoutBehaviour(p("timeout_behaviour", "profile").value)
-        limits = CommandLimits(
-            max_pressure=float(p("max_pressure", 2.0e6).value),
-            min_turbine_torque=float(p("min_turbine_torque", -1000.0).value),
-            max_turbine_torque=float(p("max_turbine_torque", 1000.0).value),
-        )
-        self._auto_start = bool(p("auto_start", True).value)
-        self._duration = float(p("duration", 0.0).value)
-        self._exit_on_finish = bool(p("exit_on_finish", False).value)
-        diag_rate = float(p("diagnostics_rate", 10.0).value)
-        self._spin_margin = float(p("spin_margin", 0.0).value)
-        dma_latency = int(p("cpu_dma_latency", 0).value)
+    def __init__(self, argv: list[str] | None = None) -> None:
+        super().__init__("clutch_rig_sim", namespace="/clutch_rig",
+                         automatically_declare_parameters_from_overrides=True)
+        created = time.monotonic()  # discovery runs from here on, while the model is built
+        check_files_address_node(sys.argv if argv is None else argv,
+                                 self.get_fully_qualified_name())
+        v = read_parameters(self, SIM_PARAMS)
+        if v["min_turbine_torque"] >= v["max_turbine_torque"]:
+            raise ConfigError("parameter min_turbine_torque must be below max_turbine_torque, "
+                              f"got {v['min_turbine_torque']} >= {v['max_turbine_torque']}")
+        steps = 1.0 / (v["publish_rate"] * v["physics_dt"])
+        if round(steps) < 1 or abs(steps - round(steps)) > 1e-6:
+            raise ConfigError(
+                f"parameters publish_rate {v['publish_rate']:g} Hz and physics_dt "
+                f"{v['physics_dt']:g} s: a loop period (1/publish_rate) must be a whole number of "
+                f"physics steps, got {steps:.4g}")
+        self._model_name: str = v["model"]
+        self._friction: str = v["friction"]
+        self._damping: bool = v["damping"]
+        physics_dt: float = v["physics_dt"]
+        publish_rate: float = v["publish_rate"]
+        self._rtf: float = v["real_time_factor"]
+        limits = CommandLimits(max_pressure=v["max_pressure"],
+                               min_turbine_torque=v["min_turbine_torque"],
+                               max_turbine_torque=v["max_turbine_torque"])
+        self._auto_start: bool = v["auto_start"]
+        self._duration: float = v["duration"]
+        self._exit_on_finish: bool = v["exit_on_finish"]
+        dma_latency: int = v["cpu_dma_latency"]
 
         model = build_rig_model(self._model_name, self._friction, self._damping, physics_dt)
         self._phase = model.phase
         self._period = 1.0 / publish_rate
-        sim = Simulator(model.network, SolverOptions(dt=physics_dt, event_tol=event_tol,
+        sim = Simulator(model.network, SolverOptions(dt=physics_dt, event_tol=v["event_tol"],
                                                      record=False))
         self._gate = CommandGate(frozenset(model.element_inputs), limits)
+        self._topics = {"pressure": self.resolve_topic_name("cmd/apply_pressure"),
+                        "torque": self.resolve_topic_name("cmd/turbine_torque")}
+        self._arbiter = ControlArbiter(self._owner_present, self._on_control_change)
+        self._controllers: dict[str, tuple[Source, str | None]] = {}  # channel -> (gid, name)
         self._runtime = RigRuntime(
             sim, model.element_inputs, model.torque_input, self._gate,
-            RuntimeOptions(period=self._period, physics_dt=physics_dt, command_timeout=timeout,
-                           timeout_behaviour=behaviour),
-            on_timeout=self._timeout_warning,
+            RuntimeOptions(period=self._period, physics_dt=physics_dt,
+                           command_timeout=v["command_timeout"],
+                           timeout_behaviour=TimeoutBehaviour(v["timeout_behaviour"])),
+            on_timeout=self._timeout_warning, arbiter=self._arbiter,
         )
+        self._deadline = DeadlineClock(self._period, self._rtf, spin_margin=v["spin_margin"])
         self._has_torque_cmd = model.torque_input is not None
-        self._diag_every = max(1, round(publish_rate / diag_rate))
+        self._diag_every = max(1, round(publish_rate / v["diagnostics_rate"]))
         self._stats = StepStats()
         self._running = self._auto_start
         self._finished = False
@@ -132,31 +220,47 @@ class SimNode(Node):
         self._stop = threading.Event()
         self._last_warning: dict[str, float] = {}
         self._state_lock = threading.Lock()
+        self._last_t = 0.0
 
-        self._pub_state = self.create_publisher(PowertrainState, "state", qos_profile_sensor_data)
+        # nothing of this sim is on the rig's topics yet: is another sim already there?
+        self._state_topic = self.resolve_topic_name("state")
+        self._refuse_if_another_sim(created + v["peer_check_time"])
+
+        self._qos_log = QosEventLog(self.get_logger())
+        q = self._qos_log
+        self._pub_state = self.create_publisher(PowertrainState, "state", qos_profile_sensor_data,
+                                                event_callbacks=q.publisher("state"))
         self._pub_friction = self.create_publisher(
-            FrictionElementStates, "friction", qos_profile_sensor_data)
-        self._pub_events = self.create_publisher(StickSlipEvent, "events", LATCHED)
-        self._pub_diag = self.create_publisher(RigDiagnostics, "diagnostics", LATCHED)
-        self._pub_clock = self.create_publisher(Clock, "/clock", 10)
+            FrictionElementStates, "friction", qos_profile_sensor_data,
+            event_callbacks=q.publisher("friction"))
+        self._pub_events = self.create_publisher(StickSlipEvent, "events", LATCHED,
+                                                 event_callbacks=q.publisher("events"))
+        self._pub_diag = self.create_publisher(RigDiagnostics, "diagnostics", LATCHED,
+                                               event_callbacks=q.publisher("diagnostics"))
+        self._pub_clock = self.create_publisher(Clock, "/clock", 10,
+                                                event_callbacks=q.publisher("/clock"))
         self._msg_clock = Clock()
-        self._clock_check, self._clock_wanted = 0, False
-        # stamps: the system clock read directly unless the node runs on simulated time
-        self._wall_stamps = not self.get_parameter("use_sim_time").value
         # Command subscriptions live on an intake node that no executor spins: the intake thread
         # takes them (a rclpy executor manages about 1 kHz of callbacks here, too slow for a
-        # 10 kHz command flood; a direct take costs ~2 us).
+        # 10 kHz command flood; a direct take costs ~2 us). Their QoS event handlers are spun
+        # with this node.
         self._intake_node = rclpy.create_node("clutch_rig_sim_commands", namespace="/clutch_rig",
-                                         context=self.context)
+                                              context=self.context)
         self._command_subs = [
-            self._intake_node.create_subscription(ApplyPressureCommand, "cmd/apply_pressure",
-                                                  self._on_pressure, COMMANDS),
-            self._intake_node.create_subscription(TurbineTorqueCommand, "cmd/turbine_torque",
-                                                  self._on_torque, COMMANDS),
+            self._intake_node.create_subscription(
+                ApplyPressureCommand, "cmd/apply_pressure", self._on_pressure, COMMANDS,
+                event_callbacks=q.subscription("cmd/apply_pressure")),
+            self._intake_node.create_subscription(
+                TurbineTorqueCommand, "cmd/turbine_torque", self._on_torque, COMMANDS,
+                event_callbacks=q.subscription("cmd/turbine_torque")),
         ]
+        for sub in self._command_subs:
+            adopt_event_handlers(sub, self)
         self._intake = CommandIntake(self.context, self._command_subs)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(Trigger, "~/start_shift", self._on_start)
+        self.create_service(Trigger, "~/release_control", self._on_release)
+        self.create_timer(0.5, self._watch_for_another_sim)
 
         self._msg_state = PowertrainState()
         self._msg_state.coordinate_names = list(sim.state.coordinate_names)
@@ -187,27 +291,114 @@ class SimNode(Node):
         self._thread = threading.Thread(target=self._loop, name="physics", daemon=True)
         self._thread.start()
 
-    # -- callbacks: delegate --------------------------------------------------------------------
-    def _on_pressure(self, msg: ApplyPressureCommand) -> None:
-        verdict = self._runtime.submit_pressure(msg.element, msg.pressure)
-        if not verdict.accepted:
-            self._warn_rejected("pressure", f"apply-pressure command for {msg.element!r}",
-                                verdict)
+    # -- another sim ----------------------------------------------------------------------------
+    def _other_state_publishers(self, own: int) -> list[str]:
+        infos = self.get_publishers_info_by_topic(self._state_topic)
+        if len(infos) <= own:
+            return []
+        return [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
 
-    def _on_torque(self, msg: TurbineTorqueCommand) -> None:
+    def _refuse_if_another_sim(self, end: float) -> None:
+        """Before this sim has any endpoint on the rig's topics: look (until ``end`` on the
+        monotonic clock, giving discovery time) for a publisher of the state topic; if there is
+        one, refuse to start."""
+        while True:
+            others = self._other_state_publishers(own=0)
+            if others:
+                raise SimConflictError(
+                    f"another publisher is on {self._state_topic} (node {', '.join(others)}): "
+                    "refusing to start a second sim on this domain")
+            if time.monotonic() >= end:
+                return
+            time.sleep(0.05)
+
+    def _watch_for_another_sim(self) -> None:
+        """Timer: a second state publisher appeared (discovery was slower than the start-up
+        look): the state topic now interleaves two sources, so this sim stops and says so."""
+        if self._status.startswith(("error", "diverged")) or not self.context.ok():
+            return
+        try:
+            publishers = self._other_state_publishers(own=1)
+        except _rclpy.RCLError:  # the context went down meanwhile (shutdown)
+            if self.context.ok():
+                raise
+            return
+        if publishers:
+            self._fail(f"another publisher appeared on {self._state_topic} (nodes "
+                       f"{', '.join(publishers)}): two sims on one domain; stopping this one",
+                       EXIT_CONFLICT)
+
+    # -- control ownership ----------------------------------------------------------------------
+    def _owner_present(self, channel: str, gid: Source) -> bool:
+        infos = self._intake_node.get_publishers_info_by_topic(self._topics[channel])
+        if gid is None:
+            return bool(infos)
+        return any(bytes(i.endpoint_gid) == gid for i in infos)
+
+    def _node_of(self, channel: str, gid: Source) -> str | None:
+        """The node of a publisher, once discovery knows it (the endpoint is often known first)."""
+        for i in self._intake_node.get_publishers_info_by_topic(self._topics[channel]):
+            if gid is not None and bytes(i.endpoint_gid) == gid and "_UNKNOWN_" not in (
+                    i.node_name + i.node_namespace):
+                return f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+        return None
+
+    def _controller(self, channel: str) -> str:
+        """'node GID' of the publisher in control of ``channel`` ('' = none)."""
+        held = self._controllers.get(channel)
+        if held is None:
+            return ""
+        gid, name = held
+        if name is None:
+            name = self._node_of(channel, gid)
+            if name is not None:
+                self._controllers[channel] = (gid, name)
+        return f"{name or '?'} {_gid_text(gid)}"
+
+    def _on_control_change(self, claim: Claim) -> None:
+        topic = self._topics[claim.channel]
+        if claim.owner is None:
+            self._controllers.pop(claim.channel, None)
+            self.get_logger().info(f"{topic}: control released")
+            return
+        self._controllers[claim.channel] = (claim.owner, None)
+        self.get_logger().info(
+            f"{topic}: control {claim.why} by publisher {self._controller(claim.channel)}")
+
+    @staticmethod
+    def _source(info: MessageInfo) -> Source:
+        gid = info.get("publisher_gid")
+        return bytes(gid["data"]) if gid else None
+
+    # -- callbacks: delegate --------------------------------------------------------------------
+    def _on_pressure(self, msg: ApplyPressureCommand, info: MessageInfo) -> None:
+        verdict = self._runtime.submit_pressure(msg.element, msg.pressure, self._source(info))
+        if not verdict.accepted:
+            self._warn_rejected("pressure", verdict, lambda: (
+                "apply-pressure command" if verdict.reason is Rejection.UNKNOWN_ELEMENT
+                else f"apply-pressure command for {shorten(msg.element)}"))
+
+    def _on_torque(self, msg: TurbineTorqueCommand, info: MessageInfo) -> None:
         if not self._has_torque_cmd:
             self._throttled_warning("no torque input",
                                     lambda: "this model takes no turbine-torque command", 5.0)
             return
-        verdict = self._runtime.submit_turbine_torque(msg.torque)
+        verdict = self._runtime.submit_turbine_torque(msg.torque, self._source(info))
         if not verdict.accepted:
-            self._warn_rejected("torque", "turbine-torque command", verdict)
+            self._warn_rejected("torque", verdict, lambda: "turbine-torque command")
 
-    def _warn_rejected(self, key: str, what: str, verdict: Verdict) -> None:
+    def _warn_rejected(self, key: str, verdict: Verdict, what: Callable[[], str]) -> None:
         reason = verdict.reason
         assert reason is not None
+        if reason is Rejection.NOT_IN_CONTROL:
+            channel = "pressure" if key == "pressure" else "torque"
+            self._throttled_warning(f"control {key}", lambda: (
+                f"rejected {what()} from another publisher: {self._topics[channel]} is "
+                f"controlled by {self._controller(channel)}; "
+                f"{self._gate.reasons[reason]} such so far"), 1.0)
+            return
         self._throttled_warning(key, lambda: (
-            f"rejected {what}: {reason.value} ({verdict.detail}); "
+            f"rejected {what()}: {reason.value} ({verdict.detail}); "
             f"{self._gate.rejected} rejected so far"), 1.0)
 
     def _throttled_warning(self, key: str, text: Callable[[], str], period: float) -> None:
@@ -221,6 +412,9 @@ class SimNode(Node):
 
     def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         with self._state_lock:
+            if not self._loop_alive():
+                resp.success, resp.message = False, self._status
+                return resp
             self._runtime.reset()
             self._running = self._auto_start
             self._finished = False
@@ -230,55 +424,72 @@ class SimNode(Node):
 
     def _on_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         with self._state_lock:
-            if self._status.startswith("diverged"):
-                resp.success, resp.message = False, self._status
+            if not self._loop_alive():
+                resp.success, resp.message = False, f"the physics loop is not running: " \
+                                                    f"{self._status}"
                 return resp
             self._running = True
             self._status = "running"
         resp.success, resp.message = True, "shift started"
         return resp
 
+    def _on_release(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        released = self._arbiter.release()
+        resp.success = True
+        resp.message = (f"released {', '.join(self._topics[c.channel] for c in released)}"
+                        if released else "no publisher held control")
+        return resp
+
+    def _loop_alive(self) -> bool:
+        return (self._thread.is_alive() and not self._stop.is_set()
+                and not self._status.startswith(("error", "diverged")))
+
     def _timeout_warning(self, text: str) -> None:
         self.get_logger().warning(text)
 
     # -- the real-time loop ---------------------------------------------------------------------
     def _loop(self) -> None:
-        clock = DeadlineClock(self._period, self._rtf, spin_margin=self._spin_margin)
+        try:
+            self._run_loop()
+        except ClutchRigError as exc:  # SolverDivergence and engine errors
+            if self.context.ok():
+                self._fail(f"{type(exc).__name__}: {exc}", EXIT_DIVERGED, "diverged")
+        except Exception as exc:  # any fault ends the process, in one line
+            if self.context.ok():  # (publishing after shutdown started: leave quietly)
+                self._fail(f"physics thread failed: {type(exc).__name__}: "
+                           f"{shorten(str(exc), 300)}", EXIT_FAILED)
+
+    def _run_loop(self) -> None:
+        clock = self._deadline
+        clock.restart()
         k = 0
         state = self._runtime.sim.state
         while not self._stop.is_set():
             t0 = time.perf_counter()
-            try:
-                with self._state_lock:
-                    if self._running and not self._finished:
-                        out = self._runtime.step()
-                        state, events = out.state, out.events
-                        if self._duration > 0 and state.t >= self._duration - 1e-9:
-                            self._finished = True
-                            self._status = "finished"
-                            self.get_logger().info(f"finished at sim time {state.t:.4f} s")
-                        idle = False
-                    else:
-                        state, events, idle = self._runtime.sim.state, [], True
-                if not self.context.ok():
-                    return
-                self._publish(state, events)
-                work = time.perf_counter() - t0
-                if idle:  # waiting or finished: publish at the nominal rate, nothing to keep up
-                    time.sleep(self._period)
-                    clock.restart()
+            with self._state_lock:
+                if self._running and not self._finished:
+                    out = self._runtime.step()
+                    state, events = out.state, out.events
+                    if self._duration > 0 and state.t >= self._duration - 1e-9:
+                        self._finished = True
+                        self._status = "finished"
+                        self.get_logger().info(f"finished at sim time {state.t:.4f} s")
+                    idle = False
                 else:
-                    self._stats.record(work, clock.wait())
-                k += 1
-                if k % self._diag_every == 0 or (self._finished and self._exit_on_finish):
-                    self._publish_diagnostics(state.t)
-            except ClutchRigError as exc:  # SolverDivergence and engine errors
-                self._diverged(f"{type(exc).__name__}: {exc}")
+                    state, events, idle = self._runtime.sim.state, [], True
+            if not self.context.ok():
                 return
-            except Exception:  # publishing after shutdown started: leave quietly
-                if not self.context.ok():
-                    return
-                raise
+            self._last_t = state.t
+            self._publish(state, events)
+            work = time.perf_counter() - t0
+            if idle:  # waiting or finished: publish at the nominal rate, nothing to keep up
+                time.sleep(self._period)
+                clock.restart()
+            else:
+                self._stats.record(work, clock.wait())
+            k += 1
+            if k % self._diag_every == 0 or (self._finished and self._exit_on_finish):
+                self._publish_diagnostics(state.t)
             if self._finished and self._exit_on_finish:
                 self._request_exit(0)
                 return
@@ -293,22 +504,19 @@ class SimNode(Node):
         if ctx.ok():
             ctx.try_shutdown()
 
-    def _diverged(self, why: str) -> None:
+    def _fail(self, why: str, code: int, status: str = "error") -> None:
+        """Stop: nothing more is published but a last diagnostics with the reason, one error line,
+        then the process exits with ``code``."""
         with self._state_lock:
-            self._status = f"diverged: {why}"
+            self._status = f"{status}: {why}"
             self._running = False
+        self._stop.set()
         self.get_logger().error(f"simulation stopped, nothing more is published: {why}")
         self._publish_diagnostics(float("nan"))
-        self._request_exit(3)
-
-    def _stamp(self) -> TimeMsg:
-        if self._wall_stamps:  # the node's clock is the system clock: read it directly
-            sec, nsec = divmod(time.time_ns(), 1_000_000_000)
-            return TimeMsg(sec=sec, nanosec=nsec)
-        return self.get_clock().now().to_msg()
+        self._request_exit(code)
 
     def _publish(self, state: SimState, events: list[TransitionEvent]) -> None:
-        stamp = self._stamp()
+        stamp = _time_msg(state.t)  # sim time: the timebase of /clock
         m = self._msg_state
         m.header.stamp = stamp
         m.sim_time = state.t
@@ -346,19 +554,13 @@ class SimNode(Node):
                 f"{ev.kind.value} {ev.element} at {ev.time:.6f} s "
                 f"(Tint {ev.tint:.1f} N m, Tst {ev.tst:.1f} N m)")
 
-        self._clock_check -= 1
-        if self._clock_check <= 0:  # who listens to /clock is looked up every 100 periods
-            self._clock_check = 100
-            self._clock_wanted = self._pub_clock.get_subscription_count() > 0
-        if self._clock_wanted:
-            clk = self._msg_clock
-            clk.clock.sec, clk.clock.nanosec = divmod(round(state.t * 1e9), 1_000_000_000)
-            self._pub_clock.publish(clk)
+        self._msg_clock.clock = stamp
+        self._pub_clock.publish(self._msg_clock)
 
     def _publish_diagnostics(self, sim_time: float) -> None:
         p50, p99 = self._stats.percentiles()
         d = RigDiagnostics()
-        d.header.stamp = self.get_clock().now().to_msg()
+        d.header.stamp = _time_msg(self._last_t)
         d.sim_time = sim_time
         d.real_time_factor = self._rtf
         d.steps = self._stats.steps
@@ -372,6 +574,10 @@ class SimNode(Node):
         d.state_subscribers = self._pub_state.get_subscription_count()
         d.event_subscribers = self._pub_events.get_subscription_count()
         d.diagnostics_subscribers = self._pub_diag.get_subscription_count()
+        d.commands_not_in_control = self._gate.reasons[Rejection.NOT_IN_CONTROL]
+        d.pressure_controller = self._controller("pressure")
+        d.torque_controller = self._controller("torque")
+        d.qos_incompatible = self._qos_log.incompatible
         self._pub_diag.publish(d)
 
     def stop(self) -> None:
@@ -383,22 +589,55 @@ class SimNode(Node):
             self._wakeup.release()
 
 
-def main(args: list[str] | None = None) -> None:
+def _error(text: str, code: int) -> int:
+    print(f"{PROG}: error: {text}", file=sys.stderr, flush=True)
+    return code
+
+
+def run(args: list[str] | None = None) -> int:
+    """The sim process; returns its exit code."""
+    argv = list(sys.argv if args is None else args)
+    try:
+        check_parameter_files(argv)
+    except ConfigError as exc:
+        return _error(str(exc), EXIT_CONFIG)
+    cleanup = bound_sample_memory(COMMAND_TOPICS)  # the middleware reads it until it runs
+    try:
+        with held_stderr():
+            rclpy.init(args=argv)
+    except _rclpy.RCLError as exc:
+        cleanup()
+        return _error(rcl_error_line(exc), EXIT_CONFIG)
     code = 0
     try:
-        with rclpy.init(args=args):
-            node = SimNode()
-            executor = SingleThreadedExecutor()  # services only; commands: CommandIntake
-            executor.add_node(node)
-            try:
-                while node.context.ok():  # in slices, so a shutdown from the loop ends it
+        try:
+            node = SimNode(argv)
+        except ConfigError as exc:
+            return _error(str(exc), EXIT_CONFIG)
+        except SimConflictError as exc:
+            return _error(str(exc), EXIT_CONFLICT)
+        executor = SingleThreadedExecutor()  # services, timer, QoS events; commands: intake
+        executor.add_node(node)
+        try:
+            while node.context.ok():  # in slices, so a shutdown from the loop ends it
+                try:
                     executor.spin_once(timeout_sec=0.1)
-            finally:
-                node.stop()
-                code = node._exit_code
+                except _rclpy.RCLError:  # a signal shut the context down under the executor
+                    if node.context.ok():
+                        raise
+        finally:
+            node.stop()
+            code = node._exit_code
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    sys.exit(code)
+    finally:
+        rclpy.try_shutdown()
+        cleanup()
+    return code
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run(args))
 
 
 if __name__ == "__main__":

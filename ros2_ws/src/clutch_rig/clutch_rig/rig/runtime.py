@@ -16,9 +16,16 @@ Command timeout (safe behaviour). When commands have been received and none has 
   its built-in model;
 * ``hold``: the last accepted commands stay in force.
 
-The fallback is reported once through ``on_timeout`` and is visible in ``timed_out`` until a new
-command arrives. A non-finite state raises :class:`~clutch_rig.errors.SolverDivergence` (the
-engine also raises it on an energy blow-up) so that nothing is published from a diverged model.
+The timeout is measured on the monotonic (wall) clock from the last *accepted* command: rejected
+commands, and commands of a publisher that does not hold control, do not keep it alive. It is
+checked before every loop period, so it acts at most one period late. The fallback is reported
+once through ``on_timeout`` and is visible in ``timed_out`` until a new command is accepted.
+
+With an ``arbiter`` (:class:`~clutch_rig.rig.control.ControlArbiter`), each channel
+(``"pressure"``, ``"torque"``) takes commands from one publisher (``source``) at a time.
+
+A non-finite state raises :class:`~clutch_rig.errors.SolverDivergence` (the engine also raises
+it on an energy blow-up) so that nothing is published from a diverged model.
 """
 
 from __future__ import annotations
@@ -33,7 +40,8 @@ from enum import StrEnum
 from ..engine import SimState, Simulator
 from ..errors import ConfigError, SolverDivergence
 from ..result import TransitionEvent
-from .commands import CommandGate, Verdict
+from .commands import CommandGate, Rejection, Verdict
+from .control import ControlArbiter, Source
 
 __all__ = ["RigRuntime", "RuntimeOptions", "StepOutput", "TimeoutBehaviour"]
 
@@ -87,6 +95,7 @@ class RigRuntime:
         clock: Callable[[], float] = time.monotonic,
         on_timeout: Callable[[str], None] | None = None,
         before_step: Callable[[], None] | None = None,
+        arbiter: ControlArbiter | None = None,
     ) -> None:
         self.sim = sim
         self.options = options or RuntimeOptions()
@@ -96,6 +105,7 @@ class RigRuntime:
         self._clock = clock
         self._on_timeout = on_timeout
         self._before_step = before_step
+        self.arbiter = arbiter
         self._lock = threading.Lock()
         self._pending: dict[str, float] = {}
         self._commanded: set[str] = set()
@@ -103,19 +113,26 @@ class RigRuntime:
         self.timed_out = False
 
     # -- commands (any thread) ------------------------------------------------------------------
-    def submit_pressure(self, element: str, pressure: float) -> Verdict:
+    def submit_pressure(self, element: str, pressure: float, source: Source = None) -> Verdict:
+        if not self._in_control("pressure", source):
+            return self.gate.reject(Rejection.NOT_IN_CONTROL, "apply pressure")
         verdict = self.gate.check_pressure(element, pressure)
         if verdict.accepted:
             self._queue(self._element_inputs[element], float(pressure))
         return verdict
 
-    def submit_turbine_torque(self, torque: float) -> Verdict:
+    def submit_turbine_torque(self, torque: float, source: Source = None) -> Verdict:
         if self._torque_input is None:
             raise ConfigError("this model has no turbine-torque input")
+        if not self._in_control("torque", source):
+            return self.gate.reject(Rejection.NOT_IN_CONTROL, "turbine torque")
         verdict = self.gate.check_torque(torque)
         if verdict.accepted:
             self._queue(self._torque_input, float(torque))
         return verdict
+
+    def _in_control(self, channel: str, source: Source) -> bool:
+        return self.arbiter is None or self.arbiter.admit(channel, source)
 
     def _queue(self, name: str, value: float) -> None:
         with self._lock:
@@ -131,6 +148,8 @@ class RigRuntime:
             self.sim.set_override(name, None)
         self._commanded.clear()
         self.timed_out = False
+        if self.arbiter is not None:
+            self.arbiter.release()
         self.sim.reset()
 
     def _before_each(self) -> None:
