@@ -55,8 +55,11 @@ def jit_enabled() -> bool:
     return not numba.config.DISABLE_JIT  # type: ignore[attr-defined]
 
 
-def jit(nogil: bool = False):  # type: ignore[no-untyped-def]
+def jit(nogil: bool = False, inline: bool = False):  # type: ignore[no-untyped-def]
     """``numba.njit`` as the kernel uses it: nopython, cached, numpy error model (a division by
     zero gives inf / NaN as in numpy; the divergence guard reports it), optionally without the
-    GIL."""
-    return numba.njit(cache=True, nogil=nogil, error_model="numpy")
+    GIL. ``inline``: inlined into jitted callers at numba's IR level -- a call between compiled
+    functions passes every array argument as an unpacked struct, which cost more than the
+    arithmetic of the step's small functions (measured: ~0.15 us per call with six arrays)."""
+    return numba.njit(cache=True, nogil=nogil, error_model="numpy",
+                      inline="always" if inline else "never")

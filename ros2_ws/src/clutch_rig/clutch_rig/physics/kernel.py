@@ -102,25 +102,39 @@ def lookup(tab: np.ndarray, off: int, ln: int, x: float) -> float:
     """Clamped linear table (rows xs, ys, dy, dx of ``tab`` from ``off``); an interval of zero
     width (a step of a piecewise-linear profile) takes the value at its right end.
 
-    The interval is the one of ``bisect_right`` (xs[i-1] <= x < xs[i]), found from the guess of
-    a uniform grid and a local search: O(1) for the uniform tables of the torque converter and
-    the vehicle, the same interval for any other."""
+    The interval is the one of ``bisect_right`` (xs[i-1] <= x < xs[i]): the uniform-grid guess
+    is probed first (O(1) for the uniform tables of the torque converter and the vehicle), then
+    the rest is bisected -- the same interval for any table."""
     x0 = tab[0, off]
     x1 = tab[0, off + ln - 1]
     if x <= x0:
         return tab[1, off]
     if x >= x1:
         return tab[1, off + ln - 1]
+    # the answer lo = first index with xs > x lies in [1, ln - 1]; probe the uniform-grid guess
+    # and its left neighbour, then bisect what is left (nothing, on a uniform grid)
     g = (x - x0) / (x1 - x0) * (ln - 1)
     i = int(g) + 1 if g == g else 1
     if i < 1:
         i = 1
     elif i > ln - 1:
         i = ln - 1
-    while i < ln - 1 and tab[0, off + i] <= x:
-        i += 1
-    while i > 1 and tab[0, off + i - 1] > x:
-        i -= 1
+    lo, hi = 1, ln - 1
+    if tab[0, off + i] <= x:
+        lo = i + 1
+    else:
+        hi = i
+        if tab[0, off + i - 1] <= x:
+            lo = i
+        else:
+            hi = i - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x < tab[0, off + mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    i = lo
     i += off
     d = tab[3, i]
     if d == 0.0:
@@ -164,6 +178,12 @@ def eval_program(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, start:
     stack; a one-op program (the common case: a table or a constant) is its leaf."""
     if ln == 1:
         return _leaf(prog_i, prog_f, tab, start, t)
+    return _eval_stack(prog_i, prog_f, tab, start, ln, t, stack)
+
+
+@jit()
+def _eval_stack(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, start: int, ln: int,
+                t: float, stack: np.ndarray) -> float:
     sp = 0
     for k in range(start, start + ln):
         op = prog_i[k, 0]
@@ -230,7 +250,7 @@ def normal_force(el_i: np.ndarray, el_f: np.ndarray, prog_i: np.ndarray, prog_f:
     return eval_program(prog_i, prog_f, tab, el_i[j, E_PROG], ln, t, stack) * el_f[j, EF_AREA]
 
 
-@jit()
+@jit(inline=True)
 def eval_inputs(t1: float, tm: float, wv: np.ndarray, has_w: bool, mid: bool,
                 mode: np.ndarray, dirs: np.ndarray, ctl: np.ndarray, el_i: np.ndarray,
                 el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray,
@@ -261,7 +281,16 @@ def eval_inputs(t1: float, tm: float, wv: np.ndarray, has_w: bool, mid: bool,
     ns = ctl[C_NS]
     for j in range(ctl[C_NE]):
         col = ns + j
-        F = normal_force(el_i, el_f, prog_i, prog_f, tab, j, t1, stack)
+        # normal_force() written out for the common one-op programs (a call chain costs more
+        # than the lookup it ends in)
+        pl = el_i[j, E_PROG_LEN]
+        if pl == 0:
+            F = el_f[j, EF_F_CONST]
+        elif pl == 1 and prog_i[el_i[j, E_PROG], 0] == OP_TABLE:
+            k = el_i[j, E_PROG]
+            F = lookup(tab, prog_i[k, 1], int(prog_f[k, 0]), t1) * el_f[j, EF_AREA]
+        else:
+            F = normal_force(el_i, el_f, prog_i, prog_f, tab, j, t1, stack)
         Fs[j] = F
         md = mode[j]
         if md == slip_c:
@@ -357,7 +386,7 @@ def matvec_t(AT: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
             y[i] += AT[c, i] * xc
 
 
-@jit()
+@jit(inline=True)
 def trial(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray, Fp: np.ndarray,
           mode: np.ndarray, dirs: np.ndarray, ctl: np.ndarray, el_i: np.ndarray,
           el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray,
@@ -415,7 +444,7 @@ def _hermite_min(y0: float, m0: float, y1: float, m1: float) -> float:
     return best
 
 
-@jit()
+@jit(inline=True)
 def _guards(h: float, X0: np.ndarray, a0: np.ndarray, u0: np.ndarray, X1: np.ndarray,
             a1: np.ndarray, u1: np.ndarray, Fs1: np.ndarray, tst1: np.ndarray,
             tint1: np.ndarray, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray,
@@ -579,7 +608,7 @@ def record(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, um: np.ndarray,
     return True
 
 
-@jit()
+@jit(inline=True)
 def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.ndarray,
            tint1: np.ndarray, so: np.ndarray, J: np.ndarray, K: np.ndarray, fpar: np.ndarray,
            rec: np.ndarray) -> int:
@@ -617,7 +646,7 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
     return ACCEPTED
 
 
-@jit()
+@jit(inline=True)
 def step_once(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray,
               tx: np.ndarray, tu: np.ndarray, fst: np.ndarray, ist: np.ndarray,
               ctl: np.ndarray, fpar: np.ndarray, el_i: np.ndarray, el_f: np.ndarray,
