@@ -28,9 +28,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NoReturn
 
@@ -147,6 +149,8 @@ KNOWN_TOPICS = (
 
 #: how long a taken message is held back for messages of other topics received before it
 HOLDBACK_NS = 20_000_000
+#: after a stop request, the longest the recorder goes on taking messages before it finalizes [s]
+FINAL_DRAIN_S = 1.0
 
 
 def offered_profile(kind: str) -> Any:
@@ -172,6 +176,66 @@ def requested_profile(kind: str, depth: int) -> Any:
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
     )
+
+
+#: SHM listening-port depth of the recorder's participant (Fast DDS default 512 descriptors)
+SHM_PORT_QUEUE = 16384
+
+_RECEIVE_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>clutch_rig_record_shm</transport_id>
+      <type>SHM</type>
+      <port_queue_capacity>{queue}</port_queue_capacity>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>clutch_rig_record_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="clutch_rig_recorder" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>clutch_rig_record_shm</transport_id>
+        <transport_id>clutch_rig_record_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
+"""
+
+
+def deep_receive_port(queue: int) -> tuple[str | None, Any]:
+    """Call before ``rclpy.init``: give this process's Fast DDS participant a shared-memory
+    listening port ``queue`` messages deep (the built-in transports otherwise: SHM and UDPv4).
+
+    Every message another process on this host sends the recorder passes through that one port
+    (a ring of descriptors, Fast DDS default 512) before the middleware's receive thread moves
+    it into the readers' histories. At the rig's rates (state, friction and /clock at 1 kHz,
+    two commands per state) 512 descriptors are ~0.1 s: a recorder the machine stalls longer
+    than that lost every best-effort message pushed in the meantime, whatever its readers'
+    depth. Returns (profile path or None, cleanup). Leaves the middleware alone when it is not
+    Fast DDS or when Fast DDS is configured by XML already (the user's file wins)."""
+    if (os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp"
+            or any(k in os.environ for k in ("FASTDDS_DEFAULT_PROFILES_FILE",
+                                             "FASTRTPS_DEFAULT_PROFILES_FILE",
+                                             "FASTDDS_BUILTIN_TRANSPORTS"))):
+        return None, lambda: None
+    import tempfile
+    from contextlib import suppress
+
+    fd, path = tempfile.mkstemp(prefix="clutch_rig_record_", suffix=".xml")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(_RECEIVE_PROFILE.format(queue=int(queue)))
+    os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = path
+
+    def cleanup() -> None:
+        with suppress(OSError):
+            os.unlink(path)
+
+    return path, cleanup
 
 
 class OneLineArgumentParser(argparse.ArgumentParser):
@@ -250,6 +314,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--poll-period", type=positive_float, default=0.002,
         help="sleep between polls of the subscriptions when idle [s] (default 0.002)",
     )
+    p.add_argument("--shm-port-queue", type=positive_int, default=SHM_PORT_QUEUE,
+                   help="depth of the shared-memory port messages reach the recorder through "
+                        f"(default {SHM_PORT_QUEUE}; Fast DDS's own is 512)")
     p.add_argument("--quiet", action="store_true")
     return p
 
@@ -277,19 +344,6 @@ class _Stream:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    from clutch_rig.bag.schema import installed_type_hash
-    from clutch_rig.bag.writer import (
-        BagWriter,
-        LogTimeOrder,
-        RecorderStartError,
-        RecorderWriteError,
-    )
-
-    from .endpoint_events import NO_DEFAULT_SUBSCRIPTION_EVENTS, EndpointEvents
-
     raw_argv = sys.argv if argv is None else ["record", *argv]
     parser = build_parser()
     args = parse_command_line(parser, raw_argv)
@@ -316,6 +370,28 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+
+    _profile, cleanup_profile = deep_receive_port(args.shm_port_queue)
+    try:
+        return _run(args, raw_argv, explicit, log, stop)
+    finally:
+        cleanup_profile()
+
+
+def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
+         log: Callable[[str], None], stop: dict[str, Any]) -> int:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from clutch_rig.bag.schema import installed_type_hash
+    from clutch_rig.bag.writer import (
+        BagWriter,
+        LogTimeOrder,
+        RecorderStartError,
+        RecorderWriteError,
+    )
+
+    from .endpoint_events import NO_DEFAULT_SUBSCRIPTION_EVENTS, EndpointEvents
 
     try:
         rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -457,9 +533,12 @@ def main(argv: list[str] | None = None) -> int:
             if drain(time.time_ns()) == 0:
                 time.sleep(args.poll_period)
             writer.flush_if_due()
-        # Stop requested: take what the middleware has already received, then finalize.
-        idle_since = time.monotonic()
-        while time.monotonic() - idle_since < 0.2:
+        # Stop requested: take what the middleware has already received, then finalize. A
+        # publisher that goes on publishing never leaves the subscriptions idle: at most
+        # FINAL_DRAIN_S after the request the recorder finalizes anyway.
+        idle_since = stop_at = time.monotonic()
+        while (time.monotonic() - idle_since < 0.2
+               and time.monotonic() - stop_at < FINAL_DRAIN_S):
             if drain(time.time_ns()):
                 idle_since = time.monotonic()
             else:

@@ -1,0 +1,499 @@
+"""Rig benchmark (issue 11): the demo's process set together in real time for 60 s.
+
+Starts, on a free localhost-only ROS domain, what ``scripts/demo`` starts -- the installed
+``sim`` (13-DOF 2-3 shift, real-time factor 1, waiting for ``~/start_shift``), the
+``shift_controller`` and ``record`` to a temporary bag -- plus the live viewer bridge ``live``
+with ``--live``. It starts the shift the way the demo does (once the recorder has matched the rig's
+topics and seen the first command, and the sim sees the controller and the recorder) and then
+measures for ``--seconds``:
+
+* **CPU** of each process (user + system time from /proc over the window, % of one core; the
+  busiest threads), the total of the process set, and the whole machine's busy share;
+* **late periods**: the sim's own deadline-miss counter (``RigDiagnostics``, every 100 periods),
+  split by the null-loop peers of :mod:`clutch_rig.bench.peer` (one pinned to each CPU) into
+  windows in which the machine stalled some CPU and quiet time
+  (:func:`clutch_rig.bench.rigprobe.late_split`);
+* **loop work** p50/p99: the sim's rolling 10 000-period percentiles, taken at every 10 000th
+  period (disjoint windows; the largest p99 of them bounds the whole run's p99 from above);
+* **command-to-state latency** p50/p99, what a controller gets: from the reception of an apply
+  pressure command to the reception of the first ``friction`` message whose C1 ``apply_pressure``
+  is that command's, both received by the recorder (so one clock, one observer; the bag holds
+  both). The controller runs the paper's C1 pressure oscillation at a frequency whose 1 kHz
+  samples do not repeat for 10 s (``pressure_oscillation:=2.5@77.7``), so every command carries
+  a value of its own (:func:`clutch_rig.bench.rigprobe.command_latency`). Also printed: the lag
+  in sim time from the state a command answers (its stamp) to the state that shows it;
+* **state messages lost by the recorder**: gaps in the sim time of ``/clutch_rig/state`` (and
+  ``friction``) in the bag.
+
+``--flood`` adds two publishers of 10 kHz each for the whole window: one of bad commands (apply
+pressure for an element the model lacks), one of good ones (a turbine torque on the otherwise
+unused torque topic), and prints the sim's command counters (every ``commands_*`` field its
+``RigDiagnostics`` has) against what was sent (the floods' own counts plus the controller's
+commands as the bag has them).
+
+``--kill-recorder`` SIGKILLs the recorder at ``--kill-at`` s (default 30) and prints the late
+share before and after, and whether a command timeout fired (diagnostics ``command_timeout``, the
+sim's log).
+
+Not a test: the numbers depend on the machine and on what else runs on it.
+
+    scripts/bench rig [--seconds 60] [--flood] [--kill-recorder] [--live] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "ros2_ws" / "src" / "clutch_rig"))  # this checkout's helpers
+
+from clutch_rig.bench.peer import load_peer, start_peers, summary  # noqa: E402
+from clutch_rig.bench.procstat import CpuSample, machine_busy, sample, shares  # noqa: E402
+from clutch_rig.bench.rigprobe import (  # noqa: E402
+    DIAG_LOG,
+    FLOOD,
+    command_latency,
+    gaps,
+    late_split,
+)
+
+LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
+START_SHIFT = "/clutch_rig/clutch_rig_sim/start_shift"
+#: the recorder's lines the demo waits for before the shift (clutch_rig/nodes/record.py)
+RECORDER_READY = ("rig topics matched", "first message on /clutch_rig/cmd/apply_pressure")
+PERIOD = 1e-3
+#: --sim-shm-segment-mb: the sim's participant with a larger shared-memory segment
+SIM_SEGMENT_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>rig_bench_shm</transport_id>
+      <type>SHM</type>
+      <segment_size>{size}</segment_size>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>rig_bench_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="rig_bench_sim" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>rig_bench_shm</transport_id>
+        <transport_id>rig_bench_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
+"""
+TARGET_QUIET_LATE_PCT = 1.0
+TARGET_FLOOD_QUIET_LATE_PCT = 2.0
+TARGET_LOOP_P99_MS = 0.3
+TARGET_TOTAL_CPU_PCT = 100.0
+TARGET_KILL_DELTA_PP = 1.0
+
+
+def free_domain_id() -> int:
+    """A ROS_DOMAIN_ID no participant on this host uses (Fast DDS's first participant of a domain
+    binds UDP 7410 + 250 * domain): another rig on the same domain would mix with this one."""
+    rng = np.random.default_rng()
+    for _ in range(200):
+        domain = int(rng.integers(1, 233))
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("0.0.0.0", 7410 + 250 * domain))
+            except OSError:
+                continue
+        return domain
+    raise SystemExit("rig_bench: no free ROS domain id")
+
+
+class Proc:
+    """A started process whose stderr is collected line by line."""
+
+    def __init__(self, name: str, cmd: list[str], env: dict[str, str],
+                 stdin: bool = False, stdout: bool = False) -> None:
+        self.name = name
+        self.p = subprocess.Popen(cmd, env=env, text=True, stderr=subprocess.PIPE,
+                                  stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
+                                  stdout=subprocess.PIPE if stdout else subprocess.DEVNULL)
+        self.err: list[str] = []
+        self.err_at: list[float] = []  # monotonic reception time of each stderr line
+        self.out: list[str] = []
+        threading.Thread(target=self._pump, args=(self.p.stderr, self.err, self.err_at),
+                         daemon=True).start()
+        if stdout:
+            threading.Thread(target=self._pump, args=(self.p.stdout, self.out, []),
+                             daemon=True).start()
+
+    @staticmethod
+    def _pump(stream: Any, sink: list[str], at: list[float]) -> None:
+        for line in stream:
+            at.append(time.monotonic())
+            sink.append(line)
+
+    def lines_until(self, t: float) -> str:
+        """The stderr lines received up to monotonic time ``t``."""
+        return "".join(line for line, when in zip(self.err, self.err_at, strict=False)
+                       if when <= t)
+
+    def send(self, line: str) -> None:
+        assert self.p.stdin is not None
+        self.p.stdin.write(line + "\n")
+        self.p.stdin.flush()
+
+    def wait_line(self, needle: str, timeout: float, stream: str = "err") -> str:
+        sink = self.err if stream == "err" else self.out
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for line in list(sink):
+                if needle in line:
+                    return line
+            if self.p.poll() is not None:
+                break
+            time.sleep(0.05)
+        tail = "".join(self.err[-5:])
+        raise SystemExit(f"rig_bench: {self.name} never printed {needle!r} "
+                         f"(exit {self.p.poll()}): {tail}")
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> None:
+        if self.p.poll() is None:
+            self.p.send_signal(sig)
+            try:
+                self.p.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+
+
+def read_bag(bag: Path, wall_offset: float) -> dict[str, Any]:
+    """The commands and friction / state messages of the bag, reception times on the monotonic
+    clock (``wall_offset``: realtime minus monotonic)."""
+    from clutch_msgs.msg import ApplyPressureCommand, FrictionElementStates, PowertrainState
+    from rclpy.serialization import deserialize_message
+
+    from clutch_rig.bag.reader import BagReadResult, iter_raw
+
+    res = BagReadResult()
+    cmd_rx, cmd_val, cmd_stamp, n_cmd = [], [], [], 0
+    fr_rx, fr_val, fr_sim, st_sim, st_rx = [], [], [], [], []
+    counts: dict[str, int] = {}
+    c1 = None
+    for _s, ch, m in iter_raw(bag, result=res):
+        rx = m.log_time * 1e-9 - wall_offset
+        if ch.topic == "/clutch_rig/cmd/apply_pressure":
+            n_cmd += 1
+            c = deserialize_message(m.data, ApplyPressureCommand)
+            if c.element == "C1":
+                cmd_rx.append(rx)
+                cmd_val.append(c.pressure)
+                cmd_stamp.append(c.header.stamp.sec + 1e-9 * c.header.stamp.nanosec)
+        elif ch.topic == "/clutch_rig/friction":
+            f = deserialize_message(m.data, FrictionElementStates)
+            if c1 is None:
+                c1 = next((i for i, e in enumerate(f.elements) if e.name == "C1"), -1)
+            fr_rx.append(rx)
+            fr_sim.append(f.sim_time)
+            fr_val.append(f.elements[c1].apply_pressure if c1 >= 0 else np.nan)
+        elif ch.topic == "/clutch_rig/state":
+            s = deserialize_message(m.data, PowertrainState)
+            st_sim.append(s.sim_time)
+            st_rx.append(rx)
+        counts[ch.topic] = counts.get(ch.topic, 0) + 1
+    a = {k: np.asarray(v, dtype=float) for k, v in dict(
+        cmd_rx=cmd_rx, cmd_val=cmd_val, cmd_stamp=cmd_stamp, fr_rx=fr_rx, fr_val=fr_val,
+        fr_sim=fr_sim, st_sim=st_sim, st_rx=st_rx).items()}
+    a["pressure_commands"] = n_cmd
+    a["counts"] = counts
+    a["truncated"] = res.truncated or not res.complete
+    return a
+
+
+def pressure_command_times(bag: Path, wall_offset: float) -> np.ndarray:
+    """Reception times (monotonic) of every apply-pressure command in the bag."""
+    from clutch_rig.bag.reader import iter_raw
+
+    return np.asarray([m.log_time * 1e-9 - wall_offset for _s, _c, m in
+                       iter_raw(bag, topics=["/clutch_rig/cmd/apply_pressure"])])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="measured window, s")
+    ap.add_argument("--flood", action="store_true",
+                    help="two extra 10 kHz command publishers (bad and good commands)")
+    ap.add_argument("--flood-rate", type=float, default=10_000.0, help="Hz per flood publisher")
+    ap.add_argument("--flood-torque", type=float, default=60.0,
+                    help="the good flood's turbine torque [N m]")
+    ap.add_argument("--kill-recorder", action="store_true", help="SIGKILL the recorder")
+    ap.add_argument("--kill-at", type=float, default=30.0, help="s into the window")
+    ap.add_argument("--live", action="store_true", help="also run the live viewer bridge")
+    ap.add_argument("--controller-param", action="append", default=[],
+                    metavar="NAME:=VALUE", help="shift_controller parameter (repeatable; "
+                    "default pressure_oscillation:=2.5@77.7)")
+    ap.add_argument("--record-arg", action="append", default=[], metavar="ARG",
+                    help="extra recorder argument (repeatable), e.g. --record-arg=--shm-port-queue"
+                    " --record-arg=512 for Fast DDS's default port depth")
+    ap.add_argument("--sim-shm-segment-mb", type=float, default=0.0,
+                    help="start the sim with a Fast DDS profile giving its participant a "
+                    "shared-memory segment this large (0: none, Fast DDS's 0.5 MB); a "
+                    "measurement aid: the sim then skips its own command-reader profile")
+    ap.add_argument("--keep", metavar="DIR", help="keep the bag and the logs in DIR")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    if args.live and not (LIB / "live").exists():
+        raise SystemExit(f"rig_bench: --live, but {LIB / 'live'} is not installed")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    ctl_params = args.controller_param or ["pressure_oscillation:=2.5@77.7"]
+    tmp_ctx = tempfile.TemporaryDirectory(prefix="rig_bench_")
+    tmp = Path(args.keep) if args.keep else Path(tmp_ctx.name)
+    tmp.mkdir(parents=True, exist_ok=True)
+    bag = tmp / "rig.mcap"
+    diag_out = tmp / "diagnostics.json"
+    wall_offset = time.time() - time.monotonic()
+    procs: dict[str, Proc] = {}
+    extra: list[Proc] = []
+    try:
+        procs["record"] = Proc("record", [str(LIB / "record"), "-o", str(bag), "--overwrite",
+                                          *args.record_arg], env)
+        sim_env = env
+        if args.sim_shm_segment_mb > 0:
+            xml = tmp / "sim_fastdds.xml"
+            xml.write_text(SIM_SEGMENT_PROFILE.format(size=int(args.sim_shm_segment_mb * 2**20)))
+            sim_env = dict(env, FASTDDS_DEFAULT_PROFILES_FILE=str(xml))
+        procs["sim"] = Proc("sim", [str(LIB / "sim"), "--ros-args", "-p", "auto_start:=false",
+                                    "-p", f"duration:={args.seconds + 20}"], sim_env)
+        ctl_cmd = [str(LIB / "shift_controller"), "--ros-args"]
+        for p in ctl_params:
+            ctl_cmd += ["-p", p]
+        procs["shift_controller"] = Proc("shift_controller", ctl_cmd, env)
+        if args.live:
+            procs["live"] = Proc("live", [str(LIB / "live"), "--port", "0", "--ros-args",
+                                          "-r", "__ns:=/clutch_rig"], env)
+        diag = Proc("diagnostics", [sys.executable, "-c", DIAG_LOG, str(diag_out),
+                                    START_SHIFT], env, stdin=True, stdout=True)
+        extra.append(diag)
+        floods: list[Proc] = []
+        if args.flood:
+            for kind, value in (("bad", 1.0e5), ("good", args.flood_torque)):
+                floods.append(Proc(f"flood_{kind}", [sys.executable, "-c", FLOOD, kind,
+                                                     str(args.seconds), str(args.flood_rate),
+                                                     str(value)], env, stdin=True,
+                                   stdout=True))
+            extra += floods
+            for f in floods:
+                f.wait_line("READY", 90, stream="out")
+        for needle in RECORDER_READY:
+            procs["record"].wait_line(needle, 120)
+        diag.send("start")
+        line = diag.wait_line("STARTED", 120, stream="out")
+        t_start = float(line.split()[1])
+        for f in floods:
+            f.send("go")
+        peers = start_peers(tmp, args.seconds, PERIOD, 0.0, 0, env)
+        cpu0 = {k: sample(p.p.pid) for k, p in procs.items()}
+        mach0 = machine_busy()
+        t_end = t_start + args.seconds
+        t_kill = t_start + args.kill_at if args.kill_recorder else None
+        rec_at_kill: CpuSample | None = None
+        while time.monotonic() < t_end:
+            if t_kill is not None and rec_at_kill is None and time.monotonic() >= t_kill:
+                rec_at_kill = sample(procs["record"].p.pid)
+                procs["record"].p.send_signal(signal.SIGKILL)
+                t_kill = time.monotonic()
+            time.sleep(0.01)
+        cpu1 = {k: sample(p.p.pid, cpu0[k]) for k, p in procs.items()}
+        if rec_at_kill is not None:
+            cpu1["record"] = rec_at_kill
+        mach1 = machine_busy()
+        flood_sent = []
+        for f in floods:
+            flood_sent.append(json.loads(f.wait_line('"sent"', 60, stream="out")))
+        time.sleep(1.5)  # the commands still in flight reach the sim's counters
+        diag.send("stop")
+        diag.p.wait(timeout=30)
+        for proc, _path in peers:
+            proc.wait(timeout=30)
+        timelines = [load_peer(path) for _proc, path in peers]
+    finally:
+        for name in ("sim", "shift_controller", "live", "record"):
+            if name in procs:
+                procs[name].stop()
+        for p in extra:
+            p.stop(signal.SIGTERM, 5)
+    rows = json.loads(diag_out.read_text())
+    sim_log = procs["sim"].lines_until(t_end)
+    wall = t_end - t_start
+
+    # -- CPU --------------------------------------------------------------------------------
+    cpu: dict[str, Any] = {}
+    total = 0.0
+    for k in procs:
+        share, threads = shares(cpu0[k], cpu1[k], wall)
+        total += share
+        top = sorted(threads.items(), key=lambda kv: -kv[1])[:3]
+        cpu[k] = {"pct": 100 * share, "threads": {n: round(100 * v, 1) for n, v in top}}
+    if rec_at_kill is not None:
+        life, _t = shares(cpu0["record"], rec_at_kill)
+        cpu["record"]["pct_while_alive"] = 100 * life
+
+    # -- late periods -----------------------------------------------------------------------
+    rx = np.asarray([r["rx"] for r in rows])
+    steps = np.asarray([r["steps"] for r in rows])
+    misses = np.asarray([r["deadline_misses"] for r in rows])
+    split = late_split(rx, steps, misses, t_start, t_end, timelines)
+    halves = None
+    if t_kill is not None:
+        halves = (late_split(rx, steps, misses, t_start, t_kill, timelines),
+                  late_split(rx, steps, misses, t_kill, t_end, timelines))
+
+    # -- loop work ---------------------------------------------------------------------------
+    in_win = [r for r in rows if t_start < r["rx"] <= t_end + 1.0]
+    # the first diagnostics at or after every 10 000th period since the start: the sim's rolling
+    # window (10 000 periods) then holds (nearly) only periods the previous one did not
+    tenk, block = [], 0
+    for r in in_win:
+        if r["steps"] // 10_000 > block:
+            block = r["steps"] // 10_000
+            tenk.append(r)
+    p99s = [1e3 * r["step_time_p99"] for r in tenk]
+    p50s = [1e3 * r["step_time_p50"] for r in tenk]
+
+    # -- commands: counters, timeout --------------------------------------------------------
+    before = [r for r in rows if r["rx"] <= t_start]
+    first = before[-1] if before else rows[0]
+    last = rows[-1]
+    counters = {k: int(last[k]) - int(first[k]) for k in last
+                if k.startswith("commands_") and isinstance(last[k], int)}
+    timeout_rows = sum(1 for r in in_win if r.get("command_timeout"))
+    timeout_log = sim_log.count("no command for")
+
+    # -- the bag: latency, lost state messages ----------------------------------------------
+    b = read_bag(bag, wall_offset) if bag.exists() else None
+    lat = None
+    lost = lost_fr = None
+    if b is not None and b["cmd_rx"].size:
+        w = (b["cmd_rx"] >= t_start) & (b["cmd_rx"] <= t_end)
+        lat = command_latency(b["cmd_rx"][w], b["cmd_val"][w], b["cmd_stamp"][w],
+                              b["fr_rx"], b["fr_val"], b["fr_sim"])
+    if b is not None:
+        lost = gaps(b["st_sim"], PERIOD)
+        lost_fr = gaps(b["fr_sim"], PERIOD)
+    ctl_cmds = None
+    if b is not None and args.flood:
+        t_cmd = pressure_command_times(bag, wall_offset)
+        ctl_cmds = int(((t_cmd > first["rx"]) & (t_cmd <= last["rx"])).sum())
+
+    result: dict[str, Any] = {
+        "window_s": wall,
+        "processes": list(procs),
+        "cpu_pct_of_one_core": {k: round(v["pct"], 1) for k, v in cpu.items()},
+        "busiest_threads_pct": {k: v["threads"] for k, v in cpu.items()},
+        "total_cpu_pct": 100 * total,
+        "machine_busy_pct_of_all_cpus": 100 * (mach1[0] - mach0[0]) / max(1.0, mach1[1]
+                                                                        - mach0[1]),
+        "loop_periods": split.periods,
+        "late_periods": split.late,
+        "late_pct": split.late_pct,
+        "late_in_machine_stalls": split.machine_late,
+        "quiet_periods": split.quiet_periods,
+        "late_in_quiet_time": split.quiet_late,
+        "late_pct_quiet_time": split.quiet_late_pct,
+        "diag_windows_quiet_of_all": f"{split.quiet_windows}/{split.windows}",
+        "loop_work_p50_ms_per_10k_periods": [round(x, 3) for x in p50s],
+        "loop_work_p99_ms_per_10k_periods": [round(x, 3) for x in p99s],
+        "loop_work_p99_ms_bound": max(p99s) if p99s else None,
+        "command_to_state_latency_p50_ms": 1e3 * lat.pct(50) if lat else None,
+        "command_to_state_latency_p99_ms": 1e3 * lat.pct(99) if lat else None,
+        "command_to_state_latency_max_ms": 1e3 * float(lat.wall.max())
+        if lat and lat.wall.size else None,
+        "command_sim_lag_p50_ms": 1e3 * lat.pct(50, sim=True) if lat else None,
+        "command_sim_lag_p99_ms": 1e3 * lat.pct(99, sim=True) if lat else None,
+        "latency_commands_matched": f"{lat.matched}/{lat.distinct} distinct C1 commands"
+        if lat else None,
+        "command_timeout_diag_messages": timeout_rows,
+        "command_timeout_log_lines": timeout_log,
+        "command_counters_delta": counters,
+        "bag_truncated": b["truncated"] if b else None,
+        "bag_state_missing": f"{lost.missing} of {lost.expected} in {lost.gaps} gaps, "
+        f"longest {lost.longest}" if lost else None,
+        "bag_friction_missing": f"{lost_fr.missing} of {lost_fr.expected} in {lost_fr.gaps} "
+        f"gaps, longest {lost_fr.longest}" if lost_fr else None,
+        **summary(timelines),
+    }
+    if halves is not None:
+        a, c = halves
+        result.update({
+            "late_pct_before_kill": a.late_pct, "late_pct_after_kill": c.late_pct,
+            "late_pct_quiet_before_kill": a.quiet_late_pct,
+            "late_pct_quiet_after_kill": c.quiet_late_pct,
+        })
+    if args.flood:
+        sent = {f["kind"]: f["sent"] for f in flood_sent}
+        accounted = sum(v for k, v in counters.items() if k in (
+            "commands_accepted", "commands_rejected", "commands_dropped"))
+        result.update({
+            "flood_sent": sent, "flood_rate_hz": {f["kind"]: f["sent"] / (f["end"] - f["start"])
+                                                  for f in flood_sent},
+            "controller_commands_in_bag": ctl_cmds,
+            "commands_sent_total": sum(sent.values()) + (ctl_cmds or 0),
+            "commands_accounted": accounted,
+        })
+    if args.json:
+        print(json.dumps(result, default=float))
+        return 0
+    print(f"rig: {', '.join(procs)} for {wall:.0f} s"
+          f"{' + 2 x ' + format(args.flood_rate, 'g') + ' Hz command floods' if args.flood else ''}"
+          f"{' (recorder SIGKILLed at ' + format(args.kill_at, 'g') + ' s)' if halves else ''}; "
+          f"machine shared with other work (busy share is of all {os.cpu_count()} CPUs)")
+    for k, v in result.items():
+        print(f"  {k:38s} {v:.3f}" if isinstance(v, float) else f"  {k:38s} {v}")
+    quiet_target = TARGET_FLOOD_QUIET_LATE_PCT if args.flood else TARGET_QUIET_LATE_PCT
+
+    def verdict(ok: bool | None) -> str:
+        return "n/a    " if ok is None else ("met    " if ok else "NOT met")
+
+    print("targets (issue 11):")
+    q = split.quiet_late_pct
+    print(f"  {verdict(q == q and q <= quiet_target)} quiet time <= {quiet_target:g} % of periods "
+          f"late: {q:.2f} % ({split.quiet_late}/{split.quiet_periods}; all periods "
+          f"{split.late_pct:.2f} %)")
+    bound = result["loop_work_p99_ms_bound"]
+    print(f"  {verdict(None if bound is None else bound <= TARGET_LOOP_P99_MS)} loop work p99 <= "
+          f"{TARGET_LOOP_P99_MS} ms: <= {bound} ms (largest 10k-period p99)")
+    print(f"  {verdict(100 * total <= TARGET_TOTAL_CPU_PCT)} total CPU <= "
+          f"{TARGET_TOTAL_CPU_PCT:g} % of one core: {100 * total:.1f} %")
+    if args.flood:
+        diff = result["commands_sent_total"] - result["commands_accounted"]
+        print(f"  {verdict(abs(diff) <= 0)} every command accepted, rejected or dropped: "
+              f"sent {result['commands_sent_total']}, counted {result['commands_accounted']} "
+              f"({diff:+d}; the controller's share is counted from the bag)")
+    if halves is not None:
+        a, c = halves
+        d = c.quiet_late_pct - a.quiet_late_pct
+        print(f"  {verdict(abs(d) <= TARGET_KILL_DELTA_PP)} late share after the kill within "
+              f"{TARGET_KILL_DELTA_PP:g} pp of before (quiet time): {a.quiet_late_pct:.2f} % -> "
+              f"{c.quiet_late_pct:.2f} % ({d:+.2f} pp; all periods {a.late_pct:.2f} % -> "
+              f"{c.late_pct:.2f} %)")
+        print(f"  {verdict(timeout_rows == 0 and timeout_log == 0)} no command timeout: "
+              f"{timeout_rows} diagnostics with command_timeout, {timeout_log} log lines")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,251 @@
+"""The rig benchmark's helper processes and its analysis (``benchmarks/rig_bench.py``).
+
+Two scripts run as their own processes (``python -c SCRIPT ...``), like the null-loop peers of
+:mod:`clutch_rig.bench.peer`:
+
+* :data:`DIAG_LOG` subscribes the sim's ``RigDiagnostics`` (10 Hz, reliable, latched) and keeps
+  every message with its reception time on CLOCK_MONOTONIC, every field the message type has
+  (read from the type, so counters another version of the sim adds are kept too); on the line
+  ``start`` on its stdin it calls ``~/start_shift`` once the sim's diagnostics say the controller
+  and the recorder are matched, and prints ``STARTED <monotonic time>``; on ``stop`` it writes the
+  record as JSON and exits.
+* :data:`FLOOD` publishes commands at a fixed rate (bursts paced by absolute 1 ms deadlines)
+  from the line ``go`` on for a window, then prints how many it sent.
+
+The analysis functions take plain arrays: :func:`late_split` splits the sim's late periods
+(from its own diagnostics counters) into time the null-loop peers saw a stall in and quiet time;
+:func:`command_latency` matches commands to the first state that shows them; :func:`gaps`
+counts messages missing from a sequence of sim times.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .peer import PeerTimeline, quiet
+
+__all__ = ["DIAG_LOG", "FLOOD", "GapCount", "LateSplit", "Latency", "command_latency", "gaps",
+           "late_split"]
+
+DIAG_LOG = r'''
+import json, sys, threading, time
+import rclpy
+from clutch_msgs.msg import RigDiagnostics
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+out, service = sys.argv[1], sys.argv[2]
+rclpy.init()
+node = rclpy.create_node("rig_bench_diagnostics")
+fields = [f for f in RigDiagnostics.get_fields_and_field_types() if f != "header"]
+rows = []
+def on_diag(m):
+    row = {"rx": time.monotonic(), "stamp": m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec}
+    for f in fields:
+        v = getattr(m, f)
+        row[f] = v if isinstance(v, (bool, int, float, str)) else str(v)
+    rows.append(row)
+q = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+               durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
+node.create_subscription(RigDiagnostics, "/clutch_rig/diagnostics", on_diag, q)
+client = node.create_client(Trigger, service)
+lines = []
+def read_stdin():
+    for line in sys.stdin:
+        lines.append(line.strip())
+threading.Thread(target=read_stdin, daemon=True).start()
+phase, future = "wait", None
+while "stop" not in lines:
+    rclpy.spin_once(node, timeout_sec=0.02)
+    if phase == "wait" and "start" in lines and rows:
+        last = rows[-1]
+        if (last.get("state_subscribers", 0) >= 2 and last.get("event_subscribers", 0) >= 1
+                and client.service_is_ready()):
+            future, phase = client.call_async(Trigger.Request()), "calling"
+    elif phase == "calling" and future.done():
+        print("STARTED", time.monotonic(), future.result().message, flush=True)
+        phase = "started"
+with open(out, "w") as fh:
+    json.dump(rows, fh)
+node.destroy_node()
+rclpy.try_shutdown()
+'''
+
+FLOOD = r'''
+import json, sys, threading, time
+import rclpy
+from clutch_msgs.msg import ApplyPressureCommand, TurbineTorqueCommand
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+kind, window, rate, value = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
+rclpy.init()
+node = rclpy.create_node(f"rig_bench_flood_{kind}")
+q = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+               durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+if kind == "bad":   # an element the model does not have: rejected
+    pub = node.create_publisher(ApplyPressureCommand, "/clutch_rig/cmd/apply_pressure", q)
+    msg = ApplyPressureCommand(element="X9", pressure=value)
+else:               # a valid turbine torque on the otherwise unused torque topic: accepted
+    pub = node.create_publisher(TurbineTorqueCommand, "/clutch_rig/cmd/turbine_torque", q)
+    msg = TurbineTorqueCommand(torque=value)
+end = time.monotonic() + 60
+while pub.get_subscription_count() < 1 and time.monotonic() < end:
+    time.sleep(0.05)
+print("READY", pub.get_subscription_count(), flush=True)
+go = threading.Event()
+def read_stdin():
+    for line in sys.stdin:
+        if line.strip() == "go":
+            go.set()
+threading.Thread(target=read_stdin, daemon=True).start()
+go.wait()
+burst, period = max(1, round(rate * 1e-3)), 1e-3
+sent, k = 0, 0
+t0 = time.monotonic()
+t_end = t0 + window
+while True:
+    now = time.monotonic()
+    if now >= t_end:
+        break
+    for _ in range(burst):
+        pub.publish(msg)
+    sent += burst
+    k += 1
+    delay = t0 + k * period - time.monotonic()
+    if delay > 0:
+        time.sleep(delay)
+t1 = time.monotonic()
+print(json.dumps({"kind": kind, "sent": sent, "start": t0, "end": t1}), flush=True)
+time.sleep(1.0)  # let the reliable writer deliver what it still holds
+node.destroy_node()
+rclpy.try_shutdown()
+'''
+
+
+@dataclass(frozen=True)
+class LateSplit:
+    """Loop periods and late periods (deadline misses) over diagnostics windows."""
+
+    periods: int
+    late: int
+    quiet_periods: int
+    quiet_late: int
+    windows: int
+    quiet_windows: int
+
+    @property
+    def late_pct(self) -> float:
+        return 100.0 * self.late / self.periods if self.periods else float("nan")
+
+    @property
+    def quiet_late_pct(self) -> float:
+        return 100.0 * self.quiet_late / self.quiet_periods if self.quiet_periods else float("nan")
+
+    @property
+    def machine_late(self) -> int:
+        return self.late - self.quiet_late
+
+
+def late_split(rx: np.ndarray, steps: np.ndarray, misses: np.ndarray, t0: float, t1: float,
+               peers: Sequence[PeerTimeline], grid: float = 1e-3) -> LateSplit:
+    """Late periods of the sim between monotonic times ``t0`` and ``t1``, from its diagnostics
+    (reception time ``rx``, cumulative ``steps`` and ``misses``).
+
+    Each pair of consecutive diagnostics is a window of loop periods; it is *quiet* when no
+    peer saw a stall at any instant of it (:func:`clutch_rig.bench.peer.quiet` on a ``grid``).
+    A run of consecutive windows with late periods belongs to the machine as a whole when one
+    of its windows is not quiet (after a stall the loop works off its backlog back to back, and
+    those periods count as late too), so the quiet share is the node's own lateness."""
+    rx, steps, misses = (np.asarray(a, dtype=float) for a in (rx, steps, misses))
+    keep = np.flatnonzero(np.diff(steps) > 0) + 1  # windows in which the loop ran
+    keep = keep[(rx[keep] > t0) & (rx[keep] <= t1) & (rx[keep - 1] >= t0 - 0.2)]
+    n = keep.size
+    dsteps = (steps[keep] - steps[keep - 1]).astype(np.int64)
+    dmiss = (misses[keep] - misses[keep - 1]).astype(np.int64)
+    calm = np.zeros(n, dtype=bool)
+    for i, k in enumerate(keep):
+        times = np.arange(rx[k - 1], rx[k] + grid, grid)
+        calm[i] = bool(quiet(times, peers).all())
+    own = calm.copy()
+    late = dmiss > 0
+    edges = np.flatnonzero(np.diff(np.r_[0, late.astype(np.int8), 0]))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        if not calm[a:b].all():
+            own[a:b] = False
+    return LateSplit(int(dsteps.sum()), int(dmiss.sum()), int(dsteps[own].sum()),
+                     int(dmiss[own].sum()), n, int(own.sum()))
+
+
+@dataclass(frozen=True)
+class Latency:
+    """Command-to-state latency: wall seconds from a command's reception to the reception of the
+    first state message showing it (both at the same observer), and the sim-time lag."""
+
+    wall: np.ndarray
+    sim_lag: np.ndarray
+    commands: int
+    distinct: int
+    matched: int
+
+    def pct(self, q: float, sim: bool = False) -> float:
+        data = self.sim_lag if sim else self.wall
+        return float(np.percentile(data, q)) if data.size else float("nan")
+
+
+def command_latency(cmd_rx: np.ndarray, cmd_value: np.ndarray, cmd_stamp: np.ndarray,
+                    st_rx: np.ndarray, st_value: np.ndarray, st_sim: np.ndarray,
+                    before: float = 0.5, after: float = 2.0, rtol: float = 1e-9,
+                    atol: float = 1.0) -> Latency:
+    """Match each command whose value differs from the previous command's to the first state
+    message (in reception order, from ``before`` s before the command to ``after`` s after it)
+    carrying that value. Values must not repeat within ``before + after`` s (an oscillation
+    whose period is not a multiple of the state period does that). Commands never seen (the sim
+    applies only the newest command per physics step) are left out of the percentiles and
+    counted as ``distinct - matched``."""
+    cmd_rx, cmd_value, cmd_stamp = (np.asarray(a, dtype=float) for a in
+                                    (cmd_rx, cmd_value, cmd_stamp))
+    st_rx, st_value, st_sim = (np.asarray(a, dtype=float) for a in (st_rx, st_value, st_sim))
+    order = np.argsort(st_rx, kind="stable")
+    st_rx, st_value, st_sim = st_rx[order], st_value[order], st_sim[order]
+    prev = np.r_[np.nan, cmd_value[:-1]]
+    distinct = ~np.isclose(cmd_value, prev, rtol=rtol, atol=atol) & (np.abs(cmd_value) > atol)
+    lo = np.searchsorted(st_rx, cmd_rx - before, side="left")
+    hi = np.searchsorted(st_rx, cmd_rx + after, side="right")
+    wall, lag = [], []
+    for i in np.flatnonzero(distinct):
+        a, b = int(lo[i]), int(hi[i])
+        if a >= b:
+            continue
+        hit = np.flatnonzero(np.abs(st_value[a:b] - cmd_value[i])
+                             <= rtol * abs(cmd_value[i]))
+        if hit.size:
+            j = a + int(hit[0])
+            wall.append(st_rx[j] - cmd_rx[i])
+            lag.append(st_sim[j] - cmd_stamp[i])
+    return Latency(np.asarray(wall), np.asarray(lag), int(cmd_value.size), int(distinct.sum()),
+                   len(wall))
+
+
+@dataclass(frozen=True)
+class GapCount:
+    """Messages missing from a sequence of sim times (period ``period``)."""
+
+    received: int
+    expected: int
+    missing: int
+    gaps: int
+    longest: int
+
+
+def gaps(sim_times: np.ndarray, period: float) -> GapCount:
+    """Missing messages between the first and last distinct positive sim time (a sim waiting
+    for its start or finished publishes one sim time repeatedly; those repeats are dropped)."""
+    t = np.unique(np.asarray(sim_times, dtype=float))
+    t = t[t > 0]
+    if t.size < 2:
+        return GapCount(int(t.size), int(t.size), 0, 0, 0)
+    steps = np.rint(np.diff(t) / period).astype(np.int64)
+    missing = np.clip(steps - 1, 0, None)
+    return GapCount(int(t.size), int(steps.sum()) + 1, int(missing.sum()),
+                    int((missing > 0).sum()), int(missing.max()))

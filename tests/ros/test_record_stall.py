@@ -1,0 +1,130 @@
+"""Recorder under a stall (issue 11): the installed ``record`` executable, SIGSTOPped for a while
+as a loaded machine does to it, keeps every best-effort message published meanwhile; and SIGINT
+finalizes the bag while the rig goes on publishing.
+
+Why messages were lost: everything another process on the host sends the recorder passes through
+its participant's one shared-memory listening port, a ring of descriptors whose Fast DDS default
+depth is 512 (``port_queue_capacity``, Fast DDS SharedMemTransportDescriptor documentation). At
+the rig's rates (state, friction, /clock: 3 kHz here) that is ~0.17 s; a recorder stalled longer
+lost every message pushed after the ring was full, whatever its readers' history depth. The
+sender's shared-memory segment (Fast DDS default 512 KiB, the same documentation) is the second
+bound: the publisher here gets the 8 MiB segment the sim needs for the same reason (see
+``benchmarks/rig_bench.py --sim-shm-segment-mb``).
+
+The recorder's own side is what it sets itself (``record --shm-port-queue``, default 16384); the
+control run with Fast DDS's 512 shows the test can fail.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clutch_rig.bag.reader import BagReadResult, iter_decoded, read_summary
+
+from ._bag_helpers import PUBLISHER, RECORD, StderrLines, publisher_result, wait_line
+
+pytestmark = pytest.mark.ros
+
+#: the publisher's participant: a shared-memory segment of 8 MiB (Fast DDS default 512 KiB)
+SEGMENT_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>test_shm</transport_id>
+      <type>SHM</type>
+      <segment_size>8388608</segment_size>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>test_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="test_publisher" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>test_shm</transport_id>
+        <transport_id>test_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
+"""
+
+RATE = 1000.0  # Hz: state, friction and /clock each, like the sim
+#: SIGSTOP length: 3 kHz x 1 s = 3000 messages, far beyond Fast DDS's 512-descriptor port and
+#: within both the recorder's 16384 and its readers' 1000-deep histories (1000 per topic)
+STALL_S = 1.0
+
+
+def _sim_times(bag: Path, topic: str) -> np.ndarray:
+    res = BagReadResult()
+    return np.asarray([d.sim_time for ch, _m, d in iter_decoded(bag, result=res)
+                       if ch.topic == topic])
+
+
+def _longest_gap(times: np.ndarray) -> int:
+    steps = np.rint(np.diff(np.unique(times)) * RATE).astype(np.int64)
+    return int(steps.max()) - 1 if steps.size else 0
+
+
+def _stalled_run(spawn, python, ros_domain_env, tmp_path: Path, *record_args: str) -> Path:
+    profile = tmp_path / "publisher.xml"
+    profile.write_text(SEGMENT_PROFILE)
+    bag = tmp_path / "stall.mcap"
+    rec = spawn(RECORD, "-o", bag, *record_args)
+    rec_err = StderrLines(rec)
+    pub = spawn(python, PUBLISHER, "--duration", "6.0", "--rate", str(RATE), "--wait-subs", "1",
+                "--clock", "--wait-on", "state,friction,clock",
+                env=dict(ros_domain_env, FASTDDS_DEFAULT_PROFILES_FILE=str(profile)))
+    wait_line(pub, "PUBLISHING", timeout=90)
+    rec_err.wait("first message on /clutch_rig/state", timeout=60)
+    rec.send_signal(signal.SIGSTOP)
+    time.sleep(STALL_S)
+    rec.send_signal(signal.SIGCONT)
+    out, err = pub.communicate(timeout=120)
+    assert pub.returncode == 0, err
+    assert publisher_result(out)["counts"]["state"] > 0
+    log = rec_err.stop(signal.SIGINT, timeout=60)
+    assert rec.returncode == 0, log
+    return bag
+
+
+def test_stalled_recorder_keeps_best_effort_messages(spawn, python, ros_domain_env,
+                                                     tmp_path: Path) -> None:
+    bag = _stalled_run(spawn, python, ros_domain_env, tmp_path)
+    for topic in ("/clutch_rig/state", "/clutch_rig/friction"):
+        times = _sim_times(bag, topic)
+        # a machine stall of the recorder (or of the publisher) may still cost a message or
+        # two at the edges of the stall; the lost ring of the control run is > 100
+        assert _longest_gap(times) <= 10, f"{topic}: {_longest_gap(times)} consecutive missing"
+
+
+def test_fast_dds_default_port_loses_them(spawn, python, ros_domain_env,
+                                          tmp_path: Path) -> None:
+    """The control: the same stall with Fast DDS's 512-descriptor port loses a run of states
+    (3000 pushed into 512 places; the recorder's readers never see the rest)."""
+    bag = _stalled_run(spawn, python, ros_domain_env, tmp_path, "--shm-port-queue", "512")
+    times = _sim_times(bag, "/clutch_rig/state")
+    assert _longest_gap(times) > 100
+
+
+def test_sigint_while_the_rig_publishes_finalizes(spawn, python, tmp_path: Path) -> None:
+    """A publisher that never pauses leaves the subscriptions never idle: the recorder still
+    finalizes after a SIGINT (bounded final drain) with a complete file."""
+    bag = tmp_path / "busy.mcap"
+    rec = spawn(RECORD, "-o", bag)
+    rec_err = StderrLines(rec)
+    pub = spawn(python, PUBLISHER, "--duration", "300", "--wait-subs", "1")
+    wait_line(pub, "PUBLISHING", timeout=90)
+    rec_err.wait("first message on /clutch_rig/state", timeout=60)
+    log = rec_err.stop(signal.SIGINT, timeout=60)  # well before the publisher's 300 s end
+    assert rec.returncode == 0, log
+    assert pub.poll() is None  # it was still publishing
+    summary = read_summary(bag)
+    assert summary.statistics.message_count > 0
