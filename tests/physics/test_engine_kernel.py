@@ -135,3 +135,15 @@ def test_result_of_a_kernel_run_closes_the_energy_balance():
     res = simulate(fig4_network(88.5, mu_static=0.13), 0.6, SolverOptions(dt=5e-4))
     assert len(res.events) > 5
     assert res.energy.relative_error < 1e-6
+
+
+def test_marginal_paper_method_lock_does_not_chatter():
+    # Table 1 with the paper's Tint at dt 2e-3: mu_static = mu_kinetic, so at the lock |Tint|
+    # sits a hair above Tst and the first attempts slip through; the retry at the same instant
+    # uses the current accelerations and locks. Reference: the interpreted engine before the
+    # kernel (commit 48d441b) locks once, at 0.4532331430368 s, with Tint 448.32401746738 Nm.
+    sim = Simulator(fourdof_network(), SolverOptions(dt=2e-3, tint_method="paper"))
+    sim.advance(0.6)
+    assert [(e.element, e.kind.value) for e in sim.events] == [("clutch", "LOCK")]
+    assert abs(sim.events[0].time - 0.4532331430368) < 1e-9
+    assert abs(sim.events[0].tint - 448.32401746738) < 1e-6

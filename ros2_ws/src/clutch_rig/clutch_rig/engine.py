@@ -881,7 +881,13 @@ class Simulator:
             self._armed[j] = 0
         prev_stuck = {j for j in range(self._ne) if mode[j] == STUCK}
         trial = prev_stuck | set(lock)
-        alpha_prev = (self._alpha_prev if self._paper and self._ap_valid else self._acc()).copy()
+        # the paper's Tint uses the previous step's accelerations; a repeated transition at the
+        # same instant (a lock that slipped through a moment ago) has no step in between, so the
+        # latest accelerations are the current ones (without this a marginal paper-method lock,
+        # |Tint| a hair above Tst, is retried with the same numbers until the Zeno guard trips)
+        retry = self._same_t_events > 0 and self.t == self._last_event_t
+        use_prev = self._paper and self._ap_valid and not retry
+        alpha_prev = (self._alpha_prev if use_prev else self._acc()).copy()
         while True:
             for j in trial:
                 mode[j] = STUCK
