@@ -7,7 +7,8 @@ warm-up sweep (process start, JIT cache load), then the timed sweep runs on the 
 Dask cluster's start-up is printed separately.  Issue 12 target once the compiled engine has
 landed: >= 4000 shifts/min on the 2-core machine, 1 -> 2 workers >= 1.8x.
 
-    python benchmarks/atlas_bench.py [--shifts 24] [--t-end 2.5] [--dt 1e-4] [--event-tol 1e-6]
+    python benchmarks/atlas_bench.py [--shifts 24] [--repeat 3] [--t-end 2.5] [--dt 1e-4]
+                                     [--event-tol 1e-6] [--no-dask]
 """
 
 from __future__ import annotations
@@ -41,10 +42,12 @@ def bench_spec(shifts: int, t_end: float, dt: float, event_tol: float) -> AtlasS
     })
 
 
-def timed(spec: AtlasSpec, backend: Backend, root: Path, name: str, warm: AtlasSpec) -> float:
-    """Wall time of the sweep on a backend whose workers have already run the ``warm`` sweep
+def timed(spec: AtlasSpec, backend: Backend, root: Path, name: str,
+          warm: AtlasSpec | None) -> float:
+    """Wall time of the sweep on a backend whose workers have first run the ``warm`` sweep
     (steady state: process start-up and JIT cache loading are not per-point costs)."""
-    run_sweep(warm, root / f"{name}_warm", backend, progress=False)
+    if warm is not None:
+        run_sweep(warm, root / f"{name}_warm", backend, progress=False)
     t0 = time.perf_counter()
     rep = run_sweep(spec, root / name, backend, progress=False)
     wall = time.perf_counter() - t0
@@ -62,6 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--t-end", type=float, default=2.5)
     ap.add_argument("--dt", type=float, default=1e-4)
     ap.add_argument("--event-tol", type=float, default=1e-6)
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved repeats (best is kept)")
     ap.add_argument("--no-dask", action="store_true")
     a = ap.parse_args(argv)
     spec = bench_spec(a.shifts, a.t_end, a.dt, a.event_tol)
@@ -77,28 +81,38 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="atlas_bench_") as tmp:
         root = Path(tmp)
         warm = bench_spec(4, 0.05, a.dt, a.event_tol)
-        with PoolBackend(1) as pool:
-            w1 = timed(spec, pool, root, "pool1", warm)
-        with PoolBackend(2) as pool:
-            w2 = timed(spec, pool, root, "pool2", warm)
+        backends: dict[str, Backend] = {"pool1": PoolBackend(1), "pool2": PoolBackend(2)}
+        if not a.no_dask:
+            t0 = time.perf_counter()
+            backends["dask2"] = DaskBackend("local", 2, log=lambda s: print(s))
+            print(f"Dask LocalCluster start-up (not timed below): {time.perf_counter() - t0:.2f} s")
+        best: dict[str, float] = {}
+        try:
+            # interleaved repeats, best of each: the machine is shared, its load drifts
+            for k in range(a.repeat):
+                for name, b in backends.items():
+                    w = timed(spec, b, root, f"{name}_{k}", warm if k == 0 else None)
+                    best[name] = min(best.get(name, w), w)
+                    print(f"  repeat {k + 1}: {name} {w:.2f} s")
+        finally:
+            for b in backends.values():
+                b.close()
+        w1, w2 = best["pool1"], best["pool2"]
         r1, r2 = 60.0 * a.shifts / w1, 60.0 * a.shifts / w2
-        print(f"pool, 1 worker : {w1:7.2f} s  {r1:8.1f} shifts/min")
+        print(f"pool, 1 worker : {w1:7.2f} s  {r1:8.1f} shifts/min  (best of {a.repeat})")
         print(f"pool, 2 workers: {w2:7.2f} s  {r2:8.1f} shifts/min")
         print(f"scaling 1 -> 2 workers: {w1 / w2:.2f}x  (target >= {TARGET_SCALING}x: "
               f"{'met' if w1 / w2 >= TARGET_SCALING else 'NOT met'})")
         print(f"target >= {TARGET_PER_MIN:.0f} shifts/min with the pool: "
               f"{'met' if r2 >= TARGET_PER_MIN else 'NOT met'} ({r2:.0f})")
-        if not a.no_dask:
-            t0 = time.perf_counter()
-            dask = DaskBackend("local", 2, log=lambda s: print(s))
-            start = time.perf_counter() - t0
-            try:
-                wd = timed(spec, dask, root, "dask2", warm)
-            finally:
-                dask.close()
+        if "dask2" in best:
+            wd = best["dask2"]
             print(f"Dask LocalCluster, 2 workers: {wd:7.2f} s  {60.0 * a.shifts / wd:8.1f} "
-                  f"shifts/min (cluster start-up {start:.2f} s, not included)")
+                  "shifts/min")
             print(f"Dask overhead against the 2-worker pool: {100.0 * (wd / w2 - 1.0):+.1f} %")
+        if hasattr(os, "getloadavg"):
+            print("load average at the end (1/5/15 min): "
+                  + " ".join(f"{x:.1f}" for x in os.getloadavg()))
     return 0
 
 

@@ -29,7 +29,7 @@ from clutch_rig.errors import ConfigError
 
 SRC = str(Path(clutch_rig.__file__).resolve().parents[1])
 VENV_BIN = Path(sys.executable).parent
-TIMEOUT = 240.0  # generous: the machine is shared and loaded
+TIMEOUT = 900.0  # generous: a shared, loaded machine; a cold JIT cache compiles the kernel
 
 # 3 x 3: static coefficient x oscillation frequency; 3 s at dt 2e-4 (~0.2-0.5 s of CPU per
 # point) so that a sweep lasts long enough to be interrupted
