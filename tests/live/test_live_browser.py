@@ -13,7 +13,9 @@ server, subscribes to the state, friction and diagnostics topics and decodes the
    change to the shift, whose C1 is open in 2nd gear): with no other command source on the
    domain, the sim's own counters (its RigDiagnostics, decoded in the page) must go from 0
    accepted to exactly 2 accepted, 0 rejected.
-2. Then the controller starts and the shift runs; the page must see the phase sequence
+2. Then the sim's control of the command topic (claimed by live's publisher) is released, the
+   controller starts and claims it (none of its commands refused) and the shift runs; the page
+   must see the phase sequence
    2nd -> torque -> inertia -> 3rd (PowertrainState.PHASE_* = 0, 1, 2, 3) in messages whose values
    are all finite, and draw them; the test saves a screenshot of that plot.
 """
@@ -96,6 +98,13 @@ class Lines:
                 return line
 
 
+def _ended(proc: subprocess.Popen[str], name: str) -> str:
+    """What a process that has ended said (for a failure message); '' while it runs."""
+    if proc.poll() is None:
+        return ""
+    return f"\n{name} exited {proc.returncode}:\n{proc.stderr.read()[-3000:]}"  # type: ignore[union-attr]
+
+
 def _cpu_seconds(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
@@ -140,15 +149,30 @@ def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path)
         try:
             out = Lines(driver.stdout)
             # 1. client publish while nothing else commands the sim
-            out.wait_for('"stage":"command_accepted"', TIMEOUT, driver, live_log.text())
+            out.wait_for('"stage":"command_accepted"', TIMEOUT, driver,
+                         live_log.text() + _ended(sim, "sim"))
+            # 2. the shift. The page's commands (through live's publisher) claimed control of the
+            # command topic: release it, so that the controller can claim it; start the shift
+            # once the sim sees both readers of its state (live and controller)
+            release = spawn(python, PEERS / "sim_service.py", NS, "release_control", str(TIMEOUT))
+            assert release.wait(timeout=TIMEOUT + 30) == 0, release.stderr.read()
             spawn(LIB / "shift_controller", *REMAP)
-            # 2. the shift, once the sim sees both readers of its state (live and controller)
             cpu0, t0 = _cpu_seconds(live.pid), time.monotonic()
-            starter = spawn(python, PEERS / "start_shift.py", NS, "2", str(TIMEOUT))
+            starter = spawn(python, PEERS / "sim_service.py", NS, "start_shift", str(TIMEOUT), "2")
             assert starter.wait(timeout=TIMEOUT + 30) == 0, starter.stderr.read()
-            assert sim.wait(timeout=TIMEOUT) == 0, sim.stderr.read()[-3000:]
+            try:
+                sim_code = sim.wait(timeout=TIMEOUT)
+            except subprocess.TimeoutExpired:
+                sim.terminate()
+                sim_code = sim.wait(timeout=30)
+            assert sim_code == 0, sim.stderr.read()[-3000:]
             cpu1, t1 = _cpu_seconds(live.pid), time.monotonic()
-            assert driver.wait(timeout=TIMEOUT) == 0, out.text()[-4000:] + driver.stderr.read()
+            try:
+                driver_code = driver.wait(timeout=TIMEOUT)
+            except subprocess.TimeoutExpired:
+                driver_code = None
+            assert driver_code == 0, (out.text()[-4000:], live_log.text()[-3000:],
+                                      sim.stderr.read()[-3000:])
         finally:
             if driver.poll() is None:
                 driver.kill()
@@ -172,12 +196,15 @@ def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path)
     assert phases[0] == PHASES[0] and phases[-1] == PHASES[-1], state
     assert [p for i, p in enumerate(phases) if p not in phases[:i]] == PHASES, state
     assert state["lastSimTime"] >= DURATION - 0.05, state
-    assert result["friction"]["c1Found"] >= MIN_STATES, result["friction"]
+    assert result["friction"]["c1Found"] >= MIN_STATES, (result, live_log.text())
 
     # the page's command reached the sim's gate and was accepted; the malformed one never did
     cmd = result["command"]
     assert (cmd["baselineAccepted"], cmd["baselineRejected"]) == (0, 0), cmd
     assert (cmd["acceptedAfter"], cmd["rejectedAfter"]) == (2, 0), cmd  # one CDR, one JSON
+    # the controller claimed control after the release: none of its commands were refused
+    assert result["diagnostics"]["last"]["status"] == "finished", result["diagnostics"]
+    assert result["diagnostics"]["last"]["rejected"] == 0, result["diagnostics"]
     log = live_log.text()
     assert "refused client" in log and f"advertisement of '{NS}/state'" in log, log
     assert f"may publish {NS}/cmd/apply_pressure" in log, log

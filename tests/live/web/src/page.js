@@ -85,10 +85,14 @@ function draw() {
     ctx.font = "12px sans-serif";
     ctx.fillText(PHASE_NAMES[ph] ?? String(ph), x(t0) + 3, pad + 14);
   }
-  const all = slip.concat(turbine);
-  let lo = Math.min(0, ...all.map((p) => p[1]));
-  let hi = Math.max(1, ...all.map((p) => p[1]));
-  if (hi - lo < 1e-9) hi = lo + 1;
+  let lo = 0;
+  let hi = 1;
+  for (const series of [slip, turbine]) {
+    for (const [, v] of series) {
+      if (v < lo) lo = v;
+      if (v > hi) hi = v;
+    }
+  }
   const y = (v) => h - pad - ((h - 2 * pad) * (v - lo)) / (hi - lo);
   ctx.strokeStyle = "#000000";
   ctx.lineWidth = 1;
@@ -175,6 +179,13 @@ client.on("message", ({ subscriptionId, data }) => {
   else if (sub.topic === TOPIC.diagnostics) onDiagnostics(msg);
 });
 
+// one point per sim time (the paused sim repeats t = 0 at 1 kHz)
+function addPoint(series, t, v) {
+  const last = series[series.length - 1];
+  if (last === undefined || t > last[0]) series.push([t, v]);
+  else if (t === last[0]) last[1] = v;
+}
+
 function onState(msg) {
   const s = result.state;
   s.count += 1;
@@ -190,7 +201,7 @@ function onState(msg) {
     phaseAt.push([msg.sim_time, msg.phase]);
   }
   if (turbineIndex < 0) turbineIndex = msg.coordinate_names.indexOf("turbine");
-  if (turbineIndex >= 0) turbine.push([msg.sim_time, msg.angular_velocity[turbineIndex]]);
+  if (turbineIndex >= 0) addPoint(turbine, msg.sim_time, msg.angular_velocity[turbineIndex]);
   maybeDone(false);
 }
 
@@ -199,7 +210,7 @@ function onFriction(msg) {
   const c1 = msg.elements.find((e) => e.name === "C1");
   if (c1) {
     result.friction.c1Found += 1;
-    slip.push([msg.sim_time, c1.slip_speed]);
+    addPoint(slip, msg.sim_time, c1.slip_speed);
   }
 }
 
