@@ -991,8 +991,10 @@ def _build_result(sim: Simulator) -> SimulationResult:
     src = U[:, :ns].copy()
     # ---- energy: exact-in-time bookkeeping of the inputs as held, Hermite speeds ----
     J = asm.J
-    ke = 0.5 * np.einsum("ij,j,ij->i", w, J, w)
-    pe = 0.5 * np.einsum("ij,jk,ik->i", q, asm.K, q)
+    # quadratic forms per sample as (X @ A) * X summed (BLAS; a three-operand einsum is ~10x
+    # slower here)
+    ke = 0.5 * ((w * J) * w).sum(axis=1)
+    pe = 0.5 * ((q @ asm.K) * q).sum(axis=1)
     gx, gw = _gauss4()
     dt = np.diff(t)
     # a step is a pair of consecutive samples with dt > 0; the input over the step follows the
@@ -1024,7 +1026,7 @@ def _build_result(sim: Simulator) -> SimulationResult:
             pfr += np.where(sliding, us[:, ns + j] * rel, 0.0)
         p_in += wt * pin
         p_fr += wt * pfr
-        p_visc += wt * np.einsum("ij,jk,ik->i", ws, asm.C, ws)
+        p_visc += wt * ((ws @ asm.C) * ws).sum(axis=1)
     zero = np.zeros(1)
     input_work = np.concatenate([zero, np.cumsum(p_in * dt)])
     fric = np.concatenate([zero, np.cumsum(p_fr * dt)])
