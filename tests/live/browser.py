@@ -96,11 +96,17 @@ def chromium(profile: Path, timeout: float = 60.0) -> Iterator[str]:
                 raise RuntimeError("chromium did not open its DevTools port")
             time.sleep(0.1)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGTERM)  # its own session: the wrapper and its children
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
+        _kill_group(proc.pid, signal.SIGTERM)  # its own session: the browser and its children
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            _kill_group(proc.pid, signal.SIGKILL)
+            proc.wait()
         log.close()
+
+
+def _kill_group(pgid: int, sig: int) -> None:
+    try:
+        os.killpg(pgid, sig)
+    except ProcessLookupError:  # everything in it has ended already
+        pass
