@@ -68,3 +68,16 @@ def test_json_commands_are_checked_field_by_field() -> None:
                 {"header": {"stamp": {"nanosec": -1}}}, {"header": {"stamp": {"sec": 2**31}}}):
         with pytest.raises(ValueError):
             set_fields(ApplyPressureCommand(), bad)  # type: ignore[arg-type]
+
+
+def test_names_follow_the_namespace_remapping(spawn) -> None:
+    """Started in another namespace, live's node and its command topics move with it."""
+    proc = spawn(LIVE, "--port", "0", "--ros-args", "-r", "__ns:=/rig2")
+    line = ""
+    for line in proc.stderr:  # type: ignore[union-attr]
+        if "serving ws://" in line:
+            break
+    proc.terminate()
+    proc.wait(timeout=TIMEOUT)
+    assert "[rig2.live]" in line, line
+    assert "viewers may publish /rig2/cmd/apply_pressure, /rig2/cmd/turbine_torque" in line, line
