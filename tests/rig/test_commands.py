@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from clutch_rig.rig.commands import CommandGate, CommandLimits, Rejection
+from clutch_rig.rig.commands import DETAIL_CHARS, CommandGate, CommandLimits, Rejection, shorten
 
 
 def gate() -> CommandGate:
@@ -49,3 +49,21 @@ def test_counters_partition_every_command(value: float) -> None:
     expected_ok = math.isfinite(value) and 0.0 <= value <= 1.0e6
     assert v.accepted is expected_ok
     assert g.accepted + g.rejected == 1
+
+
+def test_rejected_values_are_shortened_in_the_verdict() -> None:
+    """A 10 MB element name (issue 9 item 6) leaves a short verdict detail, not a 10 MB one."""
+    g = gate()
+    name = "X" * 10_000_000
+    v = g.check_pressure(name, 1.0)
+    assert v.reason is Rejection.UNKNOWN_ELEMENT
+    assert len(v.detail) < 2 * DETAIL_CHARS and "(10000000 characters)" in v.detail
+    assert name not in repr(v)
+
+
+@pytest.mark.parametrize("value", ["C1", "", "x" * DETAIL_CHARS, 1.5, math.nan, [1] * 1000])
+def test_shorten_is_repr_when_short_and_bounded_always(value: object) -> None:
+    text = shorten(value)
+    assert len(text) < DETAIL_CHARS + 40
+    if len(repr(value)) <= DETAIL_CHARS:
+        assert text == repr(value)

@@ -341,3 +341,35 @@ def test_controller_reports_an_incompatible_subscriber(spawn, python) -> None:
     controller.terminate()
     pump.join(30)
     assert any(want in ln for ln in lines), "".join(lines)[-3000:]
+
+
+# -- 3: one timebase -----------------------------------------------------------------------------
+def test_stamps_are_sim_time_and_agree_with_clock(spawn, python, tmp_path: Path) -> None:
+    """Every header stamp the sim writes is the sim time of its loop period, the value /clock
+    carries for that period (issue 9 item 3: the stamps were wall time, /clock sim time)."""
+    out = tmp_path / "stamps.json"
+    probe = spawn(python, PEERS / "stamp_probe.py", out, "120", "0.3")
+    sim = spawn(SIM, "--ros-args", "-p", "auto_start:=false", "-p", "duration:=0.5")
+    starter = spawn(python, PEERS / "start_when_ready.py", "90", "/clutch_rig/state:1",
+                    "/clutch_rig/diagnostics:1", "/clock:1")
+    _o, err = finish(starter, 120)
+    assert starter.returncode == 0, err[-2000:]
+    _o, err = finish(probe, 150)
+    assert probe.returncode == 0, err[-2000:]
+    sim.terminate()
+    finish(sim)
+    s = json.loads(out.read_text())
+    clock = set(s["clock"])
+    assert len(s["state"]) > 100 and len(clock) > 100
+    for topic in ("state", "friction", "diagnostics"):
+        for stamp, sim_time in s[topic]:
+            assert stamp == round(sim_time * 1e9), (topic, stamp, sim_time)
+    # /clock and the stamps are the same grid of loop periods (1 ms) in the same timebase: every
+    # value a period end, /clock never goes back, and the two share their values (either stream
+    # may skip some for a slow reader: state is best effort, /clock's writer keeps the last 10)
+    assert all(c % 1_000_000 == 0 for c in s["clock"])
+    assert all(stamp % 1_000_000 == 0 for stamp, _t in s["state"])
+    assert s["clock"] == sorted(s["clock"])
+    shared = clock & {stamp for stamp, _t in s["state"]}
+    assert len(shared) > 50
+    assert max(clock) >= 200_000_000  # the probe stops at the first state at 0.3 s or later

@@ -3,9 +3,9 @@
 On every state message it publishes the C1 and B1 apply pressures for that sim time (plus one
 state period ahead, to cover the command's transit) from :class:`clutch_rig.rig.shift_law.ShiftLaw`
 -- the same profiles ``clutch-rig shift`` runs offline -- and, with a turbine-torque oscillation,
-the turbine torque. Following the sim's own time makes it work at any real-time factor. Each
-command is stamped with the stamp of the state it answers (the sim's timebase, that of
-``/clock``).
+the turbine torque. Following the sim's own time makes it work at any real-time factor. The node
+runs on sim time (``use_sim_time`` is always true): each command is stamped with the sim time
+at which it is issued, as ``/clock`` gives it.
 
 Parameters: ``friction``, ``damping`` (must match the sim's), ``ramp_trigger`` (time | slip),
 ``slip_threshold`` (rad/s), ``ramp_at`` (s, 0 = the model's 1.28 s), ``pressure_oscillation``
@@ -32,6 +32,7 @@ from clutch_msgs.msg import (
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 
 from ..errors import ConfigError
@@ -89,8 +90,11 @@ CONTROLLER_PARAMS = (
 
 class ShiftControllerNode(Node):
     def __init__(self, argv: list[str] | None = None) -> None:
+        # on sim time: the node's clock follows /clock, so a command's stamp is the sim time at
+        # which it is issued (its /clock subscription is the node's first, taken first)
         super().__init__("shift_controller", namespace="/clutch_rig",
-                         automatically_declare_parameters_from_overrides=True)
+                         automatically_declare_parameters_from_overrides=True,
+                         parameter_overrides=[Parameter("use_sim_time", value=True)])
         check_files_address_node(sys.argv if argv is None else argv,
                                  self.get_fully_qualified_name())
         v = read_parameters(self, CONTROLLER_PARAMS)
@@ -133,7 +137,7 @@ class ShiftControllerNode(Node):
     def _on_state(self, msg: PowertrainState) -> None:
         t = msg.sim_time + self._lookahead
         cmd = self._law.commands(t, np.asarray(msg.angle), np.asarray(msg.angular_velocity))
-        stamp = msg.header.stamp  # the sim's timebase (sim time, as on /clock)
+        stamp = self.get_clock().now().to_msg()  # sim time (use_sim_time): that of /clock
         for element, value in (("C1", cmd.c1_pressure), ("B1", cmd.b1_pressure)):
             m = ApplyPressureCommand(element=element, pressure=value)
             m.header.stamp = stamp

@@ -517,6 +517,9 @@ class SimNode(Node):
 
     def _publish(self, state: SimState, events: list[TransitionEvent]) -> None:
         stamp = _time_msg(state.t)  # sim time: the timebase of /clock
+        # /clock first: whatever else this period publishes, stamped the same, comes after it
+        self._msg_clock.clock = stamp
+        self._pub_clock.publish(self._msg_clock)
         m = self._msg_state
         m.header.stamp = stamp
         m.sim_time = state.t
@@ -554,8 +557,6 @@ class SimNode(Node):
                 f"{ev.kind.value} {ev.element} at {ev.time:.6f} s "
                 f"(Tint {ev.tint:.1f} N m, Tst {ev.tst:.1f} N m)")
 
-        self._msg_clock.clock = stamp
-        self._pub_clock.publish(self._msg_clock)
 
     def _publish_diagnostics(self, sim_time: float) -> None:
         p50, p99 = self._stats.percentiles()

@@ -1,0 +1,64 @@
+"""Peer process: the timebase of the sim's messages -- header stamps against /clock.
+
+Usage: stamp_probe.py OUT.json TIMEOUT_S SIM_TIME_S
+Listens to /clock, state, friction and diagnostics until a state message at SIM_TIME_S or later
+arrived; writes every stamp (ns) with its message's sim_time and the /clock values (ns).
+"""
+
+import json
+import sys
+import time
+
+import rclpy
+from clutch_msgs.msg import FrictionElementStates, PowertrainState, RigDiagnostics
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+from rosgraph_msgs.msg import Clock
+
+KEEP_ALL = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_ALL)
+LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     history=HistoryPolicy.KEEP_LAST, depth=1000)
+
+
+def ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def main() -> int:
+    out_path, timeout, until = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+    out: dict = {"clock": [], "state": [], "friction": [], "diagnostics": []}
+    with rclpy.init():
+        node = rclpy.create_node("stamp_probe")
+        node.create_subscription(Clock, "/clock", lambda m: out["clock"].append(ns(m.clock)),
+                                 KEEP_ALL)
+        node.create_subscription(
+            PowertrainState, "/clutch_rig/state",
+            lambda m: out["state"].append([ns(m.header.stamp), m.sim_time]),
+            qos_profile_sensor_data)
+        node.create_subscription(
+            FrictionElementStates, "/clutch_rig/friction",
+            lambda m: out["friction"].append([ns(m.header.stamp), m.sim_time]),
+            qos_profile_sensor_data)
+        node.create_subscription(
+            RigDiagnostics, "/clutch_rig/diagnostics",
+            lambda m: out["diagnostics"].append([ns(m.header.stamp), m.sim_time]), LATCHED)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            if out["state"] and out["state"][-1][1] >= until:
+                break
+        node.destroy_node()
+    with open(out_path, "w") as fh:
+        json.dump(out, fh)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
