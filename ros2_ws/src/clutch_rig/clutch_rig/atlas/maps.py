@@ -148,8 +148,8 @@ def _draw(spec: AtlasSpec, cols: dict[str, list[Any]], ok: np.ndarray, m: MapSpe
             ax.set_ylabel(m.y if m.y else _label(m.metric))
         ax.set_title(", ".join(title) if title else (m.title or m.metric), fontsize=9)
         ax.grid(True, alpha=0.25)
-        for axis_name, a in (("x", ax_x), ("y", ax_y)):
-            if a is not None and not a.log and _numeric(a, 0):
+        for axis_name, drawn_axis in (("x", ax_x), ("y", ax_y)):
+            if drawn_axis is not None and not drawn_axis.log and _numeric(drawn_axis, 0):
                 ax.ticklabel_format(axis=axis_name, style="sci", scilimits=(-2, 4))
     for i in range(n, nrow * ncol):
         axes[i // ncol, i % ncol].set_visible(False)
