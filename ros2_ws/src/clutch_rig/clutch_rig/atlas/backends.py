@@ -157,8 +157,9 @@ class DaskBackend(Backend):
         else:
             self.client = Client(address, timeout="60s")
             self.description = f"Dask cluster at {address}"
-        link = self.client.dashboard_link
-        self._log(f"atlas: Dask dashboard: {link}")
+        services = self.client.scheduler_info().get("services", {})
+        link = self.client.dashboard_link if "dashboard" in services else None
+        self._log(f"atlas: Dask dashboard: {link or 'none (the scheduler serves no dashboard)'}")
         self.dashboard = link
         # load the compiled kernel on every worker now, not inside the first points
         self.client.run(warm_up)
