@@ -329,6 +329,7 @@ class Simulator:
         self._E0 = self._energy(self._X)
         self._fpar[kn.P_ELIMIT] = self.options.energy_limit or (1e6 * self._E0 + 1e9)
         self._rec = np.empty((256, int(self._ctl[kn.C_REC_W])))
+        self._kargs_t: tuple[np.ndarray, ...] = (np.empty(0),)
         self._record(force=True)
 
     def set_override(self, input_name: str, value: float | None) -> None:
@@ -448,21 +449,24 @@ class Simulator:
     # ------------------------------------------------------------------ stepping -------------
     def _kargs(self) -> tuple[np.ndarray, ...]:
         """The kernel's state, plan and model arrays (in its argument order after the
-        configuration arrays)."""
-        p = self._plan
-        pk, S, J, Kmat = self._model
-        return (self._fst, self._ist, self._ctl, self._fpar, p.el_i, p.el_f, p.src_i, p.src_f,
-                p.tab, p.prog_i, p.prog_f, pk, S, J, Kmat, self._wk, self._rec)
+        configuration arrays), built once per recording buffer (the arrays are updated in
+        place; the tuple saves its rebuilding per kernel call)."""
+        ka = self._kargs_t
+        if ka[-1] is not self._rec:
+            p = self._plan
+            pk, S, J, Kmat = self._model
+            ka = (self._fst, self._ist, self._ctl, self._fpar, p.el_i, p.el_f, p.src_i, p.src_f,
+                  p.tab, p.prog_i, p.prog_f, pk, S, J, Kmat, self._wk, self._rec)
+            self._kargs_t = ka
+        return ka
 
     def _run(self, t_stop: float, t_target: float, eps: float, max_steps: int) -> int:
         """Up to ``max_steps`` steps (fewer at t_stop); the number taken."""
         done = 0
         out = self._out
         while done < max_steps and self.t < t_stop:
-            Fz, Fp = self._fused(self._prop)
-            so, tx, tu = self._cfg_arr
-            status = kn.run(t_stop, t_target, self._dt, eps, max_steps - done, Fz, Fp, so, tx, tu,
-                           *self._kargs(), out)
+            status = kn.run(t_stop, t_target, self._dt, eps, max_steps - done, *self._step_args,
+                            *self._kargs(), out)
             done += int(out[0])
             if status == kn.DONE or status == kn.MAXSTEPS:
                 continue
@@ -576,6 +580,7 @@ class Simulator:
             self._cfg_arrays[stuck] = arr
         self._cfg_arr = arr
         self._prop: Propagator = propagator(self.asm, cfg, self.options.dt)
+        self._step_args = (*self._fused(self._prop), *arr)
         if project:
             n = self._n
             self._X[n:] = cfg.proj @ self._X[n:]
