@@ -48,6 +48,7 @@ __all__ = [
     "check_parameter_files",
     "finite",
     "held_stderr",
+    "nearest",
     "one_of",
     "parameter_files",
     "positive",
