@@ -17,8 +17,10 @@ For every configuration (cached) we precompute
 * the exact constraint torques of the stuck elements ``lambda = tint_x @ X + tint_u @ u``
   (the Lagrange multipliers, min-norm if the constraints are redundant);
 * per step size ``h`` an exponential-integrator propagator on the full state ``X = [q; omega]``:
-  ``X1 = P X0 + Q1 u0 + Q2 (u1 - u0)``, exact for inputs linear in time over the step
-  (first-order hold; Van Loan block matrix exponential).
+  ``X1 = P X0 + Q1 u0 + Q2 b + Q3 c`` for inputs ``u(s) = u0 + b s + c s^2`` over the step
+  (s = tau / h; Van Loan block matrix exponential), exact for inputs quadratic in time -- the
+  engine's quadratic hold through u0, u_mid, u1 is ``Rc @ [u0; u_mid; u1]``, its linear hold
+  ``Q2 (u1 - u0)``.
 """
 
 from __future__ import annotations
@@ -43,7 +45,6 @@ class Propagator:
     Q3: np.ndarray  # (2n, m) quadratic-in-time input term
     # corrector of the quadratic hold through (u0, u_mid, u1): X1 = Xp + Rc @ [u0; um; u1]
     Rc: np.ndarray  # (2n, 3m)
-    Rl: np.ndarray  # (2n, 3m) the same for the linear hold (um unused)
     # derived data of users of the propagator (the engine's fused step matrices), built once
     aux: dict[object, object] = field(default_factory=dict, repr=False, compare=False)
 
@@ -229,7 +230,7 @@ def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) 
             P[n:, n:] = 0.0
         z = np.zeros((2 * n, asm.m))
         z3 = np.zeros((2 * n, 3 * asm.m))
-        p = Propagator(h, P, z, z, z, z3, z3)
+        p = Propagator(h, P, z, z, z, z3)
     else:
         Zs, Zi, T2 = _expm_parts(asm, cfg)
         E = sla.expm(Zs * h + Zi)
@@ -240,8 +241,7 @@ def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) 
         Q1, Q2, Q3 = G0 @ asm.S, M1[:, 2 * n:3 * n] @ asm.S, M1[:, 3 * n:] @ asm.S
         # u(s) = u0 + b s + c s^2 with b = 4 um - 3 u0 - u1, c = 2 (u0 + u1) - 4 um
         Rc = np.hstack([-3.0 * Q2 + 2.0 * Q3, 4.0 * Q2 - 4.0 * Q3, -Q2 + 2.0 * Q3])
-        Rl = np.hstack([-Q2, np.zeros_like(Q2), Q2])
-        p = Propagator(h, P, Q1, Q2, Q3, Rc, Rl)
+        p = Propagator(h, P, Q1, Q2, Q3, Rc)
     if cache:
         if len(cfg._cache) > 64:
             cfg._cache.clear()
