@@ -5,7 +5,8 @@ What the kernel evaluates per step, read from the public fields of the model cla
 * time profiles (``clutch_rig.profiles``: Constant, PiecewiseLinear, Ramp, Sine, Burst,
   Fluctuation, Sum, nested in any way) as post-order programs over a small value stack;
 * clamped linear tables (PiecewiseLinear, ``TabulatedMu``, ``SpeedTable`` -- the tabulated torque
-  converter) as one table type: rows xs, ys, dy, dx concatenated in ``tab``;
+  converter) as the one table type :class:`~clutch_rig.model.table.Table`: its public rows xs,
+  ys, dy, dx concatenated in ``tab``;
 * friction laws (ConstantMu, LinearMu, TabulatedMu), capacities (ClutchGeometry factor
   Ns Rm; BandGeometry radius, wrap angle, energizing direction) and the holding-torque
   coefficients of mu_static = max(static mu, mu(0));
@@ -26,6 +27,7 @@ import numpy as np
 from ..assembly import Assembly
 from ..errors import ConfigError
 from ..friction import BandGeometry, ClutchGeometry, ConstantMu, LinearMu, TabulatedMu
+from ..model.table import Table
 from ..network import SpeedTable
 from ..profiles import Burst, Constant, Fluctuation, PiecewiseLinear, Ramp, Sine, Sum
 from . import kernel as kn
@@ -39,13 +41,15 @@ class _Builder:
         self.tab: list[list[float]] = [[], [], [], []]
         self.depth = 1
 
-    def table(self, xs: tuple[float, ...], ys: tuple[float, ...]) -> tuple[int, int]:
+    def table(self, xs: tuple[float, ...], ys: tuple[float, ...], steps: bool = False
+              ) -> tuple[int, int]:
+        """Append the :class:`~clutch_rig.model.table.Table` of (xs, ys) (``steps``: equal
+        consecutive xs allowed, as in a piecewise-linear profile); its offset and length."""
+        t = Table(xs, ys, strictly_increasing=not steps)
         off = len(self.tab[0])
-        self.tab[0].extend(float(x) for x in xs)
-        self.tab[1].extend(float(y) for y in ys)
-        self.tab[2].extend([0.0, *(ys[i] - ys[i - 1] for i in range(1, len(ys)))])
-        self.tab[3].extend([1.0, *(xs[i] - xs[i - 1] for i in range(1, len(xs)))])
-        return off, len(xs)
+        for row, vals in zip(self.tab, (t.xs, t.ys, t.dy, t.dx), strict=True):
+            row.extend(vals)
+        return off, len(t.xs)
 
     def program(self, profile: Any, where: str) -> tuple[int, int]:
         start = len(self.ops)
@@ -58,7 +62,7 @@ class _Builder:
         if t is Constant:
             self.ops.append((kn.OP_CONST, 0, (float(p.value),)))
         elif t is PiecewiseLinear:
-            off, ln = self.table(p.times, p.values)
+            off, ln = self.table(p.times, p.values, steps=True)
             self.ops.append((kn.OP_TABLE, off, (float(ln),)))
         elif t is Ramp:
             self.ops.append((kn.OP_RAMP, 0, (p.t0, p.t1, p.v0, p.v1)))
