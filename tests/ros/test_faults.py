@@ -290,6 +290,46 @@ def test_second_controller_is_rejected_and_counted(spawn, python, tmp_path: Path
     assert "control taken over: the previous owner is gone by publisher" in sim_err
 
 
+def test_release_control_hands_over_while_the_owner_is_still_there(spawn, python,
+                                                                   tmp_path: Path,
+                                                                   ros_domain_env) -> None:
+    """~/release_control frees the command topic although its owner's publisher still exists:
+    the next publisher that sends takes control (docs/realtime.md, handing over control)."""
+    sim = spawn(SIM, "--ros-args", "-p", "auto_start:=false", "-p", "command_timeout:=0.0")
+    diag = Diagnostics(spawn, python, tmp_path)
+    linger = tmp_path / "linger"
+    a = sender(spawn, python, tmp_path / "a.json", "--name", "controller_a", "--count", 20,
+               "--linger", linger, "--timeout", 240)
+    diag.wait(lambda d: d["pressure_controller"].startswith("/controller_a ")
+              and d["commands_accepted"] == 20, "controller_a's 20 commands")
+    code = (
+        "import rclpy\n"
+        "from std_srvs.srv import Trigger\n"
+        "rclpy.init(); n = rclpy.create_node('releaser')\n"
+        "c = n.create_client(Trigger, '/clutch_rig/clutch_rig_sim/release_control')\n"
+        "assert c.wait_for_service(timeout_sec=60)\n"
+        "f = c.call_async(Trigger.Request()); rclpy.spin_until_future_complete(n, f, "
+        "timeout_sec=60)\n"
+        "print(f.result().message); rclpy.shutdown()\n"
+    )
+    r = subprocess.run([python, "-c", code], env=ros_domain_env, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0 and "released /clutch_rig/cmd/apply_pressure" in r.stdout, r.stderr
+    assert a.poll() is None  # A's publisher is still there
+    b = sender(spawn, python, tmp_path / "b.json", "--name", "controller_b", "--count", 30)
+    assert finish(b, 120)[1] == "" and b.returncode == 0
+    d = diag.wait(lambda d: d["commands_accepted"] == 50, "controller_b's 30 commands")
+    assert d["pressure_controller"].startswith("/controller_b "), d
+    assert d["commands_not_in_control"] == 0, d
+    linger.touch()
+    finish(a)
+    diag.close()
+    sim.terminate()
+    _o, err = finish(sim)
+    assert "cmd/apply_pressure: control released" in err
+    assert "control claimed by publisher" in err
+
+
 # -- 8: QoS incompatibility ---------------------------------------------------------------------
 def test_best_effort_command_publisher_is_reported(spawn, python, tmp_path: Path) -> None:
     sim = spawn(SIM, "--ros-args", "-p", "auto_start:=false")

@@ -2,12 +2,13 @@
 
 Usage: command_sender.py OUT.json [--count N] [--rate HZ] [--element NAME] [--element-size N]
                          [--pressure PA] [--best-effort] [--until FILE] [--timeout S]
-                         [--name NODE]
+                         [--name NODE] [--linger FILE]
 Waits (reliable QoS) until the sim's subscription matches, then sends --count commands at
 --rate (or, with --until, keeps sending until FILE exists), then waits until every command is
 acknowledged. --element-size N sends an element name of N characters ('X' * N). --best-effort
 offers a QoS the sim's reliable subscription cannot match: it then sends without waiting for a
-match. Writes {"sent": n, "matched": bool} to OUT.json.
+match. With --linger it then stays (publisher alive, silent) until FILE exists. Writes
+{"sent": n, "matched": bool} to OUT.json (before lingering).
 """
 
 import argparse
@@ -36,6 +37,7 @@ def main() -> int:
     ap.add_argument("--until", default=None)
     ap.add_argument("--timeout", type=float, default=60.0)
     ap.add_argument("--name", default="command_sender", help="node name")
+    ap.add_argument("--linger", default=None)
     a = ap.parse_args()
     reliability = ReliabilityPolicy.BEST_EFFORT if a.best_effort else ReliabilityPolicy.RELIABLE
     qos = QoSProfile(reliability=reliability, durability=DurabilityPolicy.VOLATILE,
@@ -68,9 +70,12 @@ def main() -> int:
                 time.sleep(delay)
         if not a.best_effort:
             pub.wait_for_all_acked(Duration(seconds=60))
+        with open(a.out, "w") as fh:
+            json.dump({"sent": sent, "matched": matched}, fh)
+        while a.linger is not None and not os.path.exists(a.linger) \
+                and time.monotonic() < deadline:
+            time.sleep(0.05)
         node.destroy_node()
-    with open(a.out, "w") as fh:
-        json.dump({"sent": sent, "matched": matched}, fh)
     return 0
 
 
