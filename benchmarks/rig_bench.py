@@ -9,10 +9,12 @@ measures for ``--seconds``:
 
 * **CPU** of each process (user + system time from /proc over the window, % of one core; the
   busiest threads), the total of the process set, and the whole machine's busy share;
-* **late periods**: the sim's own deadline-miss counter (``RigDiagnostics``, every 100 periods),
-  split by the null-loop peers of :mod:`clutch_rig.bench.peer` (one pinned to each CPU) into
-  windows in which the machine stalled some CPU and quiet time
-  (:func:`clutch_rig.bench.rigprobe.late_split`);
+* **late periods**: every state message in the bag against the time its sim time is due (one
+  per period; reception at the recorder), split with the null-loop peers of
+  :mod:`clutch_rig.bench.peer` (one pinned to each CPU) into the machine's -- lateness no more
+  than the stall time the peers saw since the run of late states began -- and the node's own,
+  in quiet time (:func:`clutch_rig.bench.rigprobe.late_states`); the sim's own deadline-miss
+  counter (``RigDiagnostics``) is printed beside it;
 * **loop work** p50/p99: the sim's rolling 10 000-period percentiles, taken at every 10 000th
   period (disjoint windows; the largest p99 of them bounds the whole run's p99 from above);
 * **command-to-state latency** p50/p99, what a controller gets: from the reception of an apply
@@ -32,8 +34,15 @@ unused torque topic), and prints the sim's command counters (every ``commands_*`
 commands as the bag has them).
 
 ``--kill-recorder`` SIGKILLs the recorder at ``--kill-at`` s (default 30) and prints the late
-share before and after, and whether a command timeout fired (diagnostics ``command_timeout``, the
-sim's log).
+share before and after from the sim's counters (the bag ends at the kill; quiet time there are
+diagnostics windows of 100 periods without a peer stall from 0.2 s before), the real-time factor
+before, after and per 5 s, and whether a command timeout fired (diagnostics ``command_timeout``,
+the sim's log).
+
+Measurement aids: ``--record-arg`` passes recorder options (``--shm-port-queue 512 --lease 20``
+is the recorder as Fast DDS's defaults had it), ``--sim-env`` / ``--sim-shm-segment-mb`` start
+the sim with a Fast DDS profile, ``--keep DIR`` keeps bag, logs and records, ``--analyze DIR``
+prints a kept run again.
 
 Not a test: the numbers depend on the machine and on what else runs on it.
 
@@ -68,6 +77,7 @@ from clutch_rig.bench.rigprobe import (  # noqa: E402
     command_latency,
     gaps,
     late_split,
+    late_states,
 )
 
 LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
@@ -189,7 +199,7 @@ def read_bag(bag: Path, wall_offset: float) -> dict[str, Any]:
     from clutch_rig.bag.reader import BagReadResult, iter_raw
 
     res = BagReadResult()
-    cmd_rx, cmd_val, cmd_stamp, n_cmd = [], [], [], 0
+    cmd_rx, cmd_val, cmd_stamp, ctl_rx, n_cmd = [], [], [], [], 0
     fr_rx, fr_val, fr_sim, st_sim, st_rx = [], [], [], [], []
     counts: dict[str, int] = {}
     c1 = None
@@ -198,6 +208,8 @@ def read_bag(bag: Path, wall_offset: float) -> dict[str, Any]:
         if ch.topic == "/clutch_rig/cmd/apply_pressure":
             n_cmd += 1
             c = deserialize_message(m.data, ApplyPressureCommand)
+            if c.element in ("C1", "B1"):  # the controller's (a bad flood's are not)
+                ctl_rx.append(rx)
             if c.element == "C1":
                 cmd_rx.append(rx)
                 cmd_val.append(c.pressure)
@@ -215,20 +227,13 @@ def read_bag(bag: Path, wall_offset: float) -> dict[str, Any]:
             st_rx.append(rx)
         counts[ch.topic] = counts.get(ch.topic, 0) + 1
     a = {k: np.asarray(v, dtype=float) for k, v in dict(
-        cmd_rx=cmd_rx, cmd_val=cmd_val, cmd_stamp=cmd_stamp, fr_rx=fr_rx, fr_val=fr_val,
+        cmd_rx=cmd_rx, cmd_val=cmd_val, cmd_stamp=cmd_stamp, ctl_rx=ctl_rx, fr_rx=fr_rx,
+        fr_val=fr_val,
         fr_sim=fr_sim, st_sim=st_sim, st_rx=st_rx).items()}
     a["pressure_commands"] = n_cmd
     a["counts"] = counts
     a["truncated"] = res.truncated or not res.complete
     return a
-
-
-def pressure_command_times(bag: Path, wall_offset: float) -> np.ndarray:
-    """Reception times (monotonic) of every apply-pressure command in the bag."""
-    from clutch_rig.bag.reader import iter_raw
-
-    return np.asarray([m.log_time * 1e-9 - wall_offset for _s, _c, m in
-                       iter_raw(bag, topics=["/clutch_rig/cmd/apply_pressure"])])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -252,9 +257,16 @@ def main(argv: list[str] | None = None) -> int:
                     help="start the sim with a Fast DDS profile giving its participant a "
                     "shared-memory segment this large (0: none, Fast DDS's 0.5 MB); a "
                     "measurement aid: the sim then skips its own command-reader profile")
+    ap.add_argument("--sim-env", action="append", default=[], metavar="NAME=VALUE",
+                    help="extra environment of the sim (repeatable), e.g. a Fast DDS profile: "
+                    "FASTDDS_DEFAULT_PROFILES_FILE=... (the sim then skips its own profile)")
     ap.add_argument("--keep", metavar="DIR", help="keep the bag and the logs in DIR")
+    ap.add_argument("--analyze", metavar="DIR", help="only analyse a run kept with --keep DIR")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    if args.analyze:
+        return report(Path(args.analyze), json.loads(Path(args.analyze, "meta.json").read_text()),
+                      args.json)
     if args.live and not (LIB / "live").exists():
         raise SystemExit(f"rig_bench: --live, but {LIB / 'live'} is not installed")
     env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()),
@@ -276,6 +288,9 @@ def main(argv: list[str] | None = None) -> int:
             xml = tmp / "sim_fastdds.xml"
             xml.write_text(SIM_SEGMENT_PROFILE.format(size=int(args.sim_shm_segment_mb * 2**20)))
             sim_env = dict(env, FASTDDS_DEFAULT_PROFILES_FILE=str(xml))
+        for item in args.sim_env:
+            name, _eq, value = item.partition("=")
+            sim_env = dict(sim_env, **{name: value})
         procs["sim"] = Proc("sim", [str(LIB / "sim"), "--ros-args", "-p", "auto_start:=false",
                                     "-p", f"duration:={args.seconds + 20}"], sim_env)
         ctl_cmd = [str(LIB / "shift_controller"), "--ros-args"]
@@ -329,36 +344,55 @@ def main(argv: list[str] | None = None) -> int:
         diag.p.wait(timeout=30)
         for proc, _path in peers:
             proc.wait(timeout=30)
-        timelines = [load_peer(path) for _proc, path in peers]
     finally:
         for name in ("sim", "shift_controller", "live", "record"):
             if name in procs:
                 procs[name].stop()
         for p in extra:
             p.stop(signal.SIGTERM, 5)
-    rows = json.loads(diag_out.read_text())
-    sim_log = procs["sim"].lines_until(t_end)
-    wall = t_end - t_start
-
-    # -- CPU --------------------------------------------------------------------------------
+    for name, proc in procs.items():
+        (tmp / f"{name}.log").write_text("".join(proc.err))
     cpu: dict[str, Any] = {}
     total = 0.0
     for k in procs:
-        share, threads = shares(cpu0[k], cpu1[k], wall)
+        share, threads = shares(cpu0[k], cpu1[k], t_end - t_start)
         total += share
         top = sorted(threads.items(), key=lambda kv: -kv[1])[:3]
         cpu[k] = {"pct": 100 * share, "threads": {n: round(100 * v, 1) for n, v in top}}
     if rec_at_kill is not None:
         life, _t = shares(cpu0["record"], rec_at_kill)
         cpu["record"]["pct_while_alive"] = 100 * life
+    meta = {
+        "t_start": t_start, "t_end": t_end, "t_kill": t_kill, "wall_offset": wall_offset,
+        "processes": list(procs), "cpu": cpu, "total_cpu": total,
+        "machine_busy_pct": 100 * (mach1[0] - mach0[0]) / max(1.0, mach1[1] - mach0[1]),
+        "timeout_log_lines": procs["sim"].lines_until(t_end).count("no command for"),
+        "flood_sent": flood_sent, "flood": args.flood, "flood_rate": args.flood_rate,
+        "kill_at": args.kill_at if args.kill_recorder else None,
+        "peers": [str(path) for _proc, path in peers],
+    }
+    (tmp / "meta.json").write_text(json.dumps(meta))
+    return report(tmp, meta, args.json)
+
+
+def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:
+    """Analyse a run kept in ``tmp`` (``meta.json``, diagnostics, peers, bag) and print it."""
+    rows = json.loads((tmp / "diagnostics.json").read_text())
+    timelines = [load_peer(Path(p)) for p in meta["peers"]]
+    t_start, t_end, t_kill = meta["t_start"], meta["t_end"], meta["t_kill"]
+    wall = t_end - t_start
+    wall_offset = meta["wall_offset"]
+    cpu, total = meta["cpu"], meta["total_cpu"]
+    flood_sent, flood = meta["flood_sent"], meta["flood"]
+    bag = tmp / "rig.mcap"
 
     # -- late periods -----------------------------------------------------------------------
     rx = np.asarray([r["rx"] for r in rows])
     steps = np.asarray([r["steps"] for r in rows])
     misses = np.asarray([r["deadline_misses"] for r in rows])
-    split = late_split(rx, steps, misses, t_start, t_end, timelines)
+    counted = late_split(rx, steps, misses, t_start, t_end, timelines)  # the sim's own counter
     halves = None
-    if t_kill is not None:
+    if t_kill is not None:  # the bag ends at the kill: the sim's counters on both sides
         halves = (late_split(rx, steps, misses, t_start, t_kill, timelines),
                   late_split(rx, steps, misses, t_kill, t_end, timelines))
 
@@ -381,10 +415,13 @@ def main(argv: list[str] | None = None) -> int:
     counters = {k: int(last[k]) - int(first[k]) for k in last
                 if k.startswith("commands_") and isinstance(last[k], int)}
     timeout_rows = sum(1 for r in in_win if r.get("command_timeout"))
-    timeout_log = sim_log.count("no command for")
+    timeout_log = meta["timeout_log_lines"]
 
-    # -- the bag: latency, lost state messages ----------------------------------------------
+    # -- the bag: late states, latency, lost state messages ---------------------------------
     b = read_bag(bag, wall_offset) if bag.exists() else None
+    split = counted
+    if b is not None and t_kill is None:
+        split = late_states(b["st_rx"], b["st_sim"], t_start, t_end, timelines)
     lat = None
     lost = lost_fr = None
     if b is not None and b["cmd_rx"].size:
@@ -395,18 +432,21 @@ def main(argv: list[str] | None = None) -> int:
         lost = gaps(b["st_sim"], PERIOD)
         lost_fr = gaps(b["fr_sim"], PERIOD)
     ctl_cmds = None
-    if b is not None and args.flood:
-        t_cmd = pressure_command_times(bag, wall_offset)
+    if b is not None and flood:
+        t_cmd = b["ctl_rx"]
         ctl_cmds = int(((t_cmd > first["rx"]) & (t_cmd <= last["rx"])).sum())
 
     result: dict[str, Any] = {
         "window_s": wall,
-        "processes": list(procs),
+        "processes": meta["processes"],
         "cpu_pct_of_one_core": {k: round(v["pct"], 1) for k, v in cpu.items()},
         "busiest_threads_pct": {k: v["threads"] for k, v in cpu.items()},
         "total_cpu_pct": 100 * total,
-        "machine_busy_pct_of_all_cpus": 100 * (mach1[0] - mach0[0]) / max(1.0, mach1[1]
-                                                                        - mach0[1]),
+        "machine_busy_pct_of_all_cpus": meta["machine_busy_pct"],
+        "sim_counted_late_periods": f"{counted.late} of {counted.periods} "
+        f"({counted.late_pct:.2f} %; diagnostics deadline_misses)",
+        "late_split_from": "state messages in the bag" if split is not counted
+        else "diagnostics windows (100 periods, quiet: no peer stall from 0.2 s before)",
         "loop_periods": split.periods,
         "late_periods": split.late,
         "late_pct": split.late_pct,
@@ -414,7 +454,8 @@ def main(argv: list[str] | None = None) -> int:
         "quiet_periods": split.quiet_periods,
         "late_in_quiet_time": split.quiet_late,
         "late_pct_quiet_time": split.quiet_late_pct,
-        "diag_windows_quiet_of_all": f"{split.quiet_windows}/{split.windows}",
+        "late_runs_own_of_all" if split is not counted else "diag_windows_quiet_of_all":
+        f"{split.quiet_windows}/{split.windows}",
         "loop_work_p50_ms_per_10k_periods": [round(x, 3) for x in p50s],
         "loop_work_p99_ms_per_10k_periods": [round(x, 3) for x in p99s],
         "loop_work_p99_ms_bound": max(p99s) if p99s else None,
@@ -438,32 +479,46 @@ def main(argv: list[str] | None = None) -> int:
     }
     if halves is not None:
         a, c = halves
+
+        def rtf(lo: float, hi: float) -> float:
+            m = (rx >= lo) & (rx <= hi)
+            if m.sum() < 2:
+                return float("nan")
+            return float(np.ptp(steps[m]) * PERIOD / np.ptp(rx[m]))
+
+        assert t_kill is not None
         result.update({
+            "real_time_factor_before_kill": rtf(t_start, t_kill),
+            "real_time_factor_after_kill": rtf(t_kill, t_end),
+            "real_time_factor_5s_bins": [round(rtf(t, t + 5.0), 2) for t in
+                                         np.arange(t_start, t_end - 1.0, 5.0)],
             "late_pct_before_kill": a.late_pct, "late_pct_after_kill": c.late_pct,
             "late_pct_quiet_before_kill": a.quiet_late_pct,
             "late_pct_quiet_after_kill": c.quiet_late_pct,
         })
-    if args.flood:
+    if flood:
         sent = {f["kind"]: f["sent"] for f in flood_sent}
         accounted = sum(v for k, v in counters.items() if k in (
             "commands_accepted", "commands_rejected", "commands_dropped"))
         result.update({
-            "flood_sent": sent, "flood_rate_hz": {f["kind"]: f["sent"] / (f["end"] - f["start"])
+            "flood_sent": sent,
+            "flood_publish_refused": {f["kind"]: f.get("failed", 0) for f in flood_sent},
+            "flood_rate_hz": {f["kind"]: f["sent"] / (f["end"] - f["start"])
                                                   for f in flood_sent},
             "controller_commands_in_bag": ctl_cmds,
             "commands_sent_total": sum(sent.values()) + (ctl_cmds or 0),
             "commands_accounted": accounted,
         })
-    if args.json:
+    if as_json:
         print(json.dumps(result, default=float))
         return 0
-    print(f"rig: {', '.join(procs)} for {wall:.0f} s"
-          f"{' + 2 x ' + format(args.flood_rate, 'g') + ' Hz command floods' if args.flood else ''}"
-          f"{' (recorder SIGKILLed at ' + format(args.kill_at, 'g') + ' s)' if halves else ''}; "
+    floods = " + 2 x " + format(meta["flood_rate"], "g") + " Hz command floods" if flood else ""
+    killed = " (recorder SIGKILLed at " + format(meta["kill_at"], "g") + " s)" if halves else ""
+    print(f"rig: {', '.join(meta['processes'])} for {wall:.0f} s{floods}{killed}; "
           f"machine shared with other work (busy share is of all {os.cpu_count()} CPUs)")
     for k, v in result.items():
         print(f"  {k:38s} {v:.3f}" if isinstance(v, float) else f"  {k:38s} {v}")
-    quiet_target = TARGET_FLOOD_QUIET_LATE_PCT if args.flood else TARGET_QUIET_LATE_PCT
+    quiet_target = TARGET_FLOOD_QUIET_LATE_PCT if flood else TARGET_QUIET_LATE_PCT
 
     def verdict(ok: bool | None) -> str:
         return "n/a    " if ok is None else ("met    " if ok else "NOT met")
@@ -478,18 +533,23 @@ def main(argv: list[str] | None = None) -> int:
           f"{TARGET_LOOP_P99_MS} ms: <= {bound} ms (largest 10k-period p99)")
     print(f"  {verdict(100 * total <= TARGET_TOTAL_CPU_PCT)} total CPU <= "
           f"{TARGET_TOTAL_CPU_PCT:g} % of one core: {100 * total:.1f} %")
-    if args.flood:
+    if flood:
         diff = result["commands_sent_total"] - result["commands_accounted"]
         print(f"  {verdict(abs(diff) <= 0)} every command accepted, rejected or dropped: "
               f"sent {result['commands_sent_total']}, counted {result['commands_accounted']} "
               f"({diff:+d}; the controller's share is counted from the bag)")
     if halves is not None:
         a, c = halves
-        d = c.quiet_late_pct - a.quiet_late_pct
+        in_quiet = a.quiet_periods > 0 and c.quiet_periods > 0
+        before, after = ((a.quiet_late_pct, c.quiet_late_pct) if in_quiet
+                         else (a.late_pct, c.late_pct))
+        d = after - before
         print(f"  {verdict(abs(d) <= TARGET_KILL_DELTA_PP)} late share after the kill within "
-              f"{TARGET_KILL_DELTA_PP:g} pp of before (quiet time): {a.quiet_late_pct:.2f} % -> "
-              f"{c.quiet_late_pct:.2f} % ({d:+.2f} pp; all periods {a.late_pct:.2f} % -> "
-              f"{c.late_pct:.2f} %)")
+              f"{TARGET_KILL_DELTA_PP:g} pp of before ("
+              f"{'quiet time' if in_quiet else 'all periods: no quiet window on both sides'}): "
+              f"{before:.2f} % -> {after:.2f} % ({d:+.2f} pp); real-time factor "
+              f"{result['real_time_factor_before_kill']:.2f} -> "
+              f"{result['real_time_factor_after_kill']:.2f}")
         print(f"  {verdict(timeout_rows == 0 and timeout_log == 0)} no command timeout: "
               f"{timeout_rows} diagnostics with command_timeout, {timeout_log} log lines")
     return 0

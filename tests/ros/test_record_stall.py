@@ -128,3 +128,61 @@ def test_sigint_while_the_rig_publishes_finalizes(spawn, python, tmp_path: Path)
     assert pub.poll() is None  # it was still publishing
     summary = read_summary(bag)
     assert summary.statistics.message_count > 0
+
+
+@pytest.mark.parametrize(("extra", "needle"), [
+    (["--shm-port-queue", "0"], "--shm-port-queue"),
+    (["--shm-port-queue", "many"], "--shm-port-queue"),
+    (["--lease", "0"], "--lease"),
+    (["--lease", "inf"], "--lease"),
+])
+def test_bad_transport_options_are_refused(spawn, tmp_path: Path, extra: list[str],
+                                           needle: str) -> None:
+    proc = spawn(RECORD, "-o", tmp_path / "x.mcap", *extra)
+    _out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2, err
+    assert len(err.strip().splitlines()) == 1 and needle in err, err
+    assert not (tmp_path / "x.mcap").exists()
+
+
+#: a writer of the recorder's kind of topic that prints its matched-reader count on every change
+COUNTING_WRITER = r'''
+import sys, time, rclpy
+from clutch_msgs.msg import PowertrainState
+from rclpy.qos import qos_profile_sensor_data
+rclpy.init()
+node = rclpy.create_node("counting_writer")
+pub = node.create_publisher(PowertrainState, "/clutch_rig/state", qos_profile_sensor_data)
+last, end = -1, time.monotonic() + float(sys.argv[1])
+while time.monotonic() < end:
+    n = pub.get_subscription_count()
+    if n != last:
+        print("COUNT", n, time.monotonic(), flush=True)
+        last = n
+    pub.publish(PowertrainState())
+    time.sleep(0.01)
+'''
+
+
+def _dropped_after_kill(spawn, python, tmp_path: Path, *record_args: str) -> float:
+    """Seconds from SIGKILLing the recorder until a writer it was matched with drops it."""
+    writer = spawn(python, "-c", COUNTING_WRITER, "120")
+    rec = spawn(RECORD, "-o", tmp_path / "killed.mcap", *record_args)
+    rec_err = StderrLines(rec)
+    wait_line(writer, "COUNT 1", timeout=90)
+    rec_err.wait("first message on /clutch_rig/state", timeout=60)
+    killed = time.monotonic()
+    rec.kill()
+    line = wait_line(writer, "COUNT 0", timeout=90)[-1]
+    return float(line.split()[2]) - killed
+
+
+def test_killed_recorder_is_dropped_within_its_lease(spawn, python, tmp_path: Path) -> None:
+    """The rig's writers stop serving a SIGKILLed recorder after its 3 s lease, not after Fast
+    DDS's default 20 s (ConstantDiscoverySettings.leaseDuration, Fast DDS API reference)."""
+    assert _dropped_after_kill(spawn, python, tmp_path) < 12.0
+
+
+def test_default_lease_keeps_a_dead_recorder_matched(spawn, python, tmp_path: Path) -> None:
+    """The control: with Fast DDS's 20 s lease the dead recorder stays matched far longer."""
+    assert _dropped_after_kill(spawn, python, tmp_path, "--lease", "20") >= 12.0

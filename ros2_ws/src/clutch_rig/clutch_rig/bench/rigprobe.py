@@ -10,7 +10,8 @@ Two scripts run as their own processes (``python -c SCRIPT ...``), like the null
   and the recorder are matched, and prints ``STARTED <monotonic time>``; on ``stop`` it writes the
   record as JSON and exits.
 * :data:`FLOOD` publishes commands at a fixed rate (bursts paced by absolute 1 ms deadlines)
-  from the line ``go`` on for a window, then prints how many it sent.
+  from the line ``go`` on for a window, then prints how many it sent (and how many ``publish``
+  refused: a reliable writer whose history is full of unacknowledged samples fails the call).
 
 The analysis functions take plain arrays: :func:`late_split` splits the sim's late periods
 (from its own diagnostics counters) into time the null-loop peers saw a stall in and quiet time;
@@ -28,7 +29,7 @@ import numpy as np
 from .peer import PeerTimeline, quiet
 
 __all__ = ["DIAG_LOG", "FLOOD", "GapCount", "LateSplit", "Latency", "command_latency", "gaps",
-           "late_split"]
+           "late_split", "late_states"]
 
 DIAG_LOG = r'''
 import json, sys, threading, time
@@ -101,7 +102,7 @@ def read_stdin():
 threading.Thread(target=read_stdin, daemon=True).start()
 go.wait()
 burst, period = max(1, round(rate * 1e-3)), 1e-3
-sent, k = 0, 0
+sent, failed, k = 0, 0, 0
 t0 = time.monotonic()
 t_end = t0 + window
 while True:
@@ -109,14 +110,18 @@ while True:
     if now >= t_end:
         break
     for _ in range(burst):
-        pub.publish(msg)
-    sent += burst
+        try:
+            pub.publish(msg)
+            sent += 1
+        except Exception:  # reliable history full of unacknowledged samples: not sent
+            failed += 1
     k += 1
     delay = t0 + k * period - time.monotonic()
     if delay > 0:
         time.sleep(delay)
 t1 = time.monotonic()
-print(json.dumps({"kind": kind, "sent": sent, "start": t0, "end": t1}), flush=True)
+print(json.dumps({"kind": kind, "sent": sent, "failed": failed, "start": t0, "end": t1}),
+      flush=True)
 time.sleep(1.0)  # let the reliable writer deliver what it still holds
 node.destroy_node()
 rclpy.try_shutdown()
@@ -148,15 +153,17 @@ class LateSplit:
 
 
 def late_split(rx: np.ndarray, steps: np.ndarray, misses: np.ndarray, t0: float, t1: float,
-               peers: Sequence[PeerTimeline], grid: float = 1e-3) -> LateSplit:
+               peers: Sequence[PeerTimeline], lookback: float = 0.2,
+               grid: float = 1e-3) -> LateSplit:
     """Late periods of the sim between monotonic times ``t0`` and ``t1``, from its diagnostics
     (reception time ``rx``, cumulative ``steps`` and ``misses``).
 
-    Each pair of consecutive diagnostics is a window of loop periods; it is *quiet* when no
-    peer saw a stall at any instant of it (:func:`clutch_rig.bench.peer.quiet` on a ``grid``).
-    A run of consecutive windows with late periods belongs to the machine as a whole when one
-    of its windows is not quiet (after a stall the loop works off its backlog back to back, and
-    those periods count as late too), so the quiet share is the node's own lateness."""
+    Each pair of consecutive diagnostics is a window of loop periods. It is *quiet* when no
+    peer saw a stall (:func:`clutch_rig.bench.peer.quiet` on a ``grid``) from ``lookback`` s
+    before it to its end: after a stall the loop works off its backlog back to back and those
+    periods count as late too (a 140 ms stall, the worst seen here, is worked off in well under
+    0.2 s by a loop that needs less than half its period). Late periods in quiet windows are
+    the node's own; a loop that cannot keep up at all is late in quiet windows too."""
     rx, steps, misses = (np.asarray(a, dtype=float) for a in (rx, steps, misses))
     keep = np.flatnonzero(np.diff(steps) > 0) + 1  # windows in which the loop ran
     keep = keep[(rx[keep] > t0) & (rx[keep] <= t1) & (rx[keep - 1] >= t0 - 0.2)]
@@ -165,16 +172,73 @@ def late_split(rx: np.ndarray, steps: np.ndarray, misses: np.ndarray, t0: float,
     dmiss = (misses[keep] - misses[keep - 1]).astype(np.int64)
     calm = np.zeros(n, dtype=bool)
     for i, k in enumerate(keep):
-        times = np.arange(rx[k - 1], rx[k] + grid, grid)
+        times = np.arange(rx[k - 1] - lookback, rx[k] + grid, grid)
         calm[i] = bool(quiet(times, peers).all())
-    own = calm.copy()
-    late = dmiss > 0
+    return LateSplit(int(dsteps.sum()), int(dmiss.sum()), int(dsteps[calm].sum()),
+                     int(dmiss[calm].sum()), n, int(calm.sum()))
+
+
+def _stall_time(peers: Sequence[PeerTimeline], threshold: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(t, covered): the time some peer was stalled up to each ``t`` (piecewise linear), from
+    the union of the peers' late wake-ups (a wake-up late by L: stalled over [deadline,
+    deadline + L])."""
+    starts, ends = [], []
+    for p in peers:
+        bad = p.late > threshold
+        starts.append(p.deadlines[bad])
+        ends.append(p.deadlines[bad] + p.late[bad])
+    a, b = np.concatenate(starts or [np.zeros(0)]), np.concatenate(ends or [np.zeros(0)])
+    if a.size == 0:
+        return np.zeros(2), np.zeros(2)
+    order = np.argsort(a)
+    a, b = a[order], np.maximum.accumulate(b[order])
+    new = np.r_[True, a[1:] > b[:-1]]  # merge overlapping intervals
+    ms, me = a[new], np.r_[b[np.flatnonzero(new)[1:] - 1], b[-1]]
+    t = np.column_stack([ms, me]).ravel()
+    covered = np.column_stack([np.r_[0.0, np.cumsum(me - ms)[:-1]], np.cumsum(me - ms)]).ravel()
+    return t, covered
+
+
+def late_states(rx: np.ndarray, sim_t: np.ndarray, t0: float, t1: float,
+                peers: Sequence[PeerTimeline], threshold: float = 1e-3,
+                guard: float = 5e-3) -> LateSplit:
+    """Late periods from the state messages themselves (one per period): reception time ``rx``
+    (monotonic, one observer) against the time the period's sim time ``sim_t`` is due, as in
+    ``scripts/bench sim``. The due time is sim time plus a constant offset: the 0.1th
+    percentile of ``rx - sim_t`` (a period published on time, fastest delivery). A state more
+    than ``threshold`` late is a late period.
+
+    After a stall the loop works off the backlog back to back, so a stall leaves a run of late
+    states behind it. A late state is the machine's when its lateness is no more than the time
+    the peers saw the machine stalled (union over the CPUs) from ``guard`` before its run of
+    late states began up to it, plus ``threshold``; otherwise it is the node's own (a loop that
+    cannot keep up falls behind by more than the machine took from it). ``quiet_periods`` are
+    the periods except the machine's late ones, ``quiet_late`` the node's own late periods;
+    ``windows`` / ``quiet_windows`` count the runs of late states and those with a state of the
+    node's own."""
+    rx, sim_t = np.asarray(rx, dtype=float), np.asarray(sim_t, dtype=float)
+    keep = (rx >= t0) & (rx <= t1) & (sim_t > 0)
+    rx, sim_t = rx[keep], sim_t[keep]
+    _u, first = np.unique(sim_t, return_index=True)  # a sim time once (finished: repeated)
+    rx, sim_t = rx[first], sim_t[first]
+    if rx.size == 0:
+        return LateSplit(0, 0, 0, 0, 0, 0)
+    offset = rx - sim_t
+    lateness = offset - np.percentile(offset, 0.1)
+    late = lateness > threshold
+    t_cov, cov = _stall_time(peers, threshold)
+    covered = np.interp(rx, t_cov, cov)
+    own = np.zeros_like(late)
     edges = np.flatnonzero(np.diff(np.r_[0, late.astype(np.int8), 0]))
+    own_runs = 0
     for a, b in zip(edges[::2], edges[1::2], strict=True):
-        if not calm[a:b].all():
-            own[a:b] = False
-    return LateSplit(int(dsteps.sum()), int(dmiss.sum()), int(dsteps[own].sum()),
-                     int(dmiss[own].sum()), n, int(own.sum()))
+        since = covered[a:b] - np.interp(rx[a] - lateness[a] - guard, t_cov, cov)
+        own[a:b] = lateness[a:b] > since + threshold
+        own_runs += int(own[a:b].any())
+    machine = late & ~own
+    return LateSplit(int(rx.size), int(late.sum()), int((~machine).sum()), int(own.sum()),
+                     int(edges.size // 2), own_runs)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,14 @@ middleware.  Incompatible QoS or types on any of its subscriptions are logged an
 (:mod:`.endpoint_events`, polled at the discovery period); the counts go into the bag's
 rosbag2 ``custom_data``.
 
-SIGINT / SIGTERM: stop taking new work, drain what the middleware has already received, finalize
+Fast DDS (unless configured by XML already): the recorder's participant gets a shared-memory
+receive port ``--shm-port-queue`` messages deep (16384; Fast DDS's 512 filled in ~0.1 s at the
+rig's rates, and a recorder stalled longer lost best-effort messages whatever its readers' depth)
+and a participant lease of ``--lease`` s (3; Fast DDS's 20 s kept the rig's writers serving a
+SIGKILLed recorder for 20 s), see :func:`deep_receive_port`.
+
+SIGINT / SIGTERM: stop taking new work, drain what the middleware has already received (for at
+most ``FINAL_DRAIN_S`` while publishers go on publishing), finalize
 the file (summary, statistics, rosbag2 metadata) and exit 0.  Bad arguments and a file that cannot
 be written (no such directory, not writable, existing file without ``--overwrite``, too little free
 space, a test write failing) are refused at start with one line and exit code 2; a write failure
@@ -178,8 +185,13 @@ def requested_profile(kind: str, depth: int) -> Any:
     )
 
 
+#: sleep between two passes over the subscriptions [s]: a batch of ~20 messages per 1 kHz topic
+POLL_PERIOD = 0.02
 #: SHM listening-port depth of the recorder's participant (Fast DDS default 512 descriptors)
 SHM_PORT_QUEUE = 16384
+#: the recorder participant's lease [s]: how long the rig's writers go on serving a recorder that
+#: died without saying goodbye (SIGKILL, a crash) before they drop it (Fast DDS default 20 s)
+LEASE_S = 3.0
 
 _RECEIVE_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com">
@@ -196,6 +208,12 @@ _RECEIVE_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
   </transport_descriptors>
   <participant profile_name="clutch_rig_recorder" is_default_profile="true">
     <rtps>
+      <builtin>
+        <discovery_config>
+          <leaseDuration><sec>{lease_s}</sec><nanosec>{lease_ns}</nanosec></leaseDuration>
+          <leaseAnnouncement><sec>{ann_s}</sec><nanosec>{ann_ns}</nanosec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
       <userTransports>
         <transport_id>clutch_rig_record_shm</transport_id>
         <transport_id>clutch_rig_record_udp</transport_id>
@@ -207,16 +225,30 @@ _RECEIVE_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 """
 
 
-def deep_receive_port(queue: int) -> tuple[str | None, Any]:
+def _sec_ns(seconds: float) -> tuple[int, int]:
+    whole = math.floor(seconds)
+    ns = round((seconds - whole) * 1e9)
+    return (whole + 1, 0) if ns >= 1_000_000_000 else (whole, ns)
+
+
+def deep_receive_port(queue: int, lease: float = LEASE_S) -> tuple[str | None, Any]:
     """Call before ``rclpy.init``: give this process's Fast DDS participant a shared-memory
-    listening port ``queue`` messages deep (the built-in transports otherwise: SHM and UDPv4).
+    listening port ``queue`` messages deep (the built-in transports otherwise: SHM and UDPv4)
+    and a participant lease of ``lease`` s (announced every third of it).
 
     Every message another process on this host sends the recorder passes through that one port
     (a ring of descriptors, Fast DDS default 512) before the middleware's receive thread moves
     it into the readers' histories. At the rig's rates (state, friction and /clock at 1 kHz,
     two commands per state) 512 descriptors are ~0.1 s: a recorder the machine stalls longer
     than that lost every best-effort message pushed in the meantime, whatever its readers'
-    depth. Returns (profile path or None, cleanup). Leaves the middleware alone when it is not
+    depth.
+
+    The lease: a recorder killed without leaving the domain keeps its readers matched by the
+    rig's writers until its participant's lease runs out (Fast DDS default 20 s); all that time
+    they go on writing into its port. With the port deeper than the lease's worth of messages
+    (16384 > 3 s x ~5 kHz) the dead port never fills before the writers drop it.
+
+    Returns (profile path or None, cleanup). Leaves the middleware alone when it is not
     Fast DDS or when Fast DDS is configured by XML already (the user's file wins)."""
     if (os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp"
             or any(k in os.environ for k in ("FASTDDS_DEFAULT_PROFILES_FILE",
@@ -228,7 +260,10 @@ def deep_receive_port(queue: int) -> tuple[str | None, Any]:
 
     fd, path = tempfile.mkstemp(prefix="clutch_rig_record_", suffix=".xml")
     with os.fdopen(fd, "w") as fh:
-        fh.write(_RECEIVE_PROFILE.format(queue=int(queue)))
+        lease_s, lease_ns = _sec_ns(lease)
+        ann_s, ann_ns = _sec_ns(lease / 3.0)
+        fh.write(_RECEIVE_PROFILE.format(queue=int(queue), lease_s=lease_s, lease_ns=lease_ns,
+                                         ann_s=ann_s, ann_ns=ann_ns))
     os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = path
 
     def cleanup() -> None:
@@ -311,12 +346,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="graph poll period [s] (default 0.2)")
     p.add_argument("--depth", type=positive_int, default=1000, help="subscription history depth")
     p.add_argument(
-        "--poll-period", type=positive_float, default=0.002,
-        help="sleep between polls of the subscriptions when idle [s] (default 0.002)",
+        "--poll-period", type=positive_float, default=POLL_PERIOD,
+        help="sleep between passes over the subscriptions [s] (default "
+             f"{POLL_PERIOD:g}; each reader holds --depth messages meanwhile)",
     )
     p.add_argument("--shm-port-queue", type=positive_int, default=SHM_PORT_QUEUE,
                    help="depth of the shared-memory port messages reach the recorder through "
                         f"(default {SHM_PORT_QUEUE}; Fast DDS's own is 512)")
+    p.add_argument("--lease", type=positive_float, default=LEASE_S,
+                   help="participant lease [s]: how long the rig serves a recorder that died "
+                        f"without leaving (default {LEASE_S:g}; Fast DDS's own is 20)")
     p.add_argument("--quiet", action="store_true")
     return p
 
@@ -371,7 +410,10 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
 
-    _profile, cleanup_profile = deep_receive_port(args.shm_port_queue)
+    profile, cleanup_profile = deep_receive_port(args.shm_port_queue, args.lease)
+    if profile is not None:
+        log(f"Fast DDS: shared-memory receive port {args.shm_port_queue} deep, participant "
+            f"lease {args.lease:g} s")
     try:
         return _run(args, raw_argv, explicit, log, stop)
     finally:
@@ -485,19 +527,22 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
             log(f"all {len(known)} rig topics matched")
         return all_matched
 
-    def drain(pass_start: int) -> int:
+    def drain(pass_start: int) -> tuple[int, bool]:
         """Take every message the middleware holds for each subscription, then write, in log-time
-        order, those no other subscription can still precede (:class:`LogTimeOrder`).
+        order, those no other subscription can still precede (:class:`LogTimeOrder`). Returns
+        the number taken and whether a subscription had ``--depth`` waiting (more may be).
 
         The subscriptions are polled instead of run through an rclpy executor: a wait-set
         round trip per message is most of rclpy's per-message cost.  ``log_time`` is the
         middleware's reception timestamp, so the poll period does not affect it."""
         n = 0
+        capped = False
         push = order.push
         for st in streams:
             sub = st.sub
             handle, msg_type = sub.handle, sub.msg_type
-            for _ in range(args.depth):
+            k = 0
+            while k < args.depth:
                 with handle:
                     taken = handle.take_message(msg_type, True)
                 if taken is None:
@@ -505,11 +550,13 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
                 data, info = taken
                 cid = st.cid if st.cid is not None else register(st)
                 push(info["received_timestamp"], cid, info["source_timestamp"], data)
-                n += 1
+                k += 1
+            n += k
+            capped = capped or k == args.depth
         write = writer.write
         for cid, log_time, publish_time, data in order.release(pass_start):
             write(cid, log_time, publish_time, data)
-        return n
+        return n, capped
 
     log(f"writing {writer.path}" + (f" (topics {sorted(explicit)})" if explicit else ""))
     try:
@@ -530,7 +577,9 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
                 # until every known topic is matched, look four times as often
                 period = args.discovery_period if check_matched() else args.discovery_period / 4
                 next_discovery = now + period
-            if drain(time.time_ns()) == 0:
+            # one pass per poll period takes a batch (the readers' histories hold
+            # --depth messages each): a pass per message cost a wake-up per message
+            if not drain(time.time_ns())[1]:
                 time.sleep(args.poll_period)
             writer.flush_if_due()
         # Stop requested: take what the middleware has already received, then finalize. A
@@ -539,7 +588,7 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
         idle_since = stop_at = time.monotonic()
         while (time.monotonic() - idle_since < 0.2
                and time.monotonic() - stop_at < FINAL_DRAIN_S):
-            if drain(time.time_ns()):
+            if drain(time.time_ns())[0]:
                 idle_since = time.monotonic()
             else:
                 time.sleep(0.01)
