@@ -35,7 +35,8 @@ EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
 _MAX_MESSAGE = 2000  # characters of an error message printed (a YAML excerpt can be long)
 
-COMMANDS: tuple[str, ...] = ("stability", "simulate", "study", "modes", "shift", "analyze")
+COMMANDS: tuple[str, ...] = ("stability", "simulate", "study", "modes", "shift", "analyze",
+                             "atlas")
 
 
 def build_parser() -> argparse.ArgumentParser:

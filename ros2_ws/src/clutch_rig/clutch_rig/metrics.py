@@ -13,6 +13,7 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -41,6 +42,7 @@ __all__ = [
     "stick_slip_metrics",
     "torque_dip_metrics",
     "trace_from_bag",
+    "trace_from_bag_data",
     "trace_from_result",
 ]
 
@@ -188,7 +190,15 @@ def trace_from_bag(path: str | os.PathLike[str], roles: Roles = AT13_ROLES,
     when the bag has none), read by :mod:`clutch_rig.bag.analyze` with the independent decoder."""
     from .bag import analyze
 
-    d = analyze.load(path)
+    return trace_from_bag_data(analyze.load(path), roles, area, where=str(path))
+
+
+def trace_from_bag_data(d: Any, roles: Roles = AT13_ROLES, area: float | None = None,
+                        where: str = "bag") -> Trace:
+    """:func:`trace_from_bag` of a bag already read by :func:`clutch_rig.bag.analyze.load`."""
+    from .bag import analyze
+
+    path = where
     if roles.oncoming not in d.elements:
         raise ConfigError(f"{path}: no FrictionElementStates for {roles.oncoming!r} "
                           f"(elements in bag: {sorted(d.elements)})")

@@ -387,6 +387,28 @@ def plot_spectra(path: Path, spec: dict[str, Any], note: str) -> None:
     plt.close(fig)
 
 
+# -- shift-quality metrics (clutch_rig.metrics, the same functions as for a simulation result) ---
+def shift_quality(d: RigData, bag: str, element: str, notes: list[str]) -> dict[str, float] | None:
+    """The shift-quality metrics of a 13-DOF rig bag (None, with a note, for another driveline:
+    the metrics need to know which shafts and coordinates play which part)."""
+    from ..metrics import AT13_ROLES, MetricOptions, shift_metrics, trace_from_bag_data
+
+    roles = AT13_ROLES
+    if element != roles.oncoming or roles.hub not in d.coordinates or not d.t.size:
+        notes.append("shift-quality metrics: computed for 13-DOF rig bags (element C1) only")
+        return None
+    trace = trace_from_bag_data(d, roles, _at13_c1_area(), where=bag)
+    return shift_metrics(trace, MetricOptions())
+
+
+def _at13_c1_area() -> float | None:
+    """Friction area of C1 in configs/at13.yaml (a bag carries no geometry)."""
+    from ..metrics import friction_area
+    from ..powertrain.config import load_at13
+
+    return friction_area(load_at13().network.friction("C1").geometry)
+
+
 # -- driver ------------------------------------------------------------------------------------
 def analyze(
     bag: str | os.PathLike[str],
@@ -452,6 +474,7 @@ def analyze(
     if shaft_note != "requested":
         notes.append(f"driveline shaft: {shaft} ({shaft_note})")
     judder, transient = judder_metrics(d, events, shaft, judder_window)
+    quality = shift_quality(d, str(bag), element, notes)
     doc = {
         "bag": {
             "path": str(Path(bag).absolute()),
@@ -469,6 +492,7 @@ def analyze(
         "engagement": engagement,
         "judder": judder,
         "transient_locks": transient,
+        "metrics": quality,
         "spectra": {c: {"coordinate": c, "dominant_frequencies": s["dominant_frequencies"]}
                     for c, s in spec.items()},
         "plots": plots,
@@ -518,6 +542,12 @@ def format_tables(doc: dict[str, Any]) -> str:
         lines.append(f"  ({len(tl)} transient lock(s) held < {MIN_LOCKUP_S * 1e3:.0f} ms not "
                      "counted as lock-ups: " + ", ".join(
                          f"{x['element']} {x['lock_time']:.4f} s" for x in tl) + ")")
+    if doc.get("metrics"):
+        lines.append("")
+        lines.append("shift quality (docs/metrics.md)")
+        for k, v in doc["metrics"].items():
+            v = None if v is None or not math.isfinite(v) else v
+            lines.append(f"  {k:<40}{_f(v, '{:.4g}'):>14}")
     if doc["spectra"]:
         lines.append("")
         lines.append("acceleration spectra peaks")

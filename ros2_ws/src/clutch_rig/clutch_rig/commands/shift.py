@@ -65,6 +65,13 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     data = report.to_dict()
+    if result is not None:
+        from ..metrics import MetricOptions, friction_area, shift_metrics, trace_from_result
+
+        area = friction_area(_sim.network.friction("C1").geometry)
+        po = opts.pressure_oscillation
+        data["metrics"] = shift_metrics(trace_from_result(result, area=area),
+                                        MetricOptions(forcing_hz=po[1] if po else None))
     if args.out:
         # result.npz / events.json / summary.json, then shift.json, all strict JSON (jsonio)
         d = Path(args.out)
