@@ -11,6 +11,10 @@ real time, a clean stop, then the bag analysis. Run through ``scripts/demo``.
    time in real time, then stops;
 3. SIGINT to the controller and the recorder (the recorder finalizes the MCAP file);
 4. ``clutch-rig analyze OUT/rig.mcap --out OUT/analysis`` and print the paths and event table.
+
+``--live`` also starts the ``live`` node (Foxglove WebSocket server, ``ws://localhost:8765``),
+prints the address and the layout to import, waits for Enter before the shift (on a terminal) and
+keeps serving after it until Ctrl-C.
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
+LAYOUT = REPO / "ros2_ws" / "install" / "clutch_rig" / "share" / "clutch_rig" / "layouts" / \
+    "clutch_rig.json"
 #: the recorder's lines the shift waits for (clutch_rig/nodes/record.py)
 RECORDER_READY = ("rig topics matched", "first message on /clutch_rig/cmd/apply_pressure")
 
@@ -109,6 +115,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description="clutch_rig demo: one nominal 2-3 upshift on ROS 2")
     ap.add_argument("--out", default=str(REPO / "out" / "demo"))
     ap.add_argument("--duration", type=float, default=2.5, help="simulated seconds")
+    ap.add_argument("--live", action="store_true",
+                    help="also serve the rig to Foxglove viewers (ws://localhost:PORT) and wait "
+                    "for Enter before the shift starts; the viewer stays up until Ctrl-C")
+    ap.add_argument("--port", type=int, default=8765, help="live view port (default 8765)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -124,9 +134,22 @@ def main() -> int:
                          env, "sim")
     ctl, _ = start([str(LIB / "shift_controller")], env, "controller", echo=False)
     procs = [sim, ctl, rec]
+    live = None
+    if args.live:
+        live, live_log = start([str(LIB / "live"), "--port", str(args.port), "--ros-args",
+                                "-r", "__ns:=/clutch_rig"], env, "live")
+        procs.append(live)
     try:
         wait_for(lambda: all(any(w in ln for ln in rec_log) for w in RECORDER_READY),
                  60, "the recorder to match the rig's topics and receive the first command")
+        if live is not None:
+            wait_for(lambda: any("serving ws://" in ln for ln in live_log), 60,
+                     "the live view to serve")
+            layout = LAYOUT
+            say(f"live view: open ws://localhost:{args.port} in Foxglove (Open connection > "
+                f"Foxglove WebSocket), then Layouts > Import from file > {layout}")
+            if sys.stdin.isatty():
+                input("[demo] press Enter to start the shift ")
         say("starting the 2-3 upshift")
         t0 = time.monotonic()
         call_start_shift(env)
@@ -136,6 +159,15 @@ def main() -> int:
             p.send_signal(signal.SIGINT)
         for p in (ctl, rec):
             p.wait(timeout=30)
+        if live is not None and sys.stdin.isatty():
+            say("the live view stays up with the rig's last state: Ctrl-C to stop it")
+            try:
+                live.wait()
+            except KeyboardInterrupt:
+                pass
+        if live is not None and live.poll() is None:
+            live.send_signal(signal.SIGINT)
+            live.wait(timeout=30)
     finally:
         for p in procs:
             if p.poll() is None:
