@@ -21,8 +21,8 @@ measures for ``--seconds``:
   pressure command to the reception of the first ``friction`` message whose C1 ``apply_pressure``
   is that command's, both received by the recorder (so one clock, one observer; the bag holds
   both). The controller runs the paper's C1 pressure oscillation at a frequency whose 1 kHz
-  samples do not repeat for 10 s (``pressure_oscillation:=2.5@77.7``), so every command carries
-  a value of its own (:func:`clutch_rig.bench.rigprobe.command_latency`). Also printed: the lag
+  samples do not repeat for 10 s (2.5 % at 777000 / 10001 Hz), so every command carries a value
+  of its own (:func:`clutch_rig.bench.rigprobe.command_latency`). Also printed: the lag
   in sim time from the state a command answers (its stamp) to the state that shows it;
 * **state messages lost by the recorder**: gaps in the sim time of ``/clutch_rig/state`` (and
   ``friction``) in the bag.
@@ -85,6 +85,10 @@ START_SHIFT = "/clutch_rig/clutch_rig_sim/start_shift"
 #: the recorder's lines the demo waits for before the shift (clutch_rig/nodes/record.py)
 RECORDER_READY = ("rig topics matched", "first message on /clutch_rig/cmd/apply_pressure")
 PERIOD = 1e-3
+#: the controller's C1 pressure oscillation: 777000 / 10001 Hz (~77.7 Hz), sampled every 1 ms no
+#: value comes twice within 10.001 s (1000 f = 777 / 10001 with an odd denominator: not even
+#: sin x = sin(pi - x) pairs fall on the grid), so each command is recognisable in the state
+OSCILLATION_HZ = 777_000 / 10_001
 #: --sim-shm-segment-mb: the sim's participant with a larger shared-memory segment
 SIM_SEGMENT_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com">
@@ -249,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--live", action="store_true", help="also run the live viewer bridge")
     ap.add_argument("--controller-param", action="append", default=[],
                     metavar="NAME:=VALUE", help="shift_controller parameter (repeatable; "
-                    "default pressure_oscillation:=2.5@77.7)")
+                    "default pressure_oscillation:=2.5@77.69..., see OSCILLATION_HZ)")
     ap.add_argument("--record-arg", action="append", default=[], metavar="ARG",
                     help="extra recorder argument (repeatable), e.g. --record-arg=--shm-port-queue"
                     " --record-arg=512 for Fast DDS's default port depth")
@@ -271,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"rig_bench: --live, but {LIB / 'live'} is not installed")
     env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    ctl_params = args.controller_param or ["pressure_oscillation:=2.5@77.7"]
+    ctl_params = args.controller_param or [f"pressure_oscillation:=2.5@{OSCILLATION_HZ!r}"]
     tmp_ctx = tempfile.TemporaryDirectory(prefix="rig_bench_")
     tmp = Path(args.keep) if args.keep else Path(tmp_ctx.name)
     tmp.mkdir(parents=True, exist_ok=True)

@@ -262,11 +262,13 @@ def command_latency(cmd_rx: np.ndarray, cmd_value: np.ndarray, cmd_stamp: np.nda
                     before: float = 0.5, after: float = 2.0, rtol: float = 1e-9,
                     atol: float = 1.0) -> Latency:
     """Match each command whose value differs from the previous command's to the first state
-    message (in reception order, from ``before`` s before the command to ``after`` s after it)
-    carrying that value. Values must not repeat within ``before + after`` s (an oscillation
-    whose period is not a multiple of the state period does that). Commands never seen (the sim
-    applies only the newest command per physics step) are left out of the percentiles and
-    counted as ``distinct - matched``."""
+    message (in reception order, from ``before`` s before the command to ``after`` s after it,
+    and later in sim time than the state the command answers, its stamp) carrying that value.
+    Values must not repeat within that window. A sinusoid repeats its values twice per cycle
+    (sin x = sin(pi - x)): sampled every 1 ms at f = 1000 p / q Hz with q odd (e.g. 777000 / 10001
+    Hz) no two samples of one period of q ms are equal, and none repeats within q ms. Commands
+    never seen (the sim applies only the newest command per physics step) are left out of the
+    percentiles and counted as ``distinct - matched``."""
     cmd_rx, cmd_value, cmd_stamp = (np.asarray(a, dtype=float) for a in
                                     (cmd_rx, cmd_value, cmd_stamp))
     st_rx, st_value, st_sim = (np.asarray(a, dtype=float) for a in (st_rx, st_value, st_sim))
@@ -281,8 +283,8 @@ def command_latency(cmd_rx: np.ndarray, cmd_value: np.ndarray, cmd_stamp: np.nda
         a, b = int(lo[i]), int(hi[i])
         if a >= b:
             continue
-        hit = np.flatnonzero(np.abs(st_value[a:b] - cmd_value[i])
-                             <= rtol * abs(cmd_value[i]))
+        hit = np.flatnonzero((np.abs(st_value[a:b] - cmd_value[i])
+                              <= rtol * abs(cmd_value[i])) & (st_sim[a:b] > cmd_stamp[i]))
         if hit.size:
             j = a + int(hit[0])
             wall.append(st_rx[j] - cmd_rx[i])
