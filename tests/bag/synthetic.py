@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from clutch_rig.state import ElementStateCode, EventKind
+
 DT = 1e-3
 COORDINATES = ["engine", "turbine", "clutch_drum", "c1_hub", "carrier", "output", "vehicle"]
 SHAFTS = ["input_shaft", "c1_shaft", "output_shaft", "driveline"]
@@ -22,8 +24,12 @@ DRIVELINE_MEAN = 300.0
 
 # clutch_msgs/PowertrainState PHASE_SECOND_GEAR, PHASE_TORQUE, PHASE_INERTIA, PHASE_THIRD_GEAR
 PHASE_SECOND, PHASE_TORQUE, PHASE_INERTIA, PHASE_THIRD = 0, 1, 2, 3
-STUCK, SLIPPING, OPEN = 0, 1, 2
-LOCK, BREAK_AWAY, EV_OPEN, CLOSE = 0, 1, 2, 3
+# clutch_msgs/FrictionElementState and StickSlipEvent wire codes (named once in clutch_rig.state;
+# tests/physics/test_models.py checks them against the .msg files)
+STUCK, SLIPPING, OPEN = (int(ElementStateCode.STUCK), int(ElementStateCode.SLIPPING),
+                         int(ElementStateCode.OPEN))
+LOCK, BREAK_AWAY, EV_OPEN, CLOSE = (EventKind.LOCK.msg_code, EventKind.BREAK_AWAY.msg_code,
+                                    EventKind.OPEN.msg_code, EventKind.CLOSE.msg_code)
 
 
 def _stamp(t: float) -> dict[str, Any]:

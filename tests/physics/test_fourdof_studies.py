@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from clutch_rig.engine import SolverOptions, simulate
-from clutch_rig.state import EventKind
+from clutch_rig.state import ClutchState, EventKind
 from clutch_rig.studies.fourdof import (
     PAPER,
     fig3,
@@ -73,7 +73,7 @@ def test_fig4_pressure_fluctuation_gives_stick_slip(freq):
 def test_fig4_without_fluctuation_locks_once():
     res = simulate(fig4_network(None), 1.2, SolverOptions(dt=2e-4))
     assert [e.kind for e in res.events] == [EventKind.LOCK]
-    assert res.element_state[-1, 0] == 2
+    assert res.element_state[-1, 0] == ClutchState.STUCK
 
 
 def test_fig4_mu_static_study():

@@ -12,6 +12,7 @@ import pytest
 
 from clutch_rig import metrics as mt
 from clutch_rig.engine import SolverOptions, simulate
+from clutch_rig.state import EventKind
 from clutch_rig.studies.fourdof import fig4_network
 
 SL, ST, OP = mt.SLIPPING, mt.STUCK, mt.OPEN
@@ -55,7 +56,7 @@ def test_energy_matches_engine_friction_dissipation() -> None:
 
 
 def _events(*spec: tuple[float, str]) -> tuple[mt.TraceEvent, ...]:
-    return tuple(mt.TraceEvent(t, "C1", k, 0.0, 0.0) for t, k in spec)
+    return tuple(mt.TraceEvent(t, "C1", EventKind(k), 0.0, 0.0) for t, k in spec)
 
 
 def test_stick_slip_hand_counted() -> None:
@@ -126,10 +127,10 @@ def test_forced_amplitude_least_squares() -> None:
 def test_shift_timing_from_events() -> None:
     # Hand-made 2-3 events: C1 CLOSE 0.45, B1 backward flare (Tint < 0) 0.60, B1 forward slip
     # 0.69, C1 lock 1.22 (final) -> shift 0.77 s, torque phase 0.24 s, inertia phase 0.53 s.
-    ev = (mt.TraceEvent(0.45, "C1", "CLOSE", math.nan, 0.0),
-          mt.TraceEvent(0.60, "B1", "BREAK_AWAY", -10.0, 5.0),
-          mt.TraceEvent(0.69, "B1", "BREAK_AWAY", 10.0, 5.0),
-          mt.TraceEvent(1.22, "C1", "LOCK", 200.0, 230.0))
+    ev = (mt.TraceEvent(0.45, "C1", EventKind.CLOSE, math.nan, 0.0),
+          mt.TraceEvent(0.60, "B1", EventKind.BREAK_AWAY, -10.0, 5.0),
+          mt.TraceEvent(0.69, "B1", EventKind.BREAK_AWAY, 10.0, 5.0),
+          mt.TraceEvent(1.22, "C1", EventKind.LOCK, 200.0, 230.0))
     t = np.array([0.0, 2.0])
     tr = mt.Trace(t, None, None, None, {"C1": _el(t, np.array([OP, ST])),
                                        "B1": _el(t, np.array([ST, OP]))}, ev, "C1", "B1")
@@ -173,6 +174,9 @@ def _bag_from_result(path: Path, result: Any) -> None:
     from tests.bag.bagmaker import TOPICS, encoder, write_bag
 
     enc = {topic: encoder(tn) for topic, (tn, _q) in TOPICS.items()}
+    # wire codes spelled independently of clutch_rig.state, from the message files:
+    # clutch_msgs/msg/FrictionElementState.msg (STUCK 0, SLIPPING 1, OPEN 2) and
+    # clutch_msgs/msg/StickSlipEvent.msg (LOCK 0, BREAK_AWAY 1, OPEN 2, CLOSE 3, REVERSAL 4)
     code = {mt.STUCK: 0, mt.SLIPPING: 1, mt.OPEN: 2}
     kinds = {"LOCK": 0, "BREAK_AWAY": 1, "OPEN": 2, "CLOSE": 3, "REVERSAL": 4}
     stream = []

@@ -171,3 +171,35 @@ def test_yaml_errors_are_clear():
         network_from_dict(_base()).friction("c1")
     with pytest.raises(ConfigError, match="cannot read"):
         load_network("/nonexistent/file.yaml")
+
+
+def _msg_constants(name: str) -> dict[str, int]:
+    """``uint8 NAME = value`` constants of a clutch_msgs message file (read as text, so the
+    check needs no ROS build)."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2]
+            / f"ros2_ws/src/clutch_msgs/msg/{name}.msg").read_text()
+    return {m[1]: int(m[2]) for m in re.finditer(r"^uint8\s+([A-Z_]+)\s*=\s*(\d+)", text, re.M)}
+
+
+def test_state_encoding_is_the_message_constants():
+    import numpy as np
+
+    from clutch_rig.state import ClutchState, ElementStateCode, EventKind, states_from_msg_codes
+
+    fes = _msg_constants("FrictionElementState")
+    assert {c.name: int(c) for c in ElementStateCode} == fes
+    for s in ClutchState:
+        assert int(s.msg_code) == fes[s.name]
+        assert ClutchState.from_msg_code(fes[s.name]) is s
+    ev = _msg_constants("StickSlipEvent")
+    assert {k.value: k.msg_code for k in EventKind} == ev
+    assert all(EventKind.from_msg_code(v) is EventKind(k) for k, v in ev.items())
+    with pytest.raises(ValueError):
+        EventKind.from_msg_code(len(ev))
+    with pytest.raises(ValueError):
+        ClutchState.from_msg_code(3)
+    codes = np.array([fes["STUCK"], fes["SLIPPING"], fes["OPEN"], np.nan, 7.0, 0.5])
+    assert states_from_msg_codes(codes).tolist() == [
+        ClutchState.STUCK, ClutchState.SLIPPING, ClutchState.OPEN] + [ClutchState.OPEN] * 3

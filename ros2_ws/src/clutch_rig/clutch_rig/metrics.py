@@ -19,7 +19,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .result import SimulationResult
-from .state import ClutchState, EventKind
+from .state import ClutchState, EventKind, states_from_msg_codes
 
 __all__ = [
     "AT13_ROLES",
@@ -46,7 +46,7 @@ __all__ = [
     "trace_from_result",
 ]
 
-OPEN, SLIPPING, STUCK = int(ClutchState.OPEN), int(ClutchState.SLIPPING), int(ClutchState.STUCK)
+OPEN, SLIPPING, STUCK = ClutchState.OPEN, ClutchState.SLIPPING, ClutchState.STUCK
 NAN = math.nan
 
 
@@ -54,7 +54,7 @@ NAN = math.nan
 
 @dataclass(frozen=True)
 class ElementTrace:
-    """One friction element's samples (ClutchState codes: 0 OPEN, 1 SLIPPING, 2 STUCK)."""
+    """One friction element's samples (``state``: :class:`~clutch_rig.state.ClutchState` codes)."""
 
     t: np.ndarray       # s
     state: np.ndarray   # ClutchState codes
@@ -68,7 +68,7 @@ class ElementTrace:
 class TraceEvent:
     time: float
     element: str
-    kind: str  # an EventKind value: LOCK, BREAK_AWAY, OPEN, CLOSE, REVERSAL
+    kind: EventKind
     tint: float
     tst: float
 
@@ -151,7 +151,7 @@ def friction_area(geometry: object) -> float | None:
 
 
 def _events_from_result(result: SimulationResult) -> tuple[TraceEvent, ...]:
-    return tuple(TraceEvent(float(e.time), e.element, e.kind.value, float(e.tint), float(e.tst))
+    return tuple(TraceEvent(float(e.time), e.element, e.kind, float(e.tint), float(e.tst))
                  for e in result.events)
 
 
@@ -179,10 +179,6 @@ def trace_from_result(result: SimulationResult, roles: Roles | None = None,
                  area if area is not None else r.friction_area)
 
 
-# clutch_msgs/FrictionElementState codes -> ClutchState codes
-_MSG_STATE = {0: STUCK, 1: SLIPPING, 2: OPEN}
-
-
 def trace_from_bag(path: str | os.PathLike[str], roles: Roles = AT13_ROLES,
                    area: float | None = None) -> Trace:
     """The metric record of a rig bag: PowertrainState (shaft torques, accelerations),
@@ -204,13 +200,12 @@ def trace_from_bag_data(d: Any, roles: Roles = AT13_ROLES, area: float | None = 
                           f"(elements in bag: {sorted(d.elements)})")
     els = {}
     for name, rows in d.elements.items():
-        st = np.array([_MSG_STATE.get(int(s), OPEN) if math.isfinite(s) else OPEN
-                       for s in rows["state"]], dtype=int)
+        st = states_from_msg_codes(rows["state"])
         tint = np.where(st == STUCK, rows["shearing_torque"], np.nan)
         els[name] = ElementTrace(d.fe_t, st, rows["slip_speed"], rows["transmitted_torque"],
                                  rows["holding_torque"], tint)
     evs, _source = analyze.events_or_derived(d)
-    events = tuple(TraceEvent(float(e["sim_time"]), str(e["element"]), str(e["kind"]),
+    events = tuple(TraceEvent(float(e["sim_time"]), str(e["element"]), EventKind(e["kind"]),
                               float(e["shearing_torque"]), float(e["holding_torque"]))
                    for e in evs)
     out = (d.torque[:, d.shafts.index(roles.output_shaft)]
@@ -247,7 +242,7 @@ def _uniform(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, floa
     return tu, np.interp(tu, t, y), h
 
 
-def _of(events: Sequence[TraceEvent], element: str, *kinds: str) -> list[TraceEvent]:
+def _of(events: Sequence[TraceEvent], element: str, *kinds: EventKind) -> list[TraceEvent]:
     return [e for e in events if e.element == element and (not kinds or e.kind in kinds)]
 
 
@@ -257,7 +252,7 @@ def shift_timing(tr: Trace) -> dict[str, float]:
     """Engagement start (torque-phase start), inertia-phase start, first lock and lock-up of the
     oncoming element; shift time and the phase durations (docs/metrics.md §1)."""
     el = tr.elements[tr.oncoming]
-    closes = _of(tr.events, tr.oncoming, EventKind.CLOSE.value)
+    closes = _of(tr.events, tr.oncoming, EventKind.CLOSE)
     if closes:
         t_start = closes[0].time
     else:
@@ -267,14 +262,14 @@ def shift_timing(tr: Trace) -> dict[str, float]:
     if tr.offgoing is not None:
         after = [e for e in _of(tr.events, tr.offgoing)
                  if not math.isfinite(t_start) or e.time >= t_start]
-        t_inertia = next((e.time for e in after if (e.kind == EventKind.BREAK_AWAY.value
+        t_inertia = next((e.time for e in after if (e.kind == EventKind.BREAK_AWAY
                                                     and e.tint > 0)
-                          or e.kind == EventKind.OPEN.value), NAN)
-    locks = _of(tr.events, tr.oncoming, EventKind.LOCK.value)
+                          or e.kind == EventKind.OPEN), NAN)
+    locks = _of(tr.events, tr.oncoming, EventKind.LOCK)
     first = locks[0].time if locks else NAN
-    last = _of(tr.events, tr.oncoming, EventKind.LOCK.value, EventKind.BREAK_AWAY.value,
-               EventKind.OPEN.value)
-    lockup = last[-1].time if last and last[-1].kind == EventKind.LOCK.value else NAN
+    last = _of(tr.events, tr.oncoming, EventKind.LOCK, EventKind.BREAK_AWAY,
+               EventKind.OPEN)
+    lockup = last[-1].time if last and last[-1].kind == EventKind.LOCK else NAN
     return {"engagement_start": t_start, "inertia_phase_start": t_inertia, "first_lock": first,
             "lockup": lockup, "shift_time": lockup - t_start,
             "torque_phase_duration": t_inertia - t_start,
@@ -299,8 +294,8 @@ def stick_slip_metrics(el: ElementTrace, events: Sequence[TraceEvent], element: 
     lock while stuck at the end), the main burst's span (first lock to the first lock followed by
     ``burst_gap`` s without a transition), minimum holding margin Tst - |Tint| after the first
     lock (docs/metrics.md §3)."""
-    locks = _of(events, element, EventKind.LOCK.value)
-    breaks = _of(events, element, EventKind.BREAK_AWAY.value)
+    locks = _of(events, element, EventKind.LOCK)
+    breaks = _of(events, element, EventKind.BREAK_AWAY)
     if not locks:
         return {"locks": 0.0, "break_aways": 0.0, "stick_slip": 0.0, "stick_slip_span": NAN,
                 "stick_slip_burst_span": NAN, "min_holding_margin": NAN}
@@ -313,7 +308,7 @@ def stick_slip_metrics(el: ElementTrace, events: Sequence[TraceEvent], element: 
     burst = NAN
     for i, e in enumerate(later):
         nxt = later[i + 1].time if i + 1 < len(later) else t_last
-        if e.kind == EventKind.LOCK.value and nxt - e.time >= burst_gap:
+        if e.kind == EventKind.LOCK and nxt - e.time >= burst_gap:
             burst = e.time - first
             break
     sel = (el.state == STUCK) & (el.t >= first)

@@ -5,7 +5,8 @@
 * ``result.npz`` with arrays ``t`` (N,) s; ``q`` (N, n) rad; ``omega`` (N, n) rad/s; ``alpha``
   (N, n) rad/s^2; ``shaft_torque`` (N, n_shafts) Nm (k (th_a - th_b) + c (w_a - w_b), acting on b);
   ``source_torque`` (N, n_sources) Nm; per friction element (N, n_elements): ``element_state``
-  (0 OPEN, 1 SLIPPING, 2 STUCK), ``slip`` (w_a - w_b, rad/s), ``element_torque`` (transmitted a->b,
+  (:class:`~clutch_rig.state.ClutchState` codes 0 OPEN, 1 SLIPPING, 2 STUCK; bags carry the
+  message codes instead), ``slip`` (w_a - w_b, rad/s), ``element_torque`` (transmitted a->b,
   Nm), ``tst`` (holding torque, Nm), ``tint`` (shearing / constraint torque while stuck, NaN
   otherwise, Nm), ``normal_force`` (N), ``mu`` (sliding coefficient); energy (N,) J:
   ``kinetic``, ``potential``, ``input_work``, ``viscous_dissipation``, ``friction_dissipation``,
@@ -29,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from .jsonio import write_json
-from .state import EventKind
+from .state import ClutchState, EventKind
 
 __all__ = ["EnergyTerms", "SimulationResult", "TransitionEvent"]
 
@@ -142,7 +143,7 @@ class SimulationResult:
                     "burst_end": None, "burst_span": None, "burst_break_aways": 0}
         first = locks[0].time
         breaks_after = [b for b in breaks if b.time >= first]
-        stuck_at_end = bool(self.element_state[-1, self.element(element)] == 2)
+        stuck_at_end = bool(self.element_state[-1, self.element(element)] == ClutchState.STUCK)
         final = locks[-1].time
         evs = [e for e in self.events_of(element) if e.time >= first]
         burst_end = None

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from ..jsonio import to_jsonable, write_json
+from ..state import ElementStateCode, EventKind
 from .reader import BagReadResult, NotAnMcapFileError, iter_decoded
 
 T_STATE = "clutch_msgs/msg/PowertrainState"
@@ -39,10 +40,10 @@ T_EVENT = "clutch_msgs/msg/StickSlipEvent"
 # clutch_msgs/PowertrainState PHASE_* constants (= clutch_rig.powertrain.shift.Phase)
 PHASE_NAMES = {0: "2nd gear", 1: "torque phase", 2: "inertia phase", 3: "3rd gear", 4: "neutral",
                5: "tie-up", 255: "unknown"}
-EVENT_NAMES = {0: "LOCK", 1: "BREAK_AWAY", 2: "OPEN", 3: "CLOSE", 4: "REVERSAL"}
-ELEMENT_STATES = {0: "STUCK", 1: "SLIPPING", 2: "OPEN"}
-STUCK, SLIPPING = 0, 1
-LOCK = 0
+# clutch_msgs StickSlipEvent / FrictionElementState codes, named once in clutch_rig.state
+EVENT_NAMES = {k.msg_code: k.value for k in EventKind}
+ELEMENT_STATES = {int(c): c.name for c in ElementStateCode}
+STUCK, SLIPPING, OPEN = ElementStateCode.STUCK, ElementStateCode.SLIPPING, ElementStateCode.OPEN
 
 DEFAULT_SPECTRUM_COORDINATES = ("clutch_drum", "drum", "c1_hub")
 DEFAULT_DRIVELINE_SHAFTS = ("driveline", "output_shaft", "k5")
@@ -172,9 +173,9 @@ def events_or_derived(d: RigData) -> tuple[list[dict[str, Any]], str]:
         s = rows["state"]
         for i in range(1, s.size):
             if s[i - 1] != STUCK and s[i] == STUCK:
-                kind = "LOCK"
+                kind = EventKind.LOCK.value
             elif s[i - 1] == STUCK and s[i] == SLIPPING:
-                kind = "BREAK_AWAY"
+                kind = EventKind.BREAK_AWAY.value
             else:
                 continue
             out.append({"element": name, "kind": kind, "sim_time": float(d.fe_t[i]),
@@ -247,7 +248,7 @@ def judder_metrics(
     y_all = d.torque[:, d.shafts.index(shaft)]
     out: list[dict[str, Any]] = []
     transient: list[dict[str, Any]] = []
-    for ev in (e for e in events if e["kind"] == "LOCK"):
+    for ev in (e for e in events if e["kind"] == EventKind.LOCK):
         t0 = ev["sim_time"]
         later = [e["sim_time"] for e in events
                  if e["sim_time"] > t0 + 1e-9 and e["element"] == ev["element"]]
@@ -298,7 +299,7 @@ def _mark(ax: Any, phases: list[dict[str, Any]], events: list[dict[str, Any]]) -
         ax.text(0.5 * (p["start"] + p["end"]), 1.0, p["name"], transform=ax.get_xaxis_transform(),
                 ha="center", va="bottom", fontsize=7, color="0.35")
     for e in events:
-        ls = "-" if e["kind"] == "LOCK" else ":"
+        ls = "-" if e["kind"] == EventKind.LOCK else ":"
         ax.axvline(e["sim_time"], color="k", lw=0.7, ls=ls, zorder=1)
 
 
@@ -332,8 +333,9 @@ def plot_engagement(path: Path, d: RigData, element: str, events: list[dict[str,
     shearing = np.where(state == STUCK, rows["shearing_torque"], np.nan)
     holding = rows["holding_torque"]
     slip = rows["slip_speed"]
-    locks = [e["sim_time"] for e in events if e["element"] == element and e["kind"] == "LOCK"]
-    active = np.nonzero(state != 2)[0]
+    locks = [e["sim_time"] for e in events
+             if e["element"] == element and e["kind"] == EventKind.LOCK]
+    active = np.nonzero(state != OPEN)[0]
     t_start = float(t[active[0]]) if active.size else float(t[0])
     t_lock = locks[0] if locks else None
     lo = max(float(t[0]), t_start - 0.1)

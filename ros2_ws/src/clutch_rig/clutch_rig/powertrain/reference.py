@@ -21,15 +21,16 @@ from scipy.integrate import solve_ivp
 from ..assembly import Configuration, assemble
 from ..engine import initial_state
 from ..network import Network, SpeedTable
+from ..state import ClutchState, EventKind
 
 __all__ = ["BdfResult", "solve_bdf"]
 
-OPEN, SLIPPING, STUCK = 0, 1, 2
+OPEN, SLIPPING, STUCK = ClutchState.OPEN, ClutchState.SLIPPING, ClutchState.STUCK
 
 
 @dataclass(frozen=True)
 class BdfResult:
-    events: tuple[tuple[float, str, str], ...]   # (time, element, kind)
+    events: tuple[tuple[float, str, EventKind], ...]   # (time, element, kind)
     X: np.ndarray
     t_grid: np.ndarray      # the requested output times (t_eval) reached
     X_grid: np.ndarray      # (len(t_grid), 2n) states there
@@ -95,7 +96,7 @@ def solve_bdf(net: Network, t_end: float, rtol: float = 1e-6, atol: float = 1e-8
         return out
 
     t = 0.0
-    events: list[tuple[float, str, str]] = []
+    events: list[tuple[float, str, EventKind]] = []
     nfev = 0
     restarts = 0
     grid_t: list[np.ndarray] = []
@@ -113,10 +114,10 @@ def solve_bdf(net: Network, t_end: float, rtol: float = 1e-6, atol: float = 1e-8
         jac[:n, n:] = np.eye(n)
         jac[n:, :] = acc_x
         evs = []
-        kinds = []
+        kinds: list[tuple[EventKind, int]] = []
         for j, e in enumerate(elems):
             if mode[j] == SLIPPING:
-                kinds.append(("lock", j))
+                kinds.append((EventKind.LOCK, j))
                 evs.append(lambda tt, Xv, j=j: dirs[j] * slip(Xv, j))
             if mode[j] == STUCK:
                 def fb(tt: float, Xv: np.ndarray, j: int = j, c: Configuration = c) -> float:
@@ -124,17 +125,17 @@ def solve_bdf(net: Network, t_end: float, rtol: float = 1e-6, atol: float = 1e-8
                         if jj == j:
                             return tst - abs(lam)
                     return 1.0
-                kinds.append(("break", j))
+                kinds.append((EventKind.BREAK_AWAY, j))
                 evs.append(fb)
             if mode[j] == OPEN:
-                kinds.append(("close", j))
+                kinds.append((EventKind.CLOSE, j))
                 evs.append(lambda tt, Xv, e=e: e.force(tt) - 1e-9)
             else:
-                kinds.append(("open", j))
+                kinds.append((EventKind.OPEN, j))
                 evs.append(lambda tt, Xv, e=e: e.force(tt) - 1e-9)
         for f, (kind, _) in zip(evs, kinds, strict=True):
             f.terminal = True  # type: ignore[attr-defined]
-            f.direction = 1.0 if kind == "close" else -1.0  # type: ignore[attr-defined]
+            f.direction = 1.0 if kind is EventKind.CLOSE else -1.0  # type: ignore[attr-defined]
         sol = solve_ivp(rhs, (t, t_end), X, method="BDF", rtol=rtol, atol=atol, jac=jac,
                         events=evs, max_step=max_step, dense_output=t_eval is not None)
         nfev += int(sol.nfev)
@@ -159,20 +160,20 @@ def solve_bdf(net: Network, t_end: float, rtol: float = 1e-6, atol: float = 1e-8
         X = sol.y_events[which][0].copy()
         kind, j = kinds[which]
         e = elems[j]
-        if kind == "open":
+        if kind is EventKind.OPEN:
             mode[j] = OPEN
-            events.append((t, e.name, "OPEN"))
-        elif kind == "close":
+            events.append((t, e.name, EventKind.OPEN))
+        elif kind is EventKind.CLOSE:
             mode[j] = SLIPPING
             s = slip(X, j)
             dirs[j] = 1.0 if s >= 0 else -1.0
-            events.append((t, e.name, "CLOSE"))
-        elif kind == "break":
+            events.append((t, e.name, EventKind.CLOSE))
+        elif kind is EventKind.BREAK_AWAY:
             lam = next(lm for jj, lm, _ in tint_tst(t, X, cfg) if jj == j)
             mode[j] = SLIPPING
             dirs[j] = 1.0 if lam >= 0 else -1.0
-            events.append((t, e.name, "BREAK_AWAY"))
-        else:  # lock attempt
+            events.append((t, e.name, EventKind.BREAK_AWAY))
+        else:  # LOCK: a lock attempt (locks, or reverses the sliding direction)
             mode[j] = STUCK
             trial = cfg_of()
             Xp = np.concatenate([X[:n], trial.proj @ X[n:]])
@@ -180,12 +181,12 @@ def solve_bdf(net: Network, t_end: float, rtol: float = 1e-6, atol: float = 1e-8
             lam, tst = res[j]
             if abs(lam) <= tst:
                 X = Xp
-                events.append((t, e.name, "LOCK"))
+                events.append((t, e.name, EventKind.LOCK))
             else:
                 mode[j] = SLIPPING
                 nd = 1.0 if lam >= 0 else -1.0
                 if nd != dirs[j]:
-                    events.append((t, e.name, "REVERSAL"))
+                    events.append((t, e.name, EventKind.REVERSAL))
                 dirs[j] = nd
                 # step just past the zero so the event does not re-fire at once
         cfg = cfg_of()

@@ -18,6 +18,7 @@ import numpy as np
 from ..powertrain.modes import gear_modes
 from ..powertrain.shift import ShiftOptions, ShiftReport, run_shift
 from ..result import SimulationResult
+from ..state import ClutchState, EventKind
 
 __all__ = [
     "BURST",
@@ -290,7 +291,7 @@ def fig11(out: Path, progress: Progress = None) -> dict[str, Any]:
     a.plot(res.t, res.source_torque[:, 0], label="turbine torque")
     a.plot(res.t, np.abs(res.element_torque[:, c1]), label="|C1 torque|")
     a.plot(res.t, np.abs(res.shaft_torque[:, res.shaft("k4")]), label="|reverse-sun shaft|")
-    b1cap = np.where(res.element_state[:, b1] == 2, res.tst[:, b1],
+    b1cap = np.where(res.element_state[:, b1] == ClutchState.STUCK, res.tst[:, b1],
                      np.abs(res.element_torque[:, b1]))
     a.plot(res.t, b1cap, label="B1 band torque (capacity while held)", ls="--")
     a.plot(res.t, -res.source_torque[:, 1] - res.source_torque[:, 2], label="vehicle resistance")
@@ -436,8 +437,8 @@ def _stick_plot(res: SimulationResult, rep: ShiftReport, title: str, out: Path, 
         sel = slice(None) if win is None else (res.t >= win[0]) & (res.t <= win[1])
         t = res.t[sel]
         a.plot(t, res.tst[sel, c1], label="Tst (holding)")
-        sliding = np.where(res.element_state[sel, c1] == 1, np.abs(res.element_torque[sel, c1]),
-                           np.nan)
+        sliding = np.where(res.element_state[sel, c1] == ClutchState.SLIPPING,
+                           np.abs(res.element_torque[sel, c1]), np.nan)
         a.plot(t, sliding, label="Ts (sliding)")
         a.plot(t, np.abs(res.tint[sel, c1]), label="|Tint| (stuck)")
         a.set_ylabel("torque (Nm)")
@@ -448,7 +449,7 @@ def _stick_plot(res: SimulationResult, rep: ShiftReport, title: str, out: Path, 
         a.legend(fontsize=7, loc="upper left")
         for e in rep.stick_slip_events:
             if e.element == "C1" and (win is None or win[0] <= e.time <= win[1]):
-                a.axvline(e.time, color="r" if e.kind.value == "BREAK_AWAY" else "g", lw=0.5)
+                a.axvline(e.time, color="r" if e.kind is EventKind.BREAK_AWAY else "g", lw=0.5)
     ax[0, 0].set_title(title)
     return _save(fig, out, name)
 

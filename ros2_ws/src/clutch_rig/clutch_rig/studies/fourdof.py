@@ -29,6 +29,7 @@ from ..network import Network, load_network, packaged_config, replace_friction, 
 from ..profiles import Constant, Fluctuation
 from ..result import SimulationResult
 from ..stability import modal_analysis
+from ..state import EventKind
 
 __all__ = [
     "PAPER",
@@ -320,7 +321,7 @@ def plot_runs(results: Mapping[str, SimulationResult], title: str, path: str) ->
         ax2.plot(r.t, r.slip[:, j], "k--", lw=0.6)
         ax2.set_ylabel("slip (rad/s)", fontsize=8)
         for e in r.events:
-            ax.axvline(e.time, color="r" if e.kind.value == "BREAK_AWAY" else "g", lw=0.4,
+            ax.axvline(e.time, color="r" if e.kind is EventKind.BREAK_AWAY else "g", lw=0.4,
                        alpha=0.5)
         ax.set_ylabel("clutch torque (Nm)")
         ax.set_xlabel("time (s)")
