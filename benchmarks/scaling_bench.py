@@ -44,7 +44,7 @@ OMEGA0 = 50.0 + 6 * SLIP_STEP  # rad/s of node 0 (every brake node keeps > 0 spe
 
 def _spread(count: int, total: int) -> list[int]:
     """``count`` distinct indices evenly spread over range(total)."""
-    return sorted({int(round((i + 0.5) * total / count - 0.5)) for i in range(count)})
+    return sorted({round((i + 0.5) * total / count - 0.5) for i in range(count)})
 
 
 def chain_network(n: int, elements: int) -> Network:
