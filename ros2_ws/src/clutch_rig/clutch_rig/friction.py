@@ -14,14 +14,14 @@ apply (energizing) direction, else de-energized T = r_B F (1 - e^{-mu beta}).
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from .config_keys import check_keys, child, unknown_choice
 from .errors import ConfigError
+from .model.table import Table
 
 __all__ = [
     "FRICTION_MODEL_KEYS",
@@ -94,40 +94,24 @@ class LinearMu:
 
 @dataclass(frozen=True)
 class TabulatedMu:
-    """mu(s) by linear interpolation in (slip, mu); clamped outside the table."""
+    """mu(s) by linear interpolation in (slip, mu); clamped outside the table (``table``: the one
+    :class:`~clutch_rig.model.table.Table` of (slip, mu))."""
 
     slip: tuple[float, ...]
     mu: tuple[float, ...]
+    table: Table = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if len(self.slip) != len(self.mu) or len(self.slip) < 1:
-            raise ConfigError("tabulated friction needs equally long, non-empty slip and mu")
-        if any(b <= a for a, b in zip(self.slip, self.slip[1:], strict=False)):
-            raise ConfigError("tabulated friction slip values must be strictly increasing")
-        if any(m < 0 for m in self.mu):
+        table = Table.of(self.slip, self.mu, "tabulated friction (slip, mu)")
+        if any(m < 0 for m in table.ys):
             raise ConfigError("friction coefficients must be >= 0")
-        # interval differences, precomputed for the hot path (same values and operations)
-        xs, ys = self.slip, self.mu
-        object.__setattr__(self, "_lo", xs[0])
-        object.__setattr__(self, "_hi", xs[-1])
-        object.__setattr__(self, "_dy", (0.0, *(ys[i] - ys[i - 1] for i in range(1, len(ys)))))
-        object.__setattr__(self, "_dx", (1.0, *(xs[i] - xs[i - 1] for i in range(1, len(xs)))))
+        object.__setattr__(self, "table", table)
 
     def __call__(self, s: float) -> float:
-        if s <= self._lo:  # type: ignore[attr-defined]
-            return self.mu[0]
-        if s >= self._hi:  # type: ignore[attr-defined]
-            return self.mu[-1]
-        xs = self.slip
-        i = bisect.bisect_right(xs, s)
-        return self.mu[i - 1] + self._dy[i] * (s - xs[i - 1]) / self._dx[i]  # type: ignore[attr-defined, no-any-return]
+        return self.table(s)
 
     def slope_at(self, s: float) -> float:
-        xs = self.slip
-        if len(xs) < 2 or s < xs[0] or s > xs[-1]:
-            return 0.0
-        i = min(max(bisect.bisect_right(xs, s), 1), len(xs) - 1)
-        return (self.mu[i] - self.mu[i - 1]) / (xs[i] - xs[i - 1])
+        return self.table.slope(s)
 
 
 FrictionModel = ConstantMu | LinearMu | TabulatedMu

@@ -47,7 +47,6 @@ the nearest valid key, and so are two keys of which one would be ignored (``norm
 from __future__ import annotations
 
 import ast
-import bisect
 import math
 import operator
 from collections.abc import Callable, Iterable, Mapping
@@ -67,6 +66,7 @@ from .friction import (
     Geometry,
     friction_model_from_dict,
 )
+from .model.table import Table
 from .profiles import Profile, as_profile, profile_from_dict
 
 __all__ = [
@@ -113,32 +113,19 @@ class GearConstraint:
 
 @dataclass(frozen=True)
 class SpeedTable:
-    """Torque as a tabulated function of the node's speed (linear interpolation, clamped)."""
+    """Torque as a tabulated function of the node's speed (linear interpolation, clamped;
+    ``table``: the one :class:`~clutch_rig.model.table.Table` of (speed, torque))."""
 
     speed: tuple[float, ...]
     torque: tuple[float, ...]
+    table: Table = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if len(self.speed) != len(self.torque) or not self.speed:
-            raise ConfigError("speed_table needs equally long, non-empty speed and torque")
-        if any(b <= a for a, b in zip(self.speed, self.speed[1:], strict=False)):
-            raise ConfigError("speed_table speeds must be strictly increasing")
-        # interval differences, precomputed for the hot path (the same values and operations
-        # as computing them per call)
-        xs, ys = self.speed, self.torque
-        object.__setattr__(self, "_lo", xs[0])
-        object.__setattr__(self, "_hi", xs[-1])
-        object.__setattr__(self, "_dy", (0.0, *(ys[i] - ys[i - 1] for i in range(1, len(ys)))))
-        object.__setattr__(self, "_dx", (1.0, *(xs[i] - xs[i - 1] for i in range(1, len(xs)))))
+        object.__setattr__(self, "table",
+                           Table.of(self.speed, self.torque, "speed_table (speed, torque)"))
 
     def __call__(self, omega: float) -> float:
-        if omega <= self._lo:  # type: ignore[attr-defined]
-            return self.torque[0]
-        if omega >= self._hi:  # type: ignore[attr-defined]
-            return self.torque[-1]
-        xs = self.speed
-        i = bisect.bisect_right(xs, omega)
-        return self.torque[i - 1] + self._dy[i] * (omega - xs[i - 1]) / self._dx[i]  # type: ignore[attr-defined, no-any-return]
+        return self.table(omega)
 
 
 @dataclass(frozen=True)

@@ -19,14 +19,14 @@ YAML forms::
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 from .config_keys import check_keys, child, item, unknown_choice
 from .errors import ConfigError
+from .model.table import Table
 
 __all__ = [
     "PROFILE_KEYS",
@@ -62,34 +62,20 @@ class Constant:
 
 @dataclass(frozen=True)
 class PiecewiseLinear:
-    """Linear interpolation through (times, values); clamped outside the range."""
+    """Linear interpolation through (times, values); clamped outside the range; at a step (two
+    equal times) the value after it (``table``: the one :class:`~clutch_rig.model.table.Table`)."""
 
     times: tuple[float, ...]
     values: tuple[float, ...]
+    table: Table = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if len(self.times) != len(self.values) or len(self.times) == 0:
-            raise ConfigError("piecewise_linear needs equally long, non-empty times and values")
-        if any(b < a for a, b in zip(self.times, self.times[1:], strict=False)):
-            raise ConfigError("piecewise_linear times must be non-decreasing")
-        # interval differences, precomputed for the hot path (same values and operations)
-        ts, vs = self.times, self.values
-        object.__setattr__(self, "_lo", ts[0])
-        object.__setattr__(self, "_hi", ts[-1])
-        object.__setattr__(self, "_dv", (0.0, *(vs[i] - vs[i - 1] for i in range(1, len(vs)))))
-        object.__setattr__(self, "_dt", (1.0, *(ts[i] - ts[i - 1] for i in range(1, len(ts)))))
+        object.__setattr__(self, "table", Table.of(self.times, self.values,
+                                                   "piecewise_linear (times, values)",
+                                                   strictly_increasing=False))
 
     def __call__(self, t: float) -> float:
-        if t <= self._lo:  # type: ignore[attr-defined]
-            return self.values[0]
-        if t >= self._hi:  # type: ignore[attr-defined]
-            return self.values[-1]
-        ts = self.times
-        i = bisect.bisect_right(ts, t)
-        dt = self._dt[i]  # type: ignore[attr-defined]
-        if dt == 0.0:  # t1 == t0
-            return self.values[i]
-        return self.values[i - 1] + self._dv[i] * (t - ts[i - 1]) / dt  # type: ignore[attr-defined, no-any-return]
+        return self.table(t)
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,9 @@ evaluates exactly this (``clutch_rig.physics.kernel.lookup`` over the rows ``xs,
   gives ys[i], the value after the step.
 
 ``dy`` and ``dx`` are public (the interval differences, dy[0] = 0, dx[0] = 1), so an encoder
-reads them rather than recomputing private fields.
+reads them rather than recomputing private fields.  The model classes with a table
+(:class:`~clutch_rig.profiles.PiecewiseLinear`, :class:`~clutch_rig.friction.TabulatedMu`,
+:class:`~clutch_rig.network.SpeedTable`) hold one as their public ``table`` field.
 """
 
 from __future__ import annotations
@@ -44,6 +46,15 @@ class Table:
         object.__setattr__(self, "dy", (0.0, *(ys[i] - ys[i - 1] for i in range(1, len(ys)))))
         object.__setattr__(self, "dx", (1.0, *(xs[i] - xs[i - 1] for i in range(1, len(xs)))))
 
+    @classmethod
+    def of(cls, xs: tuple[float, ...], ys: tuple[float, ...], what: str,
+           strictly_increasing: bool = True) -> Table:
+        """The table of (xs, ys); an invalid one is refused as ``"<what>: <reason>"``."""
+        try:
+            return cls(tuple(xs), tuple(ys), strictly_increasing)
+        except ConfigError as e:
+            raise ConfigError(f"{what}: {e}") from None
+
     def __call__(self, x: float) -> float:
         xs, ys = self.xs, self.ys
         if x <= xs[0]:
@@ -55,3 +66,12 @@ class Table:
         if d == 0.0:
             return ys[i]
         return ys[i - 1] + self.dy[i] * (x - xs[i - 1]) / d
+
+    def slope(self, x: float) -> float:
+        """dy/dx of the interval holding x (an interval end takes the interval after it, the last
+        end the last interval); 0 outside [xs[0], xs[-1]] and for a one-row table."""
+        xs = self.xs
+        if len(xs) < 2 or x < xs[0] or x > xs[-1]:
+            return 0.0
+        i = min(max(bisect.bisect_right(xs, x), 1), len(xs) - 1)
+        return self.dy[i] / self.dx[i]
