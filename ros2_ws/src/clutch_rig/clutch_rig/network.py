@@ -67,7 +67,7 @@ from .friction import (
     friction_model_from_dict,
 )
 from .model.table import Table
-from .profiles import Profile, as_profile, profile_from_dict
+from .profiles import Profile, profile_from_dict
 
 __all__ = [
     "FrictionElement",
@@ -136,11 +136,6 @@ class TorqueSource:
     node: str
     model: Profile | SpeedTable
     gain: float = 1.0
-
-    @property
-    def speed_dependent(self) -> bool:
-        return isinstance(self.model, SpeedTable)
-
 
 @dataclass(frozen=True)
 class FrictionElement:
@@ -584,6 +579,3 @@ def replace_source(net: Network, name: str, **changes: Any) -> Network:
     net.source(name)
     ss = tuple(dataclasses.replace(s, **changes) if s.name == name else s for s in net.sources)
     return dataclasses.replace(net, sources=ss)
-
-
-_ = as_profile  # re-exported helper for callers building networks in code

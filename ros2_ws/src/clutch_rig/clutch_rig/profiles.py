@@ -38,7 +38,6 @@ __all__ = [
     "Ramp",
     "Sine",
     "Sum",
-    "as_profile",
     "profile_from_dict",
 ]
 
@@ -167,15 +166,6 @@ class Sum:
 
     def __call__(self, t: float) -> float:
         return sum(p(t) for p in self.terms)
-
-
-def as_profile(value: Profile | float | int) -> Profile:
-    """A number becomes a :class:`Constant`; a profile is returned unchanged."""
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        return Constant(float(value))
-    if callable(value):
-        return value
-    raise ConfigError(f"not a profile: {value!r}")
 
 
 def _num(d: Mapping[str, Any], key: str, resolve: Callable[[Any], float], default: Any = None

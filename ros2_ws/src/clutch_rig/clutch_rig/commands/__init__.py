@@ -48,9 +48,6 @@ class _Bar:
                 self._last = t
         return cb
 
-    def next_run(self) -> None:
-        self._last = 0.0
-
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()

@@ -13,7 +13,7 @@ meshing with the long pinions.  With the tooth ratios ``rf = Z_Sf / Z_R`` and ``
       (omega_R - omega_C) - rf (omega_Sf - omega_C) = 0
 
 Both are holonomic (they hold for the angles too) and become two
-:class:`~clutch_rig.network.GearConstraint` rows, ``sum(coef * omega) = 0``.
+:class:`~clutch_rig.network.GearConstraint` rows, ``sum(coef * omega) = 0`` (configs/at13.yaml).
 
 Gear states of the 93LE (Table 3; input -> output is the ring):
 
@@ -69,15 +69,6 @@ class RavigneauxSet:
     def rr(self) -> float:
         """Z_Sr / Z_R."""
         return 1.0 / self.ring_over_reverse_sun
-
-    def willis_terms(self, forward_sun: str, reverse_sun: str, carrier: str, ring: str
-                     ) -> tuple[tuple[str, tuple[tuple[str, float], ...]], ...]:
-        """The two constraints as (name, ((node, coef), ...)) with sum(coef * omega) = 0."""
-        rf, rr = self.rf, self.rr
-        return (
-            ("willis_reverse", ((reverse_sun, rr), (carrier, -(1.0 + rr)), (ring, 1.0))),
-            ("willis_forward", ((forward_sun, -rf), (carrier, -(1.0 - rf)), (ring, 1.0))),
-        )
 
     def ratio(self, gear: Gear) -> float:
         """Overall gearset ratio omega_input / omega_ring of a gear state (Table 3)."""
