@@ -4,15 +4,25 @@ Pure library: nothing here imports rclpy (only ``clutch_rig.nodes`` does), so ba
 in tests and analysed on machines without a ROS graph.
 """
 
-from .reader import BagReadResult, NotAnMcapFileError, iter_decoded, iter_raw, read_summary
+from ..errors import (
+    BagError,
+    NotAnMcapFileError,
+    RecorderStartError,
+    RecorderWriteError,
+    SchemaError,
+)
+from .reader import BagReadResult, iter_decoded, iter_raw, read_summary
 from .schema import message_definition, normalize_type_name
-from .writer import BagWriter, RecorderStartError
+from .writer import BagWriter
 
 __all__ = [
+    "BagError",
     "BagReadResult",
     "BagWriter",
     "NotAnMcapFileError",
     "RecorderStartError",
+    "RecorderWriteError",
+    "SchemaError",
     "iter_decoded",
     "iter_raw",
     "message_definition",

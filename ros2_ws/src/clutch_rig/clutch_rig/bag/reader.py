@@ -16,9 +16,7 @@ from mcap.exceptions import InvalidMagic
 from mcap.records import Channel, Footer, Header, Message, Metadata, Schema, Statistics
 from mcap.stream_reader import StreamReader
 
-
-class NotAnMcapFileError(ValueError):
-    """The file does not start like an MCAP file (as opposed to one that ends early)."""
+from ..errors import NotAnMcapFileError
 
 
 @dataclass

@@ -15,6 +15,8 @@ import re
 from functools import cache
 from pathlib import Path
 
+from ..errors import SchemaError
+
 SEPARATOR = "=" * 80
 
 PRIMITIVES = frozenset(
@@ -26,10 +28,6 @@ PRIMITIVES = frozenset(
 
 _ARRAY = re.compile(r"\[[^\]]*\]$")
 _BOUNDED_STRING = re.compile(r"^(w?string)<=\d+$")
-
-
-class SchemaError(LookupError):
-    """A message definition (or one of its dependencies) could not be found."""
 
 
 def normalize_type_name(type_name: str) -> tuple[str, str]:

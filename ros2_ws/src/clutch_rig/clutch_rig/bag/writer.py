@@ -31,20 +31,13 @@ from typing import Any, BinaryIO
 
 from mcap.writer import CompressionType, Writer
 
+from ..errors import RecorderStartError, RecorderWriteError
 from . import qos as qos_yaml
 from . import rosbag2_metadata
 from .schema import message_definition, schema_name
 
 LIBRARY = "clutch_rig recorder (python mcap)"
 DEFAULT_MIN_FREE_BYTES = 64 * 1024 * 1024
-
-
-class RecorderStartError(RuntimeError):
-    """The output cannot be recorded to (unwritable, existing file, disk full): said at start."""
-
-
-class RecorderWriteError(RuntimeError):
-    """Writing failed while recording (disk full, I/O error, free space below the floor)."""
 
 
 def free_bytes(directory: Path) -> int:
