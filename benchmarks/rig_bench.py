@@ -82,8 +82,12 @@ from clutch_rig.bench.rigprobe import (  # noqa: E402
 
 LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
 START_SHIFT = "/clutch_rig/clutch_rig_sim/start_shift"
-#: the recorder's lines the demo waits for before the shift (clutch_rig/nodes/record.py)
-RECORDER_READY = ("rig topics matched", "first message on /clutch_rig/cmd/apply_pressure")
+#: the recorder's lines the shift waits for (clutch_rig/nodes/record.py): every rig topic has a
+#: publisher, the controller's command writer among them (a controller on sim time sends its
+#: first command only once the sim runs, so the demo's "first message" line cannot be waited for)
+RECORDER_READY = ("rig topics matched",)
+#: the controller's start-up line (clutch_rig/nodes/shift_controller.py)
+CONTROLLER_READY = "2-3 shift controller"
 PERIOD = 1e-3
 #: the controller's C1 pressure oscillation: 777000 / 10001 Hz (~77.7 Hz), sampled every 1 ms no
 #: value comes twice within 10.001 s (1000 f = 777 / 10001 with an odd denominator: not even
@@ -240,7 +244,7 @@ def read_bag(bag: Path, wall_offset: float) -> dict[str, Any]:
     return a
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None) -> int:  # noqa: C901 - one linear run
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="measured window, s")
     ap.add_argument("--flood", action="store_true",
@@ -305,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
             procs["live"] = Proc("live", [str(LIB / "live"), "--port", "0", "--ros-args",
                                           "-r", "__ns:=/clutch_rig"], env)
         diag = Proc("diagnostics", [sys.executable, "-c", DIAG_LOG, str(diag_out),
-                                    START_SHIFT], env, stdin=True, stdout=True)
+                                    START_SHIFT, "1"], env, stdin=True, stdout=True)
         extra.append(diag)
         floods: list[Proc] = []
         if args.flood:
@@ -319,6 +323,7 @@ def main(argv: list[str] | None = None) -> int:
                 f.wait_line("READY", 90, stream="out")
         for needle in RECORDER_READY:
             procs["record"].wait_line(needle, 120)
+        procs["shift_controller"].wait_line(CONTROLLER_READY, 120)
         diag.send("start")
         line = diag.wait_line("STARTED", 120, stream="out")
         t_start = float(line.split()[1])
@@ -354,8 +359,8 @@ def main(argv: list[str] | None = None) -> int:
                 procs[name].stop()
         for p in extra:
             p.stop(signal.SIGTERM, 5)
-    for name, proc in procs.items():
-        (tmp / f"{name}.log").write_text("".join(proc.err))
+        for name, proc in procs.items():
+            (tmp / f"{name}.log").write_text("".join(proc.err))
     cpu: dict[str, Any] = {}
     total = 0.0
     for k in procs:
@@ -379,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
     return report(tmp, meta, args.json)
 
 
-def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:
+def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # noqa: C901
     """Analyse a run kept in ``tmp`` (``meta.json``, diagnostics, peers, bag) and print it."""
     rows = json.loads((tmp / "diagnostics.json").read_text())
     timelines = [load_peer(Path(p)) for p in meta["peers"]]

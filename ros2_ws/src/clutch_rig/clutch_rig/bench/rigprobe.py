@@ -6,8 +6,9 @@ Two scripts run as their own processes (``python -c SCRIPT ...``), like the null
 * :data:`DIAG_LOG` subscribes the sim's ``RigDiagnostics`` (10 Hz, reliable, latched) and keeps
   every message with its reception time on CLOCK_MONOTONIC, every field the message type has
   (read from the type, so counters another version of the sim adds are kept too); on the line
-  ``start`` on its stdin it calls ``~/start_shift`` once the sim's diagnostics say the controller
-  and the recorder are matched, and prints ``STARTED <monotonic time>``; on ``stop`` it writes the
+  ``start`` on its stdin it calls ``~/start_shift`` once the sim's diagnostics show the given
+  number of state subscribers and an events subscriber (the recorder), and prints
+  ``STARTED <monotonic time>``; on ``stop`` it writes the
   record as JSON and exits.
 * :data:`FLOOD` publishes commands at a fixed rate (bursts paced by absolute 1 ms deadlines)
   from the line ``go`` on for a window, then prints how many it sent (and how many ``publish``
@@ -62,8 +63,8 @@ while "stop" not in lines:
     rclpy.spin_once(node, timeout_sec=0.02)
     if phase == "wait" and "start" in lines and rows:
         last = rows[-1]
-        if (last.get("state_subscribers", 0) >= 2 and last.get("event_subscribers", 0) >= 1
-                and client.service_is_ready()):
+        if (last.get("state_subscribers", 0) >= int(sys.argv[3])
+                and last.get("event_subscribers", 0) >= 1 and client.service_is_ready()):
             future, phase = client.call_async(Trigger.Request()), "calling"
     elif phase == "calling" and future.done():
         print("STARTED", time.monotonic(), future.result().message, flush=True)
