@@ -129,12 +129,13 @@ class ClutchGeometry:
     ro: float
     ri: float
     surfaces: float
+    factor: float = field(init=False, repr=False, compare=False)  # Ns Rm (m), eq 8
 
     def __post_init__(self) -> None:
         rm = mean_radius(self.ro, self.ri)
         if self.surfaces <= 0:
             raise ConfigError("clutch needs surfaces > 0")
-        object.__setattr__(self, "_factor", self.surfaces * rm)
+        object.__setattr__(self, "factor", self.surfaces * rm)
 
     @property
     def mean_radius(self) -> float:
@@ -145,7 +146,7 @@ class ClutchGeometry:
         ``direction`` is unused."""
         if normal_force <= 0.0:
             return 0.0
-        return self._factor * mu * normal_force  # type: ignore[attr-defined, no-any-return]
+        return self.factor * mu * normal_force
 
     def dcapacity_dmu(self, mu: float, normal_force: float, direction: float) -> float:
         return self.surfaces * self.mean_radius * max(normal_force, 0.0)

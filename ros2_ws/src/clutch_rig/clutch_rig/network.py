@@ -234,6 +234,64 @@ class Network:
         raise UnknownElementError(f"unknown parameter {name!r}")
 
 
+def _check_node(known: set[str], owner: str, node: str | None, allow_ground: bool = True) -> None:
+    if node is None:
+        if not allow_ground:
+            raise ConfigError(f"{owner}: needs a node")
+        return
+    if node not in known:
+        raise ConfigError(f"{owner}: unknown inertia {node!r} (known: {sorted(known)})")
+
+
+def _validate_shaft(known: set[str], s: Shaft) -> None:
+    _check_node(known, f"shaft {s.name!r}", s.a, allow_ground=False)
+    _check_node(known, f"shaft {s.name!r}", s.b)
+    if s.a == s.b:
+        raise ConfigError(f"shaft {s.name!r} connects {s.a!r} to itself")
+    if not (math.isfinite(s.k) and s.k >= 0 and math.isfinite(s.c) and s.c >= 0):
+        raise ConfigError(f"shaft {s.name!r}: k and c must be finite and >= 0")
+
+
+def _validate_gear(known: set[str], g: GearConstraint) -> None:
+    if not g.terms:
+        raise ConfigError(f"gear constraint {g.name!r} has no terms")
+    for node, coef in g.terms:
+        _check_node(known, f"gear {g.name!r}", node, allow_ground=False)
+        if not math.isfinite(coef):
+            raise ConfigError(f"gear {g.name!r}: non-finite coefficient")
+
+
+def _validate_friction(known: set[str], e: FrictionElement) -> None:
+    _check_node(known, f"friction element {e.name!r}", e.a, allow_ground=False)
+    _check_node(known, f"friction element {e.name!r}", e.b)
+    if e.a == e.b:
+        raise ConfigError(f"friction element {e.name!r} connects {e.a!r} to itself")
+    if e.kind not in ("clutch", "band"):
+        raise ConfigError(f"friction element {e.name!r}: kind must be clutch or band")
+    if e.kind == "clutch" and not isinstance(e.geometry, ClutchGeometry):
+        raise ConfigError(f"clutch {e.name!r} needs clutch geometry (ro, ri, surfaces)")
+    if e.kind == "band" and not isinstance(e.geometry, BandGeometry):
+        raise ConfigError(f"band {e.name!r} needs band geometry (radius, wrap angle)")
+    if e.mu_static is not None and e.mu_static < 0:
+        raise ConfigError(f"friction element {e.name!r}: mu_static must be >= 0")
+    if e.area is not None and e.area <= 0:
+        raise ConfigError(f"friction element {e.name!r}: area must be > 0")
+
+
+def _validate_initial(known: set[str], net: Network) -> None:
+    for node, v in net.initial.omega + net.initial.angle:
+        _check_node(known, "initial state", node, allow_ground=False)
+        if not math.isfinite(v):
+            raise ConfigError(f"initial state of {node!r} is not finite")
+    fnames = {e.name for e in net.frictions}
+    for name, _mu in net.initial.equilibrium_mu:
+        if name not in fnames:
+            raise ConfigError(f"initial equilibrium_mu: unknown friction element {name!r}")
+    for name in net.initial.stuck:
+        if name not in fnames:
+            raise ConfigError(f"initial stuck: unknown friction element {name!r}")
+
+
 def _validate(net: Network) -> None:
     names = [i.name for i in net.inertias]
     if not names:
@@ -244,67 +302,22 @@ def _validate(net: Network) -> None:
     for i in net.inertias:
         if not (math.isfinite(i.J) and i.J >= 0):
             raise ConfigError(f"inertia {i.name!r}: J must be finite and >= 0 (got {i.J})")
-    element_names: list[str] = []
-
-    def check_node(owner: str, node: str | None, allow_ground: bool = True) -> None:
-        if node is None:
-            if not allow_ground:
-                raise ConfigError(f"{owner}: needs a node")
-            return
-        if node not in known:
-            raise ConfigError(f"{owner}: unknown inertia {node!r} (known: {sorted(known)})")
-
     for s in net.shafts:
-        element_names.append(s.name)
-        check_node(f"shaft {s.name!r}", s.a, allow_ground=False)
-        check_node(f"shaft {s.name!r}", s.b)
-        if s.a == s.b:
-            raise ConfigError(f"shaft {s.name!r} connects {s.a!r} to itself")
-        if not (math.isfinite(s.k) and s.k >= 0 and math.isfinite(s.c) and s.c >= 0):
-            raise ConfigError(f"shaft {s.name!r}: k and c must be finite and >= 0")
+        _validate_shaft(known, s)
     for g in net.gears:
-        element_names.append(g.name)
-        if not g.terms:
-            raise ConfigError(f"gear constraint {g.name!r} has no terms")
-        for node, coef in g.terms:
-            check_node(f"gear {g.name!r}", node, allow_ground=False)
-            if not math.isfinite(coef):
-                raise ConfigError(f"gear {g.name!r}: non-finite coefficient")
+        _validate_gear(known, g)
     for e in net.frictions:
-        element_names.append(e.name)
-        check_node(f"friction element {e.name!r}", e.a, allow_ground=False)
-        check_node(f"friction element {e.name!r}", e.b)
-        if e.a == e.b:
-            raise ConfigError(f"friction element {e.name!r} connects {e.a!r} to itself")
-        if e.kind not in ("clutch", "band"):
-            raise ConfigError(f"friction element {e.name!r}: kind must be clutch or band")
-        if e.kind == "clutch" and not isinstance(e.geometry, ClutchGeometry):
-            raise ConfigError(f"clutch {e.name!r} needs clutch geometry (ro, ri, surfaces)")
-        if e.kind == "band" and not isinstance(e.geometry, BandGeometry):
-            raise ConfigError(f"band {e.name!r} needs band geometry (radius, wrap angle)")
-        if e.mu_static is not None and e.mu_static < 0:
-            raise ConfigError(f"friction element {e.name!r}: mu_static must be >= 0")
-        if e.area is not None and e.area <= 0:
-            raise ConfigError(f"friction element {e.name!r}: area must be > 0")
+        _validate_friction(known, e)
     for src in net.sources:
-        element_names.append(src.name)
-        check_node(f"torque source {src.name!r}", src.node, allow_ground=False)
+        _check_node(known, f"torque source {src.name!r}", src.node, allow_ground=False)
+    element_names = [x.name for group in (net.shafts, net.gears, net.frictions, net.sources)
+                     for x in group]
     if len(set(element_names)) != len(element_names):
         raise ConfigError(f"duplicate element names in {element_names}")
     inputs = list(net.input_names)
     if len(set(inputs)) != len(inputs):
         raise ConfigError(f"duplicate input names in {inputs}")
-    for node, v in net.initial.omega + net.initial.angle:
-        check_node("initial state", node, allow_ground=False)
-        if not math.isfinite(v):
-            raise ConfigError(f"initial state of {node!r} is not finite")
-    fnames = {e.name for e in net.frictions}
-    for name, _mu in net.initial.equilibrium_mu:
-        if name not in fnames:
-            raise ConfigError(f"initial equilibrium_mu: unknown friction element {name!r}")
-    for name in net.initial.stuck:
-        if name not in fnames:
-            raise ConfigError(f"initial stuck: unknown friction element {name!r}")
+    _validate_initial(known, net)
 
 
 # ---------------------------------------------------------------- YAML ---------------------------

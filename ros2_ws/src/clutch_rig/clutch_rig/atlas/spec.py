@@ -289,24 +289,9 @@ def _parse_lhs(where: str, raw: Any, paths: _Paths, base: Mapping[str, Any]) -> 
     logs = raw.get("log", [])
     if not isinstance(logs, Sequence) or isinstance(logs, str):
         raise ConfigError(f"{child(where, 'log')}: expected a list of params")
-    names: list[str] = []
-    bounds: list[tuple[float, float, bool]] = []
-    for p, lohi in params.items():
-        w = child(child(where, "params"), str(p))
-        paths.check_path(p, w)
-        if p in paths.scalars and paths.scalars[p] in (bool, str):
-            raise ConfigError(f"{w}: {p} is not numeric")
-        _needs_block(p, base, w)
-        if not (isinstance(lohi, Sequence) and len(lohi) == 2):
-            raise ConfigError(f"{w}: expected [low, high]")
-        lo, hi = _number(lohi[0], item(w, 0)), _number(lohi[1], item(w, 1))
-        if not lo < hi:
-            raise ConfigError(f"{w}: need low < high")
-        lg = p in logs
-        if lg and lo <= 0:
-            raise ConfigError(f"{w}: log sampling needs low > 0")
-        names.append(str(p))
-        bounds.append((lo, hi, lg))
+    names = [str(p) for p in params]
+    bounds = [_lhs_bounds(child(child(where, "params"), str(p)), p, lohi, p in logs, paths, base)
+              for p, lohi in params.items()]
     for p in logs:
         if p not in params:
             raise ConfigError(f"{child(where, 'log')}: {p!r} is not one of the params")
@@ -320,6 +305,23 @@ def _parse_lhs(where: str, raw: Any, paths: _Paths, base: Mapping[str, Any]) -> 
             cols.append(lo + u * (hi - lo))
     vals = tuple(tuple(float(c[k]) for c in cols) for k in range(n))
     return Axis(tuple(names), vals, "lhs")
+
+
+def _lhs_bounds(w: str, p: str, lohi: Any, lg: bool, paths: _Paths, base: Mapping[str, Any]
+                ) -> tuple[float, float, bool]:
+    """(low, high, log) of one Latin-hypercube parameter, checked."""
+    paths.check_path(p, w)
+    if p in paths.scalars and paths.scalars[p] in (bool, str):
+        raise ConfigError(f"{w}: {p} is not numeric")
+    _needs_block(p, base, w)
+    if not (isinstance(lohi, Sequence) and len(lohi) == 2):
+        raise ConfigError(f"{w}: expected [low, high]")
+    lo, hi = _number(lohi[0], item(w, 0)), _number(lohi[1], item(w, 1))
+    if not lo < hi:
+        raise ConfigError(f"{w}: need low < high")
+    if lg and lo <= 0:
+        raise ConfigError(f"{w}: log sampling needs low > 0")
+    return lo, hi, lg
 
 
 def _needs_block(p: str, base: Mapping[str, Any], where: str) -> None:

@@ -34,6 +34,22 @@ class BagReadResult:
     counts: dict[str, int] = field(default_factory=dict)
 
 
+def _note(res: BagReadResult, rec: object) -> None:
+    """Record a non-message record (channel, schema, metadata, statistics, footer, header)."""
+    if isinstance(rec, Channel):
+        res.channels[rec.id] = rec
+    elif isinstance(rec, Schema):
+        res.schemas[rec.id] = rec
+    elif isinstance(rec, Metadata):
+        res.metadata[rec.name] = dict(rec.metadata)
+    elif isinstance(rec, Statistics):
+        res.statistics = rec
+    elif isinstance(rec, Footer):
+        res.complete = True
+    elif isinstance(rec, Header):
+        res.profile = rec.profile
+
+
 def iter_raw(
     path: str | os.PathLike[str],
     topics: Iterable[str] | None = None,
@@ -46,26 +62,14 @@ def iter_raw(
         reader = StreamReader(f, validate_crcs=True)
         try:
             for rec in reader.records:
-                if isinstance(rec, Message):
-                    ch = res.channels.get(rec.channel_id)
-                    if ch is None:
-                        continue
-                    if wanted is not None and ch.topic not in wanted:
-                        continue
-                    res.counts[ch.topic] = res.counts.get(ch.topic, 0) + 1
-                    yield res.schemas.get(ch.schema_id), ch, rec
-                elif isinstance(rec, Channel):
-                    res.channels[rec.id] = rec
-                elif isinstance(rec, Schema):
-                    res.schemas[rec.id] = rec
-                elif isinstance(rec, Metadata):
-                    res.metadata[rec.name] = dict(rec.metadata)
-                elif isinstance(rec, Statistics):
-                    res.statistics = rec
-                elif isinstance(rec, Footer):
-                    res.complete = True
-                elif isinstance(rec, Header):
-                    res.profile = rec.profile
+                if not isinstance(rec, Message):
+                    _note(res, rec)
+                    continue
+                ch = res.channels.get(rec.channel_id)
+                if ch is None or (wanted is not None and ch.topic not in wanted):
+                    continue
+                res.counts[ch.topic] = res.counts.get(ch.topic, 0) + 1
+                yield res.schemas.get(ch.schema_id), ch, rec
         except InvalidMagic as exc:
             if res.profile is None:
                 raise NotAnMcapFileError(f"{path} is not an MCAP file ({exc})") from exc

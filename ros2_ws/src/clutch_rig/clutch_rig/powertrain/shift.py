@@ -182,7 +182,7 @@ def _turbine_oscillation(model: At13Model, pct: float) -> Callable[[SimState], f
 
     def command(state: SimState) -> float:
         w = float(state.omega[i])
-        return float(src(w)) * (1.0 + a * math.sin(float(state.q[i])))  # type: ignore[call-arg]
+        return float(src(w)) * (1.0 + a * math.sin(float(state.q[i])))
 
     return command
 

@@ -203,7 +203,7 @@ def judder_run(dt: float = 5e-5, progress: Progress = None) -> dict[str, Any]:
     phase, plus the positive curve without damping for comparison."""
     out: dict[str, Any] = {}
     for curve in ("negative", "positive"):
-        rep, res = _run(ShiftOptions(friction=curve, damping=False, dt=dt),  # type: ignore[arg-type]
+        rep, res = _run(ShiftOptions(friction=curve, damping=False, dt=dt),
                         progress)
         # the torque phase proper: B1 held (it ends at the band's first slip, either way)
         t_ip = float(rep.band_first_slip or rep.inertia_phase_start or 0.69)
