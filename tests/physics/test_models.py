@@ -203,3 +203,25 @@ def test_state_encoding_is_the_message_constants():
     codes = np.array([fes["STUCK"], fes["SLIPPING"], fes["OPEN"], np.nan, 7.0, 0.5])
     assert states_from_msg_codes(codes).tolist() == [
         ClutchState.STUCK, ClutchState.SLIPPING, ClutchState.OPEN] + [ClutchState.OPEN] * 3
+
+
+def test_model_tables_are_the_one_table_type():
+    """SpeedTable, TabulatedMu and PiecewiseLinear hold a public model.table.Table of their rows
+    (issue 10); hand-computed values: slopes (0.3-0.1)/(2-0) = 0.1 and (0.2-0.3)/(4-2) = -0.05."""
+    from clutch_rig.model.table import Table
+    from clutch_rig.network import SpeedTable
+
+    mu = TabulatedMu((0.0, 2.0, 4.0), (0.1, 0.3, 0.2))
+    assert isinstance(mu.table, Table) and mu.table.xs == (0.0, 2.0, 4.0)
+    assert mu.table.dy == pytest.approx((0.0, 0.2, -0.1)) and mu.table.dx == (1.0, 2.0, 2.0)
+    assert mu(1.0) == pytest.approx(0.2) and mu(9.0) == 0.2
+    assert mu.slope_at(1.0) == pytest.approx(0.1) and mu.slope_at(2.0) == pytest.approx(-0.05)
+    assert mu.slope_at(4.0) == pytest.approx(-0.05) and mu.slope_at(4.5) == 0.0
+    assert SpeedTable((0.0, 10.0), (5.0, 25.0)).table(2.5) == 10.0
+    step = PiecewiseLinear((0.0, 1.0, 1.0), (0.0, 0.0, 7.0))
+    assert step.table.strictly_increasing is False and step(1.0) == 7.0
+    with pytest.raises(ConfigError, match=r"^speed_table \(speed, torque\): table xs must be "
+                                          r"strictly increasing$"):
+        SpeedTable((1.0, 1.0), (2.0, 3.0))
+    with pytest.raises(ConfigError, match="piecewise_linear"):
+        PiecewiseLinear((1.0, 0.0), (2.0, 3.0))
