@@ -421,8 +421,9 @@ def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # no
     before = [r for r in rows if r["rx"] <= t_start]
     first = before[-1] if before else rows[0]
     last = rows[-1]
-    counters = {k: int(last[k]) - int(first[k]) for k in last
-                if k.startswith("commands_") and isinstance(last[k], int)}
+    # cumulative counters as deltas over the window, peaks (a "_peak" field) as they end
+    counters = {k: int(last[k]) if k.endswith("_peak") else int(last[k]) - int(first[k])
+                for k in last if k.startswith("commands_") and isinstance(last[k], int)}
     timeout_rows = sum(1 for r in in_win if r.get("command_timeout"))
     timeout_log = meta["timeout_log_lines"]
 
@@ -478,7 +479,7 @@ def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # no
         if lat else None,
         "command_timeout_diag_messages": timeout_rows,
         "command_timeout_log_lines": timeout_log,
-        "command_counters_delta": counters,
+        "command_counters": counters,
         "bag_truncated": b["truncated"] if b else None,
         "bag_state_missing": f"{lost.missing} of {lost.expected} in {lost.gaps} gaps, "
         f"longest {lost.longest}" if lost else None,
