@@ -20,7 +20,7 @@ For every configuration (cached) we precompute
   ``X1 = P X0 + Q1 u0 + Q2 b + Q3 c`` for inputs ``u(s) = u0 + b s + c s^2`` over the step
   (s = tau / h; Van Loan block matrix exponential), exact for inputs quadratic in time -- the
   engine's quadratic hold through u0, u_mid, u1 is ``Rc @ [u0; u_mid; u1]``, its linear hold
-  ``Q2 (u1 - u0)``.
+  ``Q2 (u1 - u0)``. The exponential is the compiled one of :mod:`clutch_rig.physics.expm`.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ import scipy.linalg as sla
 
 from .errors import ConfigError
 from .network import Network
+from .physics.expm import expm
 
 __all__ = ["Assembly", "Configuration", "Propagator", "assemble", "propagator"]
 
@@ -233,7 +234,7 @@ def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) 
         p = Propagator(h, P, z, z, z, z3)
     else:
         Zs, Zi, T2 = _expm_parts(asm, cfg)
-        E = sla.expm(Zs * h + Zi)
+        E = expm(Zs * h + Zi)
         M1 = T2 @ np.hstack([E[:2 * r, r:2 * r] @ T.T, E[:2 * r, 2 * r:]])  # (2n, 4n)
         G0 = M1[:, n:2 * n]
         P = np.hstack([-(G0 @ asm.K), M1[:, :n]])
