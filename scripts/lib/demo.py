@@ -4,9 +4,9 @@ real time, a clean stop, then the bag analysis. Run through ``scripts/demo``.
 1. start the installed ``sim`` (waiting for ~/start_shift, steady 2nd gear), ``shift_controller``
    and ``record -o OUT/rig.mcap`` on a private, localhost-only ROS domain;
 2. when the recorder reports all the rig's topics matched (``all N rig topics matched``: it
-   subscribes them at start, the line says each has a publisher) and has received the
-   controller's first command (so the controller's command writer has matched the recorder's
-   reader too), and the sim itself sees the controller and the recorder on its topics, call
+   subscribes them at start, the line says each has a publisher, the controller's command writer
+   among them), the controller has started, and the sim itself sees the controller and the
+   recorder on its topics, call
    ``/clutch_rig/clutch_rig_sim/start_shift``; the sim runs ``--duration`` seconds of simulated
    time in real time, then stops;
 3. SIGINT to the controller and the recorder (the recorder finalizes the MCAP file);
@@ -34,7 +34,11 @@ LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
 LAYOUT = REPO / "ros2_ws" / "install" / "clutch_rig" / "share" / "clutch_rig" / "layouts" / \
     "clutch_rig.json"
 #: the recorder's lines the shift waits for (clutch_rig/nodes/record.py)
-RECORDER_READY = ("rig topics matched", "first message on /clutch_rig/cmd/apply_pressure")
+RECORDER_READY = ("rig topics matched",)
+#: the controller's start-up line (clutch_rig/nodes/shift_controller.py): it runs on sim time and
+#: sends its first command only once the sim runs, so its first command cannot be waited for;
+#: "rig topics matched" says the recorder's command reader has matched the controller's writer
+CONTROLLER_READY = "2-3 shift controller"
 
 
 def free_domain_id() -> int:
@@ -132,7 +136,7 @@ def main() -> int:
     sim, _sim_log = start([str(LIB / "sim"), "--ros-args", "-p", "auto_start:=false",
                           "-p", f"duration:={args.duration}", "-p", "exit_on_finish:=true"],
                          env, "sim")
-    ctl, _ = start([str(LIB / "shift_controller")], env, "controller", echo=False)
+    ctl, ctl_log = start([str(LIB / "shift_controller")], env, "controller", echo=False)
     procs = [sim, ctl, rec]
     live = None
     if args.live:
@@ -141,7 +145,9 @@ def main() -> int:
         procs.append(live)
     try:
         wait_for(lambda: all(any(w in ln for ln in rec_log) for w in RECORDER_READY),
-                 60, "the recorder to match the rig's topics and receive the first command")
+                 60, "the recorder to match the rig's topics")
+        wait_for(lambda: any(CONTROLLER_READY in ln for ln in ctl_log), 60,
+                 "the shift controller to start")
         if live is not None:
             wait_for(lambda: any("serving ws://" in ln for ln in live_log), 60,
                      "the live view to serve")
