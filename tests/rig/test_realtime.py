@@ -42,6 +42,21 @@ def test_overrun_counts_as_miss_and_catches_up() -> None:
     assert fc.t == pytest.approx(100.003, abs=1e-9)
 
 
+def test_skip_missed_resumes_at_the_next_deadline_ahead() -> None:
+    """A sampler (the shift controller's command timer) does not burst after a stall."""
+    fc = FakeClock()
+    clock = DeadlineClock(1e-3, 1.0, now=fc.now, sleep=fc.sleep, skip_missed=True)
+    fc.t += 5.5e-3  # a 5.5 ms stall in the first period
+    assert clock.wait() is True
+    # deadlines 2..5 ms are gone: the next wait sleeps to 6 ms, not to a passed one
+    fc.t += 0.1e-3
+    assert clock.wait() is False
+    assert fc.t == pytest.approx(100.006, abs=1e-9)
+    fc.t += 0.1e-3
+    assert clock.wait() is False
+    assert fc.t == pytest.approx(100.007, abs=1e-9)
+
+
 def test_real_time_factor_scales_period_and_zero_is_unpaced() -> None:
     fc = FakeClock()
     clock = DeadlineClock(1e-3, 2.0, now=fc.now, sleep=fc.sleep)

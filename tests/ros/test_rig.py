@@ -146,7 +146,9 @@ def test_fuzzed_commands_are_rejected_and_counted(spawn, python, tmp_path: Path)
     fuzz_out, probe_out = tmp_path / "fuzz.json", tmp_path / "probe.json"
     stop = tmp_path / "stop"
     probe = spawn(python, PEERS / "state_probe.py", probe_out, "90", stop)
-    sim = start_paused_sim(spawn, python, PROBE, *ros_args(duration=8.0, command_timeout=0.5))
+    # a budget far above the fuzzer's bursts of 100: this test counts verdicts, not drops
+    sim = start_paused_sim(spawn, python, PROBE, *ros_args(duration=8.0, command_timeout=0.5,
+                                                           command_budget=100000))
     fuzz = spawn(python, PEERS / "fuzz_commands.py", "10000", fuzz_out)
     _fo, fuzz_err = finish(fuzz, 60)
     assert fuzz.returncode == 0, fuzz_err[-2000:]

@@ -17,3 +17,6 @@ uint64 commands_not_in_control  # of commands_rejected: sent while another publi
 string pressure_controller      # the publisher in control of cmd/apply_pressure ("node GID"; "" = none)
 string torque_controller        # the publisher in control of cmd/turbine_torque ("" = none)
 uint32 qos_incompatible         # QoS (or type) incompatibilities seen by the sim's endpoints
+uint64 commands_dropped         # commands beyond the per-period budget (command_budget): taken, not decoded, counted
+uint32 commands_admitted_peak   # the most commands admitted in one loop period (<= 2 x command_budget)
+uint32 commands_waiting_peak    # the most commands waiting at one intake wake-up (<= the command readers' history bound)

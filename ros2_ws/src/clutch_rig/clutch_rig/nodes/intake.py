@@ -11,6 +11,10 @@ costs one take, ~2 us, per message, instead of an executor round per message), a
 polling the subscriptions from the physics thread before each physics step (20 takes per 1 ms
 loop period, ~35 us, even when nothing is sent) it costs nothing while no command arrives.
 
+With an ``admit(index, publisher_gid)`` hook, each message is first taken raw (serialized bytes
+and message info, no decoding) and only decoded and delivered when ``admit`` says so; the
+others are dropped (the hook counts them). This bounds what a flood costs: a raw take, ~2 us.
+
 The callbacks run in this thread: they must be thread-safe (the sim's validate a command and
 queue it in :class:`~clutch_rig.rig.runtime.RigRuntime`, which applies it before the next
 physics step).
@@ -38,9 +42,10 @@ from typing import Any
 
 from rclpy.context import Context
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 
-__all__ = ["CommandIntake", "bound_sample_memory"]
+__all__ = ["READER_HISTORY_BOUND", "CommandIntake", "bound_sample_memory"]
 
 _WAIT_NS = 100_000_000  # 0.1 s: how often the thread re-checks that it should keep running
 
@@ -49,18 +54,21 @@ class CommandIntake:
     """Start with :meth:`start`, stop with :meth:`stop` (joins the thread)."""
 
     def __init__(self, context: Context, subscriptions: Sequence[Subscription[Any]],
-                 name: str = "command-intake") -> None:
+                 name: str = "command-intake",
+                 admit: Callable[[int, bytes | None], bool] | None = None) -> None:
         handle = context.handle
         if handle is None:
             raise RuntimeError("the context is not initialised")
         self._context = context
         self._handle = handle
         self._subs = list(subscriptions)
+        self._admit = admit
         self._stop = threading.Event()
         with handle:
             self._guard = _rclpy.GuardCondition(handle)
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.taken = 0
+        self.peak = 0  #: the most messages taken in one pass (what was waiting at a wake-up)
 
     def start(self) -> None:
         self._thread.start()
@@ -74,17 +82,26 @@ class CommandIntake:
             self._thread.join(timeout)
 
     def drain(self) -> int:
-        """Take every waiting message now and deliver it; returns how many were taken."""
+        """Take every waiting message now and deliver (or drop) it; returns how many were taken."""
         n = 0
-        for sub in self._subs:
+        admit = self._admit
+        for index, sub in enumerate(self._subs):
             while True:
                 with sub.handle:
-                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    taken = sub.handle.take_message(sub.msg_type, admit is not None or sub.raw)
                 if taken is None:
                     break
-                sub.callback(taken[0], taken[1])  # type: ignore[call-arg]
                 n += 1
+                msg, info = taken
+                if admit is not None:
+                    gid = info.get("publisher_gid")
+                    if not admit(index, bytes(gid["data"]) if gid else None):
+                        continue
+                    if not sub.raw:
+                        msg = deserialize_message(msg, sub.msg_type)
+                sub.callback(msg, info)  # type: ignore[call-arg]
         self.taken += n
+        self.peak = max(self.peak, n)
         return n
 
     def _run(self) -> None:
@@ -138,10 +155,21 @@ _PROFILES = """<?xml version="1.0" encoding="UTF-8" ?>
 {readers}</profiles>
 """
 _READER = """  <data_reader profile_name="{topic}">
+    <topic>
+      <resourceLimitsQos>
+        <max_samples>{bound}</max_samples>
+        <max_instances>1</max_instances>
+        <max_samples_per_instance>{bound}</max_samples_per_instance>
+        <allocated_samples>64</allocated_samples>
+      </resourceLimitsQos>
+    </topic>
     <qos><data_sharing><kind>OFF</kind></data_sharing></qos>
     <historyMemoryPolicy>DYNAMIC</historyMemoryPolicy>
   </data_reader>
 """
+#: the most samples a command reader holds: beyond it the reader refuses samples, so a reliable
+#: publisher is held back (its publish blocks, then fails) instead of the sim queueing them
+READER_HISTORY_BOUND = 4096
 _M_MMAP_THRESHOLD = -3  # glibc mallopt parameter
 
 
@@ -162,7 +190,8 @@ def bound_sample_memory(topics: Sequence[str]) -> Callable[[], None]:
         return lambda: None
     fd, path = tempfile.mkstemp(prefix="clutch_rig_dds_", suffix=".xml")
     with os.fdopen(fd, "w") as fh:
-        fh.write(_PROFILES.format(readers="".join(_READER.format(topic=t) for t in topics)))
+        readers = "".join(_READER.format(topic=t, bound=READER_HISTORY_BOUND) for t in topics)
+        fh.write(_PROFILES.format(readers=readers))
     os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = path
     os.environ["RMW_FASTRTPS_USE_QOS_FROM_XML"] = "1"
 

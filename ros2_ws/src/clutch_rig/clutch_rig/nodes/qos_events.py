@@ -14,7 +14,12 @@ and counts them: :attr:`QosEventLog.incompatible` (all endpoints), :meth:`QosEve
 
 The callbacks run where rclpy runs event handlers: in the executor that spins the node owning
 the endpoint. For a node no executor spins (the sim's command-intake node), hand its endpoints'
-handlers to a spun node with :func:`adopt_event_handlers`.
+handlers to a spun node with :func:`adopt_event_handlers`, or, for a subscription of a high-rate
+topic, to a :class:`PolledEvents`: an executor waiting on a subscription's event handler is woken
+by every message of that subscription (rmw_fastrtps signals the subscription's listener), which
+cost the shift controller ~20 % of a core for its 1 kHz ``/clock``. ``PolledEvents.poll()``
+looks at the handlers without waiting (call it a few times per second): a QoS event is a
+status that stays set until read, so nothing is missed, it is reported up to a poll period late.
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ import threading
 from collections import Counter
 from typing import Any, Protocol
 
+import rclpy
+from rclpy.context import Context
 from rclpy.event_handler import (
     IncompatibleTypeInfo,
     PublisherEventCallbacks,
@@ -31,9 +38,11 @@ from rclpy.event_handler import (
     SubscriptionEventCallbacks,
     qos_policy_name_from_kind,
 )
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
-__all__ = ["QosEventLog", "adopt_event_handlers"]
+__all__ = ["PolledEvents", "QosEventLog", "adopt_event_handlers"]
 
 
 class _Logger(Protocol):
@@ -102,3 +111,36 @@ def adopt_event_handlers(entity: Any, spun: Node) -> None:
     listed on their own node too, which destroys them with the entity."""
     for handler in entity.event_handlers:
         spun.add_waitable(handler)
+
+
+class PolledEvents:
+    """Event handlers served by :meth:`poll` (no wait: no wake-up per message of their topic).
+
+    ``PolledEvents(context, name)`` creates a node ``name`` that holds the handlers only;
+    :meth:`adopt` hands it an entity's handlers, :meth:`poll` runs a ready one (thread-safe),
+    :meth:`destroy` removes the node."""
+
+    def __init__(self, context: Context, name: str, namespace: str = "/clutch_rig") -> None:
+        self._node = rclpy.create_node(name, namespace=namespace, context=context,
+                                       start_parameter_services=False,
+                                       enable_rosout=False)
+        self._executor = SingleThreadedExecutor(context=context)
+        self._executor.add_node(self._node)
+        self._lock = threading.Lock()
+
+    def adopt(self, entity: Any) -> None:
+        adopt_event_handlers(entity, self._node)
+
+    def poll(self) -> None:
+        """Run one ready handler, if any, without waiting (events are rare: one per poll is
+        plenty; a backlog is worked off over the next polls)."""
+        with self._lock:
+            try:
+                self._executor.spin_once(timeout_sec=0.0)
+            except _rclpy.RCLError:  # the context went down under the poll (shutdown)
+                if self._node.context.ok():
+                    raise
+
+    def destroy(self) -> None:
+        self._executor.shutdown(timeout_sec=0.0)
+        self._node.destroy_node()

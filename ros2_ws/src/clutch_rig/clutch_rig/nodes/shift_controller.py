@@ -1,42 +1,55 @@
 """``ros2 run clutch_rig shift_controller``: drives the 2-3 upshift through the command topics.
 
-On every state message it publishes the C1 and B1 apply pressures for that sim time (plus one
-state period ahead, to cover the command's transit) from :class:`clutch_rig.rig.shift_law.ShiftLaw`
--- the same profiles ``clutch-rig shift`` runs offline -- and, with a turbine-torque oscillation,
-the turbine torque. Following the sim's own time makes it work at any real-time factor. The node
-runs on sim time (``use_sim_time`` is always true): each command is stamped with the sim time
-at which it is issued, as ``/clock`` gives it.
+It costs what its law costs. A timer at ``command_rate`` (Hz, steady clock) publishes the C1 and
+B1 apply pressures for the latest sim time plus ``lookahead`` (to cover the command's transit)
+from :class:`clutch_rig.rig.shift_law.ShiftLaw` -- the same profiles ``clutch-rig shift`` runs
+offline -- and, with a turbine-torque oscillation, the turbine torque. It subscribes only to what
+the law reads: ``/clock`` (the node runs on sim time, ``use_sim_time`` is always true, so each
+command is stamped with the sim time at which it is issued); with ``ramp_trigger: slip`` the
+``friction`` stream, raw, of which it decodes the C1 slip speed alone
+(:func:`clutch_rig.rig.cdr.friction_slip`); with a turbine-torque oscillation the ``state`` stream
+(the law reads the turbine's angle and speed). Following the sim's own time makes it work at any
+real-time factor. It runs on rclpy's EventsExecutor (C++ dispatch: a fraction of the Python
+executor's cost per callback).
 
 Parameters: ``friction``, ``damping`` (must match the sim's), ``ramp_trigger`` (time | slip),
 ``slip_threshold`` (rad/s), ``ramp_at`` (s, 0 = the model's 1.28 s), ``pressure_oscillation``
 ("AMP_PCT@HZ" or ""), ``pressure_burst`` ("KPA@HZ:T0:DURATION" or ""),
-``turbine_oscillation`` (% or 0), ``lookahead`` (s). The paper's section 3.3 cases ship as
-parameter files in ``share/clutch_rig/params/``. A bad or unknown parameter, or a parameter file
-that does not address this node, ends the process with one line and exit code 2.
+``turbine_oscillation`` (% or 0), ``lookahead`` (s), ``command_rate`` (Hz, default 1000). The
+paper's section 3.3 cases ship as parameter files in ``share/clutch_rig/params/``. A bad or
+unknown parameter, or a parameter file that does not address this node, ends the process with
+one line and exit code 2.
 """
 
 from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
 from clutch_msgs.msg import (
     ApplyPressureCommand,
     FrictionElementStates,
     PowertrainState,
     TurbineTorqueCommand,
 )
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
+from rclpy.subscription import Subscription
+from rosgraph_msgs.msg import Clock
 
 from ..errors import ConfigError
 from ..powertrain.shift import ShiftOptions, parse_burst, parse_oscillation
+from ..rig.cdr import CdrError, clock_time, friction_slip
+from ..rig.realtime import DeadlineClock
 from ..rig.shift_law import ShiftLaw
 from .params import (
     Param,
@@ -50,7 +63,7 @@ from .params import (
     read_parameters,
 )
 from .qos import RELIABLE
-from .qos_events import QosEventLog
+from .qos_events import PolledEvents, QosEventLog
 
 __all__ = ["CONTROLLER_PARAMS", "ShiftControllerNode", "main"]
 
@@ -84,17 +97,19 @@ CONTROLLER_PARAMS = (
     Param("pressure_burst", "", "KPA@HZ:T0:DURATION or ''",
           _spec(parse_burst, "KPA@HZ:T0:DURATION")),
     Param("turbine_oscillation", 0.0, "turbine torque oscillation [%] (0: none)", at_least(0.0)),
-    Param("lookahead", 1e-3, "command lead over the state's sim time [s]", at_least(0.0)),
+    Param("lookahead", 1e-3, "command lead over the latest /clock [s]", at_least(0.0)),
+    Param("command_rate", 1000.0, "command publication rate [Hz] (steady-clock timer)", positive),
 )
 
 
 class ShiftControllerNode(Node):
+    """Subscriptions live on a node no executor spins: the command thread takes them itself, raw,
+    once per command period (the latest /clock, the C1 slip of each friction message, the last
+    state). The executor serves only parameters and QoS events."""
+
     def __init__(self, argv: list[str] | None = None) -> None:
-        # on sim time: the node's clock follows /clock, so a command's stamp is the sim time at
-        # which it is issued (its /clock subscription is the node's first, taken first)
         super().__init__("shift_controller", namespace="/clutch_rig",
-                         automatically_declare_parameters_from_overrides=True,
-                         parameter_overrides=[Parameter("use_sim_time", value=True)])
+                         automatically_declare_parameters_from_overrides=True)
         check_files_address_node(sys.argv if argv is None else argv,
                                  self.get_fully_qualified_name())
         v = read_parameters(self, CONTROLLER_PARAMS)
@@ -111,41 +126,123 @@ class ShiftControllerNode(Node):
         trigger = v["ramp_trigger"]
         self._law = ShiftLaw(options, trigger, v["slip_threshold"])
         self._lookahead: float = v["lookahead"]
+        self._rate: float = v["command_rate"]
         q = self._qos_log = QosEventLog(self.get_logger())
         self._pub_p = self.create_publisher(ApplyPressureCommand, "cmd/apply_pressure", RELIABLE,
                                             event_callbacks=q.publisher("cmd/apply_pressure"))
         self._pub_t = self.create_publisher(TurbineTorqueCommand, "cmd/turbine_torque", RELIABLE,
                                             event_callbacks=q.publisher("cmd/turbine_torque"))
-        self.create_subscription(PowertrainState, "state", self._on_state,
-                                 qos_profile_sensor_data, event_callbacks=q.subscription("state"))
-        self.create_subscription(FrictionElementStates, "friction", self._on_friction,
-                                 qos_profile_sensor_data,
-                                 event_callbacks=q.subscription("friction"))
+        # only what the law reads: /clock always; C1's slip for the slip trigger; the turbine's
+        # angle and speed for the turbine oscillation
+        self._reader = rclpy.create_node("shift_controller_inputs", namespace="/clutch_rig",
+                                         context=self.context)
+        self._sub_clock = self._reader.create_subscription(
+            Clock, "/clock", _unused, 10, raw=True, event_callbacks=q.subscription("/clock"))
+        subs = [self._sub_clock]
+        self._sub_friction = self._sub_state = None
+        if trigger == "slip":
+            self._sub_friction = self._reader.create_subscription(
+                FrictionElementStates, "friction", _unused, qos_profile_sensor_data, raw=True,
+                event_callbacks=q.subscription("friction"))
+            subs.append(self._sub_friction)
+        if options.turbine_oscillation:
+            self._sub_state = self._reader.create_subscription(
+                PowertrainState, "state", _unused, qos_profile_sensor_data, raw=True,
+                event_callbacks=q.subscription("state"))
+            subs.append(self._sub_state)
+        # their QoS events polled, not waited on: a wait would wake on every message
+        self._events = PolledEvents(self.context, "shift_controller_events")
+        for sub in subs:
+            self._events.adopt(sub)
+        self._stamp = TimeMsg()
+        self._angle: np.ndarray | None = None
+        self._omega: np.ndarray | None = None
+        self._msg_c1 = ApplyPressureCommand(element="C1")
+        self._msg_b1 = ApplyPressureCommand(element="B1")
+        self._msg_t = TurbineTorqueCommand()
+        self._bad_input_logged = False
         self._triggered_logged = False
+        self._stop = threading.Event()
         self.get_logger().info(
-            f"2-3 shift controller: ramp trigger {trigger}, options {options}")
+            f"2-3 shift controller: ramp trigger {trigger}, commands at {self._rate:g} Hz, "
+            f"options {options}")
+        self._thread = threading.Thread(target=self._loop, name="commands", daemon=True)
+        self._thread.start()
 
-    def _on_friction(self, msg: FrictionElementStates) -> None:
-        for e in msg.elements:
-            if e.name == "C1":
-                self._law.observe_slip(msg.sim_time, e.slip_speed)
+    # -- the command thread ---------------------------------------------------------------------
+    def _loop(self) -> None:
+        clock = DeadlineClock(1.0 / self._rate, skip_missed=True)  # no catch-up bursts
+        try:
+            while not self._stop.is_set() and self.context.ok():
+                self._tick()
+                clock.wait()
+        except Exception as exc:  # the context went down under the thread (shutdown)
+            if self.context.ok() and not self._stop.is_set():
+                self.get_logger().error(f"command thread failed: {type(exc).__name__}: {exc}")
+                self.context.try_shutdown()
+
+    def _tick(self) -> None:
+        for raw in _take_all(self._sub_clock):
+            self._stamp.sec, self._stamp.nanosec = clock_time(raw)
+        if self._sub_friction is not None:
+            for raw in _take_all(self._sub_friction):
+                self._observe(raw)
+        if self._sub_state is not None:
+            last = None
+            for raw in _take_all(self._sub_state):
+                last = raw
+            if last is not None:  # the law reads the latest state only: decode that one
+                msg = deserialize_message(last, PowertrainState)
+                self._angle = np.asarray(msg.angle)
+                self._omega = np.asarray(msg.angular_velocity)
+        stamp = self._stamp  # sim time: the latest /clock
+        t = stamp.sec + stamp.nanosec * 1e-9 + self._lookahead
+        cmd = self._law.commands(t, self._angle, self._omega)
+        for m, value in ((self._msg_c1, cmd.c1_pressure), (self._msg_b1, cmd.b1_pressure)):
+            m.header.stamp = stamp
+            m.pressure = value
+            self._pub_p.publish(m)
+        if cmd.turbine_torque is not None:
+            self._msg_t.header.stamp = stamp
+            self._msg_t.torque = cmd.turbine_torque
+            self._pub_t.publish(self._msg_t)
+
+    def _observe(self, raw: bytes) -> None:
+        try:
+            t, slip = friction_slip(raw, b"C1")
+        except CdrError as exc:
+            if not self._bad_input_logged:
+                self._bad_input_logged = True
+                self.get_logger().error(f"friction message not understood: {exc}")
+            return
+        if slip is None:
+            return
+        self._law.observe_slip(t, slip)
         if self._law.triggered_at is not None and not self._triggered_logged:
             self._triggered_logged = True
             t_trig = self._law.triggered_at
             self.get_logger().info(f"C1 final ramp triggered by slip at {t_trig:.4f} s")
 
-    def _on_state(self, msg: PowertrainState) -> None:
-        t = msg.sim_time + self._lookahead
-        cmd = self._law.commands(t, np.asarray(msg.angle), np.asarray(msg.angular_velocity))
-        stamp = self.get_clock().now().to_msg()  # sim time (use_sim_time): that of /clock
-        for element, value in (("C1", cmd.c1_pressure), ("B1", cmd.b1_pressure)):
-            m = ApplyPressureCommand(element=element, pressure=value)
-            m.header.stamp = stamp
-            self._pub_p.publish(m)
-        if cmd.turbine_torque is not None:
-            tm = TurbineTorqueCommand(torque=cmd.turbine_torque)
-            tm.header.stamp = stamp
-            self._pub_t.publish(tm)
+    def poll_events(self) -> None:
+        self._events.poll()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=2.0)
+
+
+def _unused(_msg: object) -> None:  # the command thread takes these subscriptions itself
+    raise AssertionError("an executor took a subscription of the command thread")
+
+
+def _take_all(sub: Subscription[Any]) -> Iterator[bytes]:
+    while True:
+        with sub.handle:
+            taken = sub.handle.take_message(sub.msg_type, True)
+        if taken is None:
+            return
+        yield taken[0]
 
 
 def _error(text: str) -> int:
@@ -170,7 +267,18 @@ def run(args: list[str] | None = None) -> int:
             node = ShiftControllerNode(argv)
         except ConfigError as exc:
             return _error(str(exc))
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()  # parameters, QoS events; the thread does the rest
+        executor.add_node(node)
+        try:
+            while node.context.ok():  # in slices: the inputs' QoS events are polled between
+                try:
+                    executor.spin_once(timeout_sec=0.2)
+                except _rclpy.RCLError:  # a signal shut the context down under the executor
+                    if node.context.ok():
+                        raise
+                node.poll_events()
+        finally:
+            node.stop()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -73,6 +73,7 @@ from ..errors import ClutchRigError, ConfigError
 from ..result import TransitionEvent
 from ..rig.commands import CommandGate, CommandLimits, Rejection, Verdict, shorten
 from ..rig.control import Claim, ControlArbiter, Source
+from ..rig.ingress import IngressBudget
 from ..rig.model import build_rig_model
 from ..rig.realtime import DeadlineClock, StepStats, WakeupLatency
 from ..rig.runtime import RigRuntime, RuntimeOptions, TimeoutBehaviour
@@ -91,7 +92,7 @@ from .params import (
     read_parameters,
 )
 from .qos import COMMANDS, LATCHED
-from .qos_events import QosEventLog, adopt_event_handlers
+from .qos_events import PolledEvents, QosEventLog
 
 __all__ = ["SIM_PARAMS", "SimConflictError", "SimNode", "main"]
 
@@ -143,6 +144,11 @@ SIM_PARAMS = (
     Param("spin_margin", 0.0, "spin this long before each deadline [s]", at_least(0.0)),
     Param("cpu_dma_latency", 0, "PM QoS wake-up latency request [us] (-1: none)",
           lambda v: None if v >= -1 else "must be >= -1"),
+    Param("command_budget", 50, "commands admitted per loop period from the publishers in "
+          "control, and as many from all others; the rest dropped and counted",
+          lambda v: None if v >= 1 else "must be >= 1"),
+    Param("switch_interval", 1e-4, "the interpreter's GIL switch interval [s] (how long the "
+          "physics thread can wait for another thread's Python work)", positive),
     Param("peer_check_time", 2.0, "wall s from start-up to look for another sim before "
           "publishing (0: one look)", at_least(0.0)),
 )
@@ -191,6 +197,9 @@ class SimNode(Node):
         self._duration: float = v["duration"]
         self._exit_on_finish: bool = v["exit_on_finish"]
         dma_latency: int = v["cpu_dma_latency"]
+        # a thread that wants the GIL waits up to this long for the one holding it: the physics
+        # thread takes the GIL back after every compiled step (docs/realtime.md, GIL)
+        sys.setswitchinterval(v["switch_interval"])
 
         model = build_rig_model(self._model_name, self._friction, self._damping, physics_dt)
         self._phase = model.phase
@@ -254,9 +263,14 @@ class SimNode(Node):
                 TurbineTorqueCommand, "cmd/turbine_torque", self._on_torque, COMMANDS,
                 event_callbacks=q.subscription("cmd/turbine_torque")),
         ]
+        # their QoS events are polled by the main thread: an executor waiting on them would be
+        # woken by every command (docs/realtime.md)
+        self._events = PolledEvents(self.context, "clutch_rig_sim_events")
         for sub in self._command_subs:
-            adopt_event_handlers(sub, self)
-        self._intake = CommandIntake(self.context, self._command_subs)
+            self._events.adopt(sub)
+        self._periods = 0  # loop periods so far: the ingress budget's clock
+        self._budget = IngressBudget(v["command_budget"], lambda: self._periods)
+        self._intake = CommandIntake(self.context, self._command_subs, admit=self._admit)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(Trigger, "~/start_shift", self._on_start)
         self.create_service(Trigger, "~/release_control", self._on_release)
@@ -365,6 +379,14 @@ class SimNode(Node):
         self.get_logger().info(
             f"{topic}: control {claim.why} by publisher {self._controller(claim.channel)}")
 
+    def _admit(self, index: int, gid: Source) -> bool:
+        """Intake: within the period's budget? (owner of the topic, or anyone else)."""
+        channel = "pressure" if index == 0 else "torque"
+        return self._budget.admit(gid is not None and self._arbiter.owner(channel) == gid)
+
+    def poll_events(self) -> None:
+        self._events.poll()
+
     @staticmethod
     def _source(info: MessageInfo) -> Source:
         gid = info.get("publisher_gid")
@@ -466,6 +488,7 @@ class SimNode(Node):
         state = self._runtime.sim.state
         while not self._stop.is_set():
             t0 = time.perf_counter()
+            just_finished = False
             with self._state_lock:
                 if self._running and not self._finished:
                     out = self._runtime.step()
@@ -473,7 +496,7 @@ class SimNode(Node):
                     if self._duration > 0 and state.t >= self._duration - 1e-9:
                         self._finished = True
                         self._status = "finished"
-                        self.get_logger().info(f"finished at sim time {state.t:.4f} s")
+                        just_finished = True
                     idle = False
                 else:
                     state, events, idle = self._runtime.sim.state, [], True
@@ -487,7 +510,14 @@ class SimNode(Node):
                 clock.restart()
             else:
                 self._stats.record(work, clock.wait())
+            if just_finished:  # the counters of the final diagnostics, in the log too
+                p50, p99 = self._stats.percentiles()
+                self.get_logger().info(
+                    f"finished at sim time {state.t:.4f} s: {self._stats.misses} of "
+                    f"{self._stats.steps} loop periods late, loop work p50 {1e3 * p50:.3f} ms, "
+                    f"p99 {1e3 * p99:.3f} ms")
             k += 1
+            self._periods = k
             if k % self._diag_every == 0 or (self._finished and self._exit_on_finish):
                 self._publish_diagnostics(state.t)
             if self._finished and self._exit_on_finish:
@@ -579,6 +609,9 @@ class SimNode(Node):
         d.pressure_controller = self._controller("pressure")
         d.torque_controller = self._controller("torque")
         d.qos_incompatible = self._qos_log.incompatible
+        d.commands_dropped = self._budget.dropped
+        d.commands_admitted_peak = self._budget.peak
+        d.commands_waiting_peak = self._intake.peak
         self._pub_diag.publish(d)
 
     def stop(self) -> None:
@@ -626,6 +659,7 @@ def run(args: list[str] | None = None) -> int:
                 except _rclpy.RCLError:  # a signal shut the context down under the executor
                     if node.context.ok():
                         raise
+                node.poll_events()
         finally:
             node.stop()
             code = node._exit_code

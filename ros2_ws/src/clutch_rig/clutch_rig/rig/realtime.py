@@ -4,6 +4,8 @@ The loop's k-th period ends at ``start + k * period / real_time_factor`` on the 
 an absolute deadline, so jitter in one period does not accumulate into drift. A period whose work
 finishes after its deadline is a deadline miss. ``real_time_factor == 0`` runs as fast as possible.
 ``spin_margin`` trades CPU for punctuality: the last part of each wait is spent spinning.
+``skip_missed`` is for a sampler rather than a simulation: after a stall, the periods already
+past are skipped instead of being run back to back.
 
 :class:`WakeupLatency` is the Linux PM QoS request a real-time loop makes while it runs (as
 cyclictest does): writing a latency bound to ``/dev/cpu_dma_latency`` and keeping the file open
@@ -64,6 +66,7 @@ class DeadlineClock:
         now: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
         spin_margin: float = 0.0,
+        skip_missed: bool = False,
     ) -> None:
         if period <= 0.0:
             raise ValueError(f"period must be positive, got {period}")
@@ -72,6 +75,7 @@ class DeadlineClock:
         self.period = period
         self.real_time_factor = real_time_factor
         self.spin_margin = spin_margin
+        self.skip_missed = skip_missed
         self._now = now
         self._sleep = sleep
         self._start = now()
@@ -93,6 +97,11 @@ class DeadlineClock:
         self._k += 1
         now = self._now()
         if now > deadline:
+            if self.skip_missed and deadline != float("inf"):
+                # a sampler (a controller's command timer): no catch-up burst after a stall,
+                # the next period ends at the next deadline still ahead
+                wall = self.period / self.real_time_factor
+                self._k = max(self._k, int((now - self._start) / wall))
             return True
         if deadline != float("inf"):
             # sleep in the kernel up to spin_margin before the deadline, then spin: the kernel's
