@@ -399,6 +399,10 @@ def shift_quality(d: RigData, bag: str, element: str, notes: list[str]) -> dict[
     if element != roles.oncoming or roles.hub not in d.coordinates or not d.t.size:
         notes.append("shift-quality metrics: computed for 13-DOF rig bags (element C1) only")
         return None
+    if roles.oncoming not in d.elements or d.fe_t.size < 2:
+        notes.append(f"shift-quality metrics: no FrictionElementStates of {roles.oncoming} in "
+                     "the bag")
+        return None
     trace = trace_from_bag_data(d, roles, _at13_c1_area(), where=bag)
     return shift_metrics(trace, MetricOptions())
 
