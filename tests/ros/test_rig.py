@@ -88,8 +88,9 @@ def test_shift_sequence_matches_offline_run(spawn, python, tmp_path: Path, ros_d
         out = run_dir / "probe.json"
         probe = spawn(python, PEERS / "state_probe.py", out, "60")
         controller = spawn(CONTROLLER)
-        sim = start_paused_sim(spawn, python, {**PROBE, "state": 2, "friction": 2},
-                               *ros_args(duration=2.5))
+        # the controller reads /clock only (its law is the time-triggered schedule); until its
+        # first command arrives the sim runs the same schedule from its own profile
+        sim = start_paused_sim(spawn, python, PROBE, *ros_args(duration=2.5))
         finish(probe, 90)
         worst_stall = max(float(t.late.max()) for t in stop_peers(peers))
         s = json.loads(out.read_text())

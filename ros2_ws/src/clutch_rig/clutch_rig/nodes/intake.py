@@ -82,27 +82,36 @@ class CommandIntake:
             self._thread.join(timeout)
 
     def drain(self) -> int:
-        """Take every waiting message now and deliver (or drop) it; returns how many were taken."""
+        """Take every waiting message now and deliver (or drop) it; returns how many were taken.
+
+        With ``admit``, a subscription's waiting messages are taken raw first, and admitted
+        newest first: what a budget drops after a stall are the oldest commands (the sim keeps
+        only the latest value per input anyway); the admitted ones are delivered in order."""
         n = 0
         admit = self._admit
         for index, sub in enumerate(self._subs):
-            while True:
-                with sub.handle:
-                    taken = sub.handle.take_message(sub.msg_type, admit is not None or sub.raw)
-                if taken is None:
-                    break
-                n += 1
-                msg, info = taken
-                if admit is not None:
-                    gid = info.get("publisher_gid")
-                    if not admit(index, bytes(gid["data"]) if gid else None):
-                        continue
-                    if not sub.raw:
-                        msg = deserialize_message(msg, sub.msg_type)
-                sub.callback(msg, info)  # type: ignore[call-arg]
+            if admit is None:
+                while (taken := self._take(sub, sub.raw)) is not None:
+                    n += 1
+                    sub.callback(taken[0], taken[1])  # type: ignore[call-arg]
+                continue
+            batch = []
+            while (taken := self._take(sub, True)) is not None:
+                batch.append(taken)
+            n += len(batch)
+            keep = [admit(index, _gid(info)) for _raw, info in reversed(batch)]
+            for (raw, info), kept in zip(batch, reversed(keep), strict=True):
+                if kept:
+                    msg = raw if sub.raw else deserialize_message(raw, sub.msg_type)
+                    sub.callback(msg, info)  # type: ignore[call-arg]
         self.taken += n
         self.peak = max(self.peak, n)
         return n
+
+    @staticmethod
+    def _take(sub: Subscription[Any], raw: bool) -> tuple[Any, Any] | None:
+        with sub.handle:
+            return sub.handle.take_message(sub.msg_type, raw)
 
     def _run(self) -> None:
         try:
@@ -171,6 +180,11 @@ _READER = """  <data_reader profile_name="{topic}">
 #: publisher is held back (its publish blocks, then fails) instead of the sim queueing them
 READER_HISTORY_BOUND = 4096
 _M_MMAP_THRESHOLD = -3  # glibc mallopt parameter
+
+
+def _gid(info: dict[str, Any]) -> bytes | None:
+    gid = info.get("publisher_gid")
+    return bytes(gid["data"]) if gid else None
 
 
 def bound_sample_memory(topics: Sequence[str]) -> Callable[[], None]:
