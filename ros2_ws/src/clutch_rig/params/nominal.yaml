@@ -5,3 +5,4 @@
     damping: true
     ramp_trigger: time
     ramp_at: 0.0                # 0: the model's 1.28 s
+    command_rate: 1000.0        # Hz, command publication (steady clock; 80 Hz oscillations need ~1 kHz)

@@ -19,4 +19,6 @@
     diagnostics_rate: 10.0      # Hz
     spin_margin: 0.0            # s: spin (instead of sleep) this long before each deadline
     cpu_dma_latency: 0          # us, PM QoS wake-up latency request while running (-1: none)
+    command_budget: 50          # commands admitted per loop period from each topic's controller, and as many from all others; the rest dropped and counted
+    switch_interval: 1.0e-4     # s, the interpreter's GIL switch interval (sys.setswitchinterval)
     peer_check_time: 2.0        # s from start-up: look this long for another sim before publishing
