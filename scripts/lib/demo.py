@@ -102,7 +102,7 @@ def call_start_shift(env: dict[str, str]) -> None:
         "               durability=DurabilityPolicy.TRANSIENT_LOCAL)\n"
         "n.create_subscription(RigDiagnostics, '/clutch_rig/diagnostics', last.append, q)\n"
         "end = time.monotonic() + 30\n"
-        "ok = lambda d: d.state_subscribers >= 2 and d.event_subscribers >= 1\n"
+        "ok = lambda d: d.state_subscribers >= 1 and d.event_subscribers >= 1\n"
         "while not (last and ok(last[-1])):\n"
         "    assert time.monotonic() < end, 'the sim never saw the controller and the recorder'\n"
         "    rclpy.spin_once(n, timeout_sec=0.05)\n"

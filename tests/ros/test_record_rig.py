@@ -1,7 +1,7 @@
 """The recorder on the real rig (issue 9, items 2 and 3): a demo-style run of the installed
 recorder, sim and shift controller, started the way ``scripts/demo`` starts them -- the shift
-only once the recorder reports ``all N rig topics matched`` and has the controller's first
-command, and the sim itself sees its readers -- and the bag read back with the independent
+only once the recorder reports ``all N rig topics matched`` (the controller's command writer
+among them) and the sim itself sees its readers -- and the bag read back with the independent
 ``mcap`` reader (tests/bag/integrity.py)."""
 
 from __future__ import annotations
@@ -66,11 +66,13 @@ def _run_rig(d: Path) -> RigRun:
         sim = start([LIB / "sim", "--ros-args", "-p", "auto_start:=false",
                      "-p", f"duration:={DURATION}", "-p", "exit_on_finish:=true"], d / "sim.log")
         ctl = start([LIB / "shift_controller"], d / "ctl.log")
+        # every rig topic has a publisher, the controller's command writer among them (the
+        # controller runs on sim time: it may send nothing before the sim runs); the controller
+        # reads /clock (and friction only for a slip trigger), so the recorder is the state reader
         rec_err.wait("all 8 rig topics matched", 90)
-        rec_err.wait("first message on /clutch_rig/cmd/apply_pressure", 90)
         starter = subprocess.run(
-            [sys.executable, str(PEERS / "start_when_ready.py"), "60", "/clutch_rig/state:2",
-             "/clutch_rig/friction:2", "/clutch_rig/events:1", "/clutch_rig/diagnostics:1"],
+            [sys.executable, str(PEERS / "start_when_ready.py"), "60", "/clutch_rig/state:1",
+             "/clutch_rig/friction:1", "/clutch_rig/events:1", "/clutch_rig/diagnostics:1"],
             env=env, capture_output=True, text=True, timeout=120)
         assert starter.returncode == 0, starter.stderr
         sim.wait(timeout=DURATION * 30 + 60)
