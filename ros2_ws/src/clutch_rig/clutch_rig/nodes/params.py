@@ -121,7 +121,7 @@ def _coerce(spec: Param, v: object) -> Value:
         problem = spec.check(v)
         if problem is not None:
             raise ConfigError(f"parameter {spec.name} {problem}, got {_show(v)}")
-    return v  # type: ignore[return-value]
+    return v
 
 
 def nearest(name: str, valid: Iterable[str]) -> str:

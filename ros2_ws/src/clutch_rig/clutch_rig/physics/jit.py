@@ -55,7 +55,7 @@ def jit_enabled() -> bool:
     return not numba.config.DISABLE_JIT  # type: ignore[attr-defined]
 
 
-def jit(nogil: bool = False, inline: bool = False):  # type: ignore[no-untyped-def]
+def jit(nogil: bool = False, inline: bool = False):
     """``numba.njit`` as the kernel uses it: nopython, cached, numpy error model (a division by
     zero gives inf / NaN as in numpy; the divergence guard reports it), optionally without the
     GIL. ``inline``: inlined into jitted callers at numba's IR level -- a call between compiled
