@@ -153,12 +153,14 @@ def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path)
                          live_log.text() + _ended(sim, "sim"))
             # 2. the shift. The page's commands (through live's publisher) claimed control of the
             # command topic: release it, so that the controller can claim it; start the shift
-            # once the sim sees both readers of its state (live and controller)
+            # once the controller is up and the sim sees live reading its state (the lean
+            # controller reads /clock, not the state)
             release = spawn(python, PEERS / "sim_service.py", NS, "release_control", str(TIMEOUT))
             assert release.wait(timeout=TIMEOUT + 30) == 0, release.stderr.read()
-            spawn(LIB / "shift_controller", *REMAP)
+            ctl = spawn(LIB / "shift_controller", *REMAP)
+            Lines(ctl.stderr).wait_for("2-3 shift controller", TIMEOUT, ctl)
             cpu0, t0 = _cpu_seconds(live.pid), time.monotonic()
-            starter = spawn(python, PEERS / "sim_service.py", NS, "start_shift", str(TIMEOUT), "2")
+            starter = spawn(python, PEERS / "sim_service.py", NS, "start_shift", str(TIMEOUT), "1")
             assert starter.wait(timeout=TIMEOUT + 30) == 0, starter.stderr.read()
             try:
                 sim_code = sim.wait(timeout=TIMEOUT)
