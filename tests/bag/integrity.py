@@ -6,7 +6,7 @@
 * :func:`stamp_clock`: every ``header.stamp`` against the latest ``/clock`` before the message,
   per topic;
 * :func:`command_accounting`: the command messages in the bag against the sim's own counters
-  (``RigDiagnostics.commands_accepted`` / ``commands_rejected``).
+  (``RigDiagnostics.commands_accepted`` / ``commands_rejected`` / ``commands_dropped``).
 
 ``python -m tests.bag.integrity BAG`` prints all three (used on the demo bag).
 """
@@ -187,7 +187,7 @@ class CommandAccounting:
     first_command_ns: int | None  # publish time of the first command in the bag
     window: tuple[int, int]  # publish times of the two diagnostics messages bounding it
     bag_in_window: int  # recorded commands published inside the window
-    sim_in_window: int  # the sim's accepted + rejected over the same two diagnostics
+    sim_in_window: int  # the sim's accepted + rejected + dropped over the same two diagnostics
     in_flight: int  # recorded commands published within one worst transit before either end
     worst_transit_ns: int  # the largest log_time - publish_time of a recorded command
     all_matched_ns: int | None  # the recorder's "all rig topics matched" time, from custom_data
@@ -228,8 +228,11 @@ def command_accounting(path: str | os.PathLike[str]) -> CommandAccounting:
             cmds.append((message.publish_time, message.log_time))
             per_topic[channel.topic] += 1
         elif channel.topic == DIAGNOSTICS:
+            # every command the sim took: accepted, rejected, or dropped beyond its per-period
+            # budget (bounded ingress, issue 11)
             diags.append((message.publish_time,
-                          int(msg.commands_accepted) + int(msg.commands_rejected)))
+                          int(msg.commands_accepted) + int(msg.commands_rejected)
+                          + int(msg.commands_dropped)))
     if not diags:
         raise AssertionError(f"{path}: no diagnostics recorded")
     diags.sort()
