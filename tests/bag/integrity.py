@@ -170,6 +170,17 @@ def stamp_clock(path: str | os.PathLike[str]) -> dict[str, TopicStamps]:
     return out
 
 
+def stamps_by_topic(path: str | os.PathLike[str]) -> dict[str, set[int]]:
+    """Per topic, the set of stamps [ns] in the bag: ``/clock``'s clock, others' header stamp."""
+    out: dict[str, set[int]] = {}
+    for _schema, channel, _message, msg in _decoded(path):
+        if channel.topic == CLOCK:
+            out.setdefault(CLOCK, set()).add(_ns(msg.clock))
+        elif getattr(msg, "header", None) is not None:
+            out.setdefault(channel.topic, set()).add(_ns(msg.header.stamp))
+    return out
+
+
 def clock_messages(path: str | os.PathLike[str]) -> int:
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()

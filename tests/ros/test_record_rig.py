@@ -10,6 +10,8 @@ import os
 import signal
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,7 +44,9 @@ FOREIGN = ("matched /clutch_rig/state: 2", "matched /clutch_rig/diagnostics: 2",
            "matched /clutch_rig/cmd/apply_pressure: 2")
 
 
-def _run_rig(d: Path) -> RigRun:
+def _run_rig(d: Path, during: Callable[[subprocess.Popen[str]], None] | None = None,
+             duration: float = DURATION) -> RigRun:
+    """One demo-style run; ``during(recorder)`` is called once the shift has started."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
                PYTHONUNBUFFERED="1")
@@ -64,7 +68,7 @@ def _run_rig(d: Path) -> RigRun:
         rec = start([RECORD, "-o", bag], None)
         rec_err = StderrLines(rec)
         sim = start([LIB / "sim", "--ros-args", "-p", "auto_start:=false",
-                     "-p", f"duration:={DURATION}", "-p", "exit_on_finish:=true"], d / "sim.log")
+                     "-p", f"duration:={duration}", "-p", "exit_on_finish:=true"], d / "sim.log")
         ctl = start([LIB / "shift_controller"], d / "ctl.log")
         # every rig topic has a publisher, the controller's command writer among them (the
         # controller runs on sim time: it may send nothing before the sim runs); the controller
@@ -75,7 +79,9 @@ def _run_rig(d: Path) -> RigRun:
              "/clutch_rig/friction:1", "/clutch_rig/events:1", "/clutch_rig/diagnostics:1"],
             env=env, capture_output=True, text=True, timeout=120)
         assert starter.returncode == 0, starter.stderr
-        sim.wait(timeout=DURATION * 30 + 60)
+        if during is not None:
+            during(rec)
+        sim.wait(timeout=duration * 30 + 60)
         ctl.send_signal(signal.SIGINT)
         ctl.wait(timeout=30)
         rec_log = rec_err.stop(signal.SIGINT)
@@ -177,3 +183,35 @@ def test_stamps_agree_with_clock(rig_run: RigRun) -> None:
             st = stamps[topic]
             assert 0 <= st.first_ns <= st.last_ns <= stamps["/clutch_rig/state"].last_ns, st
             assert st.behind_ns <= 1e9 * DURATION, (topic, st)  # not another timebase
+
+
+def test_a_stalled_recorder_loses_no_period(tmp_path: Path) -> None:
+    """Issue 9 "nothing lost" / issue 11 (a subscriber the machine stalls): the recorder is
+    SIGSTOPped for 1 s (every thread of it, the middleware's receive threads too) while the rig
+    runs; the bag still holds /clock, state and friction of every loop period 0 .. DURATION.
+
+    What this needs (nodes/transport.py): the rig's processes run with 16384-deep shared-memory
+    ports and 8 MiB segments; with Fast DDS's 512 descriptors and 512 KiB a 0.4 s stall lost a
+    232 ms run of all three (measured), and /clock is reliable with a 1 s history. Expected
+    stamps: one per period of the sim's 1 kHz loop (params/sim.yaml publish_rate), k ms for
+    k = 0 .. 1000 * DURATION, each published once whatever the loop's lateness (it steps one
+    period per pass and never skips one)."""
+    from tests.bag.integrity import CLOCK, stamps_by_topic
+
+    _require_ros()
+
+    def stall(rec: subprocess.Popen[str]) -> None:
+        time.sleep(0.3)
+        rec.send_signal(signal.SIGSTOP)
+        try:
+            time.sleep(1.0)
+        finally:
+            rec.send_signal(signal.SIGCONT)
+
+    run = _run_rig(tmp_path, during=stall, duration=2.0)
+    assert run.sim_code == 0, run.sim_log[-3000:]
+    stamps = stamps_by_topic(run.bag)
+    expected = {k * PERIOD_NS for k in range(2001)}
+    for topic in (CLOCK, "/clutch_rig/state", "/clutch_rig/friction"):
+        missing = sorted(expected - stamps.get(topic, set()))
+        assert not missing, (topic, len(missing), missing[:3], missing[-3:])

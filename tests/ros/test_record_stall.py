@@ -1,10 +1,11 @@
 """Recorder under a stall (issue 11): the installed ``record`` executable, SIGSTOPped for a while
 as a loaded machine does to it; and SIGINT finalizes the bag while the rig goes on publishing.
 
-The test that the recorder's deep port keeps every best-effort message through a 1 s stall was
-taken out: on 2 of 4 clean-clone CI runs it lost 831 consecutive states, the signature of a
-512-descriptor port, so the deep port is not yet reliably in effect (open in issue 11). The
-control below (Fast DDS's 512 loses a run of states) stands.
+That the rig loses nothing through a 1 s stall of the recorder is tested on the real rig
+(tests/ros/test_record_rig.py::test_a_stalled_recorder_loses_no_period). An earlier test of that
+here lost 831 consecutive states on 2 of 4 clean-clone CI runs: the recorder had opened a
+512-deep port left by an earlier process (a port keeps the depth of whoever created it, see
+nodes/transport.py). The control below (Fast DDS's 512 loses a run of states) stands.
 
 Why messages were lost: everything another process on the host sends the recorder passes through
 its participant's one shared-memory listening port, a ring of descriptors whose Fast DDS default

@@ -45,6 +45,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 
+from .transport import configurable, participant_rtps, transport_descriptors
+
 __all__ = ["READER_HISTORY_BOUND", "CommandIntake", "bound_sample_memory"]
 
 _WAIT_NS = 100_000_000  # 0.1 s: how often the thread re-checks that it should keep running
@@ -142,14 +144,8 @@ class CommandIntake:
 # RMW_FASTRTPS_USE_QOS_FROM_XML=1 only the command readers differ: DYNAMIC.
 _PROFILES = """<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com">
-  <participant profile_name="clutch_rig_participant" is_default_profile="true">
-    <rtps>
-      <builtin>
-        <readerHistoryMemoryPolicy>PREALLOCATED_WITH_REALLOC</readerHistoryMemoryPolicy>
-        <writerHistoryMemoryPolicy>PREALLOCATED_WITH_REALLOC</writerHistoryMemoryPolicy>
-      </builtin>
-    </rtps>
-  </participant>
+{descriptors}  <participant profile_name="clutch_rig_participant" is_default_profile="true">
+{rtps}  </participant>
   <data_writer profile_name="clutch_rig_writer" is_default_profile="true">
     <qos>
       <publishMode><kind>SYNCHRONOUS</kind></publishMode>
@@ -163,6 +159,9 @@ _PROFILES = """<?xml version="1.0" encoding="UTF-8" ?>
   </data_reader>
 {readers}</profiles>
 """
+_BUILTIN = (
+    "        <readerHistoryMemoryPolicy>PREALLOCATED_WITH_REALLOC</readerHistoryMemoryPolicy>\n"
+    "        <writerHistoryMemoryPolicy>PREALLOCATED_WITH_REALLOC</writerHistoryMemoryPolicy>\n")
 _READER = """  <data_reader profile_name="{topic}">
     <topic>
       <resourceLimitsQos>
@@ -189,7 +188,8 @@ def _gid(info: dict[str, Any]) -> bytes | None:
 
 def bound_sample_memory(topics: Sequence[str]) -> Callable[[], None]:
     """Call before ``rclpy.init``: readers of ``topics`` (fully qualified ROS names) free each
-    sample's buffer with the sample. Returns a cleanup. Does nothing to the middleware
+    sample's buffer with the sample; the participant gets the rig's transport (:mod:`.transport`).
+    Returns a cleanup. Does nothing to the middleware
     configuration when it is not Fast DDS or the user configures Fast DDS by XML already.
     The cleanup removes the profile file: call it when the process ends (Fast DDS reads the file
     again as entities are created)."""
@@ -197,15 +197,13 @@ def bound_sample_memory(topics: Sequence[str]) -> Callable[[], None]:
     if libc_name is not None:
         with suppress(OSError, AttributeError):
             ctypes.CDLL(libc_name).mallopt(_M_MMAP_THRESHOLD, 128 * 1024)
-    if (os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp"
-            or any(k in os.environ for k in ("FASTDDS_DEFAULT_PROFILES_FILE",
-                                             "FASTRTPS_DEFAULT_PROFILES_FILE",
-                                             "RMW_FASTRTPS_USE_QOS_FROM_XML"))):
+    if not configurable() or "RMW_FASTRTPS_USE_QOS_FROM_XML" in os.environ:
         return lambda: None
     fd, path = tempfile.mkstemp(prefix="clutch_rig_dds_", suffix=".xml")
     with os.fdopen(fd, "w") as fh:
         readers = "".join(_READER.format(topic=t, bound=READER_HISTORY_BOUND) for t in topics)
-        fh.write(_PROFILES.format(readers=readers))
+        fh.write(_PROFILES.format(descriptors=transport_descriptors(),
+                                  rtps=participant_rtps(builtin=_BUILTIN), readers=readers))
     os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = path
     os.environ["RMW_FASTRTPS_USE_QOS_FROM_XML"] = "1"
 

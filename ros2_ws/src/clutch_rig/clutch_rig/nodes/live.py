@@ -76,6 +76,8 @@ from rclpy.utilities import remove_ros_args
 from ..bag.schema import SchemaError, message_definition, normalize_type_name, schema_name
 from ..errors import ConfigError
 from .qos import RELIABLE
+from .record import LEASE_S
+from .transport import rig_transport
 
 __all__ = ["COMMAND_TOPICS", "LiveNode", "LiveOptions", "main"]
 
@@ -515,6 +517,7 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    _profile, cleanup = rig_transport(lease=LEASE_S)  # read by the middleware until the end
     rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
     code = 0
     try:
@@ -539,6 +542,7 @@ def main(argv: list[str] | None = None) -> int:
             node.destroy_node()
     finally:
         rclpy.try_shutdown()
+        cleanup()
     return code
 
 

@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import signal
 import sys
 import time
@@ -44,6 +43,7 @@ from dataclasses import dataclass
 from typing import Any, NoReturn
 
 from clutch_rig.bag.qos import INFINITE_NS
+from clutch_rig.nodes.transport import SHM_PORT_QUEUE, rig_transport
 
 
 # -- rclpy helpers (also used by replay); rclpy is imported inside, on use ------------------
@@ -187,61 +187,19 @@ def requested_profile(kind: str, depth: int) -> Any:
 
 #: sleep between two passes over the subscriptions [s]: a batch of ~20 messages per 1 kHz topic
 POLL_PERIOD = 0.02
-#: SHM listening-port depth of the recorder's participant (Fast DDS default 512 descriptors)
-SHM_PORT_QUEUE = 16384
 #: the recorder participant's lease [s]: how long the rig's writers go on serving a recorder that
 #: died without saying goodbye (SIGKILL, a crash) before they drop it (Fast DDS default 20 s)
 LEASE_S = 3.0
 
-_RECEIVE_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<profiles xmlns="http://www.eprosima.com">
-  <transport_descriptors>
-    <transport_descriptor>
-      <transport_id>clutch_rig_record_shm</transport_id>
-      <type>SHM</type>
-      <port_queue_capacity>{queue}</port_queue_capacity>
-    </transport_descriptor>
-    <transport_descriptor>
-      <transport_id>clutch_rig_record_udp</transport_id>
-      <type>UDPv4</type>
-    </transport_descriptor>
-  </transport_descriptors>
-  <participant profile_name="clutch_rig_recorder" is_default_profile="true">
-    <rtps>
-      <builtin>
-        <discovery_config>
-          <leaseDuration><sec>{lease_s}</sec><nanosec>{lease_ns}</nanosec></leaseDuration>
-          <leaseAnnouncement><sec>{ann_s}</sec><nanosec>{ann_ns}</nanosec></leaseAnnouncement>
-        </discovery_config>
-      </builtin>
-      <userTransports>
-        <transport_id>clutch_rig_record_shm</transport_id>
-        <transport_id>clutch_rig_record_udp</transport_id>
-      </userTransports>
-      <useBuiltinTransports>false</useBuiltinTransports>
-    </rtps>
-  </participant>
-</profiles>
-"""
-
-
-def _sec_ns(seconds: float) -> tuple[int, int]:
-    whole = math.floor(seconds)
-    ns = round((seconds - whole) * 1e9)
-    return (whole + 1, 0) if ns >= 1_000_000_000 else (whole, ns)
-
 
 def deep_receive_port(queue: int, lease: float = LEASE_S) -> tuple[str | None, Any]:
-    """Call before ``rclpy.init``: give this process's Fast DDS participant a shared-memory
-    listening port ``queue`` messages deep (the built-in transports otherwise: SHM and UDPv4)
-    and a participant lease of ``lease`` s (announced every third of it).
+    """Call before ``rclpy.init``: this process's Fast DDS participant with the rig's transport
+    (:mod:`.transport`), its shared-memory listening port ``queue`` messages deep, and a
+    participant lease of ``lease`` s (announced every third of it).
 
     Every message another process on this host sends the recorder passes through that one port
-    (a ring of descriptors, Fast DDS default 512) before the middleware's receive thread moves
-    it into the readers' histories. At the rig's rates (state, friction and /clock at 1 kHz,
-    two commands per state) 512 descriptors are ~0.1 s: a recorder the machine stalls longer
-    than that lost every best-effort message pushed in the meantime, whatever its readers'
-    depth.
+    before the middleware's receive thread moves it into the readers' histories; at the rig's
+    rates Fast DDS's 512 descriptors are ~0.1 s.
 
     The lease: a recorder killed without leaving the domain keeps its readers matched by the
     rig's writers until its participant's lease runs out (Fast DDS default 20 s); all that time
@@ -250,27 +208,7 @@ def deep_receive_port(queue: int, lease: float = LEASE_S) -> tuple[str | None, A
 
     Returns (profile path or None, cleanup). Leaves the middleware alone when it is not
     Fast DDS or when Fast DDS is configured by XML already (the user's file wins)."""
-    if (os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp"
-            or any(k in os.environ for k in ("FASTDDS_DEFAULT_PROFILES_FILE",
-                                             "FASTRTPS_DEFAULT_PROFILES_FILE",
-                                             "FASTDDS_BUILTIN_TRANSPORTS"))):
-        return None, lambda: None
-    import tempfile
-    from contextlib import suppress
-
-    fd, path = tempfile.mkstemp(prefix="clutch_rig_record_", suffix=".xml")
-    with os.fdopen(fd, "w") as fh:
-        lease_s, lease_ns = _sec_ns(lease)
-        ann_s, ann_ns = _sec_ns(lease / 3.0)
-        fh.write(_RECEIVE_PROFILE.format(queue=int(queue), lease_s=lease_s, lease_ns=lease_ns,
-                                         ann_s=ann_s, ann_ns=ann_ns))
-    os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = path
-
-    def cleanup() -> None:
-        with suppress(OSError):
-            os.unlink(path)
-
-    return path, cleanup
+    return rig_transport(lease=lease, queue=queue)
 
 
 class OneLineArgumentParser(argparse.ArgumentParser):

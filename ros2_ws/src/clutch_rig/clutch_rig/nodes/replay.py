@@ -15,6 +15,7 @@ and exit code 2.
 from __future__ import annotations
 
 import argparse
+import atexit
 import gc
 import os
 import signal
@@ -98,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from .endpoint_events import NO_DEFAULT_PUBLISHER_EVENTS, EndpointEvents
     from .record import dict_to_qos, import_message_type, parse_command_line
+    from .transport import rig_transport
 
     raw_argv = sys.argv if argv is None else ["replay", *argv]
     args = parse_command_line(build_parser(), raw_argv)
@@ -149,6 +151,8 @@ def main(argv: list[str] | None = None) -> int:
             log(f"holding a {args.cpu_dma_latency} us CPU wake-up latency request (PM QoS)")
         except OSError as exc:
             log(f"no CPU wake-up latency request ({WakeupLatency.DEVICE}: {exc.strerror})")
+    _profile, cleanup = rig_transport()  # the middleware reads it until the process ends
+    atexit.register(cleanup)
     try:
         rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # malformed --ros-args

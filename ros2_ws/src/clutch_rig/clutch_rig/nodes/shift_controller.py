@@ -64,6 +64,7 @@ from .params import (
 )
 from .qos import RELIABLE
 from .qos_events import PolledEvents, QosEventLog
+from .transport import rig_transport
 
 __all__ = ["CONTROLLER_PARAMS", "ShiftControllerNode", "main"]
 
@@ -257,10 +258,12 @@ def run(args: list[str] | None = None) -> int:
         check_parameter_files(argv)
     except ConfigError as exc:
         return _error(str(exc))
+    _profile, cleanup = rig_transport()  # the middleware reads it until the process ends
     try:
         with held_stderr():
             rclpy.init(args=argv)
     except _rclpy.RCLError as exc:
+        cleanup()
         return _error(rcl_error_line(exc))
     try:
         try:
@@ -283,6 +286,7 @@ def run(args: list[str] | None = None) -> int:
         pass
     finally:
         rclpy.try_shutdown()
+        cleanup()
     return 0
 
 

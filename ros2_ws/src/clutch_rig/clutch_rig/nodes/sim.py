@@ -91,7 +91,7 @@ from .params import (
     rcl_error_line,
     read_parameters,
 )
-from .qos import COMMANDS, LATCHED
+from .qos import COMMANDS, LATCHED, RELIABLE
 from .qos_events import PolledEvents, QosEventLog
 
 __all__ = ["SIM_PARAMS", "SimConflictError", "SimNode", "main"]
@@ -246,7 +246,8 @@ class SimNode(Node):
                                                  event_callbacks=q.publisher("events"))
         self._pub_diag = self.create_publisher(RigDiagnostics, "diagnostics", LATCHED,
                                                event_callbacks=q.publisher("diagnostics"))
-        self._pub_clock = self.create_publisher(Clock, "/clock", 10,
+        # reliable and 1 s deep: a reader the machine stalls gets every period's /clock resent
+        self._pub_clock = self.create_publisher(Clock, "/clock", RELIABLE,
                                                 event_callbacks=q.publisher("/clock"))
         self._msg_clock = Clock()
         # Command subscriptions live on an intake node that no executor spins: the intake thread

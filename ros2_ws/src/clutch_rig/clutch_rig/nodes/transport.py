@@ -1,0 +1,152 @@
+"""The Fast DDS transport every rig process runs with: one shared-memory configuration.
+
+Messages between processes on one host go through Fast DDS's shared-memory transport: the sender
+puts the message in a buffer of its own *segment* and pushes a descriptor of it into the
+receiver's listening *port*, a ring of descriptors. Two Fast DDS defaults (SharedMemTransport
+descriptor documentation) bound how long a receiver may stall before best-effort messages are
+lost, whatever its readers' history depth:
+
+* the port holds 512 descriptors: at the rig's rates (state, friction and /clock at 1 kHz, two
+  commands per period) ~0.1 s of the recorder's input;
+* the sender's segment holds 512 KiB of messages: the sim's ~0.8 k messages, ~0.3 s. A buffer
+  still referenced by a stalled reader's port is reused when the segment is full, and the reader
+  finds the descriptor stale.
+
+Measured (SIGSTOP of the recorder while sim, controller and recorder ran): a 0.4 s stall lost a
+232 ms run of /clock, state and friction with the defaults; with every port 16384 deep and the
+senders' segments 8 MiB nothing was lost through a 1 s stall.
+
+Why *every* rig process gets the deep port, not only the recorder: a port's depth is fixed by
+whoever creates it. A sender that writes to a port that does not exist yet (a participant that
+has gone, or has not opened it) creates it with the sender's own depth, and a listener that later
+gets the same port id opens the existing healthy port as it is (Fast DDS
+``SharedMemGlobal::open_port``). A recorder configured for 16384 was seen on a 512-deep port
+left by an earlier process; with one configuration for all rig processes any port they create
+is deep.
+
+The user's own configuration wins: with ``FASTDDS_DEFAULT_PROFILES_FILE`` (or the older
+``FASTRTPS_DEFAULT_PROFILES_FILE``, or ``FASTDDS_BUILTIN_TRANSPORTS``) set, or another RMW, the
+middleware is left alone.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from contextlib import suppress
+
+__all__ = [
+    "SHM_PORT_QUEUE",
+    "SHM_SEGMENT_BYTES",
+    "configurable",
+    "participant_rtps",
+    "rig_transport",
+    "transport_descriptors",
+    "use_profile",
+]
+
+#: descriptors in every listening port a rig process creates (Fast DDS default 512): > 3 s of
+#: the recorder's input at the rig's ~5 kHz
+SHM_PORT_QUEUE = 16384
+#: every rig process's shared-memory segment (Fast DDS default 512 KiB): > 10 000 of the sim's
+#: messages, > 3 s of its output
+SHM_SEGMENT_BYTES = 8 * 2**20
+
+_USER_CONFIG = ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE",
+                "FASTDDS_BUILTIN_TRANSPORTS")
+
+_DESCRIPTORS = """  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>clutch_rig_shm</transport_id>
+      <type>SHM</type>
+      <segment_size>{segment}</segment_size>
+      <port_queue_capacity>{queue}</port_queue_capacity>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>clutch_rig_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+"""
+
+_LEASE = """        <discovery_config>
+          <leaseDuration><sec>{lease_s}</sec><nanosec>{lease_ns}</nanosec></leaseDuration>
+          <leaseAnnouncement><sec>{ann_s}</sec><nanosec>{ann_ns}</nanosec></leaseAnnouncement>
+        </discovery_config>
+"""
+
+_RTPS = """    <rtps>
+      <builtin>
+{builtin}      </builtin>
+      <userTransports>
+        <transport_id>clutch_rig_shm</transport_id>
+        <transport_id>clutch_rig_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+"""
+
+_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com">
+{descriptors}  <participant profile_name="clutch_rig_participant" is_default_profile="true">
+{rtps}  </participant>
+</profiles>
+"""
+
+
+def configurable() -> bool:
+    """True when this process may configure Fast DDS itself (see the module docstring)."""
+    return (os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp"
+            and not any(k in os.environ for k in _USER_CONFIG))
+
+
+def _sec_ns(seconds: float) -> tuple[int, int]:
+    whole = math.floor(seconds)
+    ns = round((seconds - whole) * 1e9)
+    return (whole + 1, 0) if ns >= 1_000_000_000 else (whole, ns)
+
+
+def transport_descriptors(queue: int = SHM_PORT_QUEUE, segment: int = SHM_SEGMENT_BYTES) -> str:
+    """The ``<transport_descriptors>`` element: shared memory (``queue`` deep ports, a
+    ``segment``-byte segment) and UDPv4, Fast DDS's two built-in transports."""
+    return _DESCRIPTORS.format(queue=int(queue), segment=int(segment))
+
+
+def participant_rtps(lease: float | None = None, builtin: str = "") -> str:
+    """The participant's ``<rtps>`` element using :func:`transport_descriptors`: ``builtin``
+    (XML lines) inside ``<builtin>``, and a participant lease of ``lease`` s announced every third
+    of it (``None``: Fast DDS's 20 s)."""
+    if lease is not None:
+        lease_s, lease_ns = _sec_ns(lease)
+        ann_s, ann_ns = _sec_ns(lease / 3.0)
+        builtin += _LEASE.format(lease_s=lease_s, lease_ns=lease_ns, ann_s=ann_s, ann_ns=ann_ns)
+    return _RTPS.format(builtin=builtin)
+
+
+def use_profile(xml: str, prefix: str) -> tuple[str, Callable[[], None]]:
+    """Write ``xml`` to a private file and point Fast DDS at it (before ``rclpy.init``; the
+    middleware reads it again as entities are created, so remove it only when the process ends).
+    Returns (path, cleanup)."""
+    fd, path = tempfile.mkstemp(prefix=prefix, suffix=".xml")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(xml)
+    os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = path
+
+    def cleanup() -> None:
+        with suppress(OSError):
+            os.unlink(path)
+
+    return path, cleanup
+
+
+def rig_transport(lease: float | None = None, queue: int = SHM_PORT_QUEUE,
+                  segment: int = SHM_SEGMENT_BYTES) -> tuple[str | None, Callable[[], None]]:
+    """Before ``rclpy.init``: this process's participant with the rig's transport (and ``lease``).
+    Returns (profile path, or None when the middleware is left alone; cleanup)."""
+    if not configurable():
+        return None, lambda: None
+    xml = _PROFILE.format(descriptors=transport_descriptors(queue, segment),
+                          rtps=participant_rtps(lease))
+    return use_profile(xml, "clutch_rig_dds_")
