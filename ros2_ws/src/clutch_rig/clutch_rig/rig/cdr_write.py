@@ -1,0 +1,312 @@
+"""Serialized messages written straight from numbers (no ROS import): the writer counterpart of
+:mod:`clutch_rig.rig.cdr`.
+
+The sim publishes three messages every 1 ms loop period. Building the rclpy message objects
+(``.tolist()`` of every array, one nested message per friction element) and having rclpy
+serialize them costs a large part of the period in Python (issue 11). An encoder here is built
+once from what never changes between periods (names, element names, array lengths, frame_id):
+it lays the whole serialized message out in a preallocated buffer and remembers where the numbers
+go. Each period it only writes the numbers there -- float arrays through numpy views of the buffer,
+the stamp and scalars with :func:`struct.pack_into` at the offsets found at build time -- and
+returns the bytes, which ``rclpy.publisher.Publisher.publish`` sends as they are (it takes
+``bytes`` as an already-serialized message).
+
+Wire format (the one rmw_fastrtps_cpp writes, checked byte for byte against
+``rclpy.serialization.serialize_message`` in ``tests/rig/test_cdr_write.py``): the 4-byte
+encapsulation header ``00 01 00 00`` (plain CDR, little endian), then the fields in the order of
+the ``.msg`` file, each aligned to its own size counted from the end of that header (float64 to 8,
+uint32 / int32 to 4, uint8 to 1); a string is a uint32 length including the terminating NUL, then
+the UTF-8 bytes and the NUL; a sequence is a uint32 count, then the elements (a sequence of
+float64 is aligned to 8 only when it has elements); nothing follows the last field. The padding
+bytes are zero here; rmw_fastrtps leaves them as whatever its buffer held (readers skip them).
+
+Because every float64 of a message sits at a multiple of 8 after the header, one ``<f8`` view of
+the buffer from byte 4 on reaches all of them: an encoder whose floats are not contiguous (the
+friction elements, each with its name and state in between) writes them all with one indexed
+numpy assignment.
+"""
+
+from __future__ import annotations
+
+import operator
+import struct
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ConfigError, InputValidationError
+
+__all__ = [
+    "ENCAPSULATION",
+    "FRICTION_FIELDS",
+    "ClockEncoder",
+    "FrictionElementStatesEncoder",
+    "JointStateEncoder",
+    "PowertrainStateEncoder",
+    "stamp_ns",
+]
+
+#: plain CDR, little endian, no options (the encapsulation rmw_fastrtps_cpp writes)
+ENCAPSULATION = b"\x00\x01\x00\x00"
+_HEAD = len(ENCAPSULATION)
+
+#: the float64 fields of ``clutch_msgs/FrictionElementState`` in wire order (the columns of the
+#: ``values`` array :meth:`FrictionElementStatesEncoder.encode` takes)
+FRICTION_FIELDS = ("slip_speed", "transmitted_torque", "holding_torque", "shearing_torque",
+                   "normal_force", "apply_pressure", "friction_coefficient")
+
+_NS = 1_000_000_000
+_TIME = struct.Struct("<iI")  # builtin_interfaces/Time: int32 sec, uint32 nanosec
+_F64_U8 = struct.Struct("<dB")
+_F64 = struct.Struct("<d")
+_CLOCK = struct.Struct("<4siI")
+
+#: what the float arrays may be given as: one float per slot
+Floats = Sequence[float] | NDArray[np.floating]
+
+
+def stamp_ns(t: float) -> int:
+    """The stamp of simulation time ``t`` [s] in integer nanoseconds, rounded as the sim rounds
+    its stamps (nearest nanosecond)."""
+    return round(t * 1e9)
+
+
+def _split(ns: int) -> tuple[int, int]:
+    try:
+        sec, nsec = divmod(operator.index(ns), _NS)
+    except TypeError as exc:
+        raise InputValidationError(f"stamp {ns!r} is not an integer number of ns") from exc
+    if not -(2**31) <= sec < 2**31:
+        raise InputValidationError(f"stamp {ns} ns is outside the int32 seconds of a ROS Time")
+    return sec, nsec
+
+
+class _Layout:
+    """A serialized message being laid out: fixed parts written, the offsets of the number slots
+    returned; padding bytes stay zero and are remembered (:attr:`padding`)."""
+
+    def __init__(self) -> None:
+        self.buf = bytearray(ENCAPSULATION)
+        self.padding: list[tuple[int, int]] = []  # (offset, length) in the buffer
+
+    def _align(self, n: int) -> None:
+        pad = -(len(self.buf) - _HEAD) % n
+        if pad:
+            self.padding.append((len(self.buf), pad))
+            self.buf += bytes(pad)
+
+    def _slot(self, align: int, size: int) -> int:
+        self._align(align)
+        off = len(self.buf)
+        self.buf += bytes(size)
+        return off
+
+    def u32(self, value: int) -> None:
+        self._align(4)
+        self.buf += struct.pack("<I", value)
+
+    def time(self) -> int:
+        return self._slot(4, 8)
+
+    def f64(self) -> int:
+        return self._slot(8, 8)
+
+    def u8(self) -> int:
+        return self._slot(1, 1)
+
+    def string(self, text: str, what: str) -> None:
+        if not isinstance(text, str):
+            raise ConfigError(f"{what} must be a string, got {text!r}")
+        raw = text.encode("utf-8")
+        if b"\x00" in raw:
+            raise ConfigError(f"{what} {text!r} contains a NUL character")
+        self.u32(len(raw) + 1)
+        self.buf += raw + b"\x00"
+
+    def header(self, frame_id: str) -> int:
+        """std_msgs/Header: the offset of its stamp."""
+        off = self.time()
+        self.string(frame_id, "frame_id")
+        return off
+
+    def strings(self, texts: Sequence[str], what: str) -> None:
+        if isinstance(texts, str):
+            raise ConfigError(f"{what} must be a sequence of strings, not one string {texts!r}")
+        self.u32(len(texts))
+        for i, s in enumerate(texts):
+            self.string(s, f"{what}[{i}]")
+
+    def f64_seq(self, n: int) -> int:
+        """A float64 sequence of ``n`` elements: the offset of its first element."""
+        self.u32(n)
+        return self._slot(8, 8 * n) if n else len(self.buf)
+
+    def finish(self) -> tuple[bytearray, NDArray[np.float64]]:
+        """The buffer and its ``<f8`` view from the end of the header on (every float64 slot is
+        a whole element of it)."""
+        buf = self.buf
+        return buf, np.frombuffer(buf, dtype="<f8", offset=_HEAD, count=(len(buf) - _HEAD) // 8)
+
+
+class _Encoder:
+    _buf: bytearray
+    _f64: NDArray[np.float64]
+    padding: tuple[tuple[int, int], ...]
+
+    def _done(self, lay: _Layout) -> None:
+        self._buf, self._f64 = lay.finish()
+        self.padding = tuple(lay.padding)  #: (offset, length) of every padding run
+
+    def _view(self, off: int, n: int) -> NDArray[np.float64]:
+        return self._f64[(off - _HEAD) // 8:(off - _HEAD) // 8 + n]
+
+    @property
+    def size(self) -> int:
+        """Length of the serialized message [bytes] (the same every period)."""
+        return len(self._buf)
+
+
+def _put(view: NDArray[np.float64], values: Floats, what: str) -> None:
+    """``view[:] = values`` with the length checked (numpy would broadcast a single value)."""
+    try:
+        n = len(values)
+        if n == len(view):
+            view[:] = values
+            return
+    except (TypeError, ValueError) as exc:
+        raise InputValidationError(f"{what} is not {len(view)} float64 values ({exc})") from exc
+    raise InputValidationError(f"{what} has {n} values, the message was laid out for {len(view)}")
+
+
+class ClockEncoder:
+    """``rosgraph_msgs/Clock``: ``builtin_interfaces/Time clock``."""
+
+    size = _CLOCK.size
+
+    def encode(self, stamp: int) -> bytes:
+        """The serialized Clock at ``stamp`` [ns]."""
+        return _CLOCK.pack(ENCAPSULATION, *_split(stamp))
+
+
+class PowertrainStateEncoder(_Encoder):
+    """``clutch_msgs/PowertrainState`` for fixed coordinate and shaft names (and frame_id)."""
+
+    def __init__(self, coordinate_names: Sequence[str], shaft_names: Sequence[str],
+                 frame_id: str = "") -> None:
+        lay = _Layout()
+        self._stamp = lay.header(frame_id)
+        self._sim_time = lay.f64()
+        lay.u8()  # phase, right after sim_time: written together with it
+        n, m = len(coordinate_names), len(shaft_names)
+        lay.strings(coordinate_names, "coordinate_names")
+        offs = [lay.f64_seq(n) for _ in range(3)]
+        lay.strings(shaft_names, "shaft_names")
+        offs.append(lay.f64_seq(m))
+        self._done(lay)
+        self._angle, self._omega, self._alpha = (self._view(o, n) for o in offs[:3])
+        self._shaft = self._view(offs[3], m)
+
+    def encode(self, stamp: int, sim_time: float, phase: int, angle: Floats,
+               omega: Floats, alpha: Floats, shaft_torque: Floats) -> bytes:
+        """The serialized message: header stamp ``stamp`` [ns], ``phase`` a ``PHASE_*`` code,
+        the arrays in the order of the names given at construction."""
+        _put(self._angle, angle, "angle")
+        _put(self._omega, omega, "angular_velocity")
+        _put(self._alpha, alpha, "angular_acceleration")
+        _put(self._shaft, shaft_torque, "shaft_torque")
+        buf = self._buf
+        try:
+            _TIME.pack_into(buf, self._stamp, *_split(stamp))
+            _F64_U8.pack_into(buf, self._sim_time, sim_time, phase)
+        except struct.error as exc:
+            raise InputValidationError(
+                f"sim_time {sim_time!r} / phase {phase!r} not a float64 / uint8 ({exc})") from exc
+        return bytes(buf)
+
+
+class FrictionElementStatesEncoder(_Encoder):
+    """``clutch_msgs/FrictionElementStates`` for fixed element names (and frame_id)."""
+
+    def __init__(self, names: Sequence[str], frame_id: str = "") -> None:
+        lay = _Layout()
+        self._stamp = lay.header(frame_id)
+        self._sim_time = lay.f64()
+        if isinstance(names, str):
+            raise ConfigError(f"element names must be a sequence of strings, not {names!r}")
+        lay.u32(len(names))
+        states, floats = [], []
+        for i, name in enumerate(names):
+            lay.string(name, f"element name [{i}]")
+            states.append(lay.u8())
+            floats.append(lay.f64())
+            for _ in FRICTION_FIELDS[1:]:
+                lay.f64()  # contiguous: no padding between float64s
+        self._done(lay)
+        self._state_at = tuple(states)
+        k = len(FRICTION_FIELDS)
+        self._float_at = ((np.array(floats, dtype=np.intp)[:, None] - _HEAD) // 8
+                          + np.arange(k, dtype=np.intp)[None, :])
+        self._shape = (len(names), k)
+
+    def encode(self, stamp: int, sim_time: float, states: Sequence[int],
+               values: Sequence[Sequence[float]] | NDArray[np.floating]) -> bytes:
+        """The serialized message: header stamp ``stamp`` [ns]; per element (in the order of the
+        names) its state code (``STUCK`` / ``SLIPPING`` / ``OPEN``) and a row of the
+        :data:`FRICTION_FIELDS` values, ``values`` of shape (elements, 7)."""
+        try:
+            v = np.asarray(values, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InputValidationError(f"friction values are not float64 ({exc})") from exc
+        if v.shape != self._shape and not (v.size == 0 == self._shape[0]):  # [] for no element
+            raise InputValidationError(f"friction values of shape {v.shape}, the message was "
+                                       f"laid out for {self._shape}")
+        if len(states) != len(self._state_at):
+            raise InputValidationError(f"{len(states)} element states, the message was laid "
+                                       f"out for {len(self._state_at)}")
+        buf = self._buf
+        try:
+            for off, code in zip(self._state_at, states, strict=True):
+                buf[off] = code  # a bytearray item takes only 0..255
+        except (TypeError, ValueError) as exc:
+            raise InputValidationError(f"element states {states!r} are not uint8 codes") from exc
+        if v.size:
+            self._f64[self._float_at] = v
+        _TIME.pack_into(buf, self._stamp, *_split(stamp))
+        _F64.pack_into(buf, self._sim_time, sim_time)
+        return bytes(buf)
+
+
+class JointStateEncoder(_Encoder):
+    """``sensor_msgs/JointState`` for fixed joint names (and frame_id). ``position``,
+    ``velocity`` and ``effort`` each either have one value per joint or are left empty (False):
+    the message definition allows empty arrays for what a publisher does not report."""
+
+    def __init__(self, names: Sequence[str], *, position: bool = True, velocity: bool = True,
+                 effort: bool = True, frame_id: str = "") -> None:
+        lay = _Layout()
+        self._stamp = lay.header(frame_id)
+        lay.strings(names, "joint names")
+        n = len(names)
+        present = (position, velocity, effort)
+        offs = [lay.f64_seq(n if p else 0) for p in present]
+        self._done(lay)
+        self._views = tuple(self._view(o, n) if p else None
+                            for o, p in zip(offs, present, strict=True))
+
+    def encode(self, stamp: int, position: Floats | None = None,
+               velocity: Floats | None = None, effort: Floats | None = None) -> bytes:
+        """The serialized message at header stamp ``stamp`` [ns]; give exactly the arrays the
+        encoder was built with (one value per joint each)."""
+        for view, values, what in zip(self._views, (position, velocity, effort),
+                                      ("position", "velocity", "effort"), strict=True):
+            if view is None:
+                if values is not None:
+                    raise InputValidationError(f"{what} given, the message was laid out "
+                                               f"without it")
+            elif values is None:
+                raise InputValidationError(f"{what} missing, the message was laid out with it")
+            else:
+                _put(view, values, what)
+        _TIME.pack_into(self._buf, self._stamp, *_split(stamp))
+        return bytes(self._buf)
