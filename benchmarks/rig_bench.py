@@ -81,7 +81,7 @@ from clutch_rig.bench.rigprobe import (  # noqa: E402
 )
 
 LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
-START_SHIFT = "/clutch_rig/clutch_rig_sim/start_shift"
+START_SHIFT = "/clutch_rig/sim/start_shift"
 #: the recorder's lines the shift waits for (clutch_rig/nodes/record.py): every rig topic has a
 #: publisher, the controller's command writer among them (a controller on sim time sends its
 #: first command only once the sim runs, so the demo's "first message" line cannot be waited for)

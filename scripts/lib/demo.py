@@ -7,7 +7,7 @@ real time, a clean stop, then the bag analysis. Run through ``scripts/demo``.
    subscribes them at start, the line says each has a publisher, the controller's command writer
    among them), the controller has started, and the sim itself sees the controller and the
    recorder on its topics, call
-   ``/clutch_rig/clutch_rig_sim/start_shift``; the sim runs ``--duration`` seconds of simulated
+   ``/clutch_rig/sim/start_shift``; the sim runs ``--duration`` seconds of simulated
    time in real time, then stops;
 3. SIGINT to the controller and the recorder (the recorder finalizes the MCAP file);
 4. ``clutch-rig analyze OUT/rig.mcap --out OUT/analysis`` and print the paths and event table.
@@ -106,7 +106,7 @@ def call_start_shift(env: dict[str, str]) -> None:
         "while not (last and ok(last[-1])):\n"
         "    assert time.monotonic() < end, 'the sim never saw the controller and the recorder'\n"
         "    rclpy.spin_once(n, timeout_sec=0.05)\n"
-        "c = n.create_client(Trigger, '/clutch_rig/clutch_rig_sim/start_shift')\n"
+        "c = n.create_client(Trigger, '/clutch_rig/sim/start_shift')\n"
         "assert c.wait_for_service(timeout_sec=20), 'start_shift service not found'\n"
         "f = c.call_async(Trigger.Request())\n"
         "rclpy.spin_until_future_complete(n, f, timeout_sec=20)\n"

@@ -21,7 +21,7 @@ from clutch_rig.nodes.params import (
     rcl_error_line,
 )
 
-SIM = "/clutch_rig/clutch_rig_sim"
+SIM = "/clutch_rig/sim"
 
 
 def test_parameter_files_only_inside_ros_args() -> None:
@@ -33,8 +33,8 @@ def test_parameter_files_only_inside_ros_args() -> None:
 
 
 @pytest.mark.parametrize(("pattern", "ok"), [
-    (SIM, True), ("clutch_rig/clutch_rig_sim", True), ("/**", True), ("/**/clutch_rig_sim", True),
-    ("/clutch_rig/*", True), ("/*", False), ("/clutch_rig/sim", False), ("/clutch_rig_sim", False),
+    (SIM, True), ("clutch_rig/sim", True), ("/**", True), ("/**/sim", True),
+    ("/clutch_rig/*", True), ("/*", False), ("/clutch_rig/sim2", False), ("/sim", False),
     ("/**/shift_controller", False),
 ])
 def test_node_name_matching(pattern: str, ok: bool) -> None:
@@ -43,7 +43,7 @@ def test_node_name_matching(pattern: str, ok: bool) -> None:
 
 def test_files_must_exist_parse_and_address_the_node(tmp_path: Path) -> None:
     good = tmp_path / "good.yaml"
-    good.write_text("clutch_rig:\n  clutch_rig_sim:\n    ros__parameters:\n      duration: 1.0\n")
+    good.write_text("clutch_rig:\n  sim:\n    ros__parameters:\n      duration: 1.0\n")
     other = tmp_path / "other.yaml"
     other.write_text("/clutch_rig/shift_controller:\n  ros__parameters:\n    friction: positive\n")
     bad = tmp_path / "bad.yaml"
@@ -52,7 +52,7 @@ def test_files_must_exist_parse_and_address_the_node(tmp_path: Path) -> None:
     flat.write_text("duration: 1.0\n")
     check_parameter_files(["sim", "--ros-args", "--params-file", str(good)])
     check_files_address_node(["sim", "--ros-args", "--params-file", str(good)], SIM)
-    with pytest.raises(ConfigError, match="does not address node /clutch_rig/clutch_rig_sim"):
+    with pytest.raises(ConfigError, match="does not address node /clutch_rig/sim"):
         check_files_address_node(["sim", "--ros-args", "--params-file", str(other)], SIM)
     with pytest.raises(ConfigError, match="not valid YAML"):
         check_parameter_files(["sim", "--ros-args", "--params-file", str(bad)])

@@ -108,7 +108,7 @@ def sender(spawn, python: str, out: Path, *args: object) -> subprocess.Popen[str
 
 
 # -- 5: bad configuration ------------------------------------------------------------------------
-SIM_FILE = "/clutch_rig/clutch_rig_sim:\n  ros__parameters:\n"
+SIM_FILE = "/clutch_rig/sim:\n  ros__parameters:\n"
 CONTROLLER_FILE = "/clutch_rig/shift_controller:\n  ros__parameters:\n"
 
 #: (id, executable, parameter file text or None, extra arguments, expected text in the line)
@@ -116,8 +116,8 @@ BAD = [
     ("sim-missing-file", SIM, None, ["--params-file", "/nonexistent/sim.yaml"],
      "No such file"),
     ("sim-malformed-file", SIM, "a: [\n", [], "not valid YAML"),
-    ("sim-file-for-other-node", SIM, "/clutch_rig/sim:\n  ros__parameters:\n    duration: 1.0\n",
-     [], "does not address node /clutch_rig/clutch_rig_sim"),
+    ("sim-file-for-other-node", SIM, "/clutch_rig/sim2:\n  ros__parameters:\n    duration: 1.0\n",
+     [], "does not address node /clutch_rig/sim"),
     ("sim-misspelt-in-file", SIM, SIM_FILE + "    phyiscs_dt: 1.0e-4\n", [],
      "did you mean physics_dt"),
     ("sim-misspelt-p", SIM, None, ["-p", "publish_rat:=1000.0"], "did you mean publish_rate"),
@@ -306,7 +306,7 @@ def test_release_control_hands_over_while_the_owner_is_still_there(spawn, python
         "import rclpy\n"
         "from std_srvs.srv import Trigger\n"
         "rclpy.init(); n = rclpy.create_node('releaser')\n"
-        "c = n.create_client(Trigger, '/clutch_rig/clutch_rig_sim/release_control')\n"
+        "c = n.create_client(Trigger, '/clutch_rig/sim/release_control')\n"
         "assert c.wait_for_service(timeout_sec=60)\n"
         "f = c.call_async(Trigger.Request()); rclpy.spin_until_future_complete(n, f, "
         "timeout_sec=60)\n"

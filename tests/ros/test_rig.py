@@ -229,7 +229,7 @@ last = {}
 n.create_subscription(PowertrainState, "/clutch_rig/state",
                       lambda m: last.update(t=m.sim_time, phase=m.phase), qos_profile_sensor_data)
 def call(name):
-    c = n.create_client(Trigger, f"/clutch_rig/clutch_rig_sim/{name}")
+    c = n.create_client(Trigger, f"/clutch_rig/sim/{name}")
     assert c.wait_for_service(timeout_sec=30)
     f = c.call_async(Trigger.Request()); rclpy.spin_until_future_complete(n, f, timeout_sec=30)
     return f.result().success

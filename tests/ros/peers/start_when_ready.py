@@ -31,7 +31,7 @@ def main() -> int:
         node = rclpy.create_node("start_when_ready")
         node.create_subscription(RigDiagnostics, "/clutch_rig/diagnostics",
                                  lambda m: last.append(m), LATCHED)
-        client = node.create_client(Trigger, "/clutch_rig/clutch_rig_sim/start_shift")
+        client = node.create_client(Trigger, "/clutch_rig/sim/start_shift")
         deadline = time.monotonic() + timeout
         if not client.wait_for_service(timeout_sec=timeout):
             print("start_shift service not found", file=sys.stderr)

@@ -1,5 +1,5 @@
 # Paper section 3.3.1: nominal full-throttle 2-3 upshift, positive C1 curve, damping on.
-/clutch_rig/shift_controller:
+/**/shift_controller:
   ros__parameters:
     friction: positive
     damping: true

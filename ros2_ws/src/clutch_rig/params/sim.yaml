@@ -1,5 +1,5 @@
 # Parameters of the sim node (ros2 run clutch_rig sim --ros-args --params-file sim.yaml).
-/clutch_rig/clutch_rig_sim:
+/**/sim:
   ros__parameters:
     model: at13                 # at13 | fourdof | path to a network YAML
     friction: positive          # C1 curve of Fig 9: positive | negative

@@ -1,6 +1,6 @@
 # Paper section 3.3.2 (Fig 20): positive curve, ramp at 1.58 s, the transient pressure
 # oscillation and a 10 % turbine-torque oscillation at the turbine's rotating speed.
-/clutch_rig/shift_controller:
+/**/shift_controller:
   ros__parameters:
     friction: positive
     ramp_at: 1.58

@@ -1,9 +1,10 @@
 """``ros2 run clutch_rig live``: the rig's topics served live to Foxglove-compatible viewers.
 
 A WebSocket server (the Foxglove WebSocket protocol, from ``foxglove-sdk``) on
-``ws://127.0.0.1:8765`` by default. Start it in the rig's namespace with the standard remapping::
+``ws://127.0.0.1:8765`` by default. The node is ``live`` in the rig's namespace, ``/clutch_rig``
+unless remapped with the standard remapping::
 
-    ros2 run clutch_rig live --ros-args -r __ns:=/clutch_rig
+    ros2 run clutch_rig live --ros-args -r __ns:=/other
 
 Served topics: every topic under the node's namespace, plus ``/clock`` and ``/diagnostics``,
 found by graph introspection while it runs (parameter ``topics`` names a fixed set instead;
@@ -61,6 +62,8 @@ from foxglove.websocket import (
 )
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import CallbackGroup
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (
@@ -75,6 +78,9 @@ from rclpy.utilities import remove_ros_args
 
 from ..bag.schema import SchemaError, message_definition, normalize_type_name, schema_name
 from ..errors import ConfigError
+from ..rig.health import LiveSample, live_health
+from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
+from .params import DEFAULT_NAMESPACE
 from .qos import RELIABLE
 from .record import LEASE_S
 from .transport import rig_transport
@@ -236,6 +242,7 @@ class _Listener(ServerListener):
         try:
             route = self.node.route_for(channel.topic, channel.encoding, channel.schema_name)
         except ValueError as exc:
+            self.node.refused += 1
             self.node.get_logger().warning(
                 f"refused client {client.id}'s advertisement of {channel.topic!r} "
                 f"({channel.encoding}): {exc}")
@@ -260,6 +267,7 @@ class _Listener(ServerListener):
             msg = self.node.decode(route, bytes(data))
         except Exception as exc:  # any malformed input: one line, nothing else changes
             route.bad += 1
+            self.node.refused += 1
             now = time.monotonic()
             if now - route.last_log >= _BAD_INPUT_LOG_PERIOD:
                 route.last_log = now
@@ -278,7 +286,7 @@ class _Listener(ServerListener):
 
 class LiveNode(Node):
     def __init__(self, cli_host: str | None = None, cli_port: int | None = None) -> None:
-        super().__init__("live")
+        super().__init__("live", namespace=DEFAULT_NAMESPACE)
         ro = ParameterDescriptor  # every parameter is read-only: fixed when the server starts
 
         def p(name: str, default: Any, text: str) -> Any:
@@ -305,8 +313,7 @@ class LiveNode(Node):
         if ns == "/":
             self.get_logger().warning(
                 "running in the root namespace: serving every topic, and viewers' commands go "
-                "to /cmd/...; the rig runs under /clutch_rig: start live with "
-                "--ros-args -r __ns:=/clutch_rig")
+                f"to /cmd/...; the rig runs under {DEFAULT_NAMESPACE} unless remapped")
         self._prefix = ns.rstrip("/") + "/"
         self._explicit = frozenset(self._absolute(t) for t in self.options.topics) or None
         self._polled = _Polled()
@@ -315,6 +322,11 @@ class LiveNode(Node):
         self._wake = threading.Event()
         self.forwarded = 0  # client messages republished on ROS
         self.taken = 0  # ROS messages handed to the server
+        self.refused = 0  # viewers' advertisements and messages refused
+        self._health = Diagnostics(self, "server")  # /diagnostics at 1 Hz (steady clock)
+        self._health_before: LiveSample | None = None
+        self.create_timer(DIAGNOSTICS_PERIOD, self._report_health,
+                          clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self._commands: dict[str, tuple[str, Any, Any]] = {}
         for rel, type_name in COMMAND_TOPICS.items():
             msg_type = _import_type(type_name)
@@ -476,6 +488,13 @@ class LiveNode(Node):
                     time.sleep(period)
                 else:  # nothing to take: wait for a viewer or the next look-up
                     self._wake.wait(max(0.0, next_discovery - time.monotonic()))
+
+    def _report_health(self) -> None:
+        now = LiveSample(served=self.taken, forwarded=self.forwarded, refused=self.refused,
+                         channels=len(self._served))
+        self._health.publish(live_health(now, self._health_before),
+                             self.get_clock().now().to_msg())
+        self._health_before = now
 
     def close(self) -> None:
         self.server.stop()

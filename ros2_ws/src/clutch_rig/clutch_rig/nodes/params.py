@@ -42,12 +42,14 @@ from rclpy.node import Node
 from ..errors import ConfigError
 
 __all__ = [
+    "DEFAULT_NAMESPACE",
     "Param",
     "at_least",
     "check_files_address_node",
     "check_parameter_files",
     "finite",
     "held_stderr",
+    "namespace_from_args",
     "nearest",
     "one_of",
     "parameter_files",
@@ -57,6 +59,9 @@ __all__ = [
 ]
 
 Value = bool | int | float | str
+#: the rig's namespace when no ``-r __ns:=...`` remapping is given (a code default: a bare
+#: ``ros2 run clutch_rig sim`` joins the same rig as the launch file; README "Names")
+DEFAULT_NAMESPACE = "/clutch_rig"
 #: parameters every rclpy node has (declared by rclpy itself)
 BUILTIN = frozenset({"use_sim_time", "start_type_description_service"})
 
@@ -169,6 +174,27 @@ def parameter_files(argv: Sequence[str]) -> list[Path]:
                 raise ConfigError("--params-file needs a file name")
             files.append(Path(path))
     return files
+
+
+def namespace_from_args(argv: Sequence[str], node: str,
+                        default: str = DEFAULT_NAMESPACE) -> str:
+    """The namespace rcl will give node ``node``: the last ``-r [node:]__ns:=NS`` remapping in the
+    ``--ros-args`` sections of ``argv``, else ``default``. For what must be known before
+    ``rclpy.init`` (the middleware profile of the command readers, named by topic)."""
+    ns = default
+    in_ros = False
+    it = iter(argv)
+    for arg in it:
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg in ("-r", "--remap"):
+            rule = next(it, "")
+            target, sep, value = rule.partition(":=")
+            if sep and target in ("__ns", f"{node}:__ns"):
+                ns = value
+    return "/" + ns.strip("/") if ns.strip("/") else "/"
 
 
 def _sections(doc: dict[Any, Any], prefix: str = "") -> Iterable[str]:

@@ -13,24 +13,28 @@ and counts them: :attr:`QosEventLog.incompatible` (all endpoints), :meth:`QosEve
 (per topic). Incompatible message types on a topic are logged and counted the same way.
 
 The callbacks run where rclpy runs event handlers: in the executor that spins the node owning
-the endpoint. For a node no executor spins (the sim's command-intake node), hand its endpoints'
-handlers to a spun node with :func:`adopt_event_handlers`, or, for a subscription of a high-rate
-topic, to a :class:`PolledEvents`: an executor waiting on a subscription's event handler is woken
-by every message of that subscription (rmw_fastrtps signals the subscription's listener), which
-cost the shift controller ~20 % of a core for its 1 kHz ``/clock``. ``PolledEvents.poll()``
-looks at the handlers without waiting (call it a few times per second): a QoS event is a
-status that stays set until read, so nothing is missed, it is reported up to a poll period late.
+the endpoint. An endpoint created in a :class:`TakenElsewhere` callback group belongs to its node
+(graph introspection lists it there) but no executor waits on it or on its event handlers: a
+thread of the node takes its messages itself (the sim's command intake, the controller's inputs).
+Their QoS event handlers are then served by a :class:`PolledEvents`: an executor waiting on a
+subscription's event handler is woken by every message of that subscription (rmw_fastrtps signals
+the subscription's listener), which cost the shift controller ~20 % of a core for its 1 kHz
+``/clock``. ``PolledEvents.poll()`` looks at the handlers without waiting (call it a few times per
+second): a QoS event is a status that stays set until read, so nothing is missed, it is reported
+up to a poll period late.
 """
 
 from __future__ import annotations
 
 import threading
 from collections import Counter
+from contextlib import ExitStack
 from typing import Any, Protocol
 
-import rclpy
+from rclpy.callback_groups import CallbackGroup
 from rclpy.context import Context
 from rclpy.event_handler import (
+    EventHandler,
     IncompatibleTypeInfo,
     PublisherEventCallbacks,
     QoSOfferedIncompatibleQoSInfo,
@@ -38,11 +42,9 @@ from rclpy.event_handler import (
     SubscriptionEventCallbacks,
     qos_policy_name_from_kind,
 )
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.node import Node
 
-__all__ = ["PolledEvents", "QosEventLog", "adopt_event_handlers"]
+__all__ = ["PolledEvents", "QosEventLog", "TakenElsewhere"]
 
 
 class _Logger(Protocol):
@@ -105,42 +107,62 @@ class QosEventLog:
         return SubscriptionEventCallbacks(incompatible_qos=qos, incompatible_type=type_)
 
 
-def adopt_event_handlers(entity: Any, spun: Node) -> None:
-    """Add the event handlers of ``entity`` (a publisher or subscription of a node that no
-    executor spins) to ``spun``, a node an executor spins, so that their callbacks run. They stay
-    listed on their own node too, which destroys them with the entity."""
-    for handler in entity.event_handlers:
-        spun.add_waitable(handler)
+class TakenElsewhere(CallbackGroup):
+    """A callback group no executor runs: its entities are never added to an executor's wait set.
+
+    rclpy's executors gather a node's entities through ``Executor.can_execute``, which asks the
+    entity's callback group (:meth:`CallbackGroup.can_execute`); this group always says no. The
+    entities stay the node's own (created, listed and destroyed with it); whoever created them
+    takes their messages or events (:class:`~clutch_rig.nodes.intake.CommandIntake`,
+    :class:`PolledEvents`)."""
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        return None
 
 
 class PolledEvents:
-    """Event handlers served by :meth:`poll` (no wait: no wake-up per message of their topic).
+    """Event handlers served by :meth:`poll`, which waits for nothing (no wake-up per message).
 
-    ``PolledEvents(context, name)`` creates a node ``name`` that holds the handlers only;
-    :meth:`adopt` hands it an entity's handlers, :meth:`poll` runs a ready one (thread-safe),
-    :meth:`destroy` removes the node."""
+    ``PolledEvents(context)``; :meth:`adopt` takes an entity's event handlers (create the entity
+    in a :class:`TakenElsewhere` group so that no executor waits on them too), :meth:`poll` runs
+    the callbacks of the ready ones (thread-safe)."""
 
-    def __init__(self, context: Context, name: str, namespace: str = "/clutch_rig") -> None:
-        self._node = rclpy.create_node(name, namespace=namespace, context=context,
-                                       start_parameter_services=False,
-                                       enable_rosout=False)
-        self._executor = SingleThreadedExecutor(context=context)
-        self._executor.add_node(self._node)
+    def __init__(self, context: Context) -> None:
+        self._context = context
+        self._handlers: list[EventHandler] = []
         self._lock = threading.Lock()
 
     def adopt(self, entity: Any) -> None:
-        adopt_event_handlers(entity, self._node)
+        with self._lock:
+            self._handlers.extend(entity.event_handlers)
 
     def poll(self) -> None:
-        """Run one ready handler, if any, without waiting (events are rare: one per poll is
-        plenty; a backlog is worked off over the next polls)."""
+        """Run the callback of every handler whose event is pending, without waiting."""
+        handle = self._context.handle
         with self._lock:
+            if not self._handlers or handle is None or not self._context.ok():
+                return
             try:
-                self._executor.spin_once(timeout_sec=0.0)
-            except _rclpy.RCLError:  # the context went down under the poll (shutdown)
-                if self._node.context.ok():
+                with ExitStack() as stack:
+                    stack.enter_context(handle)
+                    for h in self._handlers:
+                        stack.enter_context(h)
+                    ws = _rclpy.WaitSet(0, 0, 0, 0, 0, len(self._handlers), handle)
+                    for h in self._handlers:
+                        h.add_to_wait_set(ws)
+                    ws.wait(0)
+                    ready = [h for h in self._handlers if h.is_ready(ws)]
+                    taken = [(h, h.take_data()) for h in ready]
+            except (_rclpy.RCLError, _rclpy.InvalidHandle):  # shutdown under the poll
+                if self._context.ok():
                     raise
-
-    def destroy(self) -> None:
-        self._executor.shutdown(timeout_sec=0.0)
-        self._node.destroy_node()
+                return
+        for h, data in taken:
+            if data:
+                h.callback(data)

@@ -1,8 +1,10 @@
 """Recorder node: ``record -o PATH.mcap [topics...]`` writes the rig's topics to MCAP.
 
-Without topics it records every ``/clutch_rig/...`` topic, ``/clock`` and ``/rosout``.  The rig's
-own topics (:data:`KNOWN_TOPICS`: the sim's state, friction, events and diagnostics, the two
-command topics, ``/clock``, ``/rosout``) are subscribed at start with their known types and a QoS
+The node is ``record`` in the rig's namespace (``/clutch_rig`` unless remapped with
+``--ros-args -r __ns:=/other``). Without topics it records every topic under its namespace,
+``/clock``, ``/rosout`` and ``/diagnostics``.  The rig's own topics (:data:`KNOWN_TOPICS`, relative
+to the namespace: the sim's state, friction, events and diagnostics, the two command topics,
+``/clock``, ``/rosout``) are subscribed at start with their known types and a QoS
 that matches what the rig's publishers offer, so nothing is lost while discovery catches up;
 graph introspection adds any other topic while it runs.  Once every known topic has a matched
 publisher the recorder logs ``all N rig topics matched`` (and ``matched TOPIC: K publisher(s)``
@@ -127,28 +129,34 @@ def import_message_type(type_name: str) -> Any:
 
 
 
-DEFAULT_PREFIX = "/clutch_rig/"
-EXTRA_TOPICS = ("/clock", "/rosout")
+NODE = "record"
+#: recorded besides the topics under the node's namespace (found by discovery)
+EXTRA_TOPICS = ("/clock", "/rosout", "/diagnostics")
 
 
 @dataclass(frozen=True)
 class KnownTopic:
     """A rig topic subscribed at start: its type and the QoS kind its publishers offer."""
 
-    name: str
+    name: str  # relative to the node's namespace, or absolute
     type_name: str
     qos: str  # "sensor" (best effort), "reliable", "latched" (reliable, transient local), "rosout"
+
+    def resolved(self, namespace: str) -> KnownTopic:
+        if self.name.startswith("/"):
+            return self
+        return KnownTopic(f"{namespace.rstrip('/')}/{self.name}", self.type_name, self.qos)
 
 
 #: the rig's topics (nodes/sim.py, nodes/shift_controller.py, nodes/qos.py) plus /clock, /rosout
 KNOWN_TOPICS = (
-    KnownTopic("/clutch_rig/state", "clutch_msgs/msg/PowertrainState", "sensor"),
-    KnownTopic("/clutch_rig/friction", "clutch_msgs/msg/FrictionElementStates", "sensor"),
-    KnownTopic("/clutch_rig/events", "clutch_msgs/msg/StickSlipEvent", "latched"),
-    KnownTopic("/clutch_rig/diagnostics", "clutch_msgs/msg/RigDiagnostics", "latched"),
-    KnownTopic("/clutch_rig/cmd/apply_pressure", "clutch_msgs/msg/ApplyPressureCommand",
+    KnownTopic("state", "clutch_msgs/msg/PowertrainState", "sensor"),
+    KnownTopic("friction", "clutch_msgs/msg/FrictionElementStates", "sensor"),
+    KnownTopic("events", "clutch_msgs/msg/StickSlipEvent", "latched"),
+    KnownTopic("diagnostics", "clutch_msgs/msg/RigDiagnostics", "latched"),
+    KnownTopic("cmd/apply_pressure", "clutch_msgs/msg/ApplyPressureCommand",
                "reliable"),
-    KnownTopic("/clutch_rig/cmd/turbine_torque", "clutch_msgs/msg/TurbineTorqueCommand",
+    KnownTopic("cmd/turbine_torque", "clutch_msgs/msg/TurbineTorqueCommand",
                "reliable"),
     KnownTopic("/clock", "rosgraph_msgs/msg/Clock", "clock"),
     KnownTopic("/rosout", "rcl_interfaces/msg/Log", "rosout"),
@@ -298,10 +306,10 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _wanted(topic: str, explicit: set[str] | None) -> bool:
+def _wanted(topic: str, explicit: set[str] | None, prefix: str) -> bool:
     if explicit is not None:
         return topic in explicit
-    return topic.startswith(DEFAULT_PREFIX) or topic in EXTRA_TOPICS
+    return topic.startswith(prefix) or topic in EXTRA_TOPICS
 
 
 class _Stream:
@@ -370,8 +378,11 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
         RecorderStartError,
         RecorderWriteError,
     )
+    from clutch_rig.rig.health import RecorderSample, recorder_health
 
+    from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
     from .endpoint_events import NO_DEFAULT_SUBSCRIPTION_EVENTS, EndpointEvents
+    from .params import DEFAULT_NAMESPACE
 
     try:
         rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -392,7 +403,19 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
         rclpy.try_shutdown()
         return 2
 
-    node = rclpy.create_node("clutch_rig_recorder")
+    node = rclpy.create_node(NODE, namespace=DEFAULT_NAMESPACE)
+    prefix = node.get_namespace().rstrip("/") + "/"
+    health = Diagnostics(node, "bag")  # /diagnostics at 1 Hz
+    health_state: dict[str, Any] = {"before": None, "next": 0.0, "taken": 0, "matched": False}
+
+    def report_health() -> None:
+        now = RecorderSample(
+            messages=health_state["taken"], topics=len(streams),
+            known_matched=health_state["matched"], write_error=failure["error"] or "",
+            qos_incompatible=sum(events.summary().values()))
+        health.publish(recorder_health(now, health_state["before"]),
+                       node.get_clock().now().to_msg())
+        health_state["before"] = now
     events = EndpointEvents(log)
     failure: dict[str, str | None] = {"error": None}
     streams: list[_Stream] = []
@@ -432,7 +455,7 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
 
     def discover() -> None:
         for topic, types in node.get_topic_names_and_types():
-            if topic in by_topic or not _wanted(topic, explicit):
+            if topic in by_topic or not _wanted(topic, explicit, prefix):
                 continue
             infos = node.get_publishers_info_by_topic(topic)
             if not infos:
@@ -448,7 +471,8 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
                 log(f"warning: cannot record {topic} ({type_name}): {exc}")
                 by_topic[topic] = None
 
-    known = [k for k in KNOWN_TOPICS if _wanted(k.name, explicit)]
+    known = [k for k in (t.resolved(node.get_namespace()) for t in KNOWN_TOPICS)
+             if _wanted(k.name, explicit, prefix)]
 
     def check_matched() -> bool:
         """Log publisher-count changes of the known topics; True once all have one."""
@@ -460,6 +484,7 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
                 st.publishers = n
                 log(f"matched {st.topic}: {n} publisher(s)")
         all_matched = all(st.publishers > 0 for st in streams if st.known)
+        health_state["matched"] = all_matched
         if all_matched and matched_at["ns"] is None:
             matched_at["ns"] = time.time_ns()
             log(f"all {len(known)} rig topics matched")
@@ -491,6 +516,7 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
                 k += 1
             n += k
             capped = capped or k == args.depth
+        health_state["taken"] += n
         write = writer.write
         for cid, log_time, publish_time, data in order.release(pass_start):
             write(cid, log_time, publish_time, data)
@@ -520,6 +546,9 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
             if not drain(time.time_ns())[1]:
                 time.sleep(args.poll_period)
             writer.flush_if_due()
+            if now >= health_state["next"]:
+                report_health()
+                health_state["next"] = now + DIAGNOSTICS_PERIOD
         # Stop requested: take what the middleware has already received, then finalize. A
         # publisher that goes on publishing never leaves the subscriptions idle: at most
         # FINAL_DRAIN_S after the request the recorder finalizes anyway.
@@ -551,6 +580,8 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
     if failure["error"] is not None:
         print(f"[record] error: {failure['error']}", file=sys.stderr, flush=True)
         code = 3
+        report_health()  # ERROR: the write failure
+        health.wait_for_all_acked(1.0)
     events.close()
     node.destroy_node()
     rclpy.try_shutdown()

@@ -1,6 +1,8 @@
 """Replay node: ``replay PATH.mcap [--rate R] [--loop]`` republishes a recorded bag.
 
-Every message is published on its recorded topic, with the QoS its publishers offered when it was
+The node is ``replay`` in the rig's namespace (``/clutch_rig`` unless remapped with
+``--ros-args -r __ns:=/other``). Every message is published on its recorded topic (the recorded,
+fully qualified name), with the QoS its publishers offered when it was
 recorded (``offered_qos_profiles``), as the raw CDR bytes from the file -- so subscribers receive
 exactly what was recorded.  Timing follows the recorded ``log_time`` (receive time), scaled by
 ``1/R``: each message has an absolute deadline ``t0 + (log_time - first_log_time) / R`` on the
@@ -20,6 +22,7 @@ import gc
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -74,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 SPIN_S = 0.0002  # busy-wait only the last 0.2 ms before a deadline (sleep overshoot ~0.1 ms)
+#: a publication later than this after its deadline counts as late (log line, /diagnostics)
+LATE_S = 0.002
 
 
 def _sleep_until(deadline: float) -> None:
@@ -95,9 +100,12 @@ def main(argv: list[str] | None = None) -> int:
 
     from clutch_rig.bag.qos import profiles_from_yaml
     from clutch_rig.bag.reader import BagReadResult, NotAnMcapFileError, iter_raw
+    from clutch_rig.rig.health import ReplaySample, replay_health
     from clutch_rig.rig.realtime import WakeupLatency
 
+    from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
     from .endpoint_events import NO_DEFAULT_PUBLISHER_EVENTS, EndpointEvents
+    from .params import DEFAULT_NAMESPACE
     from .record import dict_to_qos, import_message_type, parse_command_line
     from .transport import rig_transport
 
@@ -161,8 +169,27 @@ def main(argv: list[str] | None = None) -> int:
         if wakeup is not None:
             wakeup.release()
         return 2
-    node = rclpy.create_node("clutch_rig_replay")
+    node = rclpy.create_node("replay", namespace=DEFAULT_NAMESPACE)
     events = EndpointEvents(log)
+    health = Diagnostics(node, "playback")
+    # the playback loop's counters, read once a second by the /diagnostics thread
+    counts = {"published": 0, "late": 0, "late_max": 0.0}
+    health_stop = threading.Event()
+
+    def report_health() -> None:
+        before = None
+        while not health_stop.wait(DIAGNOSTICS_PERIOD) and rclpy.ok():
+            now = ReplaySample(published=int(counts["published"]), late=int(counts["late"]),
+                               late_max=float(counts["late_max"]),
+                               qos_incompatible=sum(events.summary().values()))
+            try:
+                health.publish(replay_health(now, before), node.get_clock().now().to_msg())
+            except Exception:  # the context went down under the thread (shutdown)
+                return
+            before = now
+
+    health_thread = threading.Thread(target=report_health, name="diagnostics", daemon=True)
+    health_thread.start()
 
     publishers: dict[str, Any] = {}
     used = {topic for _t, topic, _d in messages}
@@ -192,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
     events.start(0.2)
     if not messages:
         print("[replay] error: no topic of the bag can be published here", file=sys.stderr)
+        health_stop.set()
         events.close()
         node.destroy_node()
         rclpy.try_shutdown()
@@ -229,15 +257,18 @@ def main(argv: list[str] | None = None) -> int:
             _sleep_until(deadline)
             late = time.monotonic() - deadline
             late_max = max(late_max, late)
-            n_late += late > 0.002
+            n_late += late > LATE_S
             publishers[topic].publish(data)
             published += 1
+            counts["published"], counts["late"], counts["late_max"] = published, n_late, late_max
         if not args.loop:
             break
     gc.enable()
     log(f"published {published} messages; worst lateness {late_max * 1e3:.2f} ms, "
-        f"{n_late} later than 2 ms")
+        f"{n_late} later than {LATE_S * 1e3:g} ms")
     time.sleep(0.3)  # let reliable data drain
+    health_stop.set()
+    health_thread.join(timeout=2.0)
     incompatible = events.summary()
     if incompatible:
         log(f"warning: incompatible endpoints seen: {incompatible}")

@@ -38,6 +38,8 @@ from clutch_msgs.msg import (
     PowertrainState,
     TurbineTorqueCommand,
 )
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -49,9 +51,12 @@ from rosgraph_msgs.msg import Clock
 from ..errors import ConfigError
 from ..powertrain.shift import ShiftOptions, parse_burst, parse_oscillation
 from ..rig.cdr import CdrError, clock_time, friction_slip
+from ..rig.health import ControllerSample, controller_health
 from ..rig.realtime import DeadlineClock
 from ..rig.shift_law import ShiftLaw
+from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
 from .params import (
+    DEFAULT_NAMESPACE,
     Param,
     at_least,
     check_files_address_node,
@@ -63,7 +68,7 @@ from .params import (
     read_parameters,
 )
 from .qos import RELIABLE
-from .qos_events import PolledEvents, QosEventLog
+from .qos_events import PolledEvents, QosEventLog, TakenElsewhere
 from .transport import rig_transport
 
 __all__ = ["CONTROLLER_PARAMS", "ShiftControllerNode", "main"]
@@ -104,12 +109,12 @@ CONTROLLER_PARAMS = (
 
 
 class ShiftControllerNode(Node):
-    """Subscriptions live on a node no executor spins: the command thread takes them itself, raw,
-    once per command period (the latest /clock, the C1 slip of each friction message, the last
+    """Subscriptions in a callback group no executor runs: the command thread takes them itself,
+    raw, once per command period (the latest /clock, the C1 slip of each friction message, the last
     state). The executor serves only parameters and QoS events."""
 
     def __init__(self, argv: list[str] | None = None) -> None:
-        super().__init__("shift_controller", namespace="/clutch_rig",
+        super().__init__(PROG, namespace=DEFAULT_NAMESPACE,
                          automatically_declare_parameters_from_overrides=True)
         check_files_address_node(sys.argv if argv is None else argv,
                                  self.get_fully_qualified_name())
@@ -135,24 +140,25 @@ class ShiftControllerNode(Node):
                                             event_callbacks=q.publisher("cmd/turbine_torque"))
         # only what the law reads: /clock always; C1's slip for the slip trigger; the turbine's
         # angle and speed for the turbine oscillation
-        self._reader = rclpy.create_node("shift_controller_inputs", namespace="/clutch_rig",
-                                         context=self.context)
-        self._sub_clock = self._reader.create_subscription(
-            Clock, "/clock", _unused, 10, raw=True, event_callbacks=q.subscription("/clock"))
+        # (in a callback group no executor runs: the command thread takes them itself)
+        taken = TakenElsewhere()
+        self._sub_clock = self.create_subscription(
+            Clock, "/clock", _unused, 10, raw=True, callback_group=taken,
+            event_callbacks=q.subscription("/clock"))
         subs = [self._sub_clock]
         self._sub_friction = self._sub_state = None
         if trigger == "slip":
-            self._sub_friction = self._reader.create_subscription(
+            self._sub_friction = self.create_subscription(
                 FrictionElementStates, "friction", _unused, qos_profile_sensor_data, raw=True,
-                event_callbacks=q.subscription("friction"))
+                callback_group=taken, event_callbacks=q.subscription("friction"))
             subs.append(self._sub_friction)
         if options.turbine_oscillation:
-            self._sub_state = self._reader.create_subscription(
+            self._sub_state = self.create_subscription(
                 PowertrainState, "state", _unused, qos_profile_sensor_data, raw=True,
-                event_callbacks=q.subscription("state"))
+                callback_group=taken, event_callbacks=q.subscription("state"))
             subs.append(self._sub_state)
         # their QoS events polled, not waited on: a wait would wake on every message
-        self._events = PolledEvents(self.context, "shift_controller_events")
+        self._events = PolledEvents(self.context)
         for sub in subs:
             self._events.adopt(sub)
         self._stamp = TimeMsg()
@@ -164,6 +170,12 @@ class ShiftControllerNode(Node):
         self._bad_input_logged = False
         self._triggered_logged = False
         self._stop = threading.Event()
+        self._clocks = 0  # /clock messages taken
+        self._commands = 0  # command messages published
+        self._health = Diagnostics(self, "commands")  # /diagnostics at 1 Hz (steady clock)
+        self._health_before: ControllerSample | None = None
+        self.create_timer(DIAGNOSTICS_PERIOD, self._report_health,
+                          clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"2-3 shift controller: ramp trigger {trigger}, commands at {self._rate:g} Hz, "
             f"options {options}")
@@ -185,6 +197,7 @@ class ShiftControllerNode(Node):
     def _tick(self) -> None:
         for raw in _take_all(self._sub_clock):
             self._stamp.sec, self._stamp.nanosec = clock_time(raw)
+            self._clocks += 1
         if self._sub_friction is not None:
             for raw in _take_all(self._sub_friction):
                 self._observe(raw)
@@ -203,10 +216,12 @@ class ShiftControllerNode(Node):
             m.header.stamp = stamp
             m.pressure = value
             self._pub_p.publish(m)
+            self._commands += 1
         if cmd.turbine_torque is not None:
             self._msg_t.header.stamp = stamp
             self._msg_t.torque = cmd.turbine_torque
             self._pub_t.publish(self._msg_t)
+            self._commands += 1
 
     def _observe(self, raw: bytes) -> None:
         try:
@@ -226,6 +241,16 @@ class ShiftControllerNode(Node):
 
     def poll_events(self) -> None:
         self._events.poll()
+
+    def _report_health(self) -> None:
+        stamp = self._stamp
+        now = ControllerSample(
+            clocks=self._clocks, commands=self._commands,
+            sim_time=stamp.sec + stamp.nanosec * 1e-9 if self._clocks else math.nan,
+            qos_incompatible=self._qos_log.incompatible)
+        report = controller_health(now, self._health_before)
+        self._health_before = now
+        self._health.publish(report, self.get_clock().now().to_msg())  # sim time
 
     def stop(self) -> None:
         self._stop.set()

@@ -8,10 +8,17 @@ integrated as ``physics_dt`` steps, paced at ``real_time_factor``; 0 = as fast a
 Topics (names relative to the node namespace; defaults under ``/clutch_rig``):
 
 * ``state`` (clutch_msgs/PowertrainState, sensor-data QoS) every loop period;
+* ``joint_states`` (sensor_msgs/JointState, sensor-data QoS) every loop period, right after
+  ``state`` and with its stamp: one joint per coordinate (``name`` = the coordinate names of
+  ``state``), ``position`` = its ``angle`` [rad], ``velocity`` = its ``angular_velocity``
+  [rad/s], ``effort`` empty (the model has no per-coordinate effort; shaft torques are in
+  ``state``);
 * ``friction`` (clutch_msgs/FrictionElementStates, sensor-data QoS) every loop period;
 * ``events`` (clutch_msgs/StickSlipEvent, reliable, transient local) on every transition;
 * ``diagnostics`` (clutch_msgs/RigDiagnostics, reliable, transient local) at
   ``diagnostics_rate``;
+* ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable) at 1 Hz (steady clock): OK, WARN
+  or ERROR from :func:`clutch_rig.rig.health.sim_health`;
 * ``/clock`` (rosgraph_msgs/Clock) with the simulation time, every loop period;
 * subscribed: ``cmd/apply_pressure`` (clutch_msgs/ApplyPressureCommand, reliable) and
   ``cmd/turbine_torque`` (clutch_msgs/TurbineTorqueCommand, reliable).
@@ -59,6 +66,8 @@ from clutch_msgs.msg import (
     StickSlipEvent,
     TurbineTorqueCommand,
 )
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -66,6 +75,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.subscription import MessageInfo
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from ..engine import SimState, Simulator, SolverOptions
@@ -73,33 +83,37 @@ from ..errors import ClutchRigError, ConfigError
 from ..result import TransitionEvent
 from ..rig.commands import CommandGate, CommandLimits, Rejection, Verdict, shorten
 from ..rig.control import Claim, ControlArbiter, Source
+from ..rig.health import SimSample, sim_health
 from ..rig.ingress import IngressBudget
 from ..rig.model import build_rig_model
 from ..rig.realtime import DeadlineClock, StepStats, WakeupLatency
 from ..rig.runtime import RigRuntime, RuntimeOptions, TimeoutBehaviour
 from ..state import ClutchState, EventKind
+from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
 from .intake import CommandIntake, bound_sample_memory
 from .params import (
+    DEFAULT_NAMESPACE,
     Param,
     at_least,
     check_files_address_node,
     check_parameter_files,
     finite,
     held_stderr,
+    namespace_from_args,
     one_of,
     positive,
     rcl_error_line,
     read_parameters,
 )
 from .qos import COMMANDS, LATCHED, RELIABLE
-from .qos_events import PolledEvents, QosEventLog
+from .qos_events import PolledEvents, QosEventLog, TakenElsewhere
 
 __all__ = ["SIM_PARAMS", "SimConflictError", "SimNode", "main"]
 
-PROG = "sim"
+PROG = NODE = "sim"
 EXIT_FAILED, EXIT_CONFIG, EXIT_DIVERGED, EXIT_CONFLICT = 1, 2, 3, 4
-#: the command topics under the default namespace (their readers' memory is bounded)
-COMMAND_TOPICS = ("/clutch_rig/cmd/apply_pressure", "/clutch_rig/cmd/turbine_torque")
+#: the command topics, relative to the node's namespace (their readers' memory is bounded)
+COMMAND_TOPICS = ("cmd/apply_pressure", "cmd/turbine_torque")
 
 _STATE_CODE = {
     ClutchState.STUCK: FrictionElementState.STUCK,
@@ -169,7 +183,7 @@ def _time_msg(t: float) -> TimeMsg:
 
 class SimNode(Node):
     def __init__(self, argv: list[str] | None = None) -> None:
-        super().__init__("clutch_rig_sim", namespace="/clutch_rig",
+        super().__init__(NODE, namespace=DEFAULT_NAMESPACE,
                          automatically_declare_parameters_from_overrides=True)
         created = time.monotonic()  # discovery runs from here on, while the model is built
         check_files_address_node(sys.argv if argv is None else argv,
@@ -239,6 +253,9 @@ class SimNode(Node):
         q = self._qos_log
         self._pub_state = self.create_publisher(PowertrainState, "state", qos_profile_sensor_data,
                                                 event_callbacks=q.publisher("state"))
+        self._pub_joints = self.create_publisher(JointState, "joint_states",
+                                                 qos_profile_sensor_data,
+                                                 event_callbacks=q.publisher("joint_states"))
         self._pub_friction = self.create_publisher(
             FrictionElementStates, "friction", qos_profile_sensor_data,
             event_callbacks=q.publisher("friction"))
@@ -250,23 +267,24 @@ class SimNode(Node):
         self._pub_clock = self.create_publisher(Clock, "/clock", RELIABLE,
                                                 event_callbacks=q.publisher("/clock"))
         self._msg_clock = Clock()
-        # Command subscriptions live on an intake node that no executor spins: the intake thread
-        # takes them (a rclpy executor manages about 1 kHz of callbacks here, too slow for a
-        # 10 kHz command flood; a direct take costs ~2 us). Their QoS event handlers are spun
-        # with this node.
-        self._intake_node = rclpy.create_node("clutch_rig_sim_commands", namespace="/clutch_rig",
-                                              context=self.context)
+        self._health = Diagnostics(self, "physics loop")  # /diagnostics, at 1 Hz
+        self._health_before: SimSample | None = None
+        self._health_lock = threading.Lock()
+        # The command subscriptions are the sim node's own (introspection lists them here), in a
+        # callback group no executor runs: the intake thread takes them (a rclpy executor manages
+        # about 1 kHz of callbacks here, too slow for a 10 kHz command flood; a direct take costs
+        # ~2 us). Their QoS events are polled by the main thread: an executor waiting on them
+        # would be woken by every command (docs/realtime.md)
+        taken = TakenElsewhere()
         self._command_subs = [
-            self._intake_node.create_subscription(
+            self.create_subscription(
                 ApplyPressureCommand, "cmd/apply_pressure", self._on_pressure, COMMANDS,
-                event_callbacks=q.subscription("cmd/apply_pressure")),
-            self._intake_node.create_subscription(
+                callback_group=taken, event_callbacks=q.subscription("cmd/apply_pressure")),
+            self.create_subscription(
                 TurbineTorqueCommand, "cmd/turbine_torque", self._on_torque, COMMANDS,
-                event_callbacks=q.subscription("cmd/turbine_torque")),
+                callback_group=taken, event_callbacks=q.subscription("cmd/turbine_torque")),
         ]
-        # their QoS events are polled by the main thread: an executor waiting on them would be
-        # woken by every command (docs/realtime.md)
-        self._events = PolledEvents(self.context, "clutch_rig_sim_events")
+        self._events = PolledEvents(self.context)
         for sub in self._command_subs:
             self._events.adopt(sub)
         self._periods = 0  # loop periods so far: the ingress budget's clock
@@ -276,10 +294,17 @@ class SimNode(Node):
         self.create_service(Trigger, "~/start_shift", self._on_start)
         self.create_service(Trigger, "~/release_control", self._on_release)
         self.create_timer(0.5, self._watch_for_another_sim)
+        self.create_timer(DIAGNOSTICS_PERIOD, self._report_health,
+                          clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
         self._msg_state = PowertrainState()
         self._msg_state.coordinate_names = list(sim.state.coordinate_names)
         self._msg_state.shaft_names = list(sim.state.shaft_names)
+        # joint states: one joint per coordinate; effort left empty (allowed by JointState: the
+        # net torque on a coordinate is not a quantity of the model's state; shaft torques are
+        # in PowertrainState)
+        self._msg_joints = JointState()
+        self._msg_joints.name = list(sim.state.coordinate_names)
         self._msg_friction = FrictionElementStates()
         self._msg_friction.elements = [FrictionElementState(name=e.name)
                                        for e in sim.state.elements]
@@ -345,14 +370,14 @@ class SimNode(Node):
 
     # -- control ownership ----------------------------------------------------------------------
     def _owner_present(self, channel: str, gid: Source) -> bool:
-        infos = self._intake_node.get_publishers_info_by_topic(self._topics[channel])
+        infos = self.get_publishers_info_by_topic(self._topics[channel])
         if gid is None:
             return bool(infos)
         return any(bytes(i.endpoint_gid) == gid for i in infos)
 
     def _node_of(self, channel: str, gid: Source) -> str | None:
         """The node of a publisher, once discovery knows it (the endpoint is often known first)."""
-        for i in self._intake_node.get_publishers_info_by_topic(self._topics[channel]):
+        for i in self.get_publishers_info_by_topic(self._topics[channel]):
             if gid is not None and bytes(i.endpoint_gid) == gid and "_UNKNOWN_" not in (
                     i.node_name + i.node_namespace):
                 return f"{i.node_namespace.rstrip('/')}/{i.node_name}"
@@ -527,10 +552,12 @@ class SimNode(Node):
 
     def _request_exit(self, code: int) -> None:
         self._exit_code = code
+        self._report_health()  # the last /diagnostics: "finished" (OK) or "diverged: ..." (ERROR)
         # the last events and diagnostics (status "finished" / "diverged: ...") are reliable:
         # let the subscribers acknowledge them before the process, and its writers, go away
         for pub in (self._pub_events, self._pub_diag):
             pub.wait_for_all_acked(Duration(seconds=1.0))
+        self._health.wait_for_all_acked(1.0)
         ctx = self.context
         if ctx.ok():
             ctx.try_shutdown()
@@ -560,6 +587,11 @@ class SimNode(Node):
         m.angular_acceleration = state.alpha.tolist()
         m.shaft_torque = state.shaft_torque.tolist()
         self._pub_state.publish(m)
+        js = self._msg_joints  # the same arrays (array.array, assigned without a copy)
+        js.header.stamp = stamp
+        js.position = m.angle
+        js.velocity = m.angular_velocity
+        self._pub_joints.publish(js)
 
         fm = self._msg_friction
         fm.header.stamp = stamp
@@ -615,6 +647,22 @@ class SimNode(Node):
         d.commands_waiting_peak = self._intake.peak
         self._pub_diag.publish(d)
 
+    def _report_health(self) -> None:
+        """/diagnostics: the level and key/values from :func:`clutch_rig.rig.health.sim_health`
+        over the counters of the last report period."""
+        if not self.context.ok():
+            return
+        _p50, p99 = self._stats.percentiles()
+        now = SimSample(
+            status=self._status, sim_time=self._last_t, periods=self._stats.steps,
+            late=self._stats.misses, step_p99=p99, accepted=self._gate.accepted,
+            rejected=self._gate.rejected, dropped=self._budget.dropped,
+            timed_out=self._runtime.timed_out, qos_incompatible=self._qos_log.incompatible)
+        with self._health_lock:
+            report = sim_health(now, self._health_before)
+            self._health_before = now
+        self._health.publish(report, _time_msg(self._last_t))
+
     def stop(self) -> None:
         self._stop.set()
         self._intake.stop()
@@ -636,7 +684,9 @@ def run(args: list[str] | None = None) -> int:
         check_parameter_files(argv)
     except ConfigError as exc:
         return _error(str(exc), EXIT_CONFIG)
-    cleanup = bound_sample_memory(COMMAND_TOPICS)  # the middleware reads it until it runs
+    ns = namespace_from_args(argv, NODE).rstrip("/")
+    # the middleware reads it until the process ends
+    cleanup = bound_sample_memory([f"{ns}/{t}" for t in COMMAND_TOPICS])
     try:
         with held_stderr():
             rclpy.init(args=argv)
