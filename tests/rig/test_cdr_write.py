@@ -58,8 +58,7 @@ STAMPS = (0, 1, NS - 1, NS, -1, -(2**31) * NS, 2**31 * NS - 1, 1_765_000_000_123
 AT13_LIKE = [f"coordinate_{i}" for i in range(13)]
 SHAFTS_22 = [f"shaft_{i:02d}_between_members" for i in range(22)]
 LONG = "element_" + "x" * 300  # longer than any small-string optimisation or 256-byte count
-NAMES = st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"),
-                max_size=40)
+NAMES = st.text(st.characters(codec="utf-8", exclude_characters="\x00"), max_size=40)
 
 
 def _bits(values: Sequence[float]) -> list[int]:
@@ -339,8 +338,9 @@ def test_clock_refuses_stamps_beyond_int32_seconds() -> None:
     for bad in (2**31 * NS, -(2**31) * NS - 1):
         with pytest.raises(InputValidationError, match="int32"):
             ClockEncoder().encode(bad)
+    not_an_int: Any = 1.5
     with pytest.raises(InputValidationError, match="integer"):
-        ClockEncoder().encode(1.5)  # type: ignore[arg-type]
+        ClockEncoder().encode(not_an_int)
 
 
 def test_stamp_ns_rounds_like_the_sim() -> None:

@@ -20,10 +20,15 @@ the UTF-8 bytes and the NUL; a sequence is a uint32 count, then the elements (a 
 float64 is aligned to 8 only when it has elements); nothing follows the last field. The padding
 bytes are zero here; rmw_fastrtps leaves them as whatever its buffer held (readers skip them).
 
-Because every float64 of a message sits at a multiple of 8 after the header, one ``<f8`` view of
-the buffer from byte 4 on reaches all of them: an encoder whose floats are not contiguous (the
-friction elements, each with its name and state in between) writes them all with one indexed
-numpy assignment.
+Every float64 of a message sits at a multiple of 8 after the header, so one ``<f8`` view of the
+buffer from byte 4 on reaches all of them; a float array is a slice of it. A friction element (a
+state code, the padding up to its floats, 7 floats) is one ``pack_into`` with a ``Struct`` made
+for it at build time: with a few elements that is cheaper than any numpy call.
+
+Bad numbers (an array of the wrong length, a code outside uint8, a stamp beyond int32 seconds)
+raise :class:`~clutch_rig.errors.InputValidationError` and bad names (a NUL in a string)
+:class:`~clutch_rig.errors.ConfigError`; every period rewrites every number, so a refused period
+leaves nothing behind in the next one.
 """
 
 from __future__ import annotations
@@ -235,43 +240,33 @@ class FrictionElementStatesEncoder(_Encoder):
         if isinstance(names, str):
             raise ConfigError(f"element names must be a sequence of strings, not {names!r}")
         lay.u32(len(names))
-        states, floats = [], []
+        packers = []
         for i, name in enumerate(names):
             lay.string(name, f"element name [{i}]")
-            states.append(lay.u8())
-            floats.append(lay.f64())
+            at = lay.u8()
+            first = lay.f64()
             for _ in FRICTION_FIELDS[1:]:
                 lay.f64()  # contiguous: no padding between float64s
+            # state, the padding up to the floats, the floats: one pack_into per element
+            packers.append((at, struct.Struct(f"<B{first - at - 1}x{len(FRICTION_FIELDS)}d")))
         self._done(lay)
-        self._state_at = tuple(states)
-        k = len(FRICTION_FIELDS)
-        self._float_at = ((np.array(floats, dtype=np.intp)[:, None] - _HEAD) // 8
-                          + np.arange(k, dtype=np.intp)[None, :])
-        self._shape = (len(names), k)
+        self._packers = tuple(packers)
 
     def encode(self, stamp: int, sim_time: float, states: Sequence[int],
                values: Sequence[Sequence[float]] | NDArray[np.floating]) -> bytes:
         """The serialized message: header stamp ``stamp`` [ns]; per element (in the order of the
         names) its state code (``STUCK`` / ``SLIPPING`` / ``OPEN``) and a row of the
-        :data:`FRICTION_FIELDS` values, ``values`` of shape (elements, 7)."""
-        try:
-            v = np.asarray(values, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise InputValidationError(f"friction values are not float64 ({exc})") from exc
-        if v.shape != self._shape and not (v.size == 0 == self._shape[0]):  # [] for no element
-            raise InputValidationError(f"friction values of shape {v.shape}, the message was "
-                                       f"laid out for {self._shape}")
-        if len(states) != len(self._state_at):
-            raise InputValidationError(f"{len(states)} element states, the message was laid "
-                                       f"out for {len(self._state_at)}")
+        :data:`FRICTION_FIELDS` values (``values``: one row per element, e.g. a list of 7-tuples
+        or an array of shape (elements, 7))."""
         buf = self._buf
         try:
-            for off, code in zip(self._state_at, states, strict=True):
-                buf[off] = code  # a bytearray item takes only 0..255
-        except (TypeError, ValueError) as exc:
-            raise InputValidationError(f"element states {states!r} are not uint8 codes") from exc
-        if v.size:
-            self._f64[self._float_at] = v
+            for (at, packer), code, row in zip(self._packers, states, values, strict=True):
+                packer.pack_into(buf, at, code, *row)
+        except (struct.error, TypeError, ValueError) as exc:
+            raise InputValidationError(
+                f"element states / values do not fit the {len(self._packers)} elements the "
+                f"message was laid out for (a uint8 code and {len(FRICTION_FIELDS)} float64 "
+                f"each): {exc}") from exc
         _TIME.pack_into(buf, self._stamp, *_split(stamp))
         _F64.pack_into(buf, self._sim_time, sim_time)
         return bytes(buf)
