@@ -14,9 +14,9 @@ it) advanced ``--t`` simulated seconds into the 2-3 shift. Per loop period both 
   ``ClockEncoder`` / ``PowertrainStateEncoder`` / ``FrictionElementStatesEncoder.encode``.
 
 With ``--publish`` the serialization step is instead a real rclpy publish (``publish(msg)``
-against ``publish(bytes)``) on publishers with the sim's QoS, on a random ROS domain with
-localhost discovery and no subscriber: what the sim's loop pays for publishing apart from what
-its readers cost the middleware.
+against ``publish(bytes)``) on publishers with the sim's QoS (on ``/cdr_bench/...`` topics, a
+free ROS domain, localhost discovery) and no subscriber: what the sim's loop pays for publishing
+apart from what its readers cost the middleware.
 
 Printed: microseconds per period (median of ``--repeat`` runs of ``--periods`` periods, min / max
 beside it; the two ways alternate run by run), per message and in all, and the ratio
@@ -34,6 +34,7 @@ import json
 import math
 import os
 import random
+import socket
 import statistics
 import sys
 import time
@@ -189,8 +190,23 @@ def _model_state(t: float) -> tuple[SimState, list[float], Callable[[SimState], 
     return sim.state, [e.area for e in model.network.frictions], model.phase
 
 
-def _publishers() -> tuple[Any, tuple[Sink, Sink, Sink], tuple[Sink, Sink, Sink]]:
-    os.environ["ROS_DOMAIN_ID"] = str(random.randint(120, 200))
+def _free_domain() -> int:
+    """A ROS_DOMAIN_ID no participant on this host uses: Fast DDS's first participant of a
+    domain binds UDP 7410 + 250 * domain (as tests/ros/conftest.py free_domain_id checks)."""
+    for _ in range(200):
+        domain = random.randint(1, 232)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("0.0.0.0", 7410 + 250 * domain))
+            except OSError:
+                continue
+        return domain
+    raise SystemExit("cdr_bench: no free ROS domain id")
+
+
+def _publishers() -> tuple[Any, tuple[Sink, Sink, Sink]]:
+    """Publishers with the sim's QoS, on topics of the bench's own (no /clock of a rig)."""
+    os.environ["ROS_DOMAIN_ID"] = str(_free_domain())
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
@@ -198,12 +214,11 @@ def _publishers() -> tuple[Any, tuple[Sink, Sink, Sink], tuple[Sink, Sink, Sink]
     from clutch_rig.nodes.qos import RELIABLE
 
     rclpy.init()
-    node = rclpy.create_node("cdr_bench")
-    pubs = (node.create_publisher(Clock, "/clock", RELIABLE),
+    node = rclpy.create_node("cdr_bench", namespace="/cdr_bench")
+    pubs = (node.create_publisher(Clock, "clock", RELIABLE),
             node.create_publisher(PowertrainState, "state", qos_profile_sensor_data),
             node.create_publisher(FrictionElementStates, "friction", qos_profile_sensor_data))
-    sinks = (pubs[0].publish, pubs[1].publish, pubs[2].publish)
-    return node, sinks, sinks
+    return node, (pubs[0].publish, pubs[1].publish, pubs[2].publish)
 
 
 def _check_same_messages(state: SimState, areas: list[float],
@@ -235,7 +250,8 @@ def main() -> int:
     _check_same_messages(state, areas, phase)
     node = None
     if a.publish:
-        node, msg_sinks, raw_sinks = _publishers()
+        node, msg_sinks = _publishers()
+        raw_sinks = msg_sinks
     else:
         msg_sinks = (serialize_message,) * 3
         raw_sinks = (bytes,) * 3  # the encoders' bytes as they are

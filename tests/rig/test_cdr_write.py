@@ -12,12 +12,16 @@ float64 sequence that is never written: with an empty float array its output is 
 unwritten tail. So: rclpy's bytes, padding zeroed, start with the encoder's bytes; they are as
 long when no float64 sequence is empty; rclpy reads the encoder's bytes back to the same values;
 and one byte fewer is not a message any more (the encoder's bytes end where the message ends).
+Over DDS (two participants of this process): ``publish(bytes)`` sends the encoder's bytes as they
+are, and a typed publish of the equal message puts exactly the encoder's bytes (padding aside)
+on the wire, with no size-estimate tail.
 """
 
 from __future__ import annotations
 
 import math
 import struct
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -71,16 +75,23 @@ def _time(ns: int) -> Time:
     return Time(sec=sec, nanosec=nsec)
 
 
-def _assert_wire(ours: bytes, enc: Any, msg: Any, empty_float_seq: bool) -> None:
-    """``ours`` is rclpy's serialization of ``msg`` (see the module docstring)."""
-    theirs = bytearray(serialize_message(msg))
+def _padding_zeroed(theirs: bytes, ours: bytes, enc: Any) -> bytearray:
+    """``theirs`` with zeros at the padding runs the encoder declares, once each run is checked
+    to be one (an alignment gap, zero in ``ours``)."""
+    out = bytearray(theirs)
     assert isinstance(ours, bytes) and len(ours) == enc.size
-    assert ours[:4] == ENCAPSULATION == theirs[:4]
+    assert ours[:4] == ENCAPSULATION == out[:4]
     for off, n in enc.padding:
         assert 0 < n < 8 and (off + n - 4) % 4 == 0, (off, n)
         assert ours[off:off + n] == bytes(n)
-        if off + n <= len(theirs):
-            theirs[off:off + n] = bytes(n)
+        if off + n <= len(out):
+            out[off:off + n] = bytes(n)
+    return out
+
+
+def _assert_wire(ours: bytes, enc: Any, msg: Any, empty_float_seq: bool) -> None:
+    """``ours`` is rclpy's serialization of ``msg`` (see the module docstring)."""
+    theirs = _padding_zeroed(serialize_message(msg), ours, enc)
     if empty_float_seq:
         assert len(theirs) >= len(ours)
     else:
@@ -109,8 +120,8 @@ def _state_msg(stamp: int, t: float, phase: int, coords: list[str], shafts: list
     return m
 
 
-def _check_state(raw: bytes, want: PowertrainState) -> None:
-    got = deserialize_message(raw, PowertrainState)
+def _check_state(raw: bytes | PowertrainState, want: PowertrainState) -> None:
+    got = raw if isinstance(raw, PowertrainState) else deserialize_message(raw, PowertrainState)
     assert (got.header.stamp.sec, got.header.stamp.nanosec, got.header.frame_id) == (
         want.header.stamp.sec, want.header.stamp.nanosec, want.header.frame_id)
     assert _bits([got.sim_time]) == _bits([want.sim_time]) and got.phase == want.phase
@@ -349,3 +360,82 @@ def test_stamp_ns_rounds_like_the_sim() -> None:
     assert stamp_ns(2.0005) == 2_000_500_000
     assert stamp_ns(1e-10) == 0 and stamp_ns(6e-10) == 1
     assert struct.unpack("<iI", ClockEncoder().encode(stamp_ns(3.25))[4:]) == (3, 250_000_000)
+
+
+# -- over DDS -----------------------------------------------------------------------------------
+
+@pytest.fixture
+def two_participants(monkeypatch: pytest.MonkeyPatch) -> Any:
+    """Two rclpy contexts (two Fast DDS participants) of this process on a free localhost-only
+    domain."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from tests.ros.conftest import free_domain_id
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    domain = free_domain_id()
+    contexts = []
+    try:
+        for _ in range(2):
+            c = rclpy.Context()
+            rclpy.init(context=c, domain_id=domain,
+                       signal_handler_options=SignalHandlerOptions.NO)
+            contexts.append(c)
+        yield contexts
+    finally:
+        for c in contexts:
+            c.try_shutdown()
+
+
+def test_published_bytes_are_the_message_on_the_wire(two_participants: Any) -> None:
+    """``Publisher.publish(bytes)`` sends the encoder's bytes unchanged and a typed subscriber
+    reads the values; a typed publish of the equal message puts the same bytes on the wire
+    (padding aside), exactly as long: the wire has no size-estimate tail, empty arrays too."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL,
+                     durability=DurabilityPolicy.VOLATILE)
+    pub_ctx, sub_ctx = two_participants
+    pub_node = rclpy.create_node("cdr_write_pub", context=pub_ctx)
+    sub_node = rclpy.create_node("cdr_write_sub", context=sub_ctx)
+    typed: list[PowertrainState] = []
+    raw: list[bytes] = []
+    sub_node.create_subscription(PowertrainState, "cdr_write_test", typed.append, qos)
+    sub_node.create_subscription(PowertrainState, "cdr_write_test", raw.append, qos, raw=True)
+    pub = pub_node.create_publisher(PowertrainState, "cdr_write_test", qos)
+    executor = SingleThreadedExecutor(context=sub_ctx)
+    executor.add_node(sub_node)
+
+    def spin_until(cond: Any, what: str) -> None:
+        deadline = time.monotonic() + 60.0  # discovery and delivery on a loaded machine
+        while not cond():
+            assert time.monotonic() < deadline, f"timed out waiting for {what}"
+            executor.spin_once(timeout_sec=0.05)
+
+    spin_until(lambda: pub.get_subscription_count() == 2, "both subscriptions to match")
+    rng = np.random.default_rng(7)
+    cases = [([], []), (AT13_LIKE, []), (AT13_LIKE, SHAFTS_22), ([LONG, "é"], ["s"])]
+    sent = []
+    for k, (coords, shafts) in enumerate(cases):
+        enc = PowertrainStateEncoder(coords, shafts)
+        arrays = [_values(rng, len(coords), k + i) for i in range(3)]
+        arrays.append(_values(rng, len(shafts), k))
+        stamp, t, phase = STAMPS[k + 1], float(rng.normal()), k
+        ours = enc.encode(stamp, t, phase, *arrays)
+        msg = _state_msg(stamp, t, phase, coords, shafts, arrays, "")
+        pub.publish(ours)
+        pub.publish(msg)
+        sent.append((enc, ours, msg))
+    spin_until(lambda: len(raw) == len(typed) == 2 * len(cases), "every message")
+    for k, (enc, ours, msg) in enumerate(sent):
+        assert raw[2 * k] == ours
+        _check_state(typed[2 * k], msg)
+        _check_state(typed[2 * k + 1], msg)
+        assert bytes(_padding_zeroed(raw[2 * k + 1], ours, enc)) == ours
+    executor.shutdown()
+    pub_node.destroy_node()
+    sub_node.destroy_node()
