@@ -442,9 +442,12 @@ class Simulator:
             progress(self.t)
         return self._events[n_before:]
 
-    def result(self) -> SimulationResult:
-        """The recorded run so far as a :class:`SimulationResult`."""
-        return _build_result(self)
+    def result(self, energy: bool = True) -> SimulationResult:
+        """The recorded run so far as a :class:`SimulationResult`.
+
+        ``energy=False`` skips the energy bookkeeping (about half of the assembly cost of a
+        long run); every energy term is then NaN. The other arrays are the same, bit for bit."""
+        return _build_result(self, energy)
 
     # ------------------------------------------------------------------ stepping -------------
     def _kargs(self) -> tuple[np.ndarray, ...]:
@@ -948,7 +951,15 @@ def _gauss4() -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (x + 1.0), 0.5 * wts
 
 
-def _build_result(sim: Simulator) -> SimulationResult:
+def _mode_groups(modes: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(mode row, sample mask) of every distinct lock configuration in ``modes`` (codes < 4):
+    the rows are keyed by one integer each, so the grouping is a 1-D sort."""
+    code = modes.astype(np.int64) @ (4 ** np.arange(modes.shape[1], dtype=np.int64))
+    keys, first, inverse = np.unique(code, return_index=True, return_inverse=True)
+    return [(modes[first[i]], inverse == i) for i in range(len(keys))]
+
+
+def _build_result(sim: Simulator, with_energy: bool = True) -> SimulationResult:
     asm = sim.asm
     net = sim.network
     n, m, ne = asm.n, asm.m, sim._ne
@@ -965,10 +976,7 @@ def _build_result(sim: Simulator) -> SimulationResult:
     tint = rows[:, o + 3 * ne:o + 4 * ne].copy()
     # exact accelerations per sample, in the sample's lock configuration (vectorised)
     A = np.empty((len(t), n))
-    keys, inverse = np.unique(modes, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    for i, key in enumerate(keys):
-        sel = inverse == i
+    for key, sel in _mode_groups(modes):
         cfg = asm.configuration(frozenset(nm for nm, md in zip(sim._names, key, strict=True)
                                           if md == STUCK))
         A[sel] = X[sel] @ cfg.acc_x.T + U[sel] @ cfg.acc_u.T
@@ -994,6 +1002,26 @@ def _build_result(sim: Simulator) -> SimulationResult:
         torque[:, j] = np.where(modes[:, j] == STUCK, tint[:, j],
                                 np.where(modes[:, j] == SLIPPING, U[:, ns + j], 0.0))
     src = U[:, :ns].copy()
+    energy = _energy_terms(sim, t, q, w, A, U, UM, modes) if with_energy else \
+        EnergyTerms(*(np.full(len(t), np.nan) for _ in range(6)))
+    return SimulationResult(
+        network_name=net.name, coordinate_names=asm.names,
+        shaft_names=tuple(s.name for s in net.shafts),
+        element_names=tuple(e.name for e in net.frictions),
+        source_names=tuple(s.name for s in net.sources), t=t, q=q, omega=w, alpha=A,
+        shaft_torque=shaft, source_torque=src, element_state=modes, slip=slip,
+        element_torque=torque, tst=tst, tint=tint, normal_force=F, mu=mu, energy=energy,
+        events=tuple(sim._events),
+        meta={"dt": sim.options.dt, "event_tol": sim.options.event_tol,
+              "tint_method": sim.options.tint_method})
+
+
+def _energy_terms(sim: Simulator, t: np.ndarray, q: np.ndarray, w: np.ndarray, A: np.ndarray,
+                  U: np.ndarray, UM: np.ndarray, modes: np.ndarray) -> EnergyTerms:
+    asm = sim.asm
+    net = sim.network
+    idx = net.index
+    ns = asm.n_sources
     # ---- energy: exact-in-time bookkeeping of the inputs as held, Hermite speeds ----
     J = asm.J
     # quadratic forms per sample as (X @ A) * X summed (BLAS; a three-operand einsum is ~10x
@@ -1039,17 +1067,7 @@ def _build_result(sim: Simulator) -> SimulationResult:
     # lock projections: kinetic-energy jumps at zero-length sample pairs
     jump = np.where(dt == 0.0, ke[:-1] - ke[1:] + pe[:-1] - pe[1:], 0.0)
     lock = np.concatenate([zero, np.cumsum(jump)])
-    energy = EnergyTerms(ke, pe, input_work, visc, fric, lock)
-    return SimulationResult(
-        network_name=net.name, coordinate_names=asm.names,
-        shaft_names=tuple(s.name for s in net.shafts),
-        element_names=tuple(e.name for e in net.frictions),
-        source_names=tuple(s.name for s in net.sources), t=t, q=q, omega=w, alpha=A,
-        shaft_torque=shaft, source_torque=src, element_state=modes, slip=slip,
-        element_torque=torque, tst=tst, tint=tint, normal_force=F, mu=mu, energy=energy,
-        events=tuple(sim._events),
-        meta={"dt": sim.options.dt, "event_tol": sim.options.event_tol,
-              "tint_method": sim.options.tint_method})
+    return EnergyTerms(ke, pe, input_work, visc, fric, lock)
 
 
 def simulate(network: Network, t_end: float, options: SolverOptions | None = None,

@@ -32,8 +32,9 @@ def _events(result: Any) -> list[dict[str, Any]]:
 
 
 def _run_shift(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
+    from ..engine import Simulator
     from ..metrics import AT13_ROLES, Roles, friction_area, trace_from_result
-    from ..powertrain.shift import ShiftOptions, run_shift
+    from ..powertrain.shift import TURBINE_INPUT, ShiftOptions, build_shift
 
     po = opts.get("pressure_oscillation")
     pb = opts.get("pressure_burst")
@@ -45,8 +46,17 @@ def _run_shift(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
         ramp_at=opts["ramp_at"], turbine_oscillation=opts["turbine_oscillation"],
         t_end=float(opts["t_end"]), dt=float(opts["dt"]), event_tol=float(opts["event_tol"]),
         tint_method=opts["tint"], record=True, overrides=sets)
-    _report, result, sim = run_shift(so)
-    assert result is not None  # record=True
+    # the run of powertrain.shift.run_shift without its report (the metrics replace it) and
+    # without the energy bookkeeping (no metric reads it): the same samples, bit for bit
+    setup = build_shift(so)
+    sim = Simulator(setup.network, setup.solver)
+    if setup.turbine_command is None:
+        sim.advance(setup.t_end)
+    else:
+        for _ in range(round(setup.t_end / setup.solver.dt)):
+            sim.set_override(TURBINE_INPUT, setup.turbine_command(sim.state))
+            sim.advance(setup.solver.dt)
+    result = sim.result(energy=False)
     net = sim.network
     roles = Roles(**{**AT13_ROLES.__dict__,
                      "wheel_radius": float(sets.get("r_w", AT13_ROLES.wheel_radius or 0.31))})
@@ -55,7 +65,7 @@ def _run_shift(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
 
 
 def _run_fourdof(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
-    from ..engine import SolverOptions, simulate
+    from ..engine import Simulator, SolverOptions
     from ..metrics import FOURDOF_ROLES, friction_area, trace_from_result
     from ..studies.fourdof import fig4_network
 
@@ -66,7 +76,9 @@ def _run_fourdof(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any
         net = fig4_network(po["frequency_hz"], po["amplitude_pct"], overrides=sets)
     so = SolverOptions(dt=float(opts["dt"]), event_tol=float(opts["event_tol"]),
                        tint_method=opts["tint"])
-    result = simulate(net, float(opts["t_end"]), so)
+    sim = Simulator(net, so)
+    sim.advance(float(opts["t_end"]))
+    result = sim.result(energy=False)
     area = friction_area(net.friction(FOURDOF_ROLES.oncoming).geometry)
     return result, trace_from_result(result, FOURDOF_ROLES, area)
 
