@@ -76,12 +76,19 @@ def test_late_periods_warn_above_the_limit_of_the_last_period_only() -> None:
     assert sim_health(bad, SIM0, HealthLimits(late_warn=0.2)).level is Level.OK
 
 
-def test_rejected_and_dropped_commands_warn_in_their_period() -> None:
-    r = sim_health(_later(SIM0, rejected=3, dropped=7), SIM0)
-    assert r.level is Level.WARN
-    assert "3 commands rejected" in r.message and "7 commands dropped" in r.message
-    later = _later(SIM0, rejected=3, dropped=7)
+def test_rejected_commands_warn_in_their_period() -> None:
+    r = sim_health(_later(SIM0, rejected=3), SIM0)
+    assert r.level is Level.WARN and "3 commands rejected" in r.message
+    later = _later(SIM0, rejected=3)
     assert sim_health(_later(later), later).level is Level.OK
+
+
+def test_dropped_commands_warn_only_in_a_flood() -> None:
+    # after a stall a few are dropped (the sim keeps the latest value anyway): OK
+    assert sim_health(_later(SIM0, dropped=150), SIM0).level is Level.OK
+    # more dropped than taken: 2000 accepted, 2001 dropped of 4001 arrived
+    r = sim_health(_later(SIM0, dropped=2001), SIM0)
+    assert r.level is Level.WARN and "2001 of 4001 commands dropped" in r.message
 
 
 def test_first_report_and_idle_sim() -> None:
@@ -128,3 +135,5 @@ def test_live_refused_viewer_messages() -> None:
 def test_limits_are_checked() -> None:
     with pytest.raises(ValueError, match="late_warn"):
         HealthLimits(late_warn=1.5)
+    with pytest.raises(ValueError, match="dropped_warn"):
+        HealthLimits(dropped_warn=-0.1)

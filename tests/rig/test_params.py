@@ -1,5 +1,6 @@
 """The nodes' parameter checks without a running node: parameter files found in the arguments,
-node-name matching as rcl does it, value coercion, nearest names (issue 9 item 5)."""
+node-name matching as rcl does it, value coercion, nearest names (issue 9 item 5); descriptors,
+ranges and the namespace from the arguments (issue 13)."""
 
 from __future__ import annotations
 
@@ -9,11 +10,14 @@ import pytest
 
 from clutch_rig.errors import ConfigError
 from clutch_rig.nodes.params import (
+    DEFAULT_NAMESPACE,
     Param,
     _coerce,
     _matches,
     check_files_address_node,
     check_parameter_files,
+    descriptor,
+    namespace_from_args,
     nearest,
     one_of,
     parameter_files,
@@ -90,3 +94,52 @@ def test_nearest_name_and_rcl_error_line() -> None:
                        "at /project/src/parser.c:271, at /project/src/rcl/arguments.c:415\nmore")
     assert rcl_error_line(err) == "failed to initialize rcl: Couldn't parse params file: 'x'. " \
                                   "Error: bad"
+
+
+def test_descriptor_carries_description_range_and_read_only() -> None:
+    d = descriptor(Param("physics_dt", 1e-4, "physics step [s]", positive, (1e-7, 1e-2)))
+    assert d.description == "physics step [s]" and d.read_only
+    assert (d.floating_point_range[0].from_value, d.floating_point_range[0].to_value) == (
+        1e-7, 1e-2)
+    assert not d.integer_range
+    d = descriptor(Param("command_budget", 50, "commands per period", None, (1, 100), live=True))
+    assert not d.read_only
+    assert (d.integer_range[0].from_value, d.integer_range[0].to_value) == (1, 100)
+    assert not descriptor(Param("model", "at13", "which model")).floating_point_range
+    with pytest.raises(TypeError, match="only a number has a range"):
+        Param("model", "at13", "", None, (0, 1))
+
+
+def test_values_outside_the_range_refused_in_one_line() -> None:
+    spec = Param("command_timeout", 0.5, "", None, (0.0, 3600.0), live=True)
+    assert _coerce(spec, 3600) == 3600.0  # bounds included
+    with pytest.raises(ConfigError, match=r"command_timeout must be within \[0, 3600\], got "
+                                          r"3600\.5"):
+        _coerce(spec, 3600.5)
+
+
+def test_every_sim_and_controller_parameter_is_described() -> None:
+    from clutch_rig.nodes.shift_controller import CONTROLLER_PARAMS
+    from clutch_rig.nodes.sim import SIM_PARAMS
+
+    for spec in (*SIM_PARAMS, *CONTROLLER_PARAMS):
+        assert spec.description, spec.name
+        if type(spec.default) in (int, float):
+            assert spec.range is not None, spec.name
+            _coerce(spec, spec.default)  # the default is within its own range and check
+    live = {s.name for s in SIM_PARAMS if s.live}
+    assert {"command_timeout", "timeout_behaviour", "max_pressure", "min_turbine_torque",
+            "max_turbine_torque", "diagnostics_rate"} <= live
+    assert not {"model", "physics_dt", "publish_rate", "real_time_factor"} & live
+
+
+@pytest.mark.parametrize(("argv", "ns"), [
+    (["sim"], DEFAULT_NAMESPACE),
+    (["sim", "--ros-args", "-r", "__ns:=/other"], "/other"),
+    (["sim", "--ros-args", "--remap", "sim:__ns:=/a/b/"], "/a/b"),
+    (["sim", "--ros-args", "-r", "shift_controller:__ns:=/x"], DEFAULT_NAMESPACE),
+    (["sim", "-r", "__ns:=/not_ros_args"], DEFAULT_NAMESPACE),
+    (["sim", "--ros-args", "-r", "__ns:=/"], "/"),
+])
+def test_namespace_from_the_arguments(argv: list[str], ns: str) -> None:
+    assert namespace_from_args(argv, "sim") == ns

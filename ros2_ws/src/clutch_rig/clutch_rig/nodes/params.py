@@ -18,8 +18,14 @@ is YAML, maps node names to ``ros__parameters``) and again once the node's name 
 full name or an rcl wildcard, ``/**`` or ``*``) is an error, not a silently nominal run. An rcl
 error at ``rclpy.init`` is cut to its first line (:func:`rcl_error_line`).
 
-Every parameter is then declared read-only with its value: the nodes read their parameters once
-at start, so a later ``ros2 param set`` is refused rather than silently ignored.
+Every parameter is then declared with its value and a descriptor (:func:`descriptor`: the
+description, the range of a number as a ``FloatingPointRange`` / ``IntegerRange``, and
+``read_only`` unless the spec says ``live``). A read-only parameter is one the node reads once at
+start (the model, the loop rate, ...): rclpy itself refuses a later ``ros2 param set``, rather
+than the node silently ignoring it. A ``live`` one takes effect at run time through
+:func:`on_live_change`: the new values are checked like the start-up ones (type, check, range),
+then by the node (e.g. limits that must stay ordered), and refused with the reason in the
+``SetParametersResult`` when they are not acceptable.
 """
 
 from __future__ import annotations
@@ -36,8 +42,14 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from ..errors import ConfigError
 
@@ -47,10 +59,12 @@ __all__ = [
     "at_least",
     "check_files_address_node",
     "check_parameter_files",
+    "descriptor",
     "finite",
     "held_stderr",
     "namespace_from_args",
     "nearest",
+    "on_live_change",
     "one_of",
     "parameter_files",
     "positive",
@@ -68,12 +82,33 @@ BUILTIN = frozenset({"use_sim_time", "start_type_description_service"})
 
 @dataclass(frozen=True)
 class Param:
-    """One parameter: its type is the default's; ``check`` returns a problem or None."""
+    """One parameter: its type is the default's; ``check`` returns a problem or None; a number
+    may have a ``range`` (inclusive bounds, also in its descriptor); ``live``: it can be changed
+    while the node runs (else read-only)."""
 
     name: str
     default: Value
     description: str = ""
     check: Callable[[Any], str | None] | None = None
+    range: tuple[float, float] | None = None
+    live: bool = False
+
+    def __post_init__(self) -> None:
+        if self.range is not None and type(self.default) not in (int, float):
+            raise TypeError(f"parameter {self.name}: only a number has a range")
+
+
+def descriptor(spec: Param) -> ParameterDescriptor:
+    """The ROS descriptor of ``spec``: description, range, read-only unless live."""
+    d = ParameterDescriptor(description=spec.description, read_only=not spec.live)
+    if spec.range is not None:
+        lo, hi = spec.range
+        if type(spec.default) is float:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo),
+                                                         to_value=float(hi), step=0.0)]
+        else:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    return d
 
 
 # -- checks ----------------------------------------------------------------------------------------
@@ -126,6 +161,11 @@ def _coerce(spec: Param, v: object) -> Value:
         problem = spec.check(v)
         if problem is not None:
             raise ConfigError(f"parameter {spec.name} {problem}, got {_show(v)}")
+    if spec.range is not None:
+        lo, hi = spec.range
+        if not lo <= v <= hi:  # type: ignore[operator]
+            raise ConfigError(f"parameter {spec.name} must be within [{lo:g}, {hi:g}], "
+                              f"got {_show(v)}")
     return v
 
 
@@ -136,8 +176,9 @@ def nearest(name: str, valid: Iterable[str]) -> str:
 
 
 def read_parameters(node: Node, specs: Sequence[Param]) -> dict[str, Any]:
-    """Validate the node's overrides against ``specs``, declare every parameter read-only with
-    its value, return ``{name: value}``. Raises ConfigError (one line) on the first problem."""
+    """Validate the node's overrides against ``specs``, declare every parameter with its value
+    and :func:`descriptor`, return ``{name: value}``. Raises ConfigError (one line) on the first
+    problem."""
     by_name = {s.name: s for s in specs}
     given = node.get_parameters_by_prefix("")
     for name in sorted(given):
@@ -151,10 +192,37 @@ def read_parameters(node: Node, specs: Sequence[Param]) -> dict[str, Any]:
     for spec in specs:
         if spec.name in given:
             node.undeclare_parameter(spec.name)
-        node.declare_parameter(spec.name, values[spec.name],
-                               ParameterDescriptor(description=spec.description, read_only=True),
+        node.declare_parameter(spec.name, values[spec.name], descriptor(spec),
                                ignore_override=True)
     return values
+
+
+def on_live_change(node: Node, specs: Sequence[Param],
+                   apply: Callable[[dict[str, Any]], str | None]) -> None:
+    """Register the node's set-parameters callback (after :func:`read_parameters`): the new
+    values of the ``live`` parameters among ``specs`` are checked as at start (one problem: the
+    change is refused with that reason), then ``apply({name: value})`` checks what only the node
+    can (returns the reason to refuse, or None) and makes them take effect. rclpy has refused a
+    read-only parameter, a wrong type and a value out of range before this runs."""
+    by_name = {s.name: s for s in specs}
+
+    def on_set(params: list[Parameter[Any]]) -> SetParametersResult:
+        changes: dict[str, Any] = {}
+        for p in params:
+            spec = by_name.get(p.name)
+            if spec is None:
+                continue  # rclpy's own (use_sim_time, ...)
+            if not spec.live:
+                return SetParametersResult(
+                    successful=False, reason=f"parameter {p.name} cannot change at run time")
+            try:
+                changes[p.name] = _coerce(spec, p.value)
+            except ConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        problem = apply(changes) if changes else None
+        return SetParametersResult(successful=problem is None, reason=problem or "")
+
+    node.add_on_set_parameters_callback(on_set)
 
 
 # -- parameter files -------------------------------------------------------------------------------

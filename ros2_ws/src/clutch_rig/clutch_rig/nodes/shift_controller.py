@@ -62,6 +62,7 @@ from .params import (
     check_files_address_node,
     check_parameter_files,
     held_stderr,
+    on_live_change,
     one_of,
     positive,
     rcl_error_line,
@@ -90,21 +91,27 @@ def _spec(parse: Callable[[str], tuple[float, ...]], form: str) -> Callable[[str
     return check
 
 
-#: the shift controller's parameters
+#: the shift controller's parameters: the law is built from them at start (read-only), except the
+#: command lead and rate, which take effect at the next command (live)
 CONTROLLER_PARAMS = (
     Param("friction", "positive", "C1 curve (must match the sim's)",
           one_of("positive", "negative")),
     Param("damping", True, "dampers (must match the sim's)"),
     Param("ramp_trigger", "time", "time | slip", one_of("time", "slip")),
-    Param("slip_threshold", 10.0, "C1 slip that triggers the slip ramp [rad/s]", positive),
-    Param("ramp_at", 0.0, "final C1 ramp time [s] (0: the model's 1.28 s)", at_least(0.0)),
+    Param("slip_threshold", 10.0, "C1 slip that triggers the slip ramp [rad/s]", positive,
+          (0.0, 1e4)),
+    Param("ramp_at", 0.0, "final C1 ramp time [s] (0: the model's 1.28 s)", at_least(0.0),
+          (0.0, 1e6)),
     Param("pressure_oscillation", "", "AMP_PCT@HZ or ''",
           _spec(parse_oscillation, "AMP_PCT@HZ")),
     Param("pressure_burst", "", "KPA@HZ:T0:DURATION or ''",
           _spec(parse_burst, "KPA@HZ:T0:DURATION")),
-    Param("turbine_oscillation", 0.0, "turbine torque oscillation [%] (0: none)", at_least(0.0)),
-    Param("lookahead", 1e-3, "command lead over the latest /clock [s]", at_least(0.0)),
-    Param("command_rate", 1000.0, "command publication rate [Hz] (steady-clock timer)", positive),
+    Param("turbine_oscillation", 0.0, "turbine torque oscillation [%] (0: none)", at_least(0.0),
+          (0.0, 100.0)),
+    Param("lookahead", 1e-3, "command lead over the latest /clock [s]", at_least(0.0),
+          (0.0, 10.0), live=True),
+    Param("command_rate", 1000.0, "command publication rate [Hz] (steady-clock timer)", positive,
+          (0.0, 1e5), live=True),
 )
 
 
@@ -179,15 +186,28 @@ class ShiftControllerNode(Node):
         self.get_logger().info(
             f"2-3 shift controller: ramp trigger {trigger}, commands at {self._rate:g} Hz, "
             f"options {options}")
+        on_live_change(self, CONTROLLER_PARAMS, self._apply)
         self._thread = threading.Thread(target=self._loop, name="commands", daemon=True)
         self._thread.start()
 
+    def _apply(self, changes: dict[str, Any]) -> str | None:
+        """Live parameters (checked already): the command thread reads them every period."""
+        self._lookahead = changes.get("lookahead", self._lookahead)
+        self._rate = changes.get("command_rate", self._rate)
+        self.get_logger().info("parameters set: " + ", ".join(
+            f"{k} = {v!r}" for k, v in sorted(changes.items())))
+        return None
+
     # -- the command thread ---------------------------------------------------------------------
     def _loop(self) -> None:
-        clock = DeadlineClock(1.0 / self._rate, skip_missed=True)  # no catch-up bursts
+        rate = self._rate
+        clock = DeadlineClock(1.0 / rate, skip_missed=True)  # no catch-up bursts
         try:
             while not self._stop.is_set() and self.context.ok():
                 self._tick()
+                if self._rate != rate:  # command_rate set: the next period at the new rate
+                    rate = self._rate
+                    clock = DeadlineClock(1.0 / rate, skip_missed=True)
                 clock.wait()
         except Exception as exc:  # the context went down under the thread (shutdown)
             if self.context.ok() and not self._stop.is_set():

@@ -53,7 +53,9 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
@@ -100,6 +102,7 @@ from .params import (
     finite,
     held_stderr,
     namespace_from_args,
+    on_live_change,
     one_of,
     positive,
     rcl_error_line,
@@ -135,36 +138,49 @@ def _model_check(v: str) -> str | None:
     return "must be at13, fourdof or the path of a network YAML file"
 
 
-#: the sim's parameters (params/sim.yaml documents each)
+#: the sim's parameters (params/sim.yaml documents each). Read-only: what the model, the loop or
+#: the middleware is built from at start. Live (``ros2 param set``, :meth:`SimNode._apply`): the
+#: command limits and timeout, the run's end, the diagnostics rate, the loop's spin margin and
+#: the GIL switch interval.
 SIM_PARAMS = (
     Param("model", "at13", "at13 | fourdof | path of a network YAML", _model_check),
-    Param("friction", "positive", "C1 curve of Fig 9", one_of("positive", "negative")),
+    Param("friction", "positive", "C1 curve of Fig 9: positive | negative",
+          one_of("positive", "negative")),
     Param("damping", True, "false: every damper removed"),
-    Param("physics_dt", 1e-4, "physics step [s]", positive),
-    Param("publish_rate", 1000.0, "state publication = loop rate [Hz]", positive),
-    Param("real_time_factor", 1.0, "pacing; 0 = as fast as possible", at_least(0.0)),
-    Param("event_tol", 1e-6, "event location tolerance [s]", positive),
+    Param("physics_dt", 1e-4, "physics step [s]", positive, (1e-7, 1e-2)),
+    Param("publish_rate", 1000.0, "state publication = loop rate [Hz]", positive, (0.1, 1e5)),
+    Param("real_time_factor", 1.0, "pacing; 0 = as fast as possible", at_least(0.0),
+          (0.0, 1000.0)),
+    Param("event_tol", 1e-6, "event location tolerance [s]", positive, (1e-12, 1e-2)),
     Param("command_timeout", 0.5, "wall s without an accepted command before the fallback "
-          "(0: never)", at_least(0.0)),
-    Param("timeout_behaviour", "profile", "profile | release | hold",
-          one_of(*(b.value for b in TimeoutBehaviour))),
-    Param("max_pressure", 2.0e6, "apply pressure limit [Pa]", positive),
-    Param("min_turbine_torque", -1000.0, "turbine torque lower limit [N m]", finite),
-    Param("max_turbine_torque", 1000.0, "turbine torque upper limit [N m]", finite),
-    Param("auto_start", True, "false: wait for ~/start_shift"),
-    Param("duration", 0.0, "sim seconds, then stop advancing (0: forever)", at_least(0.0)),
-    Param("exit_on_finish", False, "exit once duration is reached"),
-    Param("diagnostics_rate", 10.0, "diagnostics publication [Hz]", positive),
-    Param("spin_margin", 0.0, "spin this long before each deadline [s]", at_least(0.0)),
+          "(0: never)", at_least(0.0), (0.0, 3600.0), live=True),
+    Param("timeout_behaviour", "profile", "after a command timeout: profile | release | hold",
+          one_of(*(b.value for b in TimeoutBehaviour)), live=True),
+    Param("max_pressure", 2.0e6, "apply pressure limit [Pa]; commands above are rejected",
+          positive, (0.0, 1e9), live=True),
+    Param("min_turbine_torque", -1000.0, "turbine torque lower limit [N m]", finite,
+          (-1e6, 1e6), live=True),
+    Param("max_turbine_torque", 1000.0, "turbine torque upper limit [N m]", finite,
+          (-1e6, 1e6), live=True),
+    Param("auto_start", True, "false: wait for ~/start_shift (also after each ~/reset)",
+          live=True),
+    Param("duration", 0.0, "sim seconds, then stop advancing (0: forever)", at_least(0.0),
+          (0.0, 1e9), live=True),
+    Param("exit_on_finish", False, "exit once duration is reached", live=True),
+    Param("diagnostics_rate", 10.0, "RigDiagnostics publication [Hz of sim time] (at most "
+          "the loop rate)", positive, (1e-3, 1e5), live=True),
+    Param("spin_margin", 0.0, "spin this long before each deadline [s]", at_least(0.0),
+          (0.0, 1.0), live=True),
     Param("cpu_dma_latency", 0, "PM QoS wake-up latency request [us] (-1: none)",
-          lambda v: None if v >= -1 else "must be >= -1"),
+          lambda v: None if v >= -1 else "must be >= -1", (-1, 10**7)),
     Param("command_budget", 50, "commands admitted per loop period from the publishers in "
           "control, and as many from all others; the rest dropped and counted",
-          lambda v: None if v >= 1 else "must be >= 1"),
+          lambda v: None if v >= 1 else "must be >= 1", (1, 10**7)),
     Param("switch_interval", 1e-4, "the interpreter's GIL switch interval [s] (how long the "
-          "physics thread can wait for another thread's Python work)", positive),
+          "physics thread can wait for another thread's Python work)", positive, (1e-6, 1.0),
+          live=True),
     Param("peer_check_time", 2.0, "wall s from start-up to look for another sim before "
-          "publishing (0: one look)", at_least(0.0)),
+          "publishing (0: one look)", at_least(0.0), (0.0, 3600.0)),
 )
 
 
@@ -234,6 +250,7 @@ class SimNode(Node):
         )
         self._deadline = DeadlineClock(self._period, self._rtf, spin_margin=v["spin_margin"])
         self._has_torque_cmd = model.torque_input is not None
+        self._publish_rate = publish_rate
         self._diag_every = max(1, round(publish_rate / v["diagnostics_rate"]))
         self._stats = StepStats()
         self._running = self._auto_start
@@ -326,10 +343,41 @@ class SimNode(Node):
         # everything built so far (modules, model, matrices: ~10^5 objects) lives as long as the
         # node: keep it out of the cyclic collector, whose full passes over it would stall the
         # physics loop for milliseconds
+        on_live_change(self, SIM_PARAMS, self._apply)
         gc.freeze()
         self._intake.start()
         self._thread = threading.Thread(target=self._loop, name="physics", daemon=True)
         self._thread.start()
+
+    # -- live parameters ------------------------------------------------------------------------
+    def _apply(self, changes: dict[str, Any]) -> str | None:
+        """A ``ros2 param set`` of live parameters (already checked one by one): refuse with the
+        reason, or make them take effect (the loop reads each of them every period)."""
+        limits = self._gate.limits
+        lo = changes.get("min_turbine_torque", limits.min_turbine_torque)
+        hi = changes.get("max_turbine_torque", limits.max_turbine_torque)
+        if lo >= hi:
+            return ("parameter min_turbine_torque must be below max_turbine_torque, got "
+                    f"{lo:g} >= {hi:g}")
+        self._gate.limits = CommandLimits(
+            max_pressure=changes.get("max_pressure", limits.max_pressure),
+            min_turbine_torque=lo, max_turbine_torque=hi)
+        options = self._runtime.options
+        self._runtime.options = replace(
+            options, command_timeout=changes.get("command_timeout", options.command_timeout),
+            timeout_behaviour=TimeoutBehaviour(changes.get("timeout_behaviour",
+                                                           options.timeout_behaviour.value)))
+        self._auto_start = changes.get("auto_start", self._auto_start)
+        self._duration = changes.get("duration", self._duration)
+        self._exit_on_finish = changes.get("exit_on_finish", self._exit_on_finish)
+        if "diagnostics_rate" in changes:
+            self._diag_every = max(1, round(self._publish_rate / changes["diagnostics_rate"]))
+        self._deadline.spin_margin = changes.get("spin_margin", self._deadline.spin_margin)
+        if "switch_interval" in changes:
+            sys.setswitchinterval(changes["switch_interval"])
+        self.get_logger().info("parameters set: " + ", ".join(
+            f"{k} = {v!r}" for k, v in sorted(changes.items())))
+        return None
 
     # -- another sim ----------------------------------------------------------------------------
     def _other_state_publishers(self, own: int) -> list[str]:

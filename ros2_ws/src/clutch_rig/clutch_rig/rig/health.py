@@ -11,8 +11,9 @@ force, a diverged model, a failed write), which stay until they end.
 Levels (the values of ``DiagnosticStatus.OK / WARN / ERROR``):
 
 * sim: ERROR when the model diverged or the physics loop failed; WARN when the command-timeout
-  fallback is in force, commands were rejected or dropped, or more than
-  :attr:`HealthLimits.late_warn` of the loop periods were late, or QoS incompatibilities appeared;
+  fallback is in force, commands were rejected, more than :attr:`HealthLimits.dropped_warn` of
+  them dropped (a flood), more than :attr:`HealthLimits.late_warn` of the loop periods were
+  late, or QoS incompatibilities appeared;
 * shift_controller: WARN when no ``/clock`` arrived (it commands nothing new), QoS
   incompatibilities appeared;
 * record: ERROR on a write failure; WARN while not every rig topic has a publisher, or on QoS
@@ -63,10 +64,16 @@ class HealthLimits:
     #: WARN when more than this fraction of the loop periods (sim) or publications (replay) of
     #: a report period were late
     late_warn: float = 0.05
+    #: WARN when more than this fraction of the commands that arrived in a report period were
+    #: dropped (over the sim's per-period budget): a flood. A few dropped after a stall of the
+    #: sim are normal (it keeps only the latest value per input: 127 of ~5000 in a clean CI run)
+    dropped_warn: float = 0.5
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.late_warn <= 1.0:
-            raise ValueError(f"late_warn must be within [0, 1], got {self.late_warn}")
+        for name in ("late_warn", "dropped_warn"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"{name} must be within [0, 1], got {v}")
 
 
 @dataclass(frozen=True)
@@ -117,6 +124,7 @@ def sim_health(now: SimSample, before: SimSample | None,
     b = before or SimSample("", 0.0, 0, 0, math.nan, 0, 0, 0, False, 0)
     periods, late = now.periods - b.periods, now.late - b.late
     rejected, dropped = now.rejected - b.rejected, now.dropped - b.dropped
+    arrived = now.accepted - b.accepted + rejected + dropped
     late_pct = _pct(late, periods)
     problems: list[tuple[Level, str]] = []
     if now.status.startswith(("diverged", "error")):
@@ -127,8 +135,9 @@ def sim_health(now: SimSample, before: SimSample | None,
         problems.append((Level.WARN, f"{late_pct:.1f} % of the loop periods late"))
     if rejected > 0:
         problems.append((Level.WARN, f"{rejected} commands rejected"))
-    if dropped > 0:
-        problems.append((Level.WARN, f"{dropped} commands dropped (over the budget)"))
+    if arrived > 0 and dropped / arrived > limits.dropped_warn:
+        problems.append((Level.WARN, f"{dropped} of {arrived} commands dropped (over the "
+                                     "per-period budget)"))
     if now.qos_incompatible > b.qos_incompatible:
         problems.append((Level.WARN, "QoS-incompatible endpoints"))
     values = [
