@@ -43,20 +43,45 @@ def bench_spec(shifts: int, t_end: float, dt: float, event_tol: float) -> AtlasS
 
 
 def timed(spec: AtlasSpec, backend: Backend, root: Path, name: str,
-          warm: AtlasSpec | None) -> float:
+          warm: AtlasSpec | None) -> tuple[float, float, float]:
     """Wall time of the sweep on a backend whose workers have first run the ``warm`` sweep
-    (steady state: process start-up and JIT cache loading are not per-point costs)."""
+    (steady state: process start-up and JIT cache loading are not per-point costs), the sum of
+    the points' own wall times (in the workers) and the sweep process's CPU time."""
+    import pyarrow.parquet as pq
+
     if warm is not None:
         run_sweep(warm, root / f"{name}_warm", backend, progress=False)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rep = run_sweep(spec, root / name, backend, progress=False)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    rows = pq.read_table(rep.table).to_pylist()
     if rep.ran != rep.points or rep.failed:
-        import pyarrow.parquet as pq
-
-        errors = {r["error"] for r in pq.read_table(rep.table).to_pylist() if r["error"]}
+        errors = {r["error"] for r in rows if r["error"]}
         raise SystemExit(f"{name}: {rep.ran}/{rep.points} run, {rep.failed} failed: {errors}")
-    return wall
+    return wall, sum(r["wall_time"] for r in rows), cpu
+
+
+def _spin(n: int) -> float:
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i * i
+    return time.perf_counter() - t0
+
+
+def machine_scaling(n: int = 3_000_000) -> float:
+    """What the machine gives two processes right now: the same pure-Python loop twice, on one
+    process and on two (the ceiling of the pool's 1 -> 2 ratio on a shared machine)."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    walls = []
+    for procs in (1, 2):
+        with ctx.Pool(procs) as p:
+            t0 = time.perf_counter()
+            p.map(_spin, [n, n], chunksize=1)
+            walls.append(time.perf_counter() - t0)
+    return walls[0] / walls[1]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"one shift in-process (warm): {row['wall_time']:.3f} s")
     print(f"sweep: {a.shifts} shifts of {a.t_end} s, dt {a.dt:g} s, events to {a.event_tol:g} s, "
           f"recorded + all metrics + one Parquet part each; cores: {os.cpu_count()}")
+    ms0 = machine_scaling()
     with tempfile.TemporaryDirectory(prefix="atlas_bench_") as tmp:
         root = Path(tmp)
         warm = bench_spec(4, 0.05, a.dt, a.event_tol)
@@ -87,16 +113,23 @@ def main(argv: list[str] | None = None) -> int:
             backends["dask2"] = DaskBackend("local", 2, log=lambda s: print(s))
             print(f"Dask LocalCluster start-up (not timed below): {time.perf_counter() - t0:.2f} s")
         best: dict[str, float] = {}
+        workers = {"pool1": 1, "pool2": 2, "dask2": 2}
         try:
             # interleaved repeats, best of each: the machine is shared, its load drifts
             for k in range(a.repeat):
                 for name, b in backends.items():
-                    w = timed(spec, b, root, f"{name}_{k}", warm if k == 0 else None)
+                    w, busy, cpu = timed(spec, b, root, f"{name}_{k}", warm if k == 0 else None)
                     best[name] = min(best.get(name, w), w)
-                    print(f"  repeat {k + 1}: {name} {w:.2f} s")
+                    per, use = 1e3 * busy / a.shifts, 100 * busy / (workers[name] * w)
+                    print(f"  repeat {k + 1}: {name} {w:.2f} s; per point {per:.0f} ms in the "
+                          f"worker, workers busy {use:.0f} %, sweep process CPU "
+                          f"{1e3 * cpu / a.shifts:.1f} ms per point")
         finally:
             for b in backends.values():
                 b.close()
+        ms = machine_scaling()
+        print(f"machine reference now: a pure-Python loop on 2 processes vs 1: {ms:.2f}x "
+              f"(before the sweeps: {ms0:.2f}x; 2.0x on two idle cores)")
         w1, w2 = best["pool1"], best["pool2"]
         r1, r2 = 60.0 * a.shifts / w1, 60.0 * a.shifts / w2
         print(f"pool, 1 worker : {w1:7.2f} s  {r1:8.1f} shifts/min  (best of {a.repeat})")

@@ -39,6 +39,29 @@ def _init_worker() -> None:
         os.environ.setdefault(v, "1")
 
 
+def _start_forkserver(ctx: Any) -> None:
+    """Start the pool's fork server with single-threaded BLAS in its environment.
+
+    The server imports numpy (and warms the kernel) before it forks the workers, so the thread
+    count must be in the environment the server starts with: set in a worker's initializer it
+    comes too late (OpenBLAS has started its threads: two workers on two cores would run four
+    BLAS threads, spinning against each other).  The caller's own environment is restored."""
+    saved = {v: os.environ.get(v) for v in _THREAD_VARS}
+    try:
+        for v in _THREAD_VARS:
+            os.environ.setdefault(v, "1")
+        ctx.set_forkserver_preload(["clutch_rig.atlas.warm"])
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
+    finally:
+        for v, old in saved.items():
+            if old is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = old
+
+
 class Backend:
     """``run(points)`` yields ``(point, row)`` as points finish; ``close()`` (or ``with``)
     releases the workers."""
@@ -73,7 +96,7 @@ class PoolBackend(Backend):
     def _pool(self) -> ProcessPoolExecutor:
         if self._executor is None:
             ctx = multiprocessing.get_context("forkserver")
-            ctx.set_forkserver_preload(["clutch_rig.atlas.warm"])
+            _start_forkserver(ctx)
             self._executor = ProcessPoolExecutor(self.workers, mp_context=ctx,
                                                  initializer=_init_worker)
         return self._executor

@@ -1,0 +1,49 @@
+"""The pool's workers run single-threaded BLAS even when the caller's environment does not ask for
+it (the fork server imports numpy before forking the workers, so the thread count has to be in
+the environment the server starts with), and the caller's environment is left as it was."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+_PROBE = textwrap.dedent("""
+    import json, os
+    import numpy as np
+    from clutch_rig.atlas.backends import PoolBackend, _THREAD_VARS
+
+    def probe():
+        # the environment this process was started with (the fork server's: fork keeps it),
+        # and its threads after a product big enough for a threaded BLAS to split
+        with open("/proc/self/environ", "rb") as f:
+            env = dict(e.split(b"=", 1) for e in f.read().split(b"\\0") if b"=" in e)
+        a = np.ones((4000, 64))
+        for _ in range(3):
+            a.T @ a
+        return ({v: (env.get(v.encode()) or b"").decode() for v in _THREAD_VARS},
+                len(os.listdir("/proc/self/task")))
+
+    if __name__ == "__main__":
+        with PoolBackend(1) as b:
+            started_with, threads = b._pool().submit(probe).result(timeout=300)
+        print(json.dumps({"worker_env": started_with, "worker_threads": threads,
+                          "caller_env": {v: os.environ.get(v) for v in _THREAD_VARS}}))
+""")
+
+
+def test_pool_workers_start_with_single_threaded_blas(tmp_path) -> None:
+    script = tmp_path / "probe.py"
+    script.write_text(_PROBE)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    out = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True,
+                         timeout=600, check=True)
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["worker_env"] == {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                                 "MKL_NUM_THREADS": "1"}
+    assert got["worker_threads"] == 1
+    assert got["caller_env"] == {"OMP_NUM_THREADS": None, "OPENBLAS_NUM_THREADS": None,
+                                 "MKL_NUM_THREADS": None}
