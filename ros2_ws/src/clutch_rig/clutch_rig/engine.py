@@ -426,6 +426,11 @@ class Simulator:
         t_stop = t_target - eps
         # steps end on the grid t = i * dt (anchored at t = 0): after an event inside a step the
         # remainder to the next grid point is a partial step, so samples stay aligned
+        if self.options.record:
+            # room for the grid steps ahead at once (capped; events and beyond grow the buffer)
+            need = int(self._ist[self._ctl[kn.O_NREC]]) + min(int(duration / dt) + 8, 1 << 17)
+            if need > self._rec.shape[0]:
+                self._grow(need)
         k = 0
         if before_step is None and progress is None:
             k = self._run(t_stop, t_target, eps, 1 << 62)
@@ -535,9 +540,10 @@ class Simulator:
         X1, u1, Fs, tst, um, _ = self._work()
         return X1, u1, Fs, tst, um
 
-    def _grow(self) -> None:
+    def _grow(self, rows: int = 0) -> None:
+        """A recording buffer twice as long (at least ``rows``), the samples so far copied."""
         rec = self._rec
-        new = np.empty((2 * rec.shape[0], rec.shape[1]))
+        new = np.empty((max(2 * rec.shape[0], rows), rec.shape[1]))
         r = int(self._ist[self._ctl[kn.O_NREC]])
         new[:r] = rec[:r]
         self._rec = new
