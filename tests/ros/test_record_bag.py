@@ -55,6 +55,9 @@ def _check_values(bag: Path) -> Counter[str]:
             want = events[decoded.sim_time]
         elif topic == "/clutch_rig/diagnostics":
             want = synthetic.diagnostics(round(decoded.sim_time / 0.1))
+        elif topic == "/diagnostics":  # the recorder's own 1 Hz report (issue 13): recorded too
+            assert [s.name for s in decoded.status] == ["clutch_rig/record: bag"], decoded
+            continue
         else:
             raise AssertionError(f"unexpected topic {topic}")
         assert synthetic.values_equal(want, decoded), f"{topic} #{counts[topic]}: {decoded}"
@@ -105,7 +108,7 @@ def test_round_trip_sigint_complete(spawn, python, tmp_path: Path) -> None:
         assert ch.metadata["topic_type_hash"].startswith("RIHS01_"), ch.metadata
         profiles = profiles_from_yaml(ch.metadata["offered_qos_profiles"])
         assert len(profiles) == 1
-        reliable = ch.topic in ("/clutch_rig/events", "/clutch_rig/diagnostics")
+        reliable = ch.topic in ("/clutch_rig/events", "/clutch_rig/diagnostics", "/diagnostics")
         assert profiles[0]["reliability"] == (1 if reliable else 2), (ch.topic, profiles)
     info = yaml.safe_load(res.metadata["rosbag2"]["serialized_metadata"])
     meta = info["rosbag2_bagfile_information"]

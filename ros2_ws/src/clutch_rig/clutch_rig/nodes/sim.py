@@ -258,6 +258,7 @@ class SimNode(Node):
         self._status = "running" if self._running else "waiting for start_shift"
         self._exit_code = 0
         self._stop = threading.Event()
+        self.exit_requested = threading.Event()  #: set when the node has finished: exit
         self._last_warning: dict[str, float] = {}
         self._state_lock = threading.Lock()
         self._last_t = 0.0
@@ -606,9 +607,9 @@ class SimNode(Node):
         for pub in (self._pub_events, self._pub_diag):
             pub.wait_for_all_acked(Duration(seconds=1.0))
         self._health.wait_for_all_acked(1.0)
-        ctx = self.context
-        if ctx.ok():
-            ctx.try_shutdown()
+        # the main thread ends the process: a shutdown from here would destroy the node's
+        # entities under its executor (rclpy raises InvalidHandle while it builds its wait set)
+        self.exit_requested.set()
 
     def _fail(self, why: str, code: int, status: str = "error") -> None:
         """Stop: nothing more is published but a last diagnostics with the reason, one error line,
@@ -752,7 +753,8 @@ def run(args: list[str] | None = None) -> int:
         executor = SingleThreadedExecutor()  # services, timer, QoS events; commands: intake
         executor.add_node(node)
         try:
-            while node.context.ok():  # in slices, so a shutdown from the loop ends it
+            # in slices, so that a shutdown (a signal) or the node's exit request ends it
+            while node.context.ok() and not node.exit_requested.is_set():
                 try:
                     executor.spin_once(timeout_sec=0.1)
                 except _rclpy.RCLError:  # a signal shut the context down under the executor
