@@ -55,11 +55,20 @@ def jit_enabled() -> bool:
     return not numba.config.DISABLE_JIT  # type: ignore[attr-defined]
 
 
-def jit(nogil: bool = False, inline: bool = False):
+def jit(nogil: bool = False, inline: bool = False, refcount: bool = True):
     """``numba.njit`` as the kernel uses it: nopython, cached, numpy error model (a division by
     zero gives inf / NaN as in numpy; the divergence guard reports it), optionally without the
     GIL. ``inline``: inlined into jitted callers at numba's IR level -- a call between compiled
     functions passes every array argument as an unpacked struct, which cost more than the
-    arithmetic of the step's small functions (measured: ~0.15 us per call with six arrays)."""
+    arithmetic of the step's small functions (measured: ~0.15 us per call with six arrays).
+
+    ``refcount=False``: compiled without numba's reference counting of arrays (its runtime,
+    NRT). Every slice and every array argument otherwise costs an atomic increment and
+    decrement of the parent's count; in the stepping kernel these were more than half of the
+    compiled time of a 13-DOF step (perf: 34 % of all samples of a shift loop in
+    ``NRT_incref``/``NRT_decref``, 60 % in compiled code). Such a function must not allocate an
+    array (np.empty & co. do not compile then) nor return one; its slices are plain views of
+    arrays the Python caller owns for the duration of the call. The arithmetic is unchanged."""
+    flags = {} if refcount else {"_nrt": False}
     return numba.njit(cache=True, nogil=nogil, error_model="numpy",
-                      inline="always" if inline else "never")
+                      inline="always" if inline else "never", **flags)

@@ -1,9 +1,12 @@
 """The compiled stepping kernel: the engine's steps between events, over plain arrays.
 
 Written once for speed (numba nopython, cached, see :mod:`.jit`); ``NUMBA_DISABLE_JIT=1`` runs
-this same source interpreted. The engine (:mod:`clutch_rig.engine`) enters it for every step and
-comes back only at an event candidate, a step that is not a full grid step, a full recording
-buffer, the divergence guard, or after ``max_steps`` (progress / ``before_step`` callbacks).
+this same source interpreted. Compiled without array reference counting (``jit(refcount=False)``:
+the atomic count updates of every slice were over half of a step), so no function here allocates
+or returns an array: the engine owns every array it passes in. The engine
+(:mod:`clutch_rig.engine`) enters it for every step and comes back only at an event candidate, a
+step that is not a full grid step, a full recording buffer, the divergence guard, or after
+``max_steps`` (progress / ``before_step`` callbacks).
 
 One step (``step_once``) is the engine's exponential-integrator step: the predicted speeds the
 inputs depend on (``Fp @ [X0; u0]``), the inputs at the step end and midpoint (``eval_inputs``:
@@ -97,7 +100,7 @@ def layout(n: int, m: int, ne: int, ns: int, nrows: int, stack: int) -> np.ndarr
 
 # ------------------------------------------------------------------------ inputs ---------------
 
-@jit()
+@jit(refcount=False)
 def lookup(tab: np.ndarray, off: int, ln: int, x: float) -> float:
     """Clamped linear table (rows xs, ys, dy, dx of ``tab`` from ``off``); an interval of zero
     width (a step of a piecewise-linear profile) takes the value at its right end.
@@ -142,7 +145,7 @@ def lookup(tab: np.ndarray, off: int, ln: int, x: float) -> float:
     return tab[1, i - 1] + tab[2, i] * (x - tab[0, i - 1]) / d
 
 
-@jit()
+@jit(refcount=False)
 def _leaf(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, k: int, t: float) -> float:
     """Value at ``t`` of the leaf op ``k`` (constant, table, ramp, sine, burst)."""
     op = prog_i[k, 0]
@@ -171,7 +174,7 @@ def _leaf(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, k: int, t: fl
     return prog_f[k, 0] * env * math.sin(TWO_PI * prog_f[k, 1] * s + prog_f[k, 4])
 
 
-@jit()
+@jit(refcount=False)
 def eval_program(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, start: int, ln: int,
                  t: float, stack: np.ndarray) -> float:
     """Value at ``t`` of a profile program (see :mod:`.input_plan`): post-order ops on a value
@@ -181,7 +184,7 @@ def eval_program(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, start:
     return _eval_stack(prog_i, prog_f, tab, start, ln, t, stack)
 
 
-@jit()
+@jit(refcount=False)
 def _eval_stack(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, start: int, ln: int,
                 t: float, stack: np.ndarray) -> float:
     sp = 0
@@ -206,7 +209,7 @@ def _eval_stack(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, start: 
     return stack[0]
 
 
-@jit()
+@jit(refcount=False)
 def friction_mu(el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, j: int, s: float) -> float:
     kind = el_i[j, E_MU_KIND]
     if kind == MU_CONST:
@@ -217,7 +220,7 @@ def friction_mu(el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, j: int, s: 
     return lookup(tab, el_i[j, E_MU_TAB], el_i[j, E_MU_LEN], s)
 
 
-@jit()
+@jit(refcount=False)
 def friction_mu_many(el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, j: int,
                      s: np.ndarray, out: np.ndarray) -> None:
     """mu(|s|) of element ``j`` for every slip in ``s`` (the recorded samples)."""
@@ -225,7 +228,7 @@ def friction_mu_many(el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, j: int
         out[i] = friction_mu(el_i, el_f, tab, j, abs(s[i]))
 
 
-@jit()
+@jit(refcount=False)
 def capacity(el_i: np.ndarray, el_f: np.ndarray, j: int, mu: float, F: float,
              d: float) -> float:
     """Torque magnitude at coefficient ``mu`` (clutch eqs 8/18, band eqs 28/29; 0 for F <= 0)."""
@@ -240,7 +243,7 @@ def capacity(el_i: np.ndarray, el_f: np.ndarray, j: int, mu: float, F: float,
     return r * F * (1.0 - math.exp(-mu * beta))
 
 
-@jit()
+@jit(refcount=False)
 def normal_force(el_i: np.ndarray, el_f: np.ndarray, prog_i: np.ndarray, prog_f: np.ndarray,
                  tab: np.ndarray, j: int, t: float, stack: np.ndarray) -> float:
     """Normal / apply force of element ``j`` at ``t`` (a constant or override is precomputed)."""
@@ -250,7 +253,7 @@ def normal_force(el_i: np.ndarray, el_f: np.ndarray, prog_i: np.ndarray, prog_f:
     return eval_program(prog_i, prog_f, tab, el_i[j, E_PROG], ln, t, stack) * el_f[j, EF_AREA]
 
 
-@jit(inline=True)
+@jit(inline=True, refcount=False)
 def eval_inputs(t1: float, tm: float, wv: np.ndarray, has_w: bool, mid: bool,
                 mode: np.ndarray, dirs: np.ndarray, ctl: np.ndarray, el_i: np.ndarray,
                 el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray,
@@ -317,7 +320,7 @@ def eval_inputs(t1: float, tm: float, wv: np.ndarray, has_w: bool, mid: bool,
             tst[j] = -1.0 if md == stuck_c else 0.0
 
 
-@jit()
+@jit(refcount=False)
 def holding(tint: np.ndarray, k: int, Fs: np.ndarray, tst: np.ndarray, so: np.ndarray,
             el_i: np.ndarray, el_f: np.ndarray) -> None:
     """Holding torques capacity(mu_s, F, sgn Tint) of the stuck elements ``so[:k]``."""
@@ -336,7 +339,7 @@ def holding(tint: np.ndarray, k: int, Fs: np.ndarray, tst: np.ndarray, so: np.nd
             tst[j] = a * F * (el_f[j, EF_HOLD_EP] if sg * e > 0.0 else el_f[j, EF_HOLD_EM])
 
 
-@jit()
+@jit(refcount=False)
 def paper_tint(X: np.ndarray, u: np.ndarray, ap: np.ndarray, k: int, so: np.ndarray,
                pk: np.ndarray, S: np.ndarray, J: np.ndarray, el_i: np.ndarray,
                out: np.ndarray) -> None:
@@ -365,14 +368,14 @@ def paper_tint(X: np.ndarray, u: np.ndarray, ap: np.ndarray, k: int, so: np.ndar
 
 # ------------------------------------------------------------------------ the step -------------
 
-@jit()
+@jit(refcount=False)
 def _copy(src: np.ndarray, so: int, dst: np.ndarray, do: int, n: int) -> None:
     """dst[do:do + n] = src[so:so + n] as a plain loop (no slice objects, no overlap check)."""
     for i in range(n):
         dst[do + i] = src[so + i]
 
 
-@jit()
+@jit(refcount=False)
 def matvec_t(AT: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
     """y = A @ x with A given transposed (``AT`` = A.T, C-contiguous): column by column, so the
     inner loop runs over independent outputs (vectorised) while every y[i] is still summed over
@@ -386,7 +389,7 @@ def matvec_t(AT: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
             y[i] += AT[c, i] * xc
 
 
-@jit(inline=True)
+@jit(inline=True, refcount=False)
 def trial(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray, Fp: np.ndarray,
           mode: np.ndarray, dirs: np.ndarray, ctl: np.ndarray, el_i: np.ndarray,
           el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray,
@@ -422,7 +425,7 @@ def trial(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray, F
     matvec_t(Fz, z, wk[ctl[O_Y]:ctl[O_Y] + Fz.shape[1]])
 
 
-@jit()
+@jit(refcount=False)
 def _hermite_min(y0: float, m0: float, y1: float, m1: float) -> float:
     """Minimum over [0, 1] of the cubic Hermite interpolant (values y, scaled slopes m)."""
     a = 2 * y0 + m0 - 2 * y1 + m1
@@ -444,7 +447,7 @@ def _hermite_min(y0: float, m0: float, y1: float, m1: float) -> float:
     return best
 
 
-@jit(inline=True)
+@jit(inline=True, refcount=False)
 def _guards(h: float, X0: np.ndarray, a0: np.ndarray, u0: np.ndarray, X1: np.ndarray,
             a1: np.ndarray, u1: np.ndarray, Fs1: np.ndarray, tst1: np.ndarray,
             tint1: np.ndarray, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray,
@@ -549,7 +552,7 @@ def _guards(h: float, X0: np.ndarray, a0: np.ndarray, u0: np.ndarray, X1: np.nda
     return nc
 
 
-@jit()
+@jit(refcount=False)
 def energy(X: np.ndarray, J: np.ndarray, K: np.ndarray) -> float:
     """Stored energy 0.5 w J w + 0.5 q K q."""
     n = J.shape[0]
@@ -565,7 +568,7 @@ def energy(X: np.ndarray, J: np.ndarray, K: np.ndarray) -> float:
     return 0.5 * ke + 0.5 * pe
 
 
-@jit()
+@jit(refcount=False)
 def diverged(X: np.ndarray, J: np.ndarray, K: np.ndarray, fpar: np.ndarray) -> bool:
     """The divergence guard's test (clutch_rig.divergence): not (energy <= limit) or a speed
     beyond the bound (both written so that NaN trips them)."""
@@ -579,7 +582,7 @@ def diverged(X: np.ndarray, J: np.ndarray, K: np.ndarray, fpar: np.ndarray) -> b
     return False
 
 
-@jit()
+@jit(refcount=False)
 def record(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, um: np.ndarray,
            rec: np.ndarray) -> bool:
     """Append the current state as a sample row (u_mid of the step that led to it); False when
@@ -608,7 +611,7 @@ def record(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, um: np.ndarray,
     return True
 
 
-@jit(inline=True)
+@jit(inline=True, refcount=False)
 def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.ndarray,
            tint1: np.ndarray, so: np.ndarray, J: np.ndarray, K: np.ndarray, fpar: np.ndarray,
            rec: np.ndarray) -> int:
@@ -646,7 +649,7 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
     return ACCEPTED
 
 
-@jit(inline=True)
+@jit(inline=True, refcount=False)
 def step_once(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray,
               tx: np.ndarray, tu: np.ndarray, fst: np.ndarray, ist: np.ndarray,
               ctl: np.ndarray, fpar: np.ndarray, el_i: np.ndarray, el_f: np.ndarray,
@@ -691,7 +694,7 @@ def step_once(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarra
     return accept(t1, fst, ist, ctl, wk, tint1, so, J, K, fpar, rec)
 
 
-@jit(nogil=True)
+@jit(nogil=True, refcount=False)
 def run(t_stop: float, t_target: float, dt: float, eps: float, max_steps: int,
         Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray, tx: np.ndarray, tu: np.ndarray,
         fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, fpar: np.ndarray, el_i: np.ndarray,
