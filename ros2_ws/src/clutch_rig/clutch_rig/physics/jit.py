@@ -14,6 +14,7 @@ import os
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 __all__ = ["CACHE_DIR", "jit", "jit_enabled"]
 
@@ -69,6 +70,8 @@ def jit(nogil: bool = False, inline: bool = False, refcount: bool = True):
     ``NRT_incref``/``NRT_decref``, 60 % in compiled code). Such a function must not allocate an
     array (np.empty & co. do not compile then) nor return one; its slices are plain views of
     arrays the Python caller owns for the duration of the call. The arithmetic is unchanged."""
-    flags = {} if refcount else {"_nrt": False}
-    return numba.njit(cache=True, nogil=nogil, error_model="numpy",
-                      inline="always" if inline else "never", **flags)
+    opts: dict[str, Any] = {"cache": True, "nogil": nogil, "error_model": "numpy",
+                            "inline": "always" if inline else "never"}
+    if not refcount:
+        opts["_nrt"] = False  # numba's option of its runtime (not in its type stubs)
+    return numba.njit(**opts)
