@@ -105,8 +105,11 @@ def test_remapped_namespace_runs_a_shift_end_to_end(spawn, python, tmp_path: Pat
     spawn(CONTROLLER, *remap)
     doc = probe(spawn, python, tmp_path / "run.json", "run", 60, "4.0", ns="/other")
     assert doc["started"]
+    # the phases in the order of their first appearance (B1's break-away and lock may switch
+    # torque and inertia phase back and forth for a few ms: the demo's analysis shows it too)
     phases = [p for p, _t in doc["phases"]]
-    assert phases == [SECOND, TORQUE, INERTIA, THIRD], doc["phases"]
+    firsts = sorted(set(phases), key=phases.index)
+    assert firsts == [SECOND, TORQUE, INERTIA, THIRD] and phases[-1] == THIRD, doc["phases"]
     assert doc["rig"]["pressure_controller"].startswith("/other/shift_controller "), doc["rig"]
     assert doc["rig"]["commands_accepted"] > 1000, doc["rig"]
     assert doc["reports"] and all(r["name"] == "other/sim: physics loop"
