@@ -61,7 +61,6 @@ from foxglove.websocket import (
     WebSocketServer,
 )
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -82,6 +81,7 @@ from ..rig.health import LiveSample, live_health
 from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
 from .params import DEFAULT_NAMESPACE
 from .qos import RELIABLE
+from .qos_events import TakenElsewhere
 from .record import LEASE_S
 from .transport import rig_transport
 
@@ -121,19 +121,6 @@ class LiveOptions:
             raise ConfigError(f"depth must be >= 1, got {self.depth}")
         if not (math.isfinite(self.max_rate) and self.max_rate >= 0.0):
             raise ConfigError(f"max_rate must be >= 0 Hz (0: every message), got {self.max_rate!r}")
-
-
-class _Polled(CallbackGroup):
-    """Subscriptions no executor may take: the poll loop takes them."""
-
-    def can_execute(self, entity: Any) -> bool:
-        return False
-
-    def beginning_execution(self, entity: Any) -> bool:
-        return False
-
-    def ending_execution(self, entity: Any) -> None:
-        return None
 
 
 def _import_type(type_name: str) -> Any:
@@ -316,7 +303,7 @@ class LiveNode(Node):
                 f"to /cmd/...; the rig runs under {DEFAULT_NAMESPACE} unless remapped")
         self._prefix = ns.rstrip("/") + "/"
         self._explicit = frozenset(self._absolute(t) for t in self.options.topics) or None
-        self._polled = _Polled()
+        self._polled = TakenElsewhere()  # no executor takes the subscriptions: the poll loop
         self._served: dict[str, _Served] = {}
         self._unservable: set[str] = set()
         self._wake = threading.Event()
