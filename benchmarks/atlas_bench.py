@@ -4,8 +4,13 @@
 Each point is a full atlas run: the shift (dt 1e-4 s, events to 1e-6 s, recorded), every metric,
 one Parquet part file.  Wall times are steady state: each backend's workers first run a short
 warm-up sweep (process start, JIT cache load), then the timed sweep runs on the same workers; the
-Dask cluster's start-up is printed separately.  Issue 12 target once the compiled engine has
-landed: >= 4000 shifts/min on the 2-core machine, 1 -> 2 workers >= 1.8x.
+Dask cluster's start-up is printed separately.  Each timed sweep also prints the points' own
+wall time in the workers (per point), how busy the workers were (sum of those / workers x sweep
+wall) and the sweep process's CPU per point (table writes, IPC); and a machine reference before
+and after the sweeps -- the same pure-Python loop on two processes against one -- because on a
+shared machine the pool's 1 -> 2 ratio cannot exceed what the neighbours leave.  Issue 12 target
+once the compiled engine has landed: >= 4000 shifts/min on the 2-core machine, 1 -> 2 workers
+>= 1.8x.
 
     python benchmarks/atlas_bench.py [--shifts 24] [--repeat 3] [--t-end 2.5] [--dt 1e-4]
                                      [--event-tol 1e-6] [--no-dask]
@@ -123,7 +128,8 @@ def main(argv: list[str] | None = None) -> int:
                     per, use = 1e3 * busy / a.shifts, 100 * busy / (workers[name] * w)
                     print(f"  repeat {k + 1}: {name} {w:.2f} s; per point {per:.0f} ms in the "
                           f"worker, workers busy {use:.0f} %, sweep process CPU "
-                          f"{1e3 * cpu / a.shifts:.1f} ms per point")
+                          f"{1e3 * cpu / a.shifts:.1f} ms per point (all its threads: with "
+                          "Dask up, its client's too)")
         finally:
             for b in backends.values():
                 b.close()
