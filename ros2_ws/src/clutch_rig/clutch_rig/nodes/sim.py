@@ -83,6 +83,13 @@ from std_srvs.srv import Trigger
 from ..engine import SimState, Simulator, SolverOptions
 from ..errors import ClutchRigError, ConfigError
 from ..result import TransitionEvent
+from ..rig.cdr_write import (
+    ClockEncoder,
+    FrictionElementStatesEncoder,
+    JointStateEncoder,
+    PowertrainStateEncoder,
+    stamp_ns,
+)
 from ..rig.commands import CommandGate, CommandLimits, Rejection, Verdict, shorten
 from ..rig.control import Claim, ControlArbiter, Source
 from ..rig.health import SimSample, sim_health
@@ -284,7 +291,6 @@ class SimNode(Node):
         # reliable and 1 s deep: a reader the machine stalls gets every period's /clock resent
         self._pub_clock = self.create_publisher(Clock, "/clock", RELIABLE,
                                                 event_callbacks=q.publisher("/clock"))
-        self._msg_clock = Clock()
         self._health = Diagnostics(self, "physics loop")  # /diagnostics, at 1 Hz
         self._health_before: SimSample | None = None
         self._health_lock = threading.Lock()
@@ -315,17 +321,17 @@ class SimNode(Node):
         self.create_timer(DIAGNOSTICS_PERIOD, self._report_health,
                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
-        self._msg_state = PowertrainState()
-        self._msg_state.coordinate_names = list(sim.state.coordinate_names)
-        self._msg_state.shaft_names = list(sim.state.shaft_names)
-        # joint states: one joint per coordinate; effort left empty (allowed by JointState: the
+        # The 1 kHz messages are encoded straight from the state's arrays into preallocated CDR
+        # buffers (rig/cdr_write.py) and published as bytes: building rclpy messages and having
+        # them serialized cost ~36 us a period, the encoders ~8 us (scripts/bench cdr).
+        # Joint states: one joint per coordinate; effort left empty (allowed by JointState: the
         # net torque on a coordinate is not a quantity of the model's state; shaft torques are
         # in PowertrainState)
-        self._msg_joints = JointState()
-        self._msg_joints.name = list(sim.state.coordinate_names)
-        self._msg_friction = FrictionElementStates()
-        self._msg_friction.elements = [FrictionElementState(name=e.name)
-                                       for e in sim.state.elements]
+        self._enc_clock = ClockEncoder()
+        self._enc_state = PowertrainStateEncoder(sim.state.coordinate_names,
+                                                 sim.state.shaft_names)
+        self._enc_joints = JointStateEncoder(sim.state.coordinate_names, effort=False)
+        self._enc_friction = FrictionElementStatesEncoder([e.name for e in sim.state.elements])
         self._areas = [e.area for e in model.network.frictions]
         self.get_logger().info(
             f"model {self._model_name} ({self._friction} C1 curve, damping "
@@ -623,51 +629,33 @@ class SimNode(Node):
         self._request_exit(code)
 
     def _publish(self, state: SimState, events: list[TransitionEvent]) -> None:
-        stamp = _time_msg(state.t)  # sim time: the timebase of /clock
-        # /clock first: whatever else this period publishes, stamped the same, comes after it
-        self._msg_clock.clock = stamp
-        self._pub_clock.publish(self._msg_clock)
-        m = self._msg_state
-        m.header.stamp = stamp
-        m.sim_time = state.t
-        m.phase = self._phase(state)
-        m.angle = state.q.tolist()
-        m.angular_velocity = state.omega.tolist()
-        m.angular_acceleration = state.alpha.tolist()
-        m.shaft_torque = state.shaft_torque.tolist()
-        self._pub_state.publish(m)
-        js = self._msg_joints  # the same arrays (array.array, assigned without a copy)
-        js.header.stamp = stamp
-        js.position = m.angle
-        js.velocity = m.angular_velocity
-        self._pub_joints.publish(js)
-
-        fm = self._msg_friction
-        fm.header.stamp = stamp
-        fm.sim_time = state.t
-        for em_, e, area in zip(fm.elements, state.elements, self._areas, strict=True):
-            em_.state = _STATE_CODE[e.state]
-            em_.slip_speed = e.slip
-            em_.transmitted_torque = e.torque
-            em_.holding_torque = e.tst
-            em_.shearing_torque = e.tint
-            em_.normal_force = e.normal_force
-            em_.apply_pressure = e.normal_force / area if area else float("nan")
-            em_.friction_coefficient = e.mu
-        self._pub_friction.publish(fm)
-
-        for ev in events:
-            em = StickSlipEvent()
-            em.header.stamp = stamp
-            em.element = ev.element
-            em.kind = _EVENT_CODE[ev.kind]
-            em.sim_time = float(ev.time)
-            em.shearing_torque = float(ev.tint)
-            em.holding_torque = float(ev.tst)
-            self._pub_events.publish(em)
-            self.get_logger().info(
-                f"{ev.kind.value} {ev.element} at {ev.time:.6f} s "
-                f"(Tint {ev.tint:.1f} N m, Tst {ev.tst:.1f} N m)")
+        ns = stamp_ns(state.t)  # sim time: the timebase of /clock
+        # /clock first: whatever else this period publishes, stamped the same, comes after it.
+        # publish(bytes) sends serialized CDR as it is (rclpy Publisher.publish -> publish_raw)
+        self._pub_clock.publish(self._enc_clock.encode(ns))
+        self._pub_state.publish(self._enc_state.encode(
+            ns, state.t, self._phase(state), state.q, state.omega, state.alpha,
+            state.shaft_torque))
+        self._pub_joints.publish(self._enc_joints.encode(ns, state.q, state.omega))
+        self._pub_friction.publish(self._enc_friction.encode(
+            ns, state.t, [_STATE_CODE[e.state] for e in state.elements],
+            [(e.slip, e.torque, e.tst, e.tint, e.normal_force,
+              e.normal_force / area if area else math.nan, e.mu)
+             for e, area in zip(state.elements, self._areas, strict=True)]))
+        if events:
+            stamp = _time_msg(state.t)
+            for ev in events:
+                em = StickSlipEvent()
+                em.header.stamp = stamp
+                em.element = ev.element
+                em.kind = _EVENT_CODE[ev.kind]
+                em.sim_time = float(ev.time)
+                em.shearing_torque = float(ev.tint)
+                em.holding_torque = float(ev.tst)
+                self._pub_events.publish(em)
+                self.get_logger().info(
+                    f"{ev.kind.value} {ev.element} at {ev.time:.6f} s "
+                    f"(Tint {ev.tint:.1f} N m, Tst {ev.tst:.1f} N m)")
 
 
     def _publish_diagnostics(self, sim_time: float) -> None:
