@@ -368,7 +368,7 @@ def paper_tint(X: np.ndarray, u: np.ndarray, ap: np.ndarray, k: int, so: np.ndar
 
 # ------------------------------------------------------------------------ the step -------------
 
-@jit(refcount=False)
+@jit(inline=True, refcount=False)
 def _copy(src: np.ndarray, so: int, dst: np.ndarray, do: int, n: int) -> None:
     """dst[do:do + n] = src[so:so + n] as a plain loop (no slice objects, no overlap check)."""
     for i in range(n):
