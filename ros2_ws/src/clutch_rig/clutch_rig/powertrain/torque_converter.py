@@ -16,6 +16,7 @@ tabulated on a grid for the engine as a speed-dependent torque source.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Mapping, Sequence
@@ -101,8 +102,16 @@ class StaticTorqueConverter:
 
     def table(self, speeds: Sequence[float]) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """(turbine speeds, turbine torques) for a speed-dependent torque source."""
-        ws = tuple(float(w) for w in speeds)
-        return ws, tuple(self.turbine_torque(w) for w in ws)
+        return _converter_table(self, tuple(float(w) for w in speeds))
+
+
+@functools.lru_cache(maxsize=16)
+def _converter_table(tc: StaticTorqueConverter, ws: tuple[float, ...]
+                     ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The turbine-torque table of a converter: one root solve per speed (~15 ms for the 201
+    speeds of an at13 shift). Cached per process because a sweep builds the same converter for
+    every point; a pure function of frozen, hashable inputs, so a hit equals a fresh solve."""
+    return ws, tuple(tc.turbine_torque(w) for w in ws)
 
 
 def torque_converter_from_dict(d: Mapping[str, Any]) -> StaticTorqueConverter:
