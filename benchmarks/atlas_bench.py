@@ -4,13 +4,15 @@
 Each point is a full atlas run: the shift (dt 1e-4 s, events to 1e-6 s, recorded), every metric,
 one Parquet part file.  Wall times are steady state: each backend's workers first run a short
 warm-up sweep (process start, JIT cache load), then the timed sweep runs on the same workers; the
-Dask cluster's start-up is printed separately.  Each timed sweep also prints the points' own
-wall time in the workers (per point), how busy the workers were (sum of those / workers x sweep
-wall) and the sweep process's CPU per point (table writes, IPC); and a machine reference before
-and after the sweeps -- the same pure-Python loop on two processes against one -- because on a
-shared machine the pool's 1 -> 2 ratio cannot exceed what the neighbours leave.  Issue 12 target
-once the compiled engine has landed: >= 4000 shifts/min on the 2-core machine, 1 -> 2 workers
->= 1.8x.
+Dask cluster's start-up is printed separately.  The pool runs first with no Dask cluster up (a
+LocalCluster's scheduler lives in this process and takes CPU even idle); then the LocalCluster
+and the 2-worker pool are interleaved, and the Dask overhead is against that pool.  Each timed
+sweep also prints the points' own wall time in the workers (per point), how busy the workers
+were (sum of those / workers x sweep wall) and the sweep process's CPU per point (table writes,
+IPC); and a machine reference before and after the sweeps -- the same pure-Python loop on two
+processes against one -- because on a shared machine the pool's 1 -> 2 ratio cannot exceed what
+the neighbours leave.  Issue 12 target once the compiled engine has landed: >= 4000 shifts/min
+on the 2-core machine, 1 -> 2 workers >= 1.8x.
 
     python benchmarks/atlas_bench.py [--shifts 24] [--repeat 3] [--t-end 2.5] [--dt 1e-4]
                                      [--event-tol 1e-6] [--no-dask]
@@ -112,26 +114,37 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="atlas_bench_") as tmp:
         root = Path(tmp)
         warm = bench_spec(4, 0.05, a.dt, a.event_tol)
-        backends: dict[str, Backend] = {"pool1": PoolBackend(1), "pool2": PoolBackend(2)}
-        if not a.no_dask:
-            t0 = time.perf_counter()
-            backends["dask2"] = DaskBackend("local", 2, log=lambda s: print(s))
-            print(f"Dask LocalCluster start-up (not timed below): {time.perf_counter() - t0:.2f} s")
         best: dict[str, float] = {}
-        workers = {"pool1": 1, "pool2": 2, "dask2": 2}
-        try:
+        workers = {"pool1": 1, "pool2": 2, "dask2": 2, "pool2+dask": 2}
+
+        def rounds(backends: dict[str, Backend], tag: str) -> None:
             # interleaved repeats, best of each: the machine is shared, its load drifts
             for k in range(a.repeat):
                 for name, b in backends.items():
-                    w, busy, cpu = timed(spec, b, root, f"{name}_{k}", warm if k == 0 else None)
+                    w, busy, cpu = timed(spec, b, root, f"{name}_{tag}{k}",
+                                         warm if k == 0 else None)
                     best[name] = min(best.get(name, w), w)
                     per, use = 1e3 * busy / a.shifts, 100 * busy / (workers[name] * w)
                     print(f"  repeat {k + 1}: {name} {w:.2f} s; per point {per:.0f} ms in the "
                           f"worker, workers busy {use:.0f} %, sweep process CPU "
-                          f"{1e3 * cpu / a.shifts:.1f} ms per point (all its threads: with "
-                          "Dask up, its client's too)")
+                          f"{1e3 * cpu / a.shifts:.1f} ms per point")
+
+        pools: dict[str, Backend] = {"pool1": PoolBackend(1), "pool2": PoolBackend(2)}
+        try:
+            # the pool alone first: a LocalCluster's scheduler runs in this process and its
+            # workers stay alive, both taking CPU from the pool's sweeps
+            rounds(pools, "")
+            if not a.no_dask:
+                t0 = time.perf_counter()
+                dask = DaskBackend("local", 2, log=lambda s: print(s))
+                print(f"Dask LocalCluster start-up (not timed below): "
+                      f"{time.perf_counter() - t0:.2f} s")
+                try:
+                    rounds({"dask2": dask, "pool2+dask": pools["pool2"]}, "d")
+                finally:
+                    dask.close()
         finally:
-            for b in backends.values():
+            for b in pools.values():
                 b.close()
         ms = machine_scaling()
         print(f"machine reference now: a pure-Python loop on 2 processes vs 1: {ms:.2f}x "
@@ -145,10 +158,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"target >= {TARGET_PER_MIN:.0f} shifts/min with the pool: "
               f"{'met' if r2 >= TARGET_PER_MIN else 'NOT met'} ({r2:.0f})")
         if "dask2" in best:
-            wd = best["dask2"]
+            wd, wp = best["dask2"], best["pool2+dask"]
             print(f"Dask LocalCluster, 2 workers: {wd:7.2f} s  {60.0 * a.shifts / wd:8.1f} "
-                  "shifts/min")
-            print(f"Dask overhead against the 2-worker pool: {100.0 * (wd / w2 - 1.0):+.1f} %")
+                  f"shifts/min (the 2-worker pool beside it: {wp:.2f} s)")
+            print(f"Dask overhead against the 2-worker pool: {100.0 * (wd / wp - 1.0):+.1f} %")
         if hasattr(os, "getloadavg"):
             print("load average at the end (1/5/15 min): "
                   + " ".join(f"{x:.1f}" for x in os.getloadavg()))
