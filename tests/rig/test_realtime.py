@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import pytest
 
 from clutch_rig.rig.realtime import DeadlineClock, StepStats
@@ -74,3 +77,24 @@ def test_stats_percentiles() -> None:
     p50, p99 = s.percentiles()
     assert p50 == pytest.approx(49.5e-6) and p99 == pytest.approx(98.01e-6)
     assert (s.steps, s.misses) == (100, 1)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 99, 100, 101, 1234, 25_000])
+def test_stats_percentiles_are_numpys_over_the_last_window(n: int) -> None:
+    """The ring buffer's partial-sort percentiles equal ``np.percentile`` (default linear method)
+    of the last ``window`` recorded times, also after the ring has wrapped."""
+    rng = np.random.default_rng(n)
+    times = rng.exponential(1e-4, size=n)
+    s = StepStats(window=10_000)
+    for t in times:
+        s.record(float(t), missed=False)
+    expect = np.percentile(times[-10_000:], [50.0, 99.0])
+    assert s.percentiles() == (float(expect[0]), float(expect[1]))
+    assert s.steps == n
+
+
+def test_stats_empty_and_bad_window() -> None:
+    p50, p99 = StepStats().percentiles()
+    assert math.isnan(p50) and math.isnan(p99)
+    with pytest.raises(ValueError, match="window"):
+        StepStats(window=0)

@@ -28,14 +28,15 @@ PERIOD = 1e-3
 
 
 def _runtime(clock=None, timeout=0.0, behaviour=TimeoutBehaviour.PROFILE, before_step=None,
-             network=None):
+             network=None, between_steps=True):
     model = build_rig_model("fourdof", physics_dt=DT)
     sim = Simulator(network or model.network, SolverOptions(dt=DT, record=False))
     kw = {} if clock is None else {"clock": clock}
     rt = RigRuntime(sim, model.element_inputs, model.torque_input,
                     CommandGate(frozenset(model.element_inputs), CommandLimits(max_pressure=1e5)),
                     RuntimeOptions(period=PERIOD, physics_dt=DT, command_timeout=timeout,
-                                   timeout_behaviour=behaviour),
+                                   timeout_behaviour=behaviour,
+                                   commands_between_steps=between_steps),
                     before_step=before_step, **kw)
     return rt
 
@@ -79,6 +80,42 @@ def test_command_from_the_next_physics_step_on() -> None:
     # and it made a difference: the unperturbed run differs
     plain = _reference()
     plain.advance(200 * DT)
+    assert not np.array_equal(plain.state.omega, ref.state.omega)
+
+
+def test_one_engine_call_per_period_is_ten_bare_steps_with_commands_at_its_start() -> None:
+    """commands_between_steps=False (the sim node's mode): a period integrated in one engine call
+    gives the same run, bit for bit, as ten single bare steps, with a command queued between two
+    periods acting from the next period's first step, and its events at the same times; the
+    shift's C1 engagement at 1.28 s is inside the 1.5 s (at13: events of several elements)."""
+    model = build_rig_model("at13", physics_dt=DT)
+    inputs = model.element_inputs
+
+    def make() -> Simulator:
+        return Simulator(model.network, SolverOptions(dt=DT, record=False))
+
+    rt = RigRuntime(make(), inputs, model.torque_input,
+                    CommandGate(frozenset(inputs), CommandLimits(max_pressure=2e6)),
+                    RuntimeOptions(period=PERIOD, physics_dt=DT, command_timeout=0.0,
+                                   commands_between_steps=False))
+    ref = make()
+    events_rt, events_ref = [], []
+    for k in range(1500):
+        if k == 1100:  # between periods 1099 and 1100: acts from step 11000 on
+            assert rt.submit_pressure("B1", 3.0e5).accepted
+            ref.set_override(inputs["B1"], 3.0e5)
+        events_rt += rt.step().events
+        for _ in range(10):
+            events_ref += ref.advance(DT)
+    assert rt.sim.t == ref.t
+    np.testing.assert_array_equal(rt.sim.state.omega, ref.state.omega)
+    np.testing.assert_array_equal(rt.sim.state.q, ref.state.q)
+    assert [(e.element, e.kind, e.time) for e in events_rt] == [
+        (e.element, e.kind, e.time) for e in events_ref]
+    assert events_ref  # the run crosses transitions (else the event comparison proves nothing)
+    # and the command made a difference
+    plain = make()
+    plain.advance(1500 * PERIOD)
     assert not np.array_equal(plain.state.omega, ref.state.omega)
 
 

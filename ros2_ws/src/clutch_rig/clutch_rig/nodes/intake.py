@@ -1,10 +1,16 @@
-"""A command intake thread: subscriptions drained by a thread blocked on its own wait set.
+"""A command intake: subscriptions that no executor spins, drained in one call or by a thread.
 
-The sim's command subscriptions belong to a node that no executor spins. This thread waits on a
-wait set holding just those subscriptions (and a guard condition to stop it), and when any is
-ready takes *every* waiting message of every subscription and hands each to the subscription's
+The sim's command subscriptions belong to a node that no executor spins. :meth:`CommandIntake.drain`
+takes *every* waiting message of every subscription and hands each to the subscription's
 callback as ``callback(msg, info)``, ``info`` being the middleware's message info (a dict with
-``publisher_gid``, ``source_timestamp``, ...).
+``publisher_gid``, ``source_timestamp``, ...). The sim's physics thread calls it at the start of
+every loop period (two raw takes that find nothing, ~4 us, when no command came). With
+:meth:`CommandIntake.start` a thread of its own does it instead, blocked on a wait set holding
+just those subscriptions (and a guard condition to stop it), draining whenever any is ready: a
+subscriber that has no loop of its own (the sim bench's counter). The sim used to run that
+thread; its Python work per command (~0.1 ms of CPU at the rig's 2 kHz of commands, measured)
+held the GIL whenever the physics thread let go of it, in every compiled step and every
+publish, and the physics thread waited for it (docs/realtime.md, GIL).
 
 Compared with an executor, one wake-up serves a whole burst (a 10 kHz command flood
 costs one take, ~2 us, per message, instead of an executor round per message), and compared with
@@ -14,10 +20,14 @@ loop period, ~35 us, even when nothing is sent) it costs nothing while no comman
 With an ``admit(index, publisher_gid)`` hook, each message is first taken raw (serialized bytes
 and message info, no decoding) and only decoded and delivered when ``admit`` says so; the
 others are dropped (the hook counts them). This bounds what a flood costs: a raw take, ~2 us.
+A subscription's ``decode(raw)`` (from ``decoders``) reads an admitted message from its bytes
+(the sim's read the two fields it uses, :func:`clutch_rig.rig.commands.decode_pressure`: ~2 us
+against ~18 us for rclpy's ``deserialize_message``, which builds three Python message objects);
+where it returns None the message is deserialized by rclpy as without one.
 
-The callbacks run in this thread: they must be thread-safe (the sim's validate a command and
-queue it in :class:`~clutch_rig.rig.runtime.RigRuntime`, which applies it before the next
-physics step).
+The callbacks run in the draining thread: with a thread of its own they must be thread-safe (the
+sim's validate a command and queue it in :class:`~clutch_rig.rig.runtime.RigRuntime`, which
+applies it before the next physics step).
 
 :func:`bound_sample_memory` keeps the process's memory flat under oversized commands (a 10 MB
 element name): by default Fast DDS keeps a reader's sample buffers at the largest size ever
@@ -57,7 +67,8 @@ class CommandIntake:
 
     def __init__(self, context: Context, subscriptions: Sequence[Subscription[Any]],
                  name: str = "command-intake",
-                 admit: Callable[[int, bytes | None], bool] | None = None) -> None:
+                 admit: Callable[[int, bytes | None], bool] | None = None,
+                 decoders: Sequence[Callable[[bytes], Any] | None] | None = None) -> None:
         handle = context.handle
         if handle is None:
             raise RuntimeError("the context is not initialised")
@@ -65,6 +76,9 @@ class CommandIntake:
         self._handle = handle
         self._subs = list(subscriptions)
         self._admit = admit
+        self._decoders = list(decoders) if decoders is not None else [None] * len(self._subs)
+        if len(self._decoders) != len(self._subs):
+            raise ValueError(f"{len(self._decoders)} decoders for {len(self._subs)} subscriptions")
         self._stop = threading.Event()
         with handle:
             self._guard = _rclpy.GuardCondition(handle)
@@ -98,14 +112,20 @@ class CommandIntake:
                     sub.callback(taken[0], taken[1])  # type: ignore[call-arg]
                 continue
             batch = []
-            while (taken := self._take(sub, True)) is not None:
-                batch.append(taken)
+            with sub.handle:  # held for the whole batch: one lock round per subscription
+                take, msg_type = sub.handle.take_message, sub.msg_type
+                while (taken := take(msg_type, True)) is not None:
+                    batch.append(taken)
             n += len(batch)
             keep = [admit(index, _gid(info)) for _raw, info in reversed(batch)]
+            decode = self._decoders[index]
             for (raw, info), kept in zip(batch, reversed(keep), strict=True):
                 if kept:
-                    msg = raw if sub.raw else deserialize_message(raw, sub.msg_type)
-                    sub.callback(msg, info)  # type: ignore[call-arg]
+                    if sub.raw:
+                        msg = raw
+                    elif decode is None or (msg := decode(raw)) is None:
+                        msg = deserialize_message(raw, sub.msg_type)
+                    sub.callback(msg, info)
         self.taken += n
         self.peak = max(self.peak, n)
         return n

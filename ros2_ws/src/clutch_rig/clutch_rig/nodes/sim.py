@@ -26,10 +26,13 @@ Topics (names relative to the node namespace; defaults under ``/clutch_rig``):
 One timebase: every header stamp the sim writes is the simulation time of the loop period it
 belongs to, the same value ``/clock`` carries for that period (docs/realtime.md says why).
 
-Commands are taken by a :class:`~clutch_rig.nodes.intake.CommandIntake` thread blocked on a wait
-set of the two command subscriptions: it validates each command as it arrives and queues the
-accepted ones, and the physics thread applies what is queued before every physics step. Each
-command topic takes commands from one publisher at a time (:mod:`clutch_rig.rig.control`).
+Commands are taken by the physics thread itself at the start of every loop period
+(:meth:`clutch_rig.nodes.intake.CommandIntake.drain`: every waiting message of the two command
+subscriptions taken raw, admitted within the period's budget, read, validated and queued), and
+applied before the period's first physics step. No other thread of the sim runs Python per
+command: a command intake thread did, and the physics thread waited for the GIL behind it after
+every compiled step and every publish (docs/realtime.md, GIL). Each command topic takes commands
+from one publisher at a time (:mod:`clutch_rig.rig.control`).
 
 With ``real_time_factor`` > 0 the node holds a PM QoS wake-up latency request
 (``cpu_dma_latency`` us, default 0; -1: none) while it runs, see
@@ -90,7 +93,17 @@ from ..rig.cdr_write import (
     PowertrainStateEncoder,
     stamp_ns,
 )
-from ..rig.commands import CommandGate, CommandLimits, Rejection, Verdict, shorten
+from ..rig.commands import (
+    CommandGate,
+    CommandLimits,
+    PressureCommand,
+    Rejection,
+    TorqueCommand,
+    Verdict,
+    decode_pressure,
+    decode_torque,
+    shorten,
+)
 from ..rig.control import Claim, ControlArbiter, Source
 from ..rig.health import SimSample, sim_health
 from ..rig.ingress import IngressBudget
@@ -252,7 +265,10 @@ class SimNode(Node):
             sim, model.element_inputs, model.torque_input, self._gate,
             RuntimeOptions(period=self._period, physics_dt=physics_dt,
                            command_timeout=v["command_timeout"],
-                           timeout_behaviour=TimeoutBehaviour(v["timeout_behaviour"])),
+                           timeout_behaviour=TimeoutBehaviour(v["timeout_behaviour"]),
+                           # commands are taken on the physics thread between periods (below):
+                           # one engine call per period
+                           commands_between_steps=False),
             on_timeout=self._timeout_warning, arbiter=self._arbiter,
         )
         self._deadline = DeadlineClock(self._period, self._rtf, spin_margin=v["spin_margin"])
@@ -313,7 +329,8 @@ class SimNode(Node):
             self._events.adopt(sub)
         self._periods = 0  # loop periods so far: the ingress budget's clock
         self._budget = IngressBudget(v["command_budget"], lambda: self._periods)
-        self._intake = CommandIntake(self.context, self._command_subs, admit=self._admit)
+        self._intake = CommandIntake(self.context, self._command_subs, admit=self._admit,
+                                     decoders=(decode_pressure, decode_torque))
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(Trigger, "~/start_shift", self._on_start)
         self.create_service(Trigger, "~/release_control", self._on_release)
@@ -352,7 +369,6 @@ class SimNode(Node):
         # physics loop for milliseconds
         on_live_change(self, SIM_PARAMS, self._apply)
         gc.freeze()
-        self._intake.start()
         self._thread = threading.Thread(target=self._loop, name="physics", daemon=True)
         self._thread.start()
 
@@ -474,14 +490,15 @@ class SimNode(Node):
         return bytes(gid["data"]) if gid else None
 
     # -- callbacks: delegate --------------------------------------------------------------------
-    def _on_pressure(self, msg: ApplyPressureCommand, info: MessageInfo) -> None:
+    def _on_pressure(self, msg: PressureCommand | ApplyPressureCommand,
+                    info: MessageInfo) -> None:
         verdict = self._runtime.submit_pressure(msg.element, msg.pressure, self._source(info))
         if not verdict.accepted:
             self._warn_rejected("pressure", verdict, lambda: (
                 "apply-pressure command" if verdict.reason is Rejection.UNKNOWN_ELEMENT
                 else f"apply-pressure command for {shorten(msg.element)}"))
 
-    def _on_torque(self, msg: TurbineTorqueCommand, info: MessageInfo) -> None:
+    def _on_torque(self, msg: TorqueCommand | TurbineTorqueCommand, info: MessageInfo) -> None:
         if not self._has_torque_cmd:
             self._throttled_warning("no torque input",
                                     lambda: "this model takes no turbine-torque command", 5.0)
@@ -567,8 +584,10 @@ class SimNode(Node):
         clock.restart()
         k = 0
         state = self._runtime.sim.state
+        drain = self._intake.drain
         while not self._stop.is_set():
             t0 = time.perf_counter()
+            drain()  # the commands that arrived since the last period: queued for its first step
             just_finished = False
             with self._state_lock:
                 if self._running and not self._finished:

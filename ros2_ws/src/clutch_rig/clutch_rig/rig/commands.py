@@ -12,12 +12,25 @@ make a 10 MB log line, nor keep the string alive in a verdict.
 from __future__ import annotations
 
 import math
+import struct
 import threading
 from collections import Counter
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import NamedTuple
 
-__all__ = ["DETAIL_CHARS", "CommandGate", "CommandLimits", "Rejection", "Verdict", "shorten"]
+__all__ = [
+    "DETAIL_CHARS",
+    "CommandGate",
+    "CommandLimits",
+    "PressureCommand",
+    "Rejection",
+    "TorqueCommand",
+    "Verdict",
+    "decode_pressure",
+    "decode_torque",
+    "shorten",
+]
 
 DETAIL_CHARS = 64  #: the longest quoted value in a verdict detail
 
@@ -105,3 +118,74 @@ class CommandGate:
         if torque < self.limits.min_turbine_torque:
             return self._count(Verdict(False, Rejection.BELOW_LIMIT, f"{torque!r} N m"))
         return self._count(Verdict(True))
+
+
+# -- commands read straight from their serialized CDR -------------------------------------------
+# clutch_msgs/ApplyPressureCommand is ``std_msgs/Header header, string element, float64
+# pressure``, TurbineTorqueCommand ``std_msgs/Header header, float64 torque``. In XCDR1 little
+# endian (the 4-byte encapsulation 00 01 00 00 that rmw_fastrtps writes on this platform, then the
+# payload, aligned relative to its start): header.stamp int32 sec + uint32 nanosec,
+# header.frame_id and element as uint32 length (with the terminating NUL) + bytes, then the
+# float64 8-aligned. rclpy's deserialize_message builds three Python message objects per command
+# (~18 us against ~2 us for these, which read the two fields the sim uses).
+
+class PressureCommand(NamedTuple):
+    """The fields of an ApplyPressureCommand the sim reads."""
+
+    element: str
+    pressure: float
+
+
+class TorqueCommand(NamedTuple):
+    """The field of a TurbineTorqueCommand the sim reads."""
+
+    torque: float
+
+
+_CDR_LE = b"\x00\x01"
+_U32 = struct.Struct("<I")
+_F64 = struct.Struct("<d")
+_HEADER_END = 4 + 8  # encapsulation + stamp: frame_id's length comes next
+
+
+def _string_end(raw: bytes, off: int) -> tuple[int, int]:
+    """The payload span of the CDR string whose length is at byte ``off`` (4-aligned): (start,
+    end) of its characters, without the NUL; ValueError if it does not fit."""
+    (n,) = _U32.unpack_from(raw, off)
+    start, end = off + 4, off + 4 + n
+    if n < 1 or end > len(raw) or raw[end - 1] != 0:
+        raise ValueError("not a CDR string")
+    return start, end - 1
+
+
+def _f64_at(raw: bytes, off: int) -> float:
+    off = 4 + ((off - 4 + 7) & ~7)  # 8-aligned in the payload
+    if off + 8 > len(raw):
+        raise ValueError("truncated")
+    return float(_F64.unpack_from(raw, off)[0])
+
+
+def decode_pressure(raw: bytes) -> PressureCommand | None:
+    """An ApplyPressureCommand's element and pressure from its serialized bytes; None when the bytes
+    are not what this reader knows (another encapsulation, malformed): decode them fully then."""
+    try:
+        if raw[:2] != _CDR_LE:
+            return None
+        _s, end = _string_end(raw, _HEADER_END)  # frame_id
+        off = 4 + ((end + 1 - 4 + 3) & ~3)
+        start, end = _string_end(raw, off)  # element
+        return PressureCommand(raw[start:end].decode(), _f64_at(raw, end + 1))
+    except (ValueError, struct.error):  # UnicodeDecodeError is a ValueError
+        return None
+
+
+def decode_torque(raw: bytes) -> TorqueCommand | None:
+    """A TurbineTorqueCommand's torque from its serialized bytes; None as
+    :func:`decode_pressure`."""
+    try:
+        if raw[:2] != _CDR_LE:
+            return None
+        _s, end = _string_end(raw, _HEADER_END)  # frame_id
+        return TorqueCommand(_f64_at(raw, end + 1))
+    except (ValueError, struct.error):
+        return None

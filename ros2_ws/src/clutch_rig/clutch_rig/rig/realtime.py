@@ -20,11 +20,11 @@ wants and a laptop on battery does not: the sim's ``cpu_dma_latency`` parameter 
 
 from __future__ import annotations
 
+import math
 import os
 import struct
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -33,27 +33,46 @@ __all__ = ["DeadlineClock", "StepStats", "WakeupLatency"]
 
 
 class StepStats:
-    """Rolling window of step wall times with p50/p99, plus totals (thread-safe)."""
+    """Rolling window of step wall times with p50/p99, plus totals (thread-safe).
+
+    The window is a preallocated ring of float64, and the percentiles are taken by partial sorting
+    (``np.partition`` at the two order statistics around each quantile, interpolated as
+    ``np.percentile``'s default "linear" method does: the same values): ~0.1 ms for a full window
+    of 10 000 instead of ~0.4 ms for ``np.percentile`` over a deque. They run on the physics thread
+    at the diagnostics rate, between two periods."""
 
     def __init__(self, window: int = 10_000) -> None:
-        self._times: deque[float] = deque(maxlen=window)
+        if window < 1:
+            raise ValueError(f"window must be at least 1, got {window}")
+        self._times = np.zeros(window)
+        self._window = window
         self._lock = threading.Lock()
         self.steps = 0
         self.misses = 0
 
     def record(self, seconds: float, missed: bool) -> None:
         with self._lock:
-            self._times.append(seconds)
+            self._times[self.steps % self._window] = seconds
             self.steps += 1
-            self.misses += int(missed)
+            self.misses += missed
 
     def percentiles(self) -> tuple[float, float]:
         with self._lock:
-            data = np.fromiter(self._times, dtype=float)
-        if data.size == 0:
+            data = self._times[:min(self.steps, self._window)].copy()
+        n = data.size
+        if n == 0:
             return (float("nan"), float("nan"))
-        p50, p99 = np.percentile(data, [50.0, 99.0])
-        return (float(p50), float(p99))
+        ranks = [q / 100.0 * (n - 1) for q in (50.0, 99.0)]
+        kth = sorted({math.floor(r) for r in ranks} | {math.ceil(r) for r in ranks})
+        part = np.partition(data, kth)
+        out = []
+        for r in ranks:
+            lo, hi = part[math.floor(r)], part[math.ceil(r)]
+            frac = r - math.floor(r)
+            # numpy's _lerp: from the nearer end, so that frac 1 gives hi exactly
+            out.append(float(hi - (hi - lo) * (1.0 - frac) if frac >= 0.5
+                             else lo + (hi - lo) * frac))
+        return (out[0], out[1])
 
 
 class DeadlineClock:

@@ -56,12 +56,23 @@ class TimeoutBehaviour(StrEnum):
 class RuntimeOptions:
     """period: simulated seconds per loop iteration (one state publication); physics_dt: the
     physics step (s); command_timeout: wall seconds without a command before the fallback
-    (0 disables it)."""
+    (0 disables it).
+
+    commands_between_steps: True (default), commands queued from any thread while a period is
+    being integrated act from the next physics step: the engine is called once per physics step
+    with the queue looked at before each. False: what is queued acts from the period's first
+    step, and the period is integrated in one engine call (the same steps and arithmetic, bit
+    for bit; ~33 us less per 1 ms period of ten steps, the Python and dispatch around nine
+    kernel calls). For a caller that submits its commands between periods, from the stepping
+    thread (the sim node takes them at the start of every period), for which nothing can arrive
+    while a period is integrated, so both give the same run. A ``before_step`` hook given to
+    the runtime keeps the per-step calls."""
 
     period: float = 1e-3
     physics_dt: float = 1e-4
     command_timeout: float = 0.5
     timeout_behaviour: TimeoutBehaviour = TimeoutBehaviour.PROFILE
+    commands_between_steps: bool = True
 
     def __post_init__(self) -> None:
         if not (self.period > 0 and self.physics_dt > 0):
@@ -194,7 +205,12 @@ class RigRuntime:
     def step(self) -> StepOutput:
         """Integrate one loop period (several physics steps) and return the new state."""
         self._check_timeout()
-        events = self.sim.advance(self.options.period, before_step=self._before_each)
+        if self.options.commands_between_steps or self._before_step is not None:
+            events = self.sim.advance(self.options.period, before_step=self._before_each)
+        else:
+            if self._pending:
+                self._apply_pending()
+            events = self.sim.advance(self.options.period)
         state = self.sim.state
         # one finiteness test for all of them: a sum is finite iff every term is (it overflows
         # to inf only for terms ~1e308, a diverged model anyway)
