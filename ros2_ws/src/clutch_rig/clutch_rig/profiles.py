@@ -15,6 +15,9 @@ YAML forms::
     {type: burst, amplitude: 2e5, frequency: 80, t0: 1.3, duration: 0.25, phase: 0}
         # amplitude * sin^2(pi (t-t0)/duration) * sin(2 pi f (t-t0) + phase) inside the window
     {type: sum, terms: [...]}
+    {type: step, time: 0.1, before: 0, after: 6000}   # before for t < time, after for t >= time
+    {type: clip, of: {...}, min: 0, max: 8000}        # of(t) limited to [min, max]; either bound
+        # may be left out (not both): {type: clip, of: ..., min: 0} is max(0, of(t))
 """
 
 from __future__ import annotations
@@ -31,12 +34,14 @@ from .model.table import Table
 __all__ = [
     "PROFILE_KEYS",
     "Burst",
+    "Clip",
     "Constant",
     "Fluctuation",
     "PiecewiseLinear",
     "Profile",
     "Ramp",
     "Sine",
+    "Step",
     "Sum",
     "profile_from_dict",
 ]
@@ -168,6 +173,45 @@ class Sum:
         return sum(p(t) for p in self.terms)
 
 
+@dataclass(frozen=True)
+class Step:
+    """``before`` for t < time, ``after`` for t >= time: exact at the step time itself (a
+    piecewise-linear step whose first row is the step is clamped to its first value there)."""
+
+    time: float
+    before: float
+    after: float
+
+    def __call__(self, t: float) -> float:
+        return self.after if t >= self.time else self.before
+
+
+@dataclass(frozen=True)
+class Clip:
+    """``of(t)`` limited to [lo, hi]; None leaves that side open (at least one bound)."""
+
+    of: Profile
+    lo: float | None = None
+    hi: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.lo is None and self.hi is None:
+            raise ConfigError("clip needs 'min' or 'max' (or both)")
+        for b in (self.lo, self.hi):
+            if b is not None and not math.isfinite(b):
+                raise ConfigError(f"clip bounds must be finite, got {b!r}")
+        if self.lo is not None and self.hi is not None and self.lo > self.hi:
+            raise ConfigError(f"clip needs min <= max, got min {self.lo!r} > max {self.hi!r}")
+
+    def __call__(self, t: float) -> float:
+        v = self.of(t)
+        if self.lo is not None and v < self.lo:
+            v = self.lo
+        if self.hi is not None and v > self.hi:
+            v = self.hi
+        return v
+
+
 def _num(d: Mapping[str, Any], key: str, resolve: Callable[[Any], float], default: Any = None
          ) -> float:
     if key not in d:
@@ -193,7 +237,21 @@ PROFILE_KEYS: dict[str, tuple[str, ...]] = {
     "sine": ("amplitude", "frequency", "phase", "offset", "t_start"),
     "burst": ("amplitude", "frequency", "t0", "duration", "phase"),
     "sum": ("terms",),
+    "step": ("time", "before", "after"),
+    "clip": ("of", "min", "max"),
 }
+
+
+def _clip(spec: Mapping[str, Any], r: Callable[[Any], float], path: str) -> Clip:
+    if "of" not in spec:
+        raise ConfigError(f"{path}: clip needs 'of' (the profile to limit)")
+    of = profile_from_dict(spec["of"], r, child(path, "of"))
+    lo = r(spec["min"]) if "min" in spec else None
+    hi = r(spec["max"]) if "max" in spec else None
+    try:
+        return Clip(of, lo, hi)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
 
 
 def profile_from_dict(spec: Any, resolve: Callable[[Any], float] | None = None,
@@ -239,4 +297,8 @@ def profile_from_dict(spec: Any, resolve: Callable[[Any], float] | None = None,
             raise ConfigError("sum needs a non-empty list 'terms'")
         return Sum(tuple(profile_from_dict(t, r, item(child(path, "terms"), i))
                          for i, t in enumerate(terms)))
+    if kind == "step":
+        return Step(_num(spec, "time", r), _num(spec, "before", r), _num(spec, "after", r))
+    if kind == "clip":
+        return _clip(spec, r, path)
     raise ConfigError(f"unknown profile type {kind!r}")

@@ -2,14 +2,14 @@
 
 What the kernel evaluates per step, read from the public fields of the model classes:
 
-* time profiles (``clutch_rig.profiles``: Constant, PiecewiseLinear, Ramp, Sine, Burst,
-  Fluctuation, Sum, nested in any way) as post-order programs over a small value stack;
+* time profiles (``clutch_rig.profiles``: Constant, PiecewiseLinear, Ramp, Sine, Burst, Step,
+  Fluctuation, Sum, Clip, nested in any way) as post-order programs over a small value stack;
 * clamped linear tables (PiecewiseLinear, ``TabulatedMu``, ``SpeedTable`` -- the tabulated torque
   converter) as the one table type :class:`~clutch_rig.model.table.Table`: its public rows xs,
   ys, dy, dx concatenated in ``tab``;
 * friction laws (ConstantMu, LinearMu, TabulatedMu), capacities (ClutchGeometry factor
-  Ns Rm; BandGeometry radius, wrap angle, energizing direction) and the holding-torque
-  coefficients of mu_static = max(static mu, mu(0));
+  Ns Rm, CoefficientGeometry cgeo; BandGeometry radius, wrap angle, energizing direction) and
+  the holding-torque coefficients of mu_static = max(static mu, mu(0));
 * torque sources: fixed (constant or overridden: gain x value), speed table, time program.
 
 A model the encoding does not know is refused with a :class:`~clutch_rig.errors.ConfigError`
@@ -26,10 +26,17 @@ import numpy as np
 
 from ..assembly import Assembly
 from ..errors import ConfigError
-from ..friction import BandGeometry, ClutchGeometry, ConstantMu, LinearMu, TabulatedMu
+from ..friction import (
+    BandGeometry,
+    ClutchGeometry,
+    CoefficientGeometry,
+    ConstantMu,
+    LinearMu,
+    TabulatedMu,
+)
 from ..model.table import Table
 from ..network import SpeedTable
-from ..profiles import Burst, Constant, Fluctuation, PiecewiseLinear, Ramp, Sine, Sum
+from ..profiles import Burst, Clip, Constant, Fluctuation, PiecewiseLinear, Ramp, Sine, Step, Sum
 from . import kernel as kn
 
 __all__ = ["InputPlan"]
@@ -72,6 +79,12 @@ class _Builder:
         elif t is Burst:
             self.ops.append((kn.OP_BURST, 0, (p.amplitude, p.frequency, p.t0, p.duration,
                                              p.phase)))
+        elif t is Step:
+            self.ops.append((kn.OP_STEP, 0, (p.time, p.before, p.after)))
+        elif t is Clip:
+            self._emit(p.of, where, sp)
+            self.ops.append((kn.OP_CLIP, 0, (-math.inf if p.lo is None else p.lo,
+                                             math.inf if p.hi is None else p.hi)))
         elif t is Fluctuation:
             self._emit(p.base, where, sp)
             self.ops.append((kn.OP_FLUCT, 0, (p.amplitude_pct, p.frequency, p.phase,
@@ -85,7 +98,7 @@ class _Builder:
         else:
             raise ConfigError(f"{where}: profile type {t.__name__} is not supported by the "
                               "engine (known: Constant, PiecewiseLinear, Ramp, Sine, Burst, "
-                              "Fluctuation, Sum)")
+                              "Step, Fluctuation, Sum, Clip)")
         self.depth = max(self.depth, sp + 1)
         return sp + 1
 
@@ -189,8 +202,8 @@ class InputPlan:
     def _geometry(el_i: np.ndarray, el_f: np.ndarray, j: int, g: Any, mu_s: float,
                   where: str) -> None:
         t = type(g)
-        if t is ClutchGeometry:
-            cf = g.surfaces * g.mean_radius
+        if t is ClutchGeometry or t is CoefficientGeometry:
+            cf = g.surfaces * g.mean_radius if t is ClutchGeometry else g.cgeo
             el_i[j, kn.E_GEOM] = kn.GEOM_CLUTCH
             el_f[j, kn.EF_CF] = cf
             el_f[j, kn.EF_HOLD_E], el_f[j, kn.EF_HOLD_A] = 0.0, cf * mu_s
@@ -203,7 +216,7 @@ class InputPlan:
             el_f[j, kn.EF_HOLD_EM] = 1.0 - math.exp(-mu_s * g.wrap_angle)
         else:
             raise ConfigError(f"{where}: geometry {t.__name__} is not supported by the engine "
-                              "(known: ClutchGeometry, BandGeometry)")
+                              "(known: ClutchGeometry, CoefficientGeometry, BandGeometry)")
 
     def override_source(self, j: int, value: float | None) -> None:
         """Source ``j`` fixed at gain x value from now on (None: its model again)."""

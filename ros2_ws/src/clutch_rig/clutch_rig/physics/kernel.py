@@ -63,7 +63,7 @@ S_KIND, S_POS, S_POSM, S_TAB, S_TAB_LEN, S_PROG, S_PROG_LEN, S_NI = range(8)
 SF_GAIN, SF_BASE, S_NF = range(3)
 SRC_FIXED, SRC_SPEED, SRC_TIME = range(3)
 # ---- profile program opcodes (post-order, evaluated on a stack); prog_i = [op, int arg]
-OP_CONST, OP_TABLE, OP_RAMP, OP_SINE, OP_BURST, OP_FLUCT, OP_SUM = range(7)
+OP_CONST, OP_TABLE, OP_RAMP, OP_SINE, OP_BURST, OP_FLUCT, OP_SUM, OP_STEP, OP_CLIP = range(9)
 PROG_NF = 5
 
 TWO_PI = 2.0 * math.pi
@@ -147,7 +147,7 @@ def lookup(tab: np.ndarray, off: int, ln: int, x: float) -> float:
 
 @jit(refcount=False)
 def _leaf(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, k: int, t: float) -> float:
-    """Value at ``t`` of the leaf op ``k`` (constant, table, ramp, sine, burst)."""
+    """Value at ``t`` of the leaf op ``k`` (constant, table, ramp, sine, step, burst)."""
     op = prog_i[k, 0]
     if op == OP_CONST:
         return prog_f[k, 0]
@@ -165,6 +165,8 @@ def _leaf(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, k: int, t: fl
             return prog_f[k, 3]
         return prog_f[k, 3] + prog_f[k, 0] * math.sin(TWO_PI * prog_f[k, 1] * (t - prog_f[k, 4])
                                                       + prog_f[k, 2])
+    if op == OP_STEP:  # time, before, after: after from the step time on
+        return prog_f[k, 2] if t >= prog_f[k, 0] else prog_f[k, 1]
     # OP_BURST: amplitude, frequency, t0, duration, phase
     s = t - prog_f[k, 2]
     dur = prog_f[k, 3]
@@ -195,6 +197,13 @@ def _eval_stack(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, start: 
                 b = stack[sp - 1]
                 stack[sp - 1] = b * (1.0 + 0.01 * prog_f[k, 0] * math.sin(
                     TWO_PI * prog_f[k, 1] * (t - prog_f[k, 3]) + prog_f[k, 2]))
+        elif op == OP_CLIP:  # lo, hi (+-inf: no bound); limits the top
+            v = stack[sp - 1]
+            if v < prog_f[k, 0]:
+                v = prog_f[k, 0]
+            if v > prog_f[k, 1]:
+                v = prog_f[k, 1]
+            stack[sp - 1] = v
         elif op == OP_SUM:  # of the top prog_i[k, 1] values, left to right
             nt = prog_i[k, 1]
             acc = 0.0
