@@ -7,7 +7,8 @@ the sign of the transmitted torque is handled by the engine.
 * :class:`LinearMu` -- eq 10, mu(s) = mu0 + mu' s (clamped at 0).
 * :class:`TabulatedMu` -- mu(s) interpolated linearly in a table, clamped at the ends.
 
-Clutch (eqs 8, 9, 18): T = Ns Rm mu F, Rm = 2 (ro^3 - ri^3) / (3 (ro^2 - ri^2)).
+Clutch (eqs 8, 9, 18): T = Ns Rm mu F, Rm = 2 (ro^3 - ri^3) / (3 (ro^2 - ri^2)); or, given
+directly, T = cgeo mu F (:class:`CoefficientGeometry`, cgeo = Ns Rm in m).
 Band (eqs 28, 29): energized T = r_B F (e^{mu beta} - 1) while the drum's motion agrees with the
 apply (energizing) direction, else de-energized T = r_B F (1 - e^{-mu beta}).
 """
@@ -27,6 +28,7 @@ __all__ = [
     "FRICTION_MODEL_KEYS",
     "BandGeometry",
     "ClutchGeometry",
+    "CoefficientGeometry",
     "ConstantMu",
     "FrictionModel",
     "Geometry",
@@ -180,7 +182,30 @@ class BandGeometry:
         return self.radius * f * b * math.exp(-mu * b)
 
 
-Geometry = ClutchGeometry | BandGeometry
+@dataclass(frozen=True)
+class CoefficientGeometry:
+    """Clutch with its geometry coefficient given directly: capacity cgeo mu F, cgeo (m) in
+    place of Ns Rm of eq 8 (a textbook's ``T = mu cgeo F``)."""
+
+    cgeo: float
+    factor: float = field(init=False, repr=False, compare=False)  # = cgeo, as ClutchGeometry's
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.cgeo) and self.cgeo > 0):
+            raise ConfigError(f"clutch needs a finite cgeo > 0, got {self.cgeo!r}")
+        object.__setattr__(self, "factor", float(self.cgeo))
+
+    def capacity(self, mu: float, normal_force: float, direction: float) -> float:
+        """Torque magnitude cgeo mu F (0 for F <= 0); ``direction`` is unused."""
+        if normal_force <= 0.0:
+            return 0.0
+        return self.factor * mu * normal_force
+
+    def dcapacity_dmu(self, mu: float, normal_force: float, direction: float) -> float:
+        return self.factor * max(normal_force, 0.0)
+
+
+Geometry = ClutchGeometry | CoefficientGeometry | BandGeometry
 
 
 #: the keys each friction-model ``type`` reads (besides ``type``); any other key is an error

@@ -22,7 +22,7 @@ YAML layout (numbers may be parameter names or arithmetic of them, e.g. ``"J10A 
     gears: [{name: final_drive, terms: [[ring, 1], [diff, -3.1]]}]
     frictions:
       - {name: clutch, kind: clutch, a: drum, b: hub,
-         geometry: {ro: ro, ri: ri, surfaces: Ns},
+         geometry: {ro: ro, ri: ri, surfaces: Ns},       # or {cgeo: 0.5748}: Ns Rm (m)
          # band geometry: {radius, wrap_angle_deg, energizing_direction}
          friction: {type: linear, mu0: mu0, slope: mu_slope},
          mu_static: mu_static,                             # or peak_factor: 1.1
@@ -40,8 +40,8 @@ YAML layout (numbers may be parameter names or arithmetic of them, e.g. ``"J10A 
 Keys are strict: an unknown or misspelt key anywhere (``peak_factr``, a top-level section the
 loader does not read) is a :class:`ConfigError` naming its path (``frictions[0].peak_factr``) and
 the nearest valid key, and so are two keys of which one would be ignored (``normal_force`` and
-``pressure``, ``mu_static`` and ``peak_factor``, ``torque`` and ``speed_table``, ``area`` without
-``pressure``).
+``pressure``, ``mu_static`` and ``peak_factor``, ``torque`` and ``speed_table``, ``cgeo`` and
+``ro``/``ri``/``surfaces``, ``area`` without ``pressure``).
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ from .errors import ConfigError, UnknownElementError
 from .friction import (
     BandGeometry,
     ClutchGeometry,
+    CoefficientGeometry,
     FrictionModel,
     Geometry,
     friction_model_from_dict,
@@ -268,8 +269,8 @@ def _validate_friction(known: set[str], e: FrictionElement) -> None:
         raise ConfigError(f"friction element {e.name!r} connects {e.a!r} to itself")
     if e.kind not in ("clutch", "band"):
         raise ConfigError(f"friction element {e.name!r}: kind must be clutch or band")
-    if e.kind == "clutch" and not isinstance(e.geometry, ClutchGeometry):
-        raise ConfigError(f"clutch {e.name!r} needs clutch geometry (ro, ri, surfaces)")
+    if e.kind == "clutch" and not isinstance(e.geometry, ClutchGeometry | CoefficientGeometry):
+        raise ConfigError(f"clutch {e.name!r} needs clutch geometry (ro, ri, surfaces; or cgeo)")
     if e.kind == "band" and not isinstance(e.geometry, BandGeometry):
         raise ConfigError(f"band {e.name!r} needs band geometry (radius, wrap angle)")
     if e.mu_static is not None and e.mu_static < 0:
@@ -402,7 +403,7 @@ SHAFT_KEYS = ("name", "a", "b", "k", "c")
 GEAR_KEYS = ("name", "terms")
 FRICTION_ELEMENT_KEYS = ("name", "kind", "a", "b", "geometry", "friction", "mu_static",
                          "peak_factor", "normal_force", "pressure", "area", "input")
-CLUTCH_GEOMETRY_KEYS = ("ro", "ri", "surfaces")
+CLUTCH_GEOMETRY_KEYS = ("ro", "ri", "surfaces", "cgeo")
 BAND_GEOMETRY_KEYS = ("radius", "wrap_angle_deg", "wrap_angle", "energizing_direction")
 SOURCE_KEYS = ("name", "node", "torque", "gain", "speed_table")
 SPEED_TABLE_KEYS = ("speed", "torque")
@@ -494,8 +495,7 @@ def _friction_element(d: Mapping[str, Any], path: str, r: Callable[[Any], float]
     geometry: Geometry
     if kind == "clutch":
         check_keys(geo, CLUTCH_GEOMETRY_KEYS, gpath, f"the clutch geometry of {name!r}")
-        geometry = ClutchGeometry(r(_req(geo, "ro", what)), r(_req(geo, "ri", what)),
-                                  r(_req(geo, "surfaces", what)))
+        geometry = _clutch_geometry(geo, gpath, what, r)
     elif kind == "band":
         check_keys(geo, BAND_GEOMETRY_KEYS, gpath, f"the band geometry of {name!r}")
         _exclusive(geo, gpath, "wrap_angle_deg", "wrap_angle")
@@ -522,6 +522,22 @@ def _friction_element(d: Mapping[str, Any], path: str, r: Callable[[Any], float]
         mu_static=None if d.get("mu_static") is None else r(d["mu_static"]),
         peak_factor=None if d.get("peak_factor") is None else r(d["peak_factor"]),
         area=area)
+
+
+def _clutch_geometry(geo: Mapping[str, Any], gpath: str, what: str, r: Callable[[Any], float]
+                     ) -> ClutchGeometry | CoefficientGeometry:
+    """Radii and surfaces (eqs 8-9), or the coefficient cgeo = Ns Rm given directly."""
+    if "cgeo" not in geo:
+        return ClutchGeometry(r(_req(geo, "ro", what)), r(_req(geo, "ri", what)),
+                              r(_req(geo, "surfaces", what)))
+    radii = [k for k in ("ro", "ri", "surfaces") if k in geo]
+    if radii:
+        raise ConfigError(f"{gpath}: give either cgeo or ro, ri, surfaces, not both "
+                          f"(cgeo = Ns Rm; {', '.join(radii)} would be ignored)")
+    try:
+        return CoefficientGeometry(r(geo["cgeo"]))
+    except ConfigError as e:
+        raise ConfigError(f"{child(gpath, 'cgeo')}: {e}") from None
 
 
 def _source(d: Mapping[str, Any], path: str, r: Callable[[Any], float]) -> TorqueSource:
