@@ -118,6 +118,14 @@ class SolverOptions:
 
 @dataclass(frozen=True)
 class ElementSnapshot:
+    """One friction element at the snapshot time.
+
+    ``direction``: the sliding direction, +1 or -1 while SLIPPING (the sign of the slip
+    omega_a - omega_b that the friction torque opposes: ``torque = direction * capacity``), 0
+    while STUCK or OPEN. It is the sign of ``slip`` except just after a break-away, reversal
+    or close, while |slip| is still within ``SolverOptions.arm_slip`` of 0 (there the slip may
+    sit a hair on the old side; the direction is the one the element was set to slide in)."""
+
     name: str
     state: ClutchState
     slip: float
@@ -126,6 +134,7 @@ class ElementSnapshot:
     tint: float  # shearing / constraint torque while stuck (NaN otherwise)
     normal_force: float  # N
     mu: float  # sliding coefficient at the current slip
+    direction: int = 0  # +1 / -1 sliding direction while SLIPPING, 0 while STUCK or OPEN
 
 
 @dataclass(frozen=True)
@@ -383,21 +392,24 @@ class Simulator:
         st = self._shaft_k * d[:nsh] + self._shaft_c * d[nsh:]
         elems = []
         Fs, tsts, tints = self._F.tolist(), self._tst.tolist(), self._tint_el.tolist()
+        dl = self._dir.tolist()
         ul = self._u.tolist()
         ns = asm.n_sources
         for j, mode in enumerate(self._mode.tolist()):
             ia, ib = self._side[j]
             s = xl[n + ia] - (xl[n + ib] if ib >= 0 else 0.0)
+            direction = 0
             if mode == STUCK:
                 torque = tints[j]
             elif mode == SLIPPING:
                 torque = ul[ns + j]
+                direction = 1 if dl[j] > 0.0 else -1
             else:
                 torque = 0.0
             elems.append(_frozen(ElementSnapshot, {
                 "name": self._names[j], "state": _CLUTCH_STATE[mode], "slip": s,
                 "torque": torque, "tst": tsts[j], "tint": tints[j], "normal_force": Fs[j],
-                "mu": float(self._mu[j](abs(s)))}))
+                "mu": float(self._mu[j](abs(s))), "direction": direction}))
         return _frozen(SimState, {  # type: ignore[return-value]
             "t": self.t, "coordinate_names": asm.names, "q": q, "omega": w,
             "alpha": self._alpha.copy(), "shaft_names": self._shaft_names, "shaft_torque": st,
