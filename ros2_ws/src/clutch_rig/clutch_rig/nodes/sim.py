@@ -311,9 +311,10 @@ class SimNode(Node):
         self._health_before: SimSample | None = None
         self._health_lock = threading.Lock()
         # The command subscriptions are the sim node's own (introspection lists them here), in a
-        # callback group no executor runs: the intake thread takes them (a rclpy executor manages
-        # about 1 kHz of callbacks here, too slow for a 10 kHz command flood; a direct take costs
-        # ~2 us). Their QoS events are polled by the main thread: an executor waiting on them
+        # callback group no executor runs: the physics thread takes them at the start of every
+        # period (a rclpy executor manages about 1 kHz of callbacks here, too slow for a 10 kHz
+        # command flood; a direct take costs ~2 us, and no second thread runs Python per
+        # command). Their QoS events are polled by the main thread: an executor waiting on them
         # would be woken by every command (docs/realtime.md)
         taken = TakenElsewhere()
         self._command_subs = [
@@ -757,7 +758,7 @@ def run(args: list[str] | None = None) -> int:
             return _error(str(exc), EXIT_CONFIG)
         except SimConflictError as exc:
             return _error(str(exc), EXIT_CONFLICT)
-        executor = SingleThreadedExecutor()  # services, timer, QoS events; commands: intake
+        executor = SingleThreadedExecutor()  # services, timers, QoS events; not the commands
         executor.add_node(node)
         try:
             # in slices, so that a shutdown (a signal) or the node's exit request ends it
