@@ -570,10 +570,16 @@ class Simulator:
 
     def _check_divergence(self) -> None:
         X = self._X
+        _pk, _S, J, Kmat = self._model
+        # the kernel's own compiled test first (~1 us; the numpy form below cost ~40 us of
+        # every 1 ms period in the sim node, which checks after each advance); the reason is
+        # worked out only for a state that fails it
+        if not kn.diverged(X, J, Kmat, self._fpar):
+            return
         why = divergence(self._energy(X), float(self._fpar[kn.P_ELIMIT]), X[self._n:],
                          self.options.speed_limit)
-        if why is not None:
-            raise SolverDivergence(f"diverged at t={self.t:.9g} s: {why}")
+        raise SolverDivergence(f"diverged at t={self.t:.9g} s: "
+                               f"{why or 'energy or speed at its bound (kernel test)'}")
 
     # ------------------------------------------------------------------ internals ------------
     def _stuck_names(self) -> frozenset[str]:
