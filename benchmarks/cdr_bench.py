@@ -33,8 +33,6 @@ import argparse
 import json
 import math
 import os
-import random
-import socket
 import statistics
 import sys
 import time
@@ -53,6 +51,7 @@ from clutch_msgs.msg import (
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 
+from clutch_rig.bench.domain import free_domain_id
 from clutch_rig.engine import SimState, Simulator, SolverOptions
 from clutch_rig.rig.cdr_write import (
     ClockEncoder,
@@ -190,23 +189,9 @@ def _model_state(t: float) -> tuple[SimState, list[float], Callable[[SimState], 
     return sim.state, [e.area for e in model.network.frictions], model.phase
 
 
-def _free_domain() -> int:
-    """A ROS_DOMAIN_ID no participant on this host uses: Fast DDS's first participant of a
-    domain binds UDP 7410 + 250 * domain (as tests/ros/conftest.py free_domain_id checks)."""
-    for _ in range(200):
-        domain = random.randint(1, 232)
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            try:
-                s.bind(("0.0.0.0", 7410 + 250 * domain))
-            except OSError:
-                continue
-        return domain
-    raise SystemExit("cdr_bench: no free ROS domain id")
-
-
 def _publishers() -> tuple[Any, tuple[Sink, Sink, Sink]]:
     """Publishers with the sim's QoS, on topics of the bench's own (no /clock of a rig)."""
-    os.environ["ROS_DOMAIN_ID"] = str(_free_domain())
+    os.environ["ROS_DOMAIN_ID"] = str(free_domain_id())
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     import rclpy
     from rclpy.qos import qos_profile_sensor_data

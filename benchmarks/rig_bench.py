@@ -55,7 +55,6 @@ import argparse
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -69,6 +68,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "ros2_ws" / "src" / "clutch_rig"))  # this checkout's helpers
 
+from clutch_rig.bench.domain import free_domain_id  # noqa: E402
 from clutch_rig.bench.peer import load_peer, start_peers, summary  # noqa: E402
 from clutch_rig.bench.procstat import CpuSample, machine_busy, sample, shares  # noqa: E402
 from clutch_rig.bench.rigprobe import (  # noqa: E402
@@ -123,21 +123,6 @@ TARGET_FLOOD_QUIET_LATE_PCT = 2.0
 TARGET_LOOP_P99_MS = 0.3
 TARGET_TOTAL_CPU_PCT = 100.0
 TARGET_KILL_DELTA_PP = 1.0
-
-
-def free_domain_id() -> int:
-    """A ROS_DOMAIN_ID no participant on this host uses (Fast DDS's first participant of a domain
-    binds UDP 7410 + 250 * domain): another rig on the same domain would mix with this one."""
-    rng = np.random.default_rng()
-    for _ in range(200):
-        domain = int(rng.integers(1, 233))
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            try:
-                s.bind(("0.0.0.0", 7410 + 250 * domain))
-            except OSError:
-                continue
-        return domain
-    raise SystemExit("rig_bench: no free ROS domain id")
 
 
 class Proc:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -42,19 +41,12 @@ CONTROLLER_READY = "2-3 shift controller"
 
 
 def free_domain_id() -> int:
-    """A random ROS_DOMAIN_ID no process on this host uses yet (Fast DDS's first participant of
-    a domain binds UDP port 7410 + 250 * domain): a shared domain would mix two rigs."""
-    import socket
+    from clutch_rig.bench.domain import free_domain_id as free
 
-    for _ in range(200):
-        domain = random.randint(1, 232)
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-            try:
-                sock.bind(("0.0.0.0", 7410 + 250 * domain))
-            except OSError:
-                continue
-        return domain
-    raise SystemExit("[demo] error: no free ROS domain id found")
+    try:
+        return free()
+    except RuntimeError:
+        raise SystemExit("[demo] error: no free ROS domain id found") from None
 
 
 def say(text: str) -> None:

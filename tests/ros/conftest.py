@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import os
-import random
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+from clutch_rig.bench.domain import free_domain_id
 
 PEERS = Path(__file__).parent / "peers"
 REPO = Path(__file__).resolve().parents[2]
@@ -25,30 +26,6 @@ def _require_ros() -> None:
             f"ROS 2 environment not active ({exc}); run the suite with scripts/test",
             pytrace=False,
         )
-
-
-def _domain_in_use(domain: int) -> bool:
-    """Whether a DDS participant on this host already uses ``domain``: Fast DDS's first
-    participant of a domain binds the metatraffic unicast port 7410 + 250 * domain (RTPS port
-    mapping, participant 0)."""
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("0.0.0.0", 7410 + 250 * domain))
-        except OSError:
-            return True
-    return False
-
-
-def free_domain_id() -> int:
-    """A random ROS_DOMAIN_ID (1-232, Fast DDS's range) no process on this host uses yet: other
-    test runs share this machine, and a shared domain mixes their rigs."""
-    for _ in range(200):
-        domain = random.randint(1, 232)
-        if not _domain_in_use(domain):
-            return domain
-    raise RuntimeError("no free ROS domain id found")
 
 
 @pytest.fixture
