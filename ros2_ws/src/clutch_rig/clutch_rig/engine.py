@@ -521,7 +521,7 @@ class Simulator:
         o = int(ctl[kn.O_CAND])
         nc = int(wk[o])
         cands = [(_CAND[int(wk[o + 1 + 2 * c])], int(wk[o + 2 + 2 * c])) for c in range(nc)]
-        if self._paper and all(c[0] == "break" for c in cands):
+        if self._paper and all(c[0] == EventKind.BREAK_AWAY for c in cands):
             # the paper checks Tint once per step: break away at the step end, no location
             X1, u1, Fs1, tst1, um, a1 = self._work()
             k = len(self._cfg.stuck_order)
@@ -748,7 +748,7 @@ class Simulator:
             self._check_divergence()
 
     # ---------------------------------------------------------------- event location --------
-    def _event_gd(self, kind: str, j: int, X: np.ndarray, u: np.ndarray, Fs: np.ndarray,
+    def _event_gd(self, kind: EventKind, j: int, X: np.ndarray, u: np.ndarray, Fs: np.ndarray,
                   tst: np.ndarray, a_prev: np.ndarray, du: np.ndarray, dtst: float
                   ) -> tuple[float, float]:
         """Event function (negative before, >= 0 at / after the event) and its time derivative
@@ -759,7 +759,7 @@ class Simulator:
         cfg = self._cfg
         alpha = cfg.acc_x.dot(X) + cfg.acc_u.dot(u)
         d = self._dir[j]
-        if kind == "lock":
+        if kind == EventKind.LOCK:
             s = d * (X[n + ia] - (X[n + ib] if ib >= 0 else 0.0))
             ds = d * (alpha[ia] - (alpha[ib] if ib >= 0 else 0.0))
             return -float(s), -float(ds)
@@ -772,8 +772,8 @@ class Simulator:
         sg = 1.0 if tk >= 0 else -1.0
         return abs(tk) - float(tst[j]), sg * dT - dtst
 
-    def _locate_and_transition(self, h: float, cands: list[tuple[str, int]], prop_full: Propagator
-                               ) -> None:
+    def _locate_and_transition(self, h: float, cands: list[tuple[EventKind, int]],
+                               prop_full: Propagator) -> None:
         t0, X0, u0, a0 = self.t, self._X.copy(), self._u.copy(), self._acc().copy()
         F0, tst0 = self._F.copy(), self._tst.copy()
         asm, cfg = self.asm, self._cfg
@@ -793,9 +793,9 @@ class Simulator:
             self._holding(self._tint(X1, u1, a0), Fs1, tst1)
         du = (u1 - u0) / h
 
-        roots: list[tuple[float, str, int]] = []
+        roots: list[tuple[float, EventKind, int]] = []
         for kind, j in cands:
-            if kind in ("open", "close"):
+            if kind in (EventKind.OPEN, EventKind.CLOSE):
                 f = functools.partial(self._fn_open_close, kind, j, t0)
                 glo = f(0.0)
                 if glo >= 0.0:
@@ -807,9 +807,9 @@ class Simulator:
                 roots.append((find_root(f, 0.0, h, glo, ghi, tol,
                                         self.options.max_event_iterations), kind, j))
                 continue
-            dtst = (tst1[j] - tst0[j]) / h if kind == "break" else 0.0
+            dtst = (tst1[j] - tst0[j]) / h if kind == EventKind.BREAK_AWAY else 0.0
 
-            def fg(tau: float, kind: str = kind, j: int = j, dtst: float = dtst
+            def fg(tau: float, kind: EventKind = kind, j: int = j, dtst: float = dtst
                    ) -> tuple[float, float]:
                 if tau == 0.0:
                     return self._event_gd(kind, j, X0, u0, F0.copy(), tst0.copy(), a0, du, dtst)
@@ -818,7 +818,7 @@ class Simulator:
 
             g0, dg0 = fg(0.0)
             lo = 0.0
-            if g0 >= 0.0 and kind == "lock" and not self._armed[j]:
+            if g0 >= 0.0 and kind == EventKind.LOCK and not self._armed[j]:
                 # just broken away / reversed: the slip sits at ~0, possibly a hair on the old
                 # side; a re-crossing later in the step is what was flagged
                 lo = min(0.5 * h, max(1e3 * tol, 1e-4 * h))
@@ -844,7 +844,8 @@ class Simulator:
                 hi, g1 = s_m * h, gm
             guess = hermite_first_root(g0, dg0 * h, g1_full, dg1 * h, hi / h) * h
             tau = newton_bracket(fg, lo, hi, g0, g1, guess, tol,
-                                 self.options.max_event_iterations, exact=(kind == "lock"))
+                                 self.options.max_event_iterations,
+                                 exact=(kind == EventKind.LOCK))
             roots.append((tau, kind, j))
         if not roots:
             # false alarm of the interior checks: accept the full step
@@ -859,7 +860,7 @@ class Simulator:
             tint = self._tint(X, u, a0)
             self._holding(tint, Fs, tst)
             self._accept(t0 + tau_star, X, u, Fs, tst, None, tint, a0, um)
-        by_kind: dict[str, list[int]] = {"lock": [], "break": [], "open": [], "close": []}
+        by_kind: dict[EventKind, list[int]] = {k: [] for k in _CAND.values()}
         for k, j in group:
             by_kind[k].append(j)
         if self.t == self._last_event_t:
@@ -869,13 +870,14 @@ class Simulator:
                     f"more than 100 transitions at t={self.t:.9g} s (Zeno chatter)")
         else:
             self._last_event_t, self._same_t_events = self.t, 0
-        self._resolve(lock=by_kind["lock"], brk=by_kind["break"], opened=by_kind["open"],
-                      closed=by_kind["close"], record=True)
+        self._resolve(lock=by_kind[EventKind.LOCK], brk=by_kind[EventKind.BREAK_AWAY],
+                      opened=by_kind[EventKind.OPEN], closed=by_kind[EventKind.CLOSE],
+                      record=True)
 
-    def _fn_open_close(self, kind: str, j: int, t0: float, tau: float) -> float:
+    def _fn_open_close(self, kind: EventKind, j: int, t0: float, tau: float) -> float:
         """OPEN: event once F <= 0; CLOSE: event once F > 0 (strictly)."""
         F = self._force(j, t0 + tau)
-        if kind == "open":
+        if kind == EventKind.OPEN:
             return -F
         return F if F > 0.0 else F - 1e-30
 
@@ -967,7 +969,9 @@ class Simulator:
             self._record()
 
 
-_CAND = {kn.CAND_LOCK: "lock", kn.CAND_BREAK: "break", kn.CAND_OPEN: "open", kn.CAND_CLOSE: "close"}
+#: the kernel's candidate codes as the event kinds they may become
+_CAND = {kn.CAND_LOCK: EventKind.LOCK, kn.CAND_BREAK: EventKind.BREAK_AWAY,
+         kn.CAND_OPEN: EventKind.OPEN, kn.CAND_CLOSE: EventKind.CLOSE}
 
 
 def _gauss4() -> tuple[np.ndarray, np.ndarray]:
