@@ -190,7 +190,7 @@ def test_a_stalled_recorder_loses_no_period(tmp_path: Path) -> None:
     SIGSTOPped for 1 s (every thread of it, the middleware's receive threads too) while the rig
     runs; the bag still holds /clock, state and friction of every loop period 0 .. DURATION.
 
-    What this needs (nodes/transport.py): the rig's processes run with 16384-deep shared-memory
+    What this needs (nodes/transport.py): the rig's processes run with 65536-deep shared-memory
     ports and 8 MiB segments; with Fast DDS's 512 descriptors and 512 KiB a 0.4 s stall lost a
     232 ms run of all three (measured), and /clock is reliable with a 1 s history. Expected
     stamps: one per period of the sim's 1 kHz loop (params/sim.yaml publish_rate), k ms for

@@ -16,7 +16,7 @@ sender's shared-memory segment (Fast DDS default 512 KiB, the same documentation
 bound: the publisher here gets the 8 MiB segment the sim needs for the same reason (see
 ``benchmarks/rig_bench.py --sim-shm-segment-mb``).
 
-The recorder's own side is what it sets itself (``record --shm-port-queue``, default 16384); the
+The recorder's own side is what it sets itself (``record --shm-port-queue``, default 65536); the
 control run with Fast DDS's 512 shows the test can fail.
 """
 
@@ -63,7 +63,7 @@ SEGMENT_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 
 RATE = 1000.0  # Hz: state, friction and /clock each, like the sim
 #: SIGSTOP length: 3 kHz x 1 s = 3000 messages, far beyond Fast DDS's 512-descriptor port and
-#: within both the recorder's 16384 and its readers' 1000-deep histories (1000 per topic)
+#: within both the recorder's 65536 and its readers' 1000-deep histories (1000 per topic)
 STALL_S = 1.0
 
 

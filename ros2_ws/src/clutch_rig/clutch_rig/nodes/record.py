@@ -19,7 +19,7 @@ middleware.  Incompatible QoS or types on any of its subscriptions are logged an
 rosbag2 ``custom_data``.
 
 Fast DDS (unless configured by XML already): the recorder's participant gets a shared-memory
-receive port ``--shm-port-queue`` messages deep (16384; Fast DDS's 512 filled in ~0.1 s at the
+receive port ``--shm-port-queue`` messages deep (65536; Fast DDS's 512 filled in ~0.1 s at the
 rig's rates, and a recorder stalled longer lost best-effort messages whatever its readers' depth)
 and a participant lease of ``--lease`` s (3; Fast DDS's 20 s kept the rig's writers serving a
 SIGKILLed recorder for 20 s), see :func:`deep_receive_port`.
@@ -212,7 +212,7 @@ def deep_receive_port(queue: int, lease: float = LEASE_S) -> tuple[str | None, A
     The lease: a recorder killed without leaving the domain keeps its readers matched by the
     rig's writers until its participant's lease runs out (Fast DDS default 20 s); all that time
     they go on writing into its port. With the port deeper than the lease's worth of messages
-    (16384 > 3 s x ~5 kHz) the dead port never fills before the writers drop it.
+    (65536 > 3 s x ~7 kHz) the dead port never fills before the writers drop it.
 
     Returns (profile path or None, cleanup). Leaves the middleware alone when it is not
     Fast DDS or when Fast DDS is configured by XML already (the user's file wins)."""

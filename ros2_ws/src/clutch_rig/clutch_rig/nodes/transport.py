@@ -47,9 +47,12 @@ __all__ = [
     "use_profile",
 ]
 
-#: descriptors in every listening port a rig process creates (Fast DDS default 512): > 3 s of
-#: the recorder's input at the rig's ~5 kHz
-SHM_PORT_QUEUE = 16384
+#: descriptors in every listening port a rig process creates (Fast DDS default 512): ~9 s of the
+#: recorder's input at the rig's ~7 kHz (state, friction, joint states and /clock at 1 kHz from
+#: the sim, two commands per period, diagnostics), so a dead recorder's port does not fill within
+#: its 3 s lease either (16384 did: a full port held the controller's publishes back long enough
+#: to fake a command timeout, seen in a clean-clone CI run)
+SHM_PORT_QUEUE = 65536
 #: every rig process's shared-memory segment (Fast DDS default 512 KiB): > 10 000 of the sim's
 #: messages, > 3 s of its output
 SHM_SEGMENT_BYTES = 8 * 2**20
