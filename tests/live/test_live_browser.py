@@ -57,6 +57,7 @@ PUBLISH_RATE = 1000.0  # Hz: the sim's default publish_rate (nodes/sim.py)
 # best effort, and a loaded machine may drop some, but not most
 MIN_STATES = int(DURATION * PUBLISH_RATE / 10)
 PHASES = [0, 1, 2, 3]  # clutch_msgs/PowertrainState: PHASE_SECOND_GEAR .. PHASE_THIRD_GEAR
+NEUTRAL = 4  # clutch_msgs/PowertrainState.PHASE_NEUTRAL
 TIMEOUT = 180.0  # s for each wait: generous, the machine is shared and may be loaded
 OUT = REPO / "out" / "live"
 
@@ -194,9 +195,15 @@ def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path)
     # 2nd -> torque -> inertia -> 3rd: each phase first appears in that order, the run starts in
     # 2nd and ends in 3rd (as tests/ros/test_rig.py judges the sim's own stream: a controller
     # stalled by a loaded machine may make a phase boundary flicker, not reorder the phases)
+    # The page's own two C1 commands (0.123 MPa, accepted by the sim) can open C1 for a moment
+    # when they land in the inertia phase, before the controller's next command: the stream then
+    # passes through PHASE_NEUTRAL (4) and back (seen once in a clean-clone CI run: 0 1 2 4 2 0
+    # ... 3). That is the commanded physics, not a decoding fault, so neutral is left out of the
+    # order check; any other phase out of order still fails it.
     phases = state["phases"]
     assert phases[0] == PHASES[0] and phases[-1] == PHASES[-1], state
-    assert [p for i, p in enumerate(phases) if p not in phases[:i]] == PHASES, state
+    firsts = [p for i, p in enumerate(phases) if p not in phases[:i] and p != NEUTRAL]
+    assert firsts == PHASES, state
     assert state["lastSimTime"] >= DURATION - 0.05, state
     assert result["friction"]["c1Found"] >= MIN_STATES, (result, live_log.text())
 
