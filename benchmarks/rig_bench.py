@@ -74,10 +74,12 @@ from clutch_rig.bench.procstat import CpuSample, machine_busy, sample, shares  #
 from clutch_rig.bench.rigprobe import (  # noqa: E402
     DIAG_LOG,
     FLOOD,
+    SIM_PROBE,
     command_latency,
     gaps,
     late_split,
     late_states,
+    sim_probe_report,
 )
 
 LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
@@ -253,6 +255,10 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901 - one linear run
     ap.add_argument("--sim-env", action="append", default=[], metavar="NAME=VALUE",
                     help="extra environment of the sim (repeatable), e.g. a Fast DDS profile: "
                     "FASTDDS_DEFAULT_PROFILES_FILE=... (the sim then skips its own profile)")
+    ap.add_argument("--sim-probe", action="store_true",
+                    help="run the sim with its physics thread instrumented (rigprobe.SIM_PROBE: "
+                    "wake-up lateness, work CPU / preempted / slept, parts, executor wake-ups; "
+                    "costs the loop ~10 us a period)")
     ap.add_argument("--keep", metavar="DIR", help="keep the bag and the logs in DIR")
     ap.add_argument("--analyze", metavar="DIR", help="only analyse a run kept with --keep DIR")
     ap.add_argument("--json", action="store_true")
@@ -284,7 +290,9 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901 - one linear run
         for item in args.sim_env:
             name, _eq, value = item.partition("=")
             sim_env = dict(sim_env, **{name: value})
-        procs["sim"] = Proc("sim", [str(LIB / "sim"), "--ros-args", "-p", "auto_start:=false",
+        sim_exe = ([sys.executable, "-c", SIM_PROBE, str(tmp / "sim_probe.npz")]
+                   if args.sim_probe else [str(LIB / "sim")])
+        procs["sim"] = Proc("sim", [*sim_exe, "--ros-args", "-p", "auto_start:=false",
                                     "-p", f"duration:={args.seconds + 20}"], sim_env)
         ctl_cmd = [str(LIB / "shift_controller"), "--ros-args"]
         for p in ctl_params:
@@ -364,6 +372,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901 - one linear run
         "flood_sent": flood_sent, "flood": args.flood, "flood_rate": args.flood_rate,
         "kill_at": args.kill_at if args.kill_recorder else None,
         "peers": [str(path) for _proc, path in peers],
+        "sim_probe": str(tmp / "sim_probe.npz") if args.sim_probe else None,
     }
     (tmp / "meta.json").write_text(json.dumps(meta))
     return report(tmp, meta, args.json)
@@ -504,6 +513,9 @@ def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # no
             "commands_sent_total": sum(sent.values()) + (ctl_cmds or 0),
             "commands_accounted": accounted,
         })
+    if meta.get("sim_probe") and Path(meta["sim_probe"]).exists():
+        result.update(sim_probe_report(meta["sim_probe"], timelines, t_start,
+                                       t_kill if t_kill is not None else t_end))
     if as_json:
         print(json.dumps(result, default=float))
         return 0

@@ -29,8 +29,8 @@ import numpy as np
 
 from .peer import PeerTimeline, quiet
 
-__all__ = ["DIAG_LOG", "FLOOD", "GapCount", "LateSplit", "Latency", "command_latency", "gaps",
-           "late_split", "late_states"]
+__all__ = ["DIAG_LOG", "FLOOD", "SIM_PROBE", "GapCount", "LateSplit", "Latency", "command_latency",
+           "gaps", "late_split", "late_states", "sim_probe_report"]
 
 DIAG_LOG = r'''
 import json, sys, threading, time
@@ -128,6 +128,128 @@ node.destroy_node()
 rclpy.try_shutdown()
 '''
 
+
+#: ``python -c SIM_PROBE OUT.npz [sim arguments]``: the installed sim with its physics thread
+#: instrumented (``scripts/bench rig --sim-probe``). Per paced loop period, on CLOCK_MONOTONIC and
+#: the thread's CPU clock: how late it woke after the period's sleep (kernel wake-up and the GIL
+#: taken back), the work's wall and CPU time, the run-queue delay of the thread over the work and
+#: over the wait (``/proc/self/task/TID/schedstat``: time runnable but not running, i.e.
+#: preempted), and the wall and CPU of its parts (command drain, ``RigRuntime.step``,
+#: ``_publish``, of it the ``/clock`` publish). Off-CPU time in the work that is not run-queue
+#: delay is time the thread slept: the GIL held by another thread, or a lock in the middleware.
+#: The main thread: its executor rounds that returned before their 0.1 s timeout (wake-ups with
+#: work) and every thread's CPU time at the end. Costs the loop ~10 us a period (the probe's own
+#: clock reads and two schedstat reads).
+SIM_PROBE = r"""
+import json, os, sys, threading, time
+import numpy as np
+out = sys.argv.pop(1)
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.publisher import Publisher
+from clutch_rig.nodes import sim as S
+from clutch_rig.nodes.intake import CommandIntake
+from clutch_rig.rig.realtime import DeadlineClock
+from clutch_rig.rig.runtime import RigRuntime
+COLS = ("deadline", "wake_late", "wait_rundelay", "work_wall", "work_cpu", "work_rundelay",
+        "drain_wall", "drain_cpu", "step_wall", "step_cpu", "pub_wall", "pub_cpu",
+        "clock_wall", "clock_cpu", "taken")
+C = {c: i for i, c in enumerate(COLS)}
+N = 400_000
+rec = np.full((N, len(COLS)), np.nan)
+row = np.zeros(len(COLS))
+st = {"n": 0, "fd": None, "ident": None, "t0": 0.0, "c0": 0.0, "r0": 0}
+mono, tt = time.monotonic, time.thread_time
+def rundelay():
+    if st["fd"] is None:
+        st["fd"] = os.open(f"/proc/self/task/{threading.get_native_id()}/schedstat", os.O_RDONLY)
+        st["ident"] = threading.get_ident()
+    return int(os.pread(st["fd"], 96, 0).split()[1]) * 1e-9
+def begin():
+    row[:] = 0.0
+    st["t0"], st["c0"], st["r0"] = mono(), tt(), rundelay()
+def timed(name, f):
+    def g(*a, **k):
+        t, c = mono(), tt()
+        try:
+            return f(*a, **k)
+        finally:
+            row[C[name + "_wall"]] += mono() - t
+            row[C[name + "_cpu"]] += tt() - c
+    return g
+_restart, _wait = DeadlineClock.restart, DeadlineClock.wait
+def restart(self):
+    _restart(self)
+    begin()
+def wait(self):
+    t, c, r = mono(), tt(), rundelay()
+    row[C["work_wall"]], row[C["work_cpu"]] = t - st["t0"], c - st["c0"]
+    row[C["work_rundelay"]] = r - st["r0"]
+    d = self.next_deadline()
+    missed = _wait(self)
+    t1 = mono()
+    row[C["deadline"]] = d
+    row[C["wake_late"]] = np.nan if missed else t1 - d
+    row[C["wait_rundelay"]] = rundelay() - r
+    if st["n"] < N:
+        rec[st["n"]] = row
+        st["n"] += 1
+    row[:] = 0.0
+    st["t0"], st["c0"], st["r0"] = mono(), tt(), rundelay()
+    return missed
+DeadlineClock.restart, DeadlineClock.wait = restart, wait
+_drain = CommandIntake.drain
+def drain(self):
+    t, c = mono(), tt()
+    n = _drain(self)
+    row[C["drain_wall"]] += mono() - t
+    row[C["drain_cpu"]] += tt() - c
+    row[C["taken"]] += n
+    return n
+CommandIntake.drain = drain
+RigRuntime.step = timed("step", RigRuntime.step)
+S.SimNode._publish = timed("pub", S.SimNode._publish)
+_publish = Publisher.publish
+def publish(self, msg):
+    if threading.get_ident() != st["ident"] or self.topic_name != "/clock":
+        return _publish(self, msg)
+    t, c = mono(), tt()
+    try:
+        return _publish(self, msg)
+    finally:
+        row[C["clock_wall"]] += mono() - t
+        row[C["clock_cpu"]] += tt() - c
+Publisher.publish = publish
+spins = {"calls": 0, "early": 0}
+_spin = SingleThreadedExecutor.spin_once
+def spin_once(self, timeout_sec=None):
+    t = mono()
+    try:
+        return _spin(self, timeout_sec)
+    finally:
+        spins["calls"] += 1
+        spins["early"] += (timeout_sec is not None and mono() - t < 0.9 * timeout_sec)
+SingleThreadedExecutor.spin_once = spin_once
+t_start = mono()
+_stop = S.SimNode.stop
+def stop(self):
+    _stop(self)
+    tick = os.sysconf("SC_CLK_TCK")
+    threads = {}
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as fh:
+                f = fh.read()
+        except OSError:
+            continue
+        name = f[f.index("(") + 1:f.rindex(")")]
+        u, s = (int(x) for x in f[f.rindex(")") + 2:].split()[11:13])
+        threads[f"{name}/{tid}"] = (u + s) / tick
+    np.savez(out, rec=rec[:st["n"]], cols=np.asarray(COLS),
+             meta=json.dumps({"spins": spins, "wall": mono() - t_start, "threads": threads}))
+S.SimNode.stop = stop
+sys.argv[0] = "sim"
+S.main()
+"""
 
 @dataclass(frozen=True)
 class LateSplit:
@@ -316,3 +438,57 @@ def gaps(sim_times: np.ndarray, period: float) -> GapCount:
     missing = np.clip(steps - 1, 0, None)
     return GapCount(int(t.size), int(steps.sum()) + 1, int(missing.sum()),
                     int((missing > 0).sum()), int(missing.max()))
+
+
+def _pct(x: np.ndarray, q: float) -> float:
+    x = x[np.isfinite(x)]
+    return round(1e3 * float(np.percentile(x, q)), 3) if x.size else float("nan")
+
+
+def sim_probe_report(path: str, peers: Sequence[PeerTimeline], t0: float, t1: float,
+                     threshold: float = 0.3e-3) -> dict[str, object]:
+    """What :data:`SIM_PROBE` recorded over the periods due in [t0, t1] (monotonic): ms
+    percentiles of each column, the periods whose work took more than ``threshold`` split into
+    CPU, run-queue delay (preempted) and other off-CPU time (slept: the GIL or a lock), and how
+    many of them a peer saw a stall (> ``threshold`` late) near; the main thread's executor
+    wake-ups per second and every thread's CPU share."""
+    import json
+
+    z = np.load(path)
+    cols = [str(c) for c in z["cols"]]
+    rec = z["rec"]
+    meta = json.loads(str(z["meta"]))
+    col = {c: rec[:, i] for i, c in enumerate(cols)}
+    keep = (col["deadline"] >= t0) & (col["deadline"] <= t1)
+    col = {c: v[keep] for c, v in col.items()}
+    n = int(keep.sum())
+    wall, cpu, rq = col["work_wall"], col["work_cpu"], col["work_rundelay"]
+    off = wall - cpu - rq
+    out: dict[str, object] = {"probe_periods": n}
+    for name, x in (("work_wall", wall), ("work_cpu", cpu), ("work_rundelay", rq),
+                    ("work_slept", off), ("wake_late", col["wake_late"]),
+                    ("wake_rundelay", col["wait_rundelay"]),
+                    ("drain_wall", col["drain_wall"]), ("drain_cpu", col["drain_cpu"]),
+                    ("step_wall", col["step_wall"]), ("step_cpu", col["step_cpu"]),
+                    ("publish_wall", col["pub_wall"]), ("publish_cpu", col["pub_cpu"]),
+                    ("clock_publish_wall", col["clock_wall"]),
+                    ("clock_publish_cpu", col["clock_cpu"])):
+        out[f"probe_{name}_p50_p99_ms"] = (_pct(x, 50), _pct(x, 99))
+    quiet_ = quiet(col["deadline"], peers, threshold=threshold, guard=2e-3) if peers else (
+        np.ones(n, dtype=bool))
+    tail = wall > threshold
+    tw = float(wall[tail].sum()) or float("nan")
+    out["probe_work_over_threshold"] = (
+        f"{int(tail.sum())} periods > {1e3 * threshold:g} ms ({100 * tail.mean():.2f} %), "
+        f"{int((tail & ~quiet_).sum())} of them near a peer stall; their time: "
+        f"CPU {100 * cpu[tail].sum() / tw:.0f} %, preempted {100 * rq[tail].sum() / tw:.0f} %, "
+        f"slept {100 * off[tail].sum() / tw:.0f} %")
+    qw = wall[quiet_]
+    out["probe_quiet_work_wall_p99_ms"] = _pct(qw, 99)
+    out["probe_quiet_work_cpu_p99_ms"] = _pct(cpu[quiet_], 99)
+    out["probe_quiet_periods"] = int(quiet_.sum())
+    sec = meta["wall"]
+    out["probe_executor_wakeups_per_s"] = round(meta["spins"]["early"] / sec, 1)
+    out["probe_thread_cpu_pct_since_start"] = {k: round(100 * v / sec, 1) for k, v in sorted(
+        meta["threads"].items(), key=lambda kv: -kv[1])[:5]}
+    return out
