@@ -21,11 +21,23 @@ For every configuration (cached) we precompute
   (s = tau / h; Van Loan block matrix exponential), exact for inputs quadratic in time -- the
   engine's quadratic hold through u0, u_mid, u1 is ``Rc @ [u0; u_mid; u1]``, its linear hold
   ``Q2 (u1 - u0)``. The exponential is the compiled one of :mod:`clutch_rig.physics.expm`.
+
+Both are cached per process by content, not by object: an assembly carries a digest of its
+matrices and names (``Assembly.digest``), a configuration is a pure function of that digest and its
+stuck set, and a propagator of the configuration's key and ``h``. So a new :class:`Assembly` of an
+equal network -- every Simulator of a sweep whose points differ only in friction or pressure
+inputs, a repeated run -- reuses the configurations and the full-step propagators (matrix
+exponentials) built before. Both caches are bounded LRUs (:data:`CONFIG_CACHE_SIZE`,
+:data:`PROPAGATOR_CACHE_SIZE`); :func:`clear_caches` empties them (cold-cache benchmarks).
 """
 
 from __future__ import annotations
 
+import hashlib
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -34,7 +46,14 @@ from .errors import ConfigError
 from .network import Network
 from .physics.expm import expm
 
-__all__ = ["Assembly", "Configuration", "Propagator", "assemble", "propagator"]
+__all__ = ["CONFIG_CACHE_SIZE", "PROPAGATOR_CACHE_SIZE", "Assembly", "Configuration",
+           "Propagator", "assemble", "cache_info", "clear_caches", "propagator"]
+
+#: configurations kept per process (LRU; a 13-DOF one is a few kB without its propagators)
+CONFIG_CACHE_SIZE = 256
+#: full-step propagators kept per process (LRU; ~20-40 kB each for the 13-DOF shift with the
+#: engine's fused step matrices)
+PROPAGATOR_CACHE_SIZE = 256
 
 
 @dataclass(frozen=True)
@@ -63,7 +82,8 @@ class Configuration:
     tint_x: np.ndarray  # (k, 2n)
     tint_u: np.ndarray  # (k, m)
     proj: np.ndarray  # (n, n) M-orthogonal projector onto range(T) (momentum-conserving lock)
-    _cache: dict[float, Propagator] = field(default_factory=dict, repr=False)
+    #: content key: the assembly digest and the stuck elements (the propagator cache's key)
+    key: tuple[bytes, tuple[int, ...]] = (b"", ())
     _parts: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict,
                                                                            repr=False)
 
@@ -84,6 +104,8 @@ class Assembly:
     S: np.ndarray  # (n, m)
     D: np.ndarray  # (n, n_elements) element incidence d_e = e_b - e_a
     n_sources: int
+    #: content digest of the names and matrices (equal networks, equal digests)
+    digest: bytes = b""
     _configs: dict[frozenset[str], Configuration] = field(default_factory=dict, repr=False)
 
     @property
@@ -101,9 +123,78 @@ class Assembly:
         """The (cached) reduced description of lock configuration ``stuck``."""
         cfg = self._configs.get(stuck)
         if cfg is None:
-            cfg = _build_configuration(self, stuck)
+            key = (self.digest, stuck)
+            cfg = _CONFIGS.get(key)
+            if cfg is None:
+                cfg = _build_configuration(self, stuck)
+                _CONFIGS.put(key, cfg)
             self._configs[stuck] = cfg
         return cfg
+
+
+class _LRU:
+    """A bounded least-recently-used map (thread-safe; the sim node steps in its own thread)."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._d: OrderedDict[object, object] = OrderedDict()
+        self._lock = threading.Lock()
+        self.hits = self.misses = 0
+
+    def get(self, key: object) -> Any:
+        with self._lock:
+            v = self._d.get(key)
+            if v is None:
+                self.misses += 1
+            else:
+                self.hits += 1
+                self._d.move_to_end(key)
+            return v
+
+    def put(self, key: object, value: object) -> None:
+        with self._lock:
+            self._d[key] = value
+            self._d.move_to_end(key)
+            while len(self._d) > self.size:
+                self._d.popitem(last=False)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._d.clear()
+            self.hits = self.misses = 0
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+
+_CONFIGS = _LRU(CONFIG_CACHE_SIZE)
+_PROPAGATORS = _LRU(PROPAGATOR_CACHE_SIZE)
+
+
+def clear_caches() -> None:
+    """Empty the per-process configuration and propagator caches (the next Simulator of any
+    network builds its configurations and matrix exponentials afresh: a cold-cache run)."""
+    _CONFIGS.clear()
+    _PROPAGATORS.clear()
+
+
+def cache_info() -> dict[str, int]:
+    """Sizes and hit / miss counts of the two caches (since the last :func:`clear_caches`)."""
+    return {"configurations": len(_CONFIGS), "configuration_hits": _CONFIGS.hits,
+            "configuration_misses": _CONFIGS.misses, "propagators": len(_PROPAGATORS),
+            "propagator_hits": _PROPAGATORS.hits, "propagator_misses": _PROPAGATORS.misses}
+
+
+def _digest(names: tuple[str, ...], elements: tuple[str, ...], n_sources: int,
+            arrays: tuple[np.ndarray, ...]) -> bytes:
+    """Content digest of an assembly: everything a configuration and its propagators are
+    computed from (coordinate and element names, the source count, J, C, K, G, S, D)."""
+    h = hashlib.blake2b(digest_size=20)
+    h.update(repr((names, elements, n_sources)).encode())
+    for a in arrays:
+        h.update(repr(a.shape).encode())
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    return h.digest()
 
 
 def assemble(network: Network) -> Assembly:
@@ -138,7 +229,9 @@ def assemble(network: Network) -> Assembly:
     for j, src in enumerate(network.sources):
         S[idx[src.node], j] = 1.0
     S[:, ns:] = D
-    asm = Assembly(network, names, J, M, C, K, G, S, D, ns)
+    digest = _digest(tuple(names), tuple(e.name for e in network.frictions), ns,
+                     (J, C, K, G, S, D))
+    asm = Assembly(network, names, J, M, C, K, G, S, D, ns, digest)
     asm.configuration(frozenset())  # validates the free configuration
     return asm
 
@@ -180,7 +273,8 @@ def _build_configuration(asm: Assembly, stuck: frozenset[str]) -> Configuration:
         tint_x = np.zeros((0, 2 * n))
         tint_u = np.zeros((0, m))
     proj = Aq @ asm.M if r else np.zeros((n, n))
-    return Configuration(stuck, order, T, Mr, Cr, Kr, acc_x, acc_u, tint_x, tint_u, proj)
+    return Configuration(stuck, order, T, Mr, Cr, Kr, acc_x, acc_u, tint_x, tint_u, proj,
+                         (asm.digest, order))
 
 
 def _expm_parts(asm: Assembly, cfg: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -209,7 +303,8 @@ def _expm_parts(asm: Assembly, cfg: Configuration) -> tuple[np.ndarray, np.ndarr
 
 
 def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) -> Propagator:
-    """Exponential-integrator propagator of ``cfg`` over a step ``h`` (cached per h if asked).
+    """Exponential-integrator propagator of ``cfg`` over a step ``h`` (with ``cache``: kept in
+    the per-process LRU under the configuration's content key and h).
 
     With ``E = expm([[A h, B h, 0, 0], [0, 0, I, 0], [0, 0, 0, 2 I], [0, 0, 0, 0]])`` (A, B the
     reduced state and input matrices of the input n-vector p = S u - K q0) the first block row
@@ -217,7 +312,8 @@ def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) 
     so that ``y(h) = Phi y0 + G0 p0 + G1 b + G2 c`` for p(tau) = p0 + b s + c s^2, s = tau / h
     (Van Loan); mapped to full coordinates (q = q0 + T z, omega = T v, z0 = 0, v0 = T^T omega0).
     """
-    p = cfg._cache.get(h) if cache else None
+    key = (cfg.key, h)
+    p: Propagator | None = _PROPAGATORS.get(key) if cache else None
     if p is not None:
         return p
     n = asm.n
@@ -244,7 +340,5 @@ def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) 
         Rc = np.hstack([-3.0 * Q2 + 2.0 * Q3, 4.0 * Q2 - 4.0 * Q3, -Q2 + 2.0 * Q3])
         p = Propagator(h, P, Q1, Q2, Q3, Rc)
     if cache:
-        if len(cfg._cache) > 64:
-            cfg._cache.clear()
-        cfg._cache[h] = p
+        _PROPAGATORS.put(key, p)
     return p

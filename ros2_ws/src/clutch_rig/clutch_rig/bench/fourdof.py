@@ -3,8 +3,12 @@
 
 Run: ``python -m clutch_rig.bench.fourdof [--t-end 1.0] [--repeat 5] [--no-jit-timing] [--json]``
 (sets OPENBLAS_NUM_THREADS=1 etc. before numpy loads: one core, no BLAS thread contention).
-The engine's time is the whole ``simulate`` call (set-up, steps, events, result); the JIT's
-cold-cache compile and warm start are measured in fresh processes (:mod:`.jit_timing`).
+The engine's time is the whole ``simulate`` call (set-up, steps, events, result), printed twice:
+with a cold propagator cache (:func:`clutch_rig.assembly.clear_caches` before every run: a fresh
+process's first shift builds its configurations and matrix exponentials) and a warm one (a
+repeated run or a sweep point of the same network: the per-process caches of
+:mod:`clutch_rig.assembly` hold them). The JIT's cold-cache compile and warm start are measured
+in fresh processes (:mod:`.jit_timing`).
 
 Accuracy matching: both solvers are compared with a fine reference (the engine at dt = 2.5e-5,
 which agrees with BDF at rtol = 1e-9 to ~1e-3 rad/s) by the maximum speed error over all four
@@ -30,7 +34,7 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from ..assembly import assemble  # noqa: E402
+from ..assembly import assemble, clear_caches  # noqa: E402
 from ..engine import SolverOptions, initial_state, simulate  # noqa: E402
 from ..result import SimulationResult  # noqa: E402
 from ..studies.fourdof import fig4_network  # noqa: E402
@@ -75,7 +79,14 @@ def run_benchmark(t_end: float = 1.0, dt: float = 2e-3, repeat: int = 5,
                          default=0.0))
 
     opts = SolverOptions(dt=dt)
-    simulate(net, t_end, opts)  # warm the propagator caches' code paths
+    simulate(net, t_end, opts)  # warm the code paths (and the propagator caches)
+
+    def cold() -> SimulationResult:
+        clear_caches()
+        return simulate(net, t_end, opts)
+
+    _, cold_wall, cold_cpu = _best(cold, repeat)
+    simulate(net, t_end, opts)
     res, wall, cpu = _best(lambda: simulate(net, t_end, opts), repeat)
     err_engine = float(np.max(np.abs(_on_grid(res, grid) - w_ref)))
     ev_engine = event_err([e.time for e in res.events])
@@ -104,21 +115,26 @@ def run_benchmark(t_end: float = 1.0, dt: float = 2e-3, repeat: int = 5,
     # where the engine's time goes: steps alone (advance) vs the whole simulate call
     from ..engine import Simulator
 
-    def advance_only() -> float:
+    def advance_only(cold: bool) -> float:
+        if cold:
+            clear_caches()
         sim = Simulator(net, opts)
         w0 = time.perf_counter()
         sim.advance(t_end)
         return time.perf_counter() - w0
 
-    adv = min(advance_only() for _ in range(repeat))
+    adv_cold = min(advance_only(True) for _ in range(repeat))
+    simulate(net, t_end, opts)
+    adv = min(advance_only(False) for _ in range(repeat))
     jt = compile_and_start() if jit_timing else None
     return {
-        "advance_wall_s": adv, "jit": jt,
+        "advance_wall_s": adv, "advance_cold_cache_wall_s": adv_cold, "jit": jt,
         "case": f"Fig 4, +-10 % apply pressure at {frequency} Hz, mu' = 0, mu_static 0.13",
         "t_end_s": t_end,
         "engine": {"dt": dt, "wall_s": wall, "cpu_s": cpu, "real_time_factor": t_end / wall,
                    "max_speed_error_rad_s": err_engine, "max_event_time_error_s": ev_engine,
-                   "events": len(res.events)},
+                   "events": len(res.events), "cold_cache_wall_s": cold_wall,
+                   "cold_cache_cpu_s": cold_cpu, "cold_cache_real_time_factor": t_end / cold_wall},
         "bdf": {"rtol": chosen, "atol": 1e-2 * chosen, "wall_s": bwall, "cpu_s": bcpu,
                 "real_time_factor": t_end / bwall, "max_speed_error_rad_s": err_bdf,
                 "nfev": bres.nfev, "events": len(bres.events), "ladder": tried},
@@ -144,13 +160,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     e, b = r["engine"], r["bdf"]
     print(r["case"], f"-- {r['t_end_s']:g} s simulated")
-    print(f"engine  dt={e['dt']:g} s: {e['wall_s'] * 1e3:7.1f} ms wall ({e['cpu_s'] * 1e3:.1f} ms "
-          f"CPU), real-time factor {e['real_time_factor']:6.1f}x, max speed error "
-          f"{e['max_speed_error_rad_s']:.3g} rad/s, event times +-{e['max_event_time_error_s']} "
-          f"(target >= 1000x)")
-    print(f"        of which advance (steps + {e['events']} located events): "
-          f"{r['advance_wall_s'] * 1e3:.2f} ms ({r['t_end_s'] / r['advance_wall_s']:.0f}x real "
-          f"time); set-up and result the rest")
+    print(f"engine  dt={e['dt']:g} s, max speed error {e['max_speed_error_rad_s']:.3g} rad/s, "
+          f"event times +-{e['max_event_time_error_s']} (target >= 1000x real time)")
+    print(f"  cold propagator cache (fresh process, first run): "
+          f"{e['cold_cache_wall_s'] * 1e3:7.2f} ms wall "
+          f"({e['cold_cache_cpu_s'] * 1e3:.2f} ms CPU), real-time factor "
+          f"{e['cold_cache_real_time_factor']:6.1f}x; advance "
+          f"{r['advance_cold_cache_wall_s'] * 1e3:.2f} ms")
+    print(f"  warm propagator cache (repeat run / sweep point):   {e['wall_s'] * 1e3:7.2f} ms wall "
+          f"({e['cpu_s'] * 1e3:.2f} ms CPU), real-time factor {e['real_time_factor']:6.1f}x; "
+          f"advance {r['advance_wall_s'] * 1e3:.2f} ms (steps + {e['events']} located events; "
+          f"set-up and result the rest)")
     print(f"BDF rtol={b['rtol']:.1e}: {b['wall_s'] * 1e3:7.1f} ms wall ({b['cpu_s'] * 1e3:.1f} ms "
           f"CPU), real-time factor {b['real_time_factor']:6.1f}x, max speed error "
           f"{b['max_speed_error_rad_s']:.3g} rad/s")
