@@ -6,6 +6,7 @@ maps.  Base case: the 4-DOF rig (cheap, with stick-slip in part of the grid)."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -24,7 +25,7 @@ import clutch_rig
 from clutch_rig.atlas.backends import DaskBackend, PoolBackend
 from clutch_rig.atlas.spec import load_spec, parse_spec
 from clutch_rig.atlas.sweep import run_sweep
-from clutch_rig.atlas.table import PARTS, TABLE, comparable
+from clutch_rig.atlas.table import PARTS, TABLE, comparable, part_rows
 from clutch_rig.errors import ConfigError
 
 SRC = str(Path(clutch_rig.__file__).resolve().parents[1])
@@ -87,8 +88,7 @@ def _same(rows: list[dict[str, Any]], reference: list[dict[str, Any]]) -> None:
 
 
 def _parts(out: Path) -> int:
-    d = out / PARTS
-    return len(list(d.glob("*.parquet"))) if d.is_dir() else 0
+    return part_rows(out)
 
 
 def _wait(cond: Any, timeout: float, what: str) -> None:
@@ -184,6 +184,55 @@ def test_other_spec_in_out_dir_is_refused(tmp_path: Path) -> None:
     axis["values"] = [0.14]
     with pytest.raises(ConfigError, match="not in this spec"):
         _pool_sweep(parse_spec(doc), tmp_path, 1)
+
+
+def test_journal_rows_torn_line_corrupt_line_and_old_parquet_parts(tmp_path: Path) -> None:
+    """Rows in flight as journal lines: the exact floats (NaN too) come back; a last line torn
+    by a kill (no newline) is ignored; a corrupt complete line is refused with its place; a
+    one-row Parquet part of an older version is still read."""
+    import pyarrow as pa
+
+    from clutch_rig.atlas.table import AtlasTable, row_record
+    from clutch_rig.metrics import METRIC_NAMES
+
+    doc = {"model": "fourdof", "base": {"t_end": 0.2, "dt": 1e-3},
+           "axes": [{"param": "set.mu_static", "values": [0.13, 0.14, 0.15]}]}
+    spec = parse_spec(doc)
+    pts = spec.points()
+    metrics = {**dict.fromkeys(METRIC_NAMES, 0.5), "lockup": 0.1 + 0.2, "locks": math.nan}
+    row = {"metrics": metrics, "status": "ok",
+           "error": None, "wall_time": 1.0, "config": pts[0].config,
+           "events": [{"time": 1 / 3, "element": "clutch", "kind": "lock", "tint": -0.0,
+                       "tst": math.nan}]}
+    table = AtlasTable(tmp_path, spec)
+    table.append(pts[0], row)
+    table.close()
+    journal = next((tmp_path / PARTS).glob("rows-*.jsonl"))
+    with open(journal, "a") as f:  # the kill tore the next line
+        f.write('{"point": 1, "hash": "')
+    assert part_rows(tmp_path) == 1
+    back = AtlasTable(tmp_path, spec).existing()
+    assert list(back) == [pts[0].hash]
+    r = back[pts[0].hash]
+    assert r["m.lockup"] == 0.1 + 0.2 and math.isnan(r["m.locks"])
+    assert r["events"][0]["time"] == 1 / 3 and math.isnan(r["events"][0]["tst"])
+    old = AtlasTable(tmp_path, spec)  # an older version's part file of point 2
+    pq.write_table(pa.Table.from_pylist([row_record(old.schema, pts[2], row)],
+                                        schema=old.schema),
+                   tmp_path / PARTS / f"{pts[2].hash}.parquet")
+    assert set(AtlasTable(tmp_path, spec).existing()) == {pts[0].hash, pts[2].hash}
+    assert part_rows(tmp_path) == 2
+    rep = _pool_sweep(spec, tmp_path, 1)  # runs only point 1
+    assert (rep.present, rep.ran) == (2, 1)
+    final = pq.read_table(tmp_path / TABLE).to_pylist()
+    assert [f["point"] for f in final] == [0, 1, 2] and final[0]["m.lockup"] == 0.1 + 0.2
+    assert not (tmp_path / PARTS).exists()
+    bad = tmp_path / "bad"
+    AtlasTable(bad, spec).append(pts[0], row)
+    with open(next((bad / PARTS).glob("rows-*.jsonl")), "a") as f:
+        f.write("{not json}\n")
+    with pytest.raises(ConfigError, match=r"rows-.*\.jsonl:2: unreadable"):
+        AtlasTable(bad, spec).existing()
 
 
 def test_cli_command_and_maps(spec_file: Path, reference: list[dict[str, Any]], tmp_path: Path,

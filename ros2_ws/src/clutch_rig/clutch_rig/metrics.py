@@ -156,14 +156,16 @@ def _events_from_result(result: SimulationResult) -> tuple[TraceEvent, ...]:
 
 
 def trace_from_result(result: SimulationResult, roles: Roles | None = None,
-                      area: float | None = None) -> Trace:
+                      area: float | None = None, only_roles: bool = False) -> Trace:
     """The metric record of a recorded run (``area``: friction area of the oncoming element,
-    else ``roles.friction_area``)."""
+    else ``roles.friction_area``).  ``only_roles``: only the oncoming and off-going elements'
+    traces (all :func:`shift_metrics` reads), not every element's."""
     r = roles or roles_for(result.network_name)
+    keep = {r.oncoming, r.offgoing} if only_roles else None
     els = {name: ElementTrace(result.t, result.element_state[:, j].astype(int),
                               result.slip[:, j], result.element_torque[:, j], result.tst[:, j],
                               result.tint[:, j])
-           for j, name in enumerate(result.element_names)}
+           for j, name in enumerate(result.element_names) if keep is None or name in keep}
     if r.oncoming not in els:
         raise ConfigError(f"oncoming element {r.oncoming!r} not in the result "
                           f"(elements: {list(result.element_names)})")
@@ -228,17 +230,35 @@ def _window(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
     return (t >= t0) & (t <= t1)
 
 
-def _uniform(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Resample onto a uniform grid of the median sample step (event duplicates dropped)."""
+def _distinct(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The finite samples with event duplicates dropped (the first of equal times kept):
+    ``np.unique(t, return_index=True)``'s samples, without its sort when ``t`` is already
+    non-decreasing (a recorded result's always is)."""
     ok = np.isfinite(t) & np.isfinite(y)
-    t, y = t[ok], y[ok]
+    if not ok.all():
+        t, y = t[ok], y[ok]
+    if t.size > 1 and not (t[1:] < t[:-1]).any():
+        keep = np.empty(t.size, dtype=bool)
+        keep[0] = True
+        np.not_equal(t[1:], t[:-1], out=keep[1:])
+        return t[keep], y[keep]
     t, iu = np.unique(t, return_index=True)
-    y = y[iu]
-    if t.size < 3:
-        return t, y, NAN
+    return t, y[iu]
+
+
+def _grid(t: np.ndarray) -> tuple[np.ndarray, float]:
+    """Uniform grid t[0] + h k over the distinct sorted times ``t``, h their median step."""
     h = float(np.median(np.diff(t)))
     n = math.floor((t[-1] - t[0]) / h + 1e-9) + 1
-    tu = t[0] + h * np.arange(n)
+    return t[0] + h * np.arange(n), h
+
+
+def _uniform(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Resample onto a uniform grid of the median sample step (event duplicates dropped)."""
+    t, y = _distinct(t, y)
+    if t.size < 3:
+        return t, y, NAN
+    tu, h = _grid(t)
     return tu, np.interp(tu, t, y), h
 
 
@@ -280,7 +300,7 @@ def energy_metrics(el: ElementTrace, area: float | None = None) -> dict[str, flo
     """Dissipated energy E = int T s dt over the slipping samples and the peak slip power
     max T s (docs/metrics.md §2); per unit friction area when ``area`` is given."""
     p = np.where(el.state == SLIPPING, el.torque * el.slip, 0.0)
-    p = np.nan_to_num(p, nan=0.0)
+    p = np.nan_to_num(p, nan=0.0, copy=False)
     e = float(np.trapezoid(p, el.t)) if el.t.size > 1 else 0.0
     pk = float(np.max(p)) if p.size else 0.0
     a = area if area is not None and area > 0 else NAN
@@ -345,16 +365,23 @@ def torque_dip_metrics(t: np.ndarray, torque: np.ndarray, t_start: float, t_end:
 def jerk_metrics(t: np.ndarray, accel: np.ndarray, t0: float, t1: float) -> dict[str, float]:
     """Vehicle jerk j = da/dt (central differences on a uniform resampling at the median sample
     step): peak |j| and RMS over [t0, t1] (docs/metrics.md §5)."""
+    nan = {"jerk_peak": NAN, "jerk_rms": NAN}
     if not (math.isfinite(t0) and math.isfinite(t1)) or t.size < 3:
-        return {"jerk_peak": NAN, "jerk_rms": NAN}
-    tu, au, h = _uniform(t, accel)
+        return nan
+    td, ad = _distinct(t, accel)
+    if td.size < 3:
+        return nan
+    tu, h = _grid(td)
     if not h > 0:
-        return {"jerk_peak": NAN, "jerk_rms": NAN}
-    j = np.gradient(au, h)
-    w = _window(tu, t0, t1)
-    if not w.any():
-        return {"jerk_peak": NAN, "jerk_rms": NAN}
-    return {"jerk_peak": float(np.max(np.abs(j[w]))), "jerk_rms": float(np.sqrt(np.mean(j[w]**2)))}
+        return nan
+    # the grid points in [t0, t1] (a contiguous run: the grid increases) and one neighbour each
+    # side: their central differences are those of the whole resampled signal, bit for bit
+    i0, i1 = int(np.searchsorted(tu, t0, "left")), int(np.searchsorted(tu, t1, "right"))
+    if i0 >= i1:
+        return nan
+    a, b = max(i0 - 1, 0), min(i1 + 1, tu.size)
+    j = np.gradient(np.interp(tu[a:b], td, ad), h)[i0 - a:i1 - a]
+    return {"jerk_peak": float(np.max(np.abs(j))), "jerk_rms": float(np.sqrt(np.mean(j**2)))}
 
 
 def dominant_frequency(y: np.ndarray, h: float, fmin: float = 1.0) -> float:

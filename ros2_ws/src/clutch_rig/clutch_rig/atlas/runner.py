@@ -32,9 +32,8 @@ def _events(result: Any) -> list[dict[str, Any]]:
 
 
 def _run_shift(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
-    from ..engine import Simulator
     from ..metrics import AT13_ROLES, Roles, friction_area, trace_from_result
-    from ..powertrain.shift import TURBINE_INPUT, ShiftOptions, build_shift
+    from ..powertrain.shift import ShiftOptions, run_shift
 
     po = opts.get("pressure_oscillation")
     pb = opts.get("pressure_burst")
@@ -46,22 +45,13 @@ def _run_shift(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
         ramp_at=opts["ramp_at"], turbine_oscillation=opts["turbine_oscillation"],
         t_end=float(opts["t_end"]), dt=float(opts["dt"]), event_tol=float(opts["event_tol"]),
         tint_method=opts["tint"], record=True, overrides=sets)
-    # the run of powertrain.shift.run_shift without its report (the metrics replace it) and
-    # without the energy bookkeeping (no metric reads it): the same samples, bit for bit
-    setup = build_shift(so)
-    sim = Simulator(setup.network, setup.solver)
-    if setup.turbine_command is None:
-        sim.advance(setup.t_end)
-    else:
-        for _ in range(round(setup.t_end / setup.solver.dt)):
-            sim.set_override(TURBINE_INPUT, setup.turbine_command(sim.state))
-            sim.advance(setup.solver.dt)
-    result = sim.result(energy=False)
+    _report, result, sim = run_shift(so, energy=False)  # no metric reads the energy
+    assert result is not None  # recorded
     net = sim.network
     roles = Roles(**{**AT13_ROLES.__dict__,
                      "wheel_radius": float(sets.get("r_w", AT13_ROLES.wheel_radius or 0.31))})
     area = friction_area(net.friction(roles.oncoming).geometry)
-    return result, trace_from_result(result, roles, area)
+    return result, trace_from_result(result, roles, area, only_roles=True)
 
 
 def _run_fourdof(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
@@ -80,7 +70,7 @@ def _run_fourdof(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any
     sim.advance(float(opts["t_end"]))
     result = sim.result(energy=False)
     area = friction_area(net.friction(FOURDOF_ROLES.oncoming).geometry)
-    return result, trace_from_result(result, FOURDOF_ROLES, area)
+    return result, trace_from_result(result, FOURDOF_ROLES, area, only_roles=True)
 
 
 def run_point(config: str) -> dict[str, Any]:

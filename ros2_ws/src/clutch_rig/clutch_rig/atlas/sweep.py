@@ -78,6 +78,7 @@ def run_sweep(spec: AtlasSpec, out: str | Path, backend: Backend, *, progress: b
                 on_row(n)
     finally:
         bar.close()
+        table.close()
     final = table.compact(points)
     failed = sum(1 for s in final.column("status").to_pylist() if s != "ok")
     return SweepReport(len(points), present, n, failed, d / TABLE, time.perf_counter() - t0,

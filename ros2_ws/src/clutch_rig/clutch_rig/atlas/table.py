@@ -2,10 +2,14 @@
 
 Layout of ``DIR``:
 
-* ``parts/<hash>.parquet`` -- one file per finished point, written to a temporary name, fsynced
-  and renamed, so a killed sweep leaves only complete parts (a stray ``*.tmp`` is ignored);
-* ``atlas.parquet`` -- the whole table sorted by point index, written (same way) when the sweep
-  ends; the parts it contains are then removed.
+* ``parts/rows-<ns>-<pid>.jsonl`` -- the journal of one sweep run: one line per finished point
+  (its record as JSON: floats by ``repr``, exact; NaN as ``NaN``), each line flushed and fsynced
+  before the next point is taken, so a killed sweep loses only the runs in flight (a last line
+  without its newline, torn by the kill, is ignored).  ~0.1 ms of CPU per row, against ~4 ms
+  for a one-row Parquet file.  (``parts/<hash>.parquet`` one-row files of older versions are
+  still read.);
+* ``atlas.parquet`` -- the whole table sorted by point index, written to a temporary name,
+  fsynced and renamed when the sweep ends; the parts it contains are then removed.
 
 Columns: ``point`` (int64, spec order), ``hash``, one ``p.<path>`` per axis parameter,
 ``m.<metric>`` (float64, NaN when undefined or failed), ``events`` (list of {time, element, kind,
@@ -15,11 +19,13 @@ tint, tst}), ``status``, ``error``, ``wall_time`` (s; the only machine-dependent
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import time
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -28,10 +34,12 @@ from ..errors import ConfigError
 from .point import PointConfig
 from .spec import AtlasSpec
 
-__all__ = ["PARTS", "TABLE", "AtlasTable", "comparable", "row_record", "table_schema"]
+__all__ = ["PARTS", "TABLE", "AtlasTable", "comparable", "part_rows", "row_record",
+           "table_schema"]
 
 TABLE = "atlas.parquet"
 PARTS = "parts"
+JOURNAL_GLOB = "rows-*.jsonl"
 EVENT_TYPE = pa.struct([("time", pa.float64()), ("element", pa.string()),
                         ("kind", pa.string()), ("tint", pa.float64()), ("tst", pa.float64())])
 MACHINE_COLUMNS = ("wall_time",)
@@ -102,6 +110,7 @@ class AtlasTable:
         self.spec = spec
         self.schema = table_schema(spec)
         self.parts = self.out / PARTS
+        self._jf: IO[str] | None = None
 
     # -- reading -------------------------------------------------------------------------------
     def _read(self, path: Path) -> pa.Table:
@@ -114,8 +123,28 @@ class AtlasTable:
                               "use a new --out directory")
         return t
 
+    def _journal(self, path: Path) -> list[dict[str, Any]]:
+        names = set(self.schema.names)
+        rows = []
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ConfigError(f"{path}: unreadable atlas journal ({exc})") from exc
+        lines = text.split("\n")
+        for k, line in enumerate(lines[:-1]):  # the last piece: "" or a line torn by a kill
+            try:
+                rec = json.loads(line)
+            except ValueError as exc:
+                raise ConfigError(f"{path}:{k + 1}: unreadable atlas journal line ({exc})"
+                                  ) from exc
+            if not isinstance(rec, dict) or set(rec) != names:
+                raise ConfigError(f"{path}:{k + 1}: its columns do not match this spec's "
+                                  "table; use a new --out directory")
+            rows.append(rec)
+        return rows
+
     def existing(self) -> dict[str, dict[str, Any]]:
-        """Rows already on disk, by hash (final table and parts)."""
+        """Rows already on disk, by hash (final table, then the parts)."""
         rows: dict[str, dict[str, Any]] = {}
         main = self.out / TABLE
         if main.exists():
@@ -124,6 +153,9 @@ class AtlasTable:
         if self.parts.is_dir():
             for p in sorted(self.parts.glob("*.parquet")):
                 for r in self._read(p).to_pylist():
+                    rows[r["hash"]] = r
+            for p in sorted(self.parts.glob(JOURNAL_GLOB)):
+                for r in self._journal(p):
                     rows[r["hash"]] = r
         return rows
 
@@ -136,14 +168,27 @@ class AtlasTable:
 
     # -- writing -------------------------------------------------------------------------------
     def append(self, point: PointConfig, row: Mapping[str, Any]) -> None:
-        """Write one finished point durably (its own part file)."""
-        self.parts.mkdir(parents=True, exist_ok=True)
-        t = pa.Table.from_pylist([row_record(self.schema, point, row)], schema=self.schema)
-        _write_atomic(t, self.parts / f"{point.hash}.parquet")
+        """Write one finished point durably: a line of this run's journal, flushed and fsynced."""
+        if self._jf is None:
+            self.parts.mkdir(parents=True, exist_ok=True)
+            path = self.parts / f"rows-{time.time_ns()}-{os.getpid()}.jsonl"
+            self._jf = open(path, "x", encoding="utf-8")  # closed by close() / compact()
+            _fsync_dir(self.parts)
+        rec = row_record(self.schema, point, row)
+        self._jf.write(json.dumps(rec, allow_nan=True, separators=(",", ":")) + "\n")
+        self._jf.flush()
+        os.fsync(self._jf.fileno())
+
+    def close(self) -> None:
+        """Close this run's journal (if any); its rows stay on disk."""
+        if self._jf is not None:
+            self._jf.close()
+            self._jf = None
 
     def compact(self, points: list[PointConfig]) -> pa.Table:
         """Write ``atlas.parquet`` (every point present, sorted by point index) and remove the
         parts; returns the table."""
+        self.close()
         rows = self.existing()
         order = [rows[p.hash] for p in points if p.hash in rows]
         for p, r in zip((p for p in points if p.hash in rows), order, strict=True):
@@ -157,6 +202,21 @@ class AtlasTable:
                 f.unlink()
             self.parts.rmdir()
         return table
+
+
+def part_rows(out: str | Path) -> int:
+    """Rows in ``out``'s parts (finished points not yet compacted into the table): complete
+    journal lines and one-row Parquet parts (for watching a sweep, e.g. in tests)."""
+    d = Path(out) / PARTS
+    if not d.is_dir():
+        return 0
+    n = len(list(d.glob("*.parquet")))
+    for p in d.glob(JOURNAL_GLOB):
+        try:
+            n += p.read_bytes().count(b"\n")
+        except FileNotFoundError:  # compacted meanwhile
+            pass
+    return n
 
 
 def comparable(table: pa.Table) -> list[dict[str, Any]]:

@@ -264,16 +264,22 @@ def shift_report(events: tuple[TransitionEvent, ...] | list[TransitionEvent],
     return ShiftReport(tp, ip, first, lockup, ss, nb, ca, wall, options, b1_first)
 
 
-def run_shift(options: ShiftOptions | None = None, progress: Callable[[float], None] | None = None
-              ) -> tuple[ShiftReport, SimulationResult | None, Simulator]:
+def run_shift(options: ShiftOptions | None = None, progress: Callable[[float], None] | None = None,
+              energy: bool = True) -> tuple[ShiftReport, SimulationResult | None, Simulator]:
     """Run one shift; returns the report, the recorded result (None if not recording) and the
-    simulator (for its final state)."""
+    simulator (for its final state).
+
+    ``energy=False`` builds the result without the energy bookkeeping
+    (``Simulator.result(energy=False)``: the same arrays bit for bit, the energy terms NaN), for
+    callers that read no energy (the atlas worker)."""
     setup = build_shift(options)
     sim = Simulator(setup.network, setup.solver)
     t0 = time.perf_counter()
     if setup.turbine_command is None:
         sim.advance(setup.t_end, progress)
     else:
+        # the turbine torque depends on the turbine's angle and speed (the state), not on time:
+        # it cannot be a time program of the input plan, so it is commanded per step
         dt = setup.solver.dt
         n = round(setup.t_end / dt)
         for k in range(n):
@@ -282,5 +288,5 @@ def run_shift(options: ShiftOptions | None = None, progress: Callable[[float], N
             if progress is not None and (k & 255) == 0:
                 progress(sim.t)
     wall = time.perf_counter() - t0
-    result = sim.result() if setup.solver.record else None
+    result = sim.result(energy=energy) if setup.solver.record else None
     return shift_report(sim.events, result, wall, setup.options), result, sim
