@@ -252,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901 - one linear run
                     help="start the sim with a Fast DDS profile giving its participant a "
                     "shared-memory segment this large (0: none, Fast DDS's 0.5 MB); a "
                     "measurement aid: the sim then skips its own command-reader profile")
+    ap.add_argument("--sim-param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="extra sim parameter (repeatable), e.g. thread_priority:=10")
     ap.add_argument("--sim-env", action="append", default=[], metavar="NAME=VALUE",
                     help="extra environment of the sim (repeatable), e.g. a Fast DDS profile: "
                     "FASTDDS_DEFAULT_PROFILES_FILE=... (the sim then skips its own profile)")
@@ -293,7 +295,8 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901 - one linear run
         sim_exe = ([sys.executable, "-c", SIM_PROBE, str(tmp / "sim_probe.npz")]
                    if args.sim_probe else [str(LIB / "sim")])
         procs["sim"] = Proc("sim", [*sim_exe, "--ros-args", "-p", "auto_start:=false",
-                                    "-p", f"duration:={args.seconds + 20}"], sim_env)
+                                    "-p", f"duration:={args.seconds + 20}",
+                                    *[x for p in args.sim_param for x in ("-p", p)]], sim_env)
         ctl_cmd = [str(LIB / "shift_controller"), "--ros-args"]
         for p in ctl_params:
             ctl_cmd += ["-p", p]

@@ -35,6 +35,7 @@ from clutch_rig.rig.cdr_write import (
     ENCAPSULATION,
     FRICTION_FIELDS,
     ClockEncoder,
+    CommandEncoder,
     FrictionElementStatesEncoder,
     JointStateEncoder,
     PowertrainStateEncoder,
@@ -45,7 +46,13 @@ pytestmark = pytest.mark.ros
 
 try:
     from builtin_interfaces.msg import Time
-    from clutch_msgs.msg import FrictionElementState, FrictionElementStates, PowertrainState
+    from clutch_msgs.msg import (
+        ApplyPressureCommand,
+        FrictionElementState,
+        FrictionElementStates,
+        PowertrainState,
+        TurbineTorqueCommand,
+    )
     from rclpy.serialization import deserialize_message, serialize_message
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
@@ -352,6 +359,54 @@ def test_clock_refuses_stamps_beyond_int32_seconds() -> None:
     not_an_int: Any = 1.5
     with pytest.raises(InputValidationError, match="integer"):
         ClockEncoder().encode(not_an_int)
+
+
+# -- commands (the shift controller's) ---------------------------------------------------------
+@pytest.mark.parametrize("element", ["C1", "B1", "", "é", LONG])
+@pytest.mark.parametrize("frame_id", ["", "odd"])
+def test_pressure_command_equals_rclpy(element: str, frame_id: str) -> None:
+    from clutch_rig.rig.commands import decode_pressure
+
+    enc = CommandEncoder(element, frame_id)
+    for k, (stamp, value) in enumerate(zip(STAMPS, (*SPECIAL, 1.5e6), strict=False)):
+        raw = enc.encode(stamp, value)
+        msg = ApplyPressureCommand(element=element, pressure=value)
+        msg.header.stamp, msg.header.frame_id = _time(stamp), frame_id
+        _assert_wire(raw, enc, msg, empty_float_seq=False)
+        got = deserialize_message(raw, ApplyPressureCommand)
+        assert (got.header.stamp.sec, got.header.stamp.nanosec) == divmod(stamp, NS), k
+        assert got.element == element and _bits([got.pressure]) == _bits([value])
+        read = decode_pressure(raw)  # the sim's partial reader sees the same command
+        assert read is not None and read.element == element
+        assert _bits([read.pressure]) == _bits([value])
+
+
+@pytest.mark.parametrize("frame_id", ["", "odd", "x" * 7])
+def test_torque_command_equals_rclpy(frame_id: str) -> None:
+    from clutch_rig.rig.commands import decode_torque
+
+    enc = CommandEncoder(None, frame_id)
+    for stamp, value in zip(STAMPS, (*SPECIAL, -250.0), strict=False):
+        raw = enc.encode(stamp, value)
+        msg = TurbineTorqueCommand(torque=value)
+        msg.header.stamp, msg.header.frame_id = _time(stamp), frame_id
+        _assert_wire(raw, enc, msg, empty_float_seq=False)
+        read = decode_torque(raw)
+        assert read is not None and _bits([read.torque]) == _bits([value])
+
+
+def test_command_refuses_bad_input() -> None:
+    enc = CommandEncoder("C1")
+    not_a_float: Any = "1e5"
+    with pytest.raises(InputValidationError, match="float64"):
+        enc.encode(0, not_a_float)
+    with pytest.raises(InputValidationError, match="int32"):
+        enc.encode(2**31 * NS, 1.0)
+    with pytest.raises(ConfigError, match="NUL"):
+        CommandEncoder("C\x001")
+    bad_name: Any = 1
+    with pytest.raises(ConfigError, match="must be a string"):
+        CommandEncoder(bad_name)
 
 
 def test_stamp_ns_rounds_like_the_sim() -> None:

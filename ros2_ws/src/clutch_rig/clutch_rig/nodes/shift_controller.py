@@ -9,8 +9,13 @@ command is stamped with the sim time at which it is issued); with ``ramp_trigger
 ``friction`` stream, raw, of which it decodes the C1 slip speed alone
 (:func:`clutch_rig.rig.cdr.friction_slip`); with a turbine-torque oscillation the ``state`` stream
 (the law reads the turbine's angle and speed). Following the sim's own time makes it work at any
-real-time factor. It runs on rclpy's EventsExecutor (C++ dispatch: a fraction of the Python
-executor's cost per callback).
+real-time factor. One command thread does all of it (paced by a
+:class:`~clutch_rig.rig.realtime.DeadlineClock`); the executor serves only parameters, QoS events
+and the 1 Hz ``/diagnostics``. ``/clock`` is subscribed best effort and 1 deep, as rclpy's own
+``use_sim_time`` time source does: the law reads the latest sim time only, and the sim's reliable
+``/clock`` writer then keeps no acknowledgement state for this reader. The commands are written
+straight into prebuilt CDR buffers (:class:`clutch_rig.rig.cdr_write.CommandEncoder`) and
+published as bytes.
 
 Parameters: ``friction``, ``damping`` (must match the sim's), ``ramp_trigger`` (time | slip),
 ``slip_threshold`` (rad/s), ``ramp_at`` (s, 0 = the model's 1.28 s), ``pressure_oscillation``
@@ -43,7 +48,7 @@ from rclpy.clock import ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
@@ -51,6 +56,7 @@ from rosgraph_msgs.msg import Clock
 from ..errors import ConfigError
 from ..powertrain.shift import ShiftOptions, parse_burst, parse_oscillation
 from ..rig.cdr import CdrError, clock_time, friction_slip
+from ..rig.cdr_write import CommandEncoder
 from ..rig.health import ControllerSample, controller_health
 from ..rig.realtime import DeadlineClock
 from ..rig.shift_law import ShiftLaw
@@ -72,10 +78,13 @@ from .qos import RELIABLE
 from .qos_events import PolledEvents, QosEventLog, TakenElsewhere
 from .transport import rig_transport
 
-__all__ = ["CONTROLLER_PARAMS", "ShiftControllerNode", "main"]
+__all__ = ["CLOCK_QOS", "CONTROLLER_PARAMS", "ShiftControllerNode", "main"]
 
 PROG = "shift_controller"
 EXIT_CONFIG = 2
+#: ``/clock`` as rclpy's TimeSource subscribes it: the latest sim time is all the law reads
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def _spec(parse: Callable[[str], tuple[float, ...]], form: str) -> Callable[[str], str | None]:
@@ -150,7 +159,7 @@ class ShiftControllerNode(Node):
         # (in a callback group no executor runs: the command thread takes them itself)
         taken = TakenElsewhere()
         self._sub_clock = self.create_subscription(
-            Clock, "/clock", _unused, 10, raw=True, callback_group=taken,
+            Clock, "/clock", _unused, CLOCK_QOS, raw=True, callback_group=taken,
             event_callbacks=q.subscription("/clock"))
         subs = [self._sub_clock]
         self._sub_friction = self._sub_state = None
@@ -169,11 +178,12 @@ class ShiftControllerNode(Node):
         for sub in subs:
             self._events.adopt(sub)
         self._stamp = TimeMsg()
+        self._stamp_ns = 0  # the same, in ns: what the command encoders take
         self._angle: np.ndarray | None = None
         self._omega: np.ndarray | None = None
-        self._msg_c1 = ApplyPressureCommand(element="C1")
-        self._msg_b1 = ApplyPressureCommand(element="B1")
-        self._msg_t = TurbineTorqueCommand()
+        self._enc_c1 = CommandEncoder("C1")
+        self._enc_b1 = CommandEncoder("B1")
+        self._enc_t = CommandEncoder(None)
         self._bad_input_logged = False
         self._triggered_logged = False
         self._stop = threading.Event()
@@ -216,7 +226,9 @@ class ShiftControllerNode(Node):
 
     def _tick(self) -> None:
         for raw in _take_all(self._sub_clock):
-            self._stamp.sec, self._stamp.nanosec = clock_time(raw)
+            sec, nanosec = clock_time(raw)
+            self._stamp.sec, self._stamp.nanosec = sec, nanosec
+            self._stamp_ns = sec * 1_000_000_000 + nanosec
             self._clocks += 1
         if self._sub_friction is not None:
             for raw in _take_all(self._sub_friction):
@@ -229,18 +241,15 @@ class ShiftControllerNode(Node):
                 msg = deserialize_message(last, PowertrainState)
                 self._angle = np.asarray(msg.angle)
                 self._omega = np.asarray(msg.angular_velocity)
-        stamp = self._stamp  # sim time: the latest /clock
+        stamp, ns = self._stamp, self._stamp_ns  # sim time: the latest /clock
         t = stamp.sec + stamp.nanosec * 1e-9 + self._lookahead
         cmd = self._law.commands(t, self._angle, self._omega)
-        for m, value in ((self._msg_c1, cmd.c1_pressure), (self._msg_b1, cmd.b1_pressure)):
-            m.header.stamp = stamp
-            m.pressure = value
-            self._pub_p.publish(m)
-            self._commands += 1
+        # serialized bytes: rclpy's publish sends them as they are
+        self._pub_p.publish(self._enc_c1.encode(ns, cmd.c1_pressure))
+        self._pub_p.publish(self._enc_b1.encode(ns, cmd.b1_pressure))
+        self._commands += 2
         if cmd.turbine_torque is not None:
-            self._msg_t.header.stamp = stamp
-            self._msg_t.torque = cmd.turbine_torque
-            self._pub_t.publish(self._msg_t)
+            self._pub_t.publish(self._enc_t.encode(ns, cmd.turbine_torque))
             self._commands += 1
 
     def _observe(self, raw: bytes) -> None:

@@ -8,8 +8,9 @@ integrated as ``physics_dt`` steps, paced at ``real_time_factor``; 0 = as fast a
 Topics (names relative to the node namespace; defaults under ``/clutch_rig``):
 
 * ``state`` (clutch_msgs/PowertrainState, sensor-data QoS) every loop period;
-* ``joint_states`` (sensor_msgs/JointState, sensor-data QoS) every loop period, right after
-  ``state`` and with its stamp: one joint per coordinate (``name`` = the coordinate names of
+* ``joint_states`` (sensor_msgs/JointState, sensor-data QoS) at ``joint_states_rate`` (default
+  100 Hz of sim time: every 10th loop period), right after that period's ``state`` and with its
+  stamp: one joint per coordinate (``name`` = the coordinate names of
   ``state``), ``position`` = its ``angle`` [rad], ``velocity`` = its ``angular_velocity``
   [rad/s], ``effort`` empty (the model has no per-coordinate effort; shaft torques are in
   ``state``);
@@ -52,6 +53,7 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import sys
 import threading
 import time
@@ -189,10 +191,16 @@ SIM_PARAMS = (
     Param("exit_on_finish", False, "exit once duration is reached", live=True),
     Param("diagnostics_rate", 10.0, "RigDiagnostics publication [Hz of sim time] (at most "
           "the loop rate)", positive, (1e-3, 1e5), live=True),
+    Param("joint_states_rate", 100.0, "JointState publication [Hz of sim time]; the loop rate "
+          "divided by a whole number (state carries the same numbers every period)", positive,
+          (1e-3, 1e5), live=True),
     Param("spin_margin", 0.0, "spin this long before each deadline [s]", at_least(0.0),
           (0.0, 1.0), live=True),
     Param("cpu_dma_latency", 0, "PM QoS wake-up latency request [us] (-1: none)",
           lambda v: None if v >= -1 else "must be >= -1", (-1, 10**7)),
+    Param("thread_priority", 0, "SCHED_FIFO priority of the physics thread while paced "
+          "(1-99; 0: the normal scheduler)", lambda v: None if 0 <= v <= 99 else
+          "must be within 0-99", (0, 99)),
     Param("command_budget", 50, "commands admitted per loop period from the publishers in "
           "control, and as many from all others; the rest dropped and counted",
           lambda v: None if v >= 1 else "must be >= 1", (1, 10**7)),
@@ -212,6 +220,16 @@ def _gid_text(gid: Source) -> str:
     return "?" if gid is None else gid.hex(".", 1)
 
 
+def _joint_states_every(publish_rate: float, rate: float) -> tuple[int, str | None]:
+    """(every how many loop periods joint states go out, None) or (1, why the rate is refused):
+    the loop rate must be a whole multiple of ``joint_states_rate``."""
+    every = publish_rate / rate
+    if round(every) < 1 or abs(every - round(every)) > 1e-6:
+        return 1, (f"parameter joint_states_rate must be publish_rate ({publish_rate:g} Hz) "
+                   f"divided by a whole number, got {rate:g} Hz")
+    return round(every), None
+
+
 def _time_msg(t: float) -> TimeMsg:
     sec, nsec = divmod(round(t * 1e9), 1_000_000_000)
     return TimeMsg(sec=sec, nanosec=nsec)
@@ -228,6 +246,8 @@ class SimNode(Node):
         if v["min_turbine_torque"] >= v["max_turbine_torque"]:
             raise ConfigError("parameter min_turbine_torque must be below max_turbine_torque, "
                               f"got {v['min_turbine_torque']} >= {v['max_turbine_torque']}")
+        if (why := _joint_states_every(v["publish_rate"], v["joint_states_rate"])[1]) is not None:
+            raise ConfigError(why)
         steps = 1.0 / (v["publish_rate"] * v["physics_dt"])
         if round(steps) < 1 or abs(steps - round(steps)) > 1e-6:
             raise ConfigError(
@@ -247,6 +267,7 @@ class SimNode(Node):
         self._duration: float = v["duration"]
         self._exit_on_finish: bool = v["exit_on_finish"]
         dma_latency: int = v["cpu_dma_latency"]
+        self._priority: int = v["thread_priority"]
         # a thread that wants the GIL waits up to this long for the one holding it: the physics
         # thread takes the GIL back after every compiled step (docs/realtime.md, GIL)
         sys.setswitchinterval(v["switch_interval"])
@@ -275,6 +296,7 @@ class SimNode(Node):
         self._has_torque_cmd = model.torque_input is not None
         self._publish_rate = publish_rate
         self._diag_every = max(1, round(publish_rate / v["diagnostics_rate"]))
+        self._joints_every = _joint_states_every(publish_rate, v["joint_states_rate"])[0]
         self._stats = StepStats()
         self._running = self._auto_start
         self._finished = False
@@ -383,6 +405,11 @@ class SimNode(Node):
         if lo >= hi:
             return ("parameter min_turbine_torque must be below max_turbine_torque, got "
                     f"{lo:g} >= {hi:g}")
+        joints_every, why = _joint_states_every(
+            self._publish_rate, changes.get("joint_states_rate",
+                                            self._publish_rate / self._joints_every))
+        if why is not None:
+            return why
         self._gate.limits = CommandLimits(
             max_pressure=changes.get("max_pressure", limits.max_pressure),
             min_turbine_torque=lo, max_turbine_torque=hi)
@@ -394,6 +421,7 @@ class SimNode(Node):
         self._auto_start = changes.get("auto_start", self._auto_start)
         self._duration = changes.get("duration", self._duration)
         self._exit_on_finish = changes.get("exit_on_finish", self._exit_on_finish)
+        self._joints_every = joints_every
         if "diagnostics_rate" in changes:
             self._diag_every = max(1, round(self._publish_rate / changes["diagnostics_rate"]))
         self._deadline.spin_margin = changes.get("spin_margin", self._deadline.spin_margin)
@@ -570,6 +598,13 @@ class SimNode(Node):
 
     # -- the real-time loop ---------------------------------------------------------------------
     def _loop(self) -> None:
+        if self._rtf > 0.0 and self._priority > 0:
+            try:  # this thread only (Linux: pid 0 is the calling thread)
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
+                self.get_logger().info(f"physics thread at SCHED_FIFO priority {self._priority}")
+            except OSError as exc:
+                self.get_logger().info(f"physics thread on the normal scheduler (SCHED_FIFO "
+                                       f"{self._priority}: {exc.strerror})")
         try:
             self._run_loop()
         except ClutchRigError as exc:  # SolverDivergence and engine errors
@@ -656,7 +691,8 @@ class SimNode(Node):
         self._pub_state.publish(self._enc_state.encode(
             ns, state.t, self._phase(state), state.q, state.omega, state.alpha,
             state.shaft_torque))
-        self._pub_joints.publish(self._enc_joints.encode(ns, state.q, state.omega))
+        if self._periods % self._joints_every == 0:  # at joint_states_rate: every n-th period
+            self._pub_joints.publish(self._enc_joints.encode(ns, state.q, state.omega))
         self._pub_friction.publish(self._enc_friction.encode(
             ns, state.t, [_STATE_CODE[e.state] for e in state.elements],
             [(e.slip, e.torque, e.tst, e.tint, e.normal_force,

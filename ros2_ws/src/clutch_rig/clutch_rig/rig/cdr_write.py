@@ -46,6 +46,7 @@ __all__ = [
     "ENCAPSULATION",
     "FRICTION_FIELDS",
     "ClockEncoder",
+    "CommandEncoder",
     "FrictionElementStatesEncoder",
     "JointStateEncoder",
     "PowertrainStateEncoder",
@@ -305,3 +306,29 @@ class JointStateEncoder(_Encoder):
                 _put(view, values, what)
         _TIME.pack_into(self._buf, self._stamp, *_split(stamp))
         return bytes(self._buf)
+
+
+class CommandEncoder(_Encoder):
+    """A command of one float64 after its header: ``clutch_msgs/ApplyPressureCommand`` (header,
+    ``element``, ``pressure``) for ``CommandEncoder("C1")``, ``clutch_msgs/TurbineTorqueCommand``
+    (header, ``torque``) for ``CommandEncoder(None)``. What a controller publishes every tick:
+    one stamp and one number written into a prebuilt buffer instead of a message object that
+    rclpy serializes (~2 us against ~10 us per command)."""
+
+    def __init__(self, element: str | None, frame_id: str = "") -> None:
+        lay = _Layout()
+        self._stamp = lay.header(frame_id)
+        if element is not None:
+            lay.string(element, "element")
+        self._value = lay.f64()
+        self._done(lay)
+
+    def encode(self, stamp: int, value: float) -> bytes:
+        """The serialized command at header stamp ``stamp`` [ns] carrying ``value``."""
+        buf = self._buf
+        try:
+            _F64.pack_into(buf, self._value, value)
+        except struct.error as exc:
+            raise InputValidationError(f"command value {value!r} is not a float64: {exc}") from exc
+        _TIME.pack_into(buf, self._stamp, *_split(stamp))
+        return bytes(buf)
