@@ -2,25 +2,29 @@
 (scaling ratio) and on a Dask LocalCluster of 2 workers (overhead against the pool), same sweep.
 
 Each point is a full atlas run: the shift (dt 1e-4 s, events to 1e-6 s, recorded), every metric,
-one Parquet part file.  Wall times are steady state: each backend's workers first run a short
-warm-up sweep (process start, JIT cache load), then the timed sweep runs on the same workers; the
-Dask cluster's start-up is printed separately.  The pool runs first with no Dask cluster up (a
-LocalCluster's scheduler lives in this process and takes CPU even idle); then the LocalCluster
-and the 2-worker pool are interleaved, and the Dask overhead is against that pool.  Each timed
-sweep also prints the points' own wall time in the workers (per point), how busy the workers
-were (sum of those / workers x sweep wall) and the sweep process's CPU per point (table writes,
-IPC); and a machine reference before and after the sweeps -- the same pure-Python loop on two
-processes against one -- because on a shared machine the pool's 1 -> 2 ratio cannot exceed what
-the neighbours leave.  Issue 12 target once the compiled engine has landed: >= 4000 shifts/min
-on the 2-core machine, 1 -> 2 workers >= 1.8x.
+one fsynced journal line in the sweep process.  Wall times are steady state: each backend's
+workers first run a short warm-up sweep (process start, JIT cache load), then the timed sweep
+runs on the same workers; the Dask cluster's start-up is printed separately.  The pool runs
+first with no Dask cluster up (a LocalCluster's scheduler lives in this process and takes CPU
+even idle); then the LocalCluster and the 2-worker pool are interleaved, and the Dask overhead
+is against that pool.  Each timed sweep also prints the points' own wall time in the workers
+(per point), how busy the workers were (sum of those / workers x sweep wall) and the sweep
+process's CPU per point (table writes, IPC).  Each repeat first measures the machine's own
+2-process reference -- the same pure-Python loop on two processes against one -- and prints the
+pool's 1 -> 2 ratio of that repeat beside it: on a shared machine the pool's ratio cannot exceed
+what the neighbours leave.  First of all a profile of a warm point in this process, part by part
+(build_shift, Simulator(), advance, result, trace, metrics, the row's journal line, the row's
+pickle round trip).  Issue 12 target once the compiled engine has landed: >= 4000 shifts/min on
+the 2-core machine, 1 -> 2 workers >= 1.8x.
 
     python benchmarks/atlas_bench.py [--shifts 24] [--repeat 3] [--t-end 2.5] [--dt 1e-4]
-                                     [--event-tol 1e-6] [--no-dask]
+                                     [--event-tol 1e-6] [--profile 12] [--no-dask]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -91,6 +95,65 @@ def machine_scaling(n: int = 3_000_000) -> float:
     return walls[0] / walls[1]
 
 
+def point_profile(spec: AtlasSpec, n: int) -> dict[str, list[float]]:
+    """Section times of ``n`` warm points in this process, the parts of ``runner.run_point`` in
+    its order (the same calls) plus the sweep process's share: the row's journal line and the
+    pickle round trip of the row (the pool's IPC payload)."""
+    import json
+    import pickle
+
+    from clutch_rig.atlas.runner import _events
+    from clutch_rig.atlas.table import AtlasTable
+    from clutch_rig.engine import Simulator
+    from clutch_rig.metrics import (
+        AT13_ROLES,
+        MetricOptions,
+        friction_area,
+        shift_metrics,
+        trace_from_result,
+    )
+    from clutch_rig.powertrain.shift import ShiftOptions, build_shift
+
+    parts: dict[str, list[float]] = {k: [] for k in (
+        "build_shift", "Simulator()", "advance", "result", "trace", "metrics", "events",
+        "run_point (whole)", "journal line", "row pickle")}
+    points = spec.points()
+    with tempfile.TemporaryDirectory(prefix="atlas_profile_") as tmp:
+        table = AtlasTable(tmp, spec)
+        for i in range(n + 1):
+            p = points[i % len(points)]
+            opts = json.loads(p.config)["options"]
+            so = ShiftOptions(friction=opts["friction"], t_end=opts["t_end"], dt=opts["dt"],
+                              event_tol=opts["event_tol"], overrides=json.loads(p.config)["set"])
+            t = [time.perf_counter()]
+            setup = build_shift(so)
+            t.append(time.perf_counter())
+            sim = Simulator(setup.network, setup.solver)
+            t.append(time.perf_counter())
+            sim.advance(setup.t_end)
+            t.append(time.perf_counter())
+            res = sim.result(energy=False)
+            t.append(time.perf_counter())
+            tr = trace_from_result(res, AT13_ROLES,
+                                   friction_area(sim.network.friction("C1").geometry), True)
+            t.append(time.perf_counter())
+            shift_metrics(tr, MetricOptions())
+            t.append(time.perf_counter())
+            _events(res)
+            t.append(time.perf_counter())
+            row = run_point(p.config)
+            t.append(time.perf_counter())
+            table.append(p, row)
+            t.append(time.perf_counter())
+            pickle.loads(pickle.dumps(row))
+            t.append(time.perf_counter())
+            if i:  # the first is a warm-up
+                for k, name in enumerate(parts):
+                    parts[name].append(t[k + 1] - t[k])
+        table.close()
+    return parts
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shifts", type=int, default=24)
@@ -98,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dt", type=float, default=1e-4)
     ap.add_argument("--event-tol", type=float, default=1e-6)
     ap.add_argument("--repeat", type=int, default=3, help="interleaved repeats (best is kept)")
+    ap.add_argument("--profile", type=int, default=12,
+                    help="warm points timed part by part in this process (0: none)")
     ap.add_argument("--no-dask", action="store_true")
     a = ap.parse_args(argv)
     spec = bench_spec(a.shifts, a.t_end, a.dt, a.event_tol)
@@ -108,26 +173,43 @@ def main(argv: list[str] | None = None) -> int:
           f"{time.perf_counter() - t0:.3f} s, status {row['status']}")
     row = run_point(spec.points()[0].config)
     print(f"one shift in-process (warm): {row['wall_time']:.3f} s")
+    if a.profile > 0:
+        import statistics
+
+        prof = point_profile(spec, a.profile)
+        print(f"one warm point, part by part (this process; median [min-max] of {a.profile}):")
+        for name, v in prof.items():
+            print(f"  {name:18s} {1e3 * statistics.median(v):6.1f} ms  "
+                  f"[{1e3 * min(v):.1f}-{1e3 * max(v):.1f}]")
     print(f"sweep: {a.shifts} shifts of {a.t_end} s, dt {a.dt:g} s, events to {a.event_tol:g} s, "
-          f"recorded + all metrics + one Parquet part each; cores: {os.cpu_count()}")
-    ms0 = machine_scaling()
+          f"recorded + all metrics + one journal line each; cores: {os.cpu_count()}")
     with tempfile.TemporaryDirectory(prefix="atlas_bench_") as tmp:
         root = Path(tmp)
         warm = bench_spec(4, 0.05, a.dt, a.event_tol)
         best: dict[str, float] = {}
         workers = {"pool1": 1, "pool2": 2, "dask2": 2, "pool2+dask": 2}
 
+        ratios: list[tuple[float, float]] = []  # (pool 1 -> 2 ratio, machine reference)
+
         def rounds(backends: dict[str, Backend], tag: str) -> None:
             # interleaved repeats, best of each: the machine is shared, its load drifts
             for k in range(a.repeat):
+                ref = machine_scaling() if "pool1" in backends else math.nan
+                walls = {}
                 for name, b in backends.items():
                     w, busy, cpu = timed(spec, b, root, f"{name}_{tag}{k}",
                                          warm if k == 0 else None)
+                    walls[name] = w
                     best[name] = min(best.get(name, w), w)
                     per, use = 1e3 * busy / a.shifts, 100 * busy / (workers[name] * w)
                     print(f"  repeat {k + 1}: {name} {w:.2f} s; per point {per:.0f} ms in the "
                           f"worker, workers busy {use:.0f} %, sweep process CPU "
                           f"{1e3 * cpu / a.shifts:.1f} ms per point")
+                if "pool1" in walls:
+                    r = walls["pool1"] / walls["pool2"]
+                    ratios.append((r, ref))
+                    print(f"  repeat {k + 1}: pool 1 -> 2 workers {r:.2f}x; machine reference "
+                          f"just before (pure-Python loop, 2 processes vs 1): {ref:.2f}x")
 
         pools: dict[str, Backend] = {"pool1": PoolBackend(1), "pool2": PoolBackend(2)}
         try:
@@ -146,15 +228,15 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             for b in pools.values():
                 b.close()
-        ms = machine_scaling()
-        print(f"machine reference now: a pure-Python loop on 2 processes vs 1: {ms:.2f}x "
-              f"(before the sweeps: {ms0:.2f}x; 2.0x on two idle cores)")
         w1, w2 = best["pool1"], best["pool2"]
         r1, r2 = 60.0 * a.shifts / w1, 60.0 * a.shifts / w2
         print(f"pool, 1 worker : {w1:7.2f} s  {r1:8.1f} shifts/min  (best of {a.repeat})")
         print(f"pool, 2 workers: {w2:7.2f} s  {r2:8.1f} shifts/min")
-        print(f"scaling 1 -> 2 workers: {w1 / w2:.2f}x  (target >= {TARGET_SCALING}x: "
-              f"{'met' if w1 / w2 >= TARGET_SCALING else 'NOT met'})")
+        rs, refs = [r for r, _ in ratios], [m for _, m in ratios]
+        print(f"scaling 1 -> 2 workers: {w1 / w2:.2f}x best against best (per repeat "
+              f"{min(rs):.2f}-{max(rs):.2f}x) | machine's own 2-process reference "
+              f"{min(refs):.2f}-{max(refs):.2f}x (2.0x on two idle cores) | "
+              f"target >= {TARGET_SCALING}x: {'met' if w1 / w2 >= TARGET_SCALING else 'NOT met'}")
         print(f"target >= {TARGET_PER_MIN:.0f} shifts/min with the pool: "
               f"{'met' if r2 >= TARGET_PER_MIN else 'NOT met'} ({r2:.0f})")
         if "dask2" in best:
