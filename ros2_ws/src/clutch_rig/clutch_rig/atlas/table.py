@@ -111,6 +111,8 @@ class AtlasTable:
         self.schema = table_schema(spec)
         self.parts = self.out / PARTS
         self._jf: IO[str] | None = None
+        self._jpath: Path | None = None
+        self._written: dict[str, dict[str, Any]] = {}  # this run's journal lines, by hash
 
     # -- reading -------------------------------------------------------------------------------
     def _read(self, path: Path) -> pa.Table:
@@ -155,8 +157,10 @@ class AtlasTable:
                 for r in self._read(p).to_pylist():
                     rows[r["hash"]] = r
             for p in sorted(self.parts.glob(JOURNAL_GLOB)):
-                for r in self._journal(p):
-                    rows[r["hash"]] = r
+                if p != self._jpath:  # this run's own lines: in memory, the same records
+                    for r in self._journal(p):
+                        rows[r["hash"]] = r
+        rows.update(self._written)
         return rows
 
     def check_same_spec(self, points: list[PointConfig], rows: Mapping[str, Any]) -> None:
@@ -173,11 +177,14 @@ class AtlasTable:
             self.parts.mkdir(parents=True, exist_ok=True)
             path = self.parts / f"rows-{time.time_ns()}-{os.getpid()}.jsonl"
             self._jf = open(path, "x", encoding="utf-8")  # closed by close() / compact()
+            self._jpath = path
             _fsync_dir(self.parts)
         rec = row_record(self.schema, point, row)
         self._jf.write(json.dumps(rec, allow_nan=True, separators=(",", ":")) + "\n")
         self._jf.flush()
         os.fsync(self._jf.fileno())
+        # kept for compact(): json's exact round trip (floats by repr) reads back these values
+        self._written[point.hash] = rec
 
     def close(self) -> None:
         """Close this run's journal (if any); its rows stay on disk."""
@@ -201,6 +208,7 @@ class AtlasTable:
             for f in self.parts.iterdir():
                 f.unlink()
             self.parts.rmdir()
+        self._jpath, self._written = None, {}
         return table
 
 
