@@ -8,11 +8,15 @@ Exit codes (every subcommand): 0 success; 2 bad configuration or usage (:class:`
 :class:`UnknownElementError`, :class:`InputValidationError`, argparse errors); 3 the run diverged
 (:class:`SolverDivergence`); 1 any other clutch_rig error or an OS error (a file that cannot be
 read or written); 130 interrupted.  An error is reported as one line on stderr, no traceback.
+
+A run of one subcommand imports that subcommand's module only (``clutch-rig shift`` does not
+import the bag reader behind ``analyze``); help and a usage error name every subcommand.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import os
 import sys
@@ -34,18 +38,26 @@ EXIT_USAGE = 2
 EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
 _MAX_MESSAGE = 2000  # characters of an error message printed (a YAML excerpt can be long)
+# The collector's thresholds in a clutch-rig process (Python's default is (700, 10, 10)). A
+# command imports numpy, scipy and numba: ~130 000 long-lived objects and no garbage, which the
+# default thresholds traverse again and again (a warm ``clutch-rig shift``: ~200 young and ~20
+# older collections and two full ones, 0.1-0.2 s). A young collection every 50 000 net
+# allocations still collects a long command's garbage cycles.
+_GC_THRESHOLD = (50_000, 20, 100)
 
 COMMANDS: tuple[str, ...] = ("stability", "simulate", "study", "modes", "shift", "analyze",
                              "atlas")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every subcommand, or of ``command`` alone when it names one (its module is
+    then the only one imported)."""
     parser = argparse.ArgumentParser(
         prog="clutch-rig", description="Virtual transmission test rig: clutch judder and "
         "stick-slip (Crowther et al. 2004).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMANDS:
+    for name in (command,) if command in COMMANDS else COMMANDS:
         mod = importlib.import_module(f"clutch_rig.commands.{name}")
         mod.register(sub)
     return parser
@@ -71,7 +83,21 @@ def error_line(command: str, exc: BaseException) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    """Run one subcommand; ``argv`` None: this process' own command line (``sys.argv``), and the
+    process ends when it returns."""
+    if argv is None:
+        gc.set_threshold(*_GC_THRESHOLD)
+        try:
+            return _run(sys.argv[1:])
+        finally:
+            # what is alive now lives until the exit: the interpreter's final collection need
+            # not traverse it (~0.1 s after a shift)
+            gc.freeze()
+    return _run(argv)
+
+
+def _run(argv: Sequence[str]) -> int:
+    parser = build_parser(argv[0] if argv else None)
     args = parser.parse_args(argv)
     try:
         rc = args.func(args)

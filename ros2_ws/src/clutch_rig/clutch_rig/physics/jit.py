@@ -45,8 +45,19 @@ def _cache_dir() -> str:
 CACHE_DIR = _cache_dir()
 os.environ["NUMBA_CACHE_DIR"] = CACHE_DIR
 _already = "numba" in sys.modules
-
-import numba  # noqa: E402
+# numba imports ``coverage`` when it is installed (the development venv has it), only to report
+# compiled lines to a coverage session that is running: ~70-100 ms of every process' start. A
+# session runs only if coverage was imported before (``coverage run``, pytest-cov); otherwise
+# numba is imported as if coverage were absent (a ``None`` in sys.modules makes that import
+# fail), and ``import coverage`` works as usual afterwards.
+_hide_coverage = not _already and "coverage" not in sys.modules
+if _hide_coverage:
+    sys.modules["coverage"] = None  # type: ignore[assignment]
+try:
+    import numba
+finally:
+    if _hide_coverage:
+        del sys.modules["coverage"]
 
 if _already:  # numba read its configuration before we could set the variable
     numba.config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]
