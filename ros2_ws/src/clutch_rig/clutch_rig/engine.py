@@ -54,7 +54,8 @@ from .network import Network, SpeedTable
 from .physics import kernel as kn
 from .physics.events import find_root, hermite_argmax, hermite_first_root, newton_bracket
 from .physics.input_plan import InputPlan
-from .result import EnergyTerms, SimulationResult, TransitionEvent
+from .physics.recording import build_result
+from .result import SimulationResult, TransitionEvent
 from .state import ClutchState, EventKind, next_state
 
 __all__ = [
@@ -464,7 +465,10 @@ class Simulator:
 
         ``energy=False`` skips the energy bookkeeping (about half of the assembly cost of a
         long run); every energy term is then NaN. The other arrays are the same, bit for bit."""
-        return _build_result(self, energy)
+        rows = self._rec[:int(self._ist[self._ctl[kn.O_NREC]])]
+        return build_result(self.asm, self._plan, rows, self._events,
+                            {"dt": self.options.dt, "event_tol": self.options.event_tol,
+                             "tint_method": self.options.tint_method}, energy)
 
     # ------------------------------------------------------------------ stepping -------------
     def _kargs(self) -> tuple[np.ndarray, ...]:
@@ -972,130 +976,6 @@ class Simulator:
 #: the kernel's candidate codes as the event kinds they may become
 _CAND = {kn.CAND_LOCK: EventKind.LOCK, kn.CAND_BREAK: EventKind.BREAK_AWAY,
          kn.CAND_OPEN: EventKind.OPEN, kn.CAND_CLOSE: EventKind.CLOSE}
-
-
-def _gauss4() -> tuple[np.ndarray, np.ndarray]:
-    x, wts = np.polynomial.legendre.leggauss(4)
-    return 0.5 * (x + 1.0), 0.5 * wts
-
-
-def _mode_groups(modes: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(mode row, sample mask) of every distinct lock configuration in ``modes`` (codes < 4):
-    the rows are keyed by one integer each, so the grouping is a 1-D sort."""
-    code = modes.astype(np.int64) @ (4 ** np.arange(modes.shape[1], dtype=np.int64))
-    keys, first, inverse = np.unique(code, return_index=True, return_inverse=True)
-    return [(modes[first[i]], inverse == i) for i in range(len(keys))]
-
-
-def _build_result(sim: Simulator, with_energy: bool = True) -> SimulationResult:
-    asm = sim.asm
-    net = sim.network
-    n, m, ne = asm.n, asm.m, sim._ne
-    n2 = 2 * n
-    rows = sim._rec[:int(sim._ist[sim._ctl[kn.O_NREC]])]
-    t = rows[:, 0].copy()
-    X = rows[:, 1:1 + n2]
-    U = rows[:, 1 + n2:1 + n2 + m]
-    UM = rows[:, 1 + n2 + m:1 + n2 + 2 * m]
-    o = 1 + n2 + 2 * m
-    modes = np.rint(rows[:, o:o + ne]).astype(np.int8)
-    F = rows[:, o + ne:o + 2 * ne].copy()
-    tst = rows[:, o + 2 * ne:o + 3 * ne].copy()
-    tint = rows[:, o + 3 * ne:o + 4 * ne].copy()
-    # exact accelerations per sample, in the sample's lock configuration (vectorised)
-    A = np.empty((len(t), n))
-    for key, sel in _mode_groups(modes):
-        cfg = asm.configuration(frozenset(nm for nm, md in zip(sim._names, key, strict=True)
-                                          if md == STUCK))
-        A[sel] = X[sel] @ cfg.acc_x.T + U[sel] @ cfg.acc_u.T
-    q, w = X[:, :n].copy(), X[:, n:].copy()
-    idx = net.index
-    shaft = np.empty((len(t), len(net.shafts)))
-    for i, s in enumerate(net.shafts):
-        a = idx(s.a)
-        qb = 0.0 if s.b is None else q[:, idx(s.b)]
-        wb = 0.0 if s.b is None else w[:, idx(s.b)]
-        shaft[:, i] = s.k * (q[:, a] - qb) + s.c * (w[:, a] - wb)
-    slip = np.empty((len(t), ne))
-    torque = np.empty((len(t), ne))
-    mu = np.empty((len(t), ne))
-    ns = asm.n_sources
-    for j, (ia, ib) in enumerate(sim._side):
-        sl = w[:, ia] - (w[:, ib] if ib >= 0 else 0.0)
-        slip[:, j] = sl
-        mu_j = np.empty(len(t))
-        kn.friction_mu_many(sim._plan.el_i, sim._plan.el_f, sim._plan.tab, j,
-                            np.ascontiguousarray(sl), mu_j)
-        mu[:, j] = mu_j
-        torque[:, j] = np.where(modes[:, j] == STUCK, tint[:, j],
-                                np.where(modes[:, j] == SLIPPING, U[:, ns + j], 0.0))
-    src = U[:, :ns].copy()
-    energy = _energy_terms(sim, t, q, w, A, U, UM, modes) if with_energy else \
-        EnergyTerms(*(np.full(len(t), np.nan) for _ in range(6)))
-    return SimulationResult(
-        network_name=net.name, coordinate_names=asm.names,
-        shaft_names=tuple(s.name for s in net.shafts),
-        element_names=tuple(e.name for e in net.frictions),
-        source_names=tuple(s.name for s in net.sources), t=t, q=q, omega=w, alpha=A,
-        shaft_torque=shaft, source_torque=src, element_state=modes, slip=slip,
-        element_torque=torque, tst=tst, tint=tint, normal_force=F, mu=mu, energy=energy,
-        events=tuple(sim._events),
-        meta={"dt": sim.options.dt, "event_tol": sim.options.event_tol,
-              "tint_method": sim.options.tint_method})
-
-
-def _energy_terms(sim: Simulator, t: np.ndarray, q: np.ndarray, w: np.ndarray, A: np.ndarray,
-                  U: np.ndarray, UM: np.ndarray, modes: np.ndarray) -> EnergyTerms:
-    asm = sim.asm
-    net = sim.network
-    idx = net.index
-    ns = asm.n_sources
-    # ---- energy: exact-in-time bookkeeping of the inputs as held, Hermite speeds ----
-    J = asm.J
-    # quadratic forms per sample as (X @ A) * X summed (BLAS; a three-operand einsum is ~10x
-    # slower here)
-    ke = 0.5 * ((w * J) * w).sum(axis=1)
-    pe = 0.5 * ((q @ asm.K) * q).sum(axis=1)
-    gx, gw = _gauss4()
-    dt = np.diff(t)
-    # a step is a pair of consecutive samples with dt > 0; the input over the step follows the
-    # hold through the start sample's u, the end sample's u_mid and u.  Event samples (dt == 0)
-    # carry the post-transition inputs.
-    w0, w1 = w[:-1], w[1:]
-    a0, a1 = A[:-1], A[1:]
-    u0, u1 = U[:-1], U[1:]
-    um = UM[1:]
-    ub = 4.0 * um - 3.0 * u0 - u1  # u(s) = u0 + ub s + uc s^2 over each step (the hold used)
-    uc = 2.0 * (u0 + u1) - 4.0 * um
-    h = dt[:, None]
-    p_in = np.zeros(len(dt))
-    p_fr = np.zeros(len(dt))
-    p_visc = np.zeros(len(dt))
-    src_nodes = [idx(s.node) for s in net.sources]
-    for x, wt in zip(gx, gw, strict=True):
-        h00, h10, h01, h11 = (2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x, -2 * x**3 + 3 * x**2,
-                              x**3 - x**2)
-        ws = h00 * w0 + h10 * h * a0 + h01 * w1 + h11 * h * a1
-        us = u0 + ub * x + uc * x * x
-        pin = np.zeros(len(dt))
-        for jj, node in enumerate(src_nodes):
-            pin += us[:, jj] * ws[:, node]
-        pfr = np.zeros(len(dt))
-        for j, (ia, ib) in enumerate(sim._side):
-            rel = ws[:, ia] - (ws[:, ib] if ib >= 0 else 0.0)
-            sliding = modes[:-1, j] == SLIPPING
-            pfr += np.where(sliding, us[:, ns + j] * rel, 0.0)
-        p_in += wt * pin
-        p_fr += wt * pfr
-        p_visc += wt * ((ws @ asm.C) * ws).sum(axis=1)
-    zero = np.zeros(1)
-    input_work = np.concatenate([zero, np.cumsum(p_in * dt)])
-    fric = np.concatenate([zero, np.cumsum(p_fr * dt)])
-    visc = np.concatenate([zero, np.cumsum(p_visc * dt)])
-    # lock projections: kinetic-energy jumps at zero-length sample pairs
-    jump = np.where(dt == 0.0, ke[:-1] - ke[1:] + pe[:-1] - pe[1:], 0.0)
-    lock = np.concatenate([zero, np.cumsum(jump)])
-    return EnergyTerms(ke, pe, input_work, visc, fric, lock)
 
 
 def simulate(network: Network, t_end: float, options: SolverOptions | None = None,

@@ -1,0 +1,221 @@
+"""The recorded samples of a run and their assembly into a :class:`SimulationResult`.
+
+The kernel appends one row per sample to a float buffer (:func:`clutch_rig.physics.kernel.record`):
+``[t, X (2n), u (m), u_mid (m), modes (ne), F (ne), tst (ne), tint (ne)]``. :func:`build_result`
+turns them into the result's arrays: one compiled pass over the rows (:func:`_fill`) for the
+copied columns, shaft torques, slips, element torques and mu (the element-wise formulas' values,
+bit for bit), one BLAS product per lock configuration for the exact accelerations (the
+configurations found once, from the runs of equal modes, not by grouping every sample; a scalar
+loop costs ~10 x more for the 13-DOF shift and rounds differently in its stiff rows), and
+whole-array numpy over the steps for the energy bookkeeping (:func:`energy_terms`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..assembly import Assembly
+from ..result import EnergyTerms, SimulationResult, TransitionEvent
+from ..state import ClutchState
+from . import kernel as kn
+from .input_plan import InputPlan
+from .jit import jit
+
+__all__ = ["Recording", "build_result", "energy_terms", "mode_runs"]
+
+_SLIPPING, _STUCK = int(ClutchState.SLIPPING), int(ClutchState.STUCK)
+
+
+@dataclass(frozen=True)
+class Recording:
+    """The recorded samples as named arrays (N samples)."""
+
+    t: np.ndarray  # (N,)
+    q: np.ndarray  # (N, n)
+    omega: np.ndarray  # (N, n)
+    U: np.ndarray  # (N, m) inputs at the sample
+    UM: np.ndarray  # (N, m) mid-step inputs of the step that ended at the sample
+    modes: np.ndarray  # (N, ne) int8 ClutchState codes
+    F: np.ndarray  # (N, ne)
+    tst: np.ndarray  # (N, ne)
+    tint: np.ndarray  # (N, ne) NaN where not stuck
+
+
+def mode_runs(modes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start indices of the runs of equal mode rows (the samples between transitions) and the
+    code of each run's row (one integer per lock configuration)."""
+    if len(modes) == 0:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.int64)
+    code = np.rint(modes).astype(np.int64) @ (4 ** np.arange(modes.shape[1], dtype=np.int64))
+    starts = np.flatnonzero(np.concatenate([[True], code[1:] != code[:-1]]))
+    return starts, code[starts]
+
+
+@jit(refcount=False)
+def _fill(rows: np.ndarray, n: int, m: int, ne: int, sh_a: np.ndarray, sh_b: np.ndarray,
+          sh_k: np.ndarray, sh_c: np.ndarray, el_a: np.ndarray, el_b: np.ndarray, ns: int,
+          el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, t: np.ndarray, q: np.ndarray,
+          w: np.ndarray, U: np.ndarray, UM: np.ndarray, modes: np.ndarray, F: np.ndarray,
+          tst: np.ndarray, tint: np.ndarray, shaft: np.ndarray, slip: np.ndarray,
+          torque: np.ndarray, mu: np.ndarray) -> None:
+    """The per-sample arrays of the result but the accelerations, in one pass over the rows:
+    shaft torque ``k (qa - qb) + c (wa - wb)``, slip ``wa - wb`` (no b side where its index is
+    -1), element torque Tint while stuck, u while slipping, 0 open; mu at |slip|."""
+    n2 = 2 * n
+    o = 1 + n2 + 2 * m
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        t[i] = r[0]
+        for k in range(n):
+            q[i, k] = r[1 + k]
+            w[i, k] = r[1 + n + k]
+        for k in range(m):
+            U[i, k] = r[1 + n2 + k]
+            UM[i, k] = r[1 + n2 + m + k]
+        for s in range(sh_a.shape[0]):
+            a = sh_a[s]
+            b = sh_b[s]
+            dq = q[i, a] - q[i, b] if b >= 0 else q[i, a]
+            dw = w[i, a] - w[i, b] if b >= 0 else w[i, a]
+            shaft[i, s] = sh_k[s] * dq + sh_c[s] * dw
+        for j in range(ne):
+            md = np.int8(round(r[o + j]))
+            modes[i, j] = md
+            F[i, j] = r[o + ne + j]
+            tst[i, j] = r[o + 2 * ne + j]
+            ti = r[o + 3 * ne + j]
+            tint[i, j] = ti
+            a = el_a[j]
+            b = el_b[j]
+            sl = w[i, a] - w[i, b] if b >= 0 else w[i, a]
+            slip[i, j] = sl
+            mu[i, j] = kn.friction_mu(el_i, el_f, tab, j, abs(sl))
+            if md == _STUCK:
+                torque[i, j] = ti
+            elif md == _SLIPPING:
+                torque[i, j] = U[i, ns + j]
+            else:
+                torque[i, j] = 0.0
+
+
+def _accelerations(asm: Assembly, names: Sequence[str], X: np.ndarray, U: np.ndarray,
+                   modes: np.ndarray) -> np.ndarray:
+    """Exact accelerations ``acc_x X + acc_u u`` per sample in the sample's lock configuration:
+    one BLAS product per configuration, over its samples (a slice when they are one run)."""
+    N = len(X)
+    A = np.empty((N, asm.n))
+    starts, codes = mode_runs(modes)
+    ends = np.append(starts[1:], N)
+    for key in np.unique(codes).tolist():
+        runs = np.flatnonzero(codes == key)
+        row = [(key >> (2 * j)) & 3 for j in range(len(names))]
+        cfg = asm.configuration(frozenset(nm for nm, md in zip(names, row, strict=True)
+                                          if md == _STUCK))
+        if len(runs) == 1:
+            sel: slice | np.ndarray = slice(int(starts[runs[0]]), int(ends[runs[0]]))
+        else:
+            sel = np.concatenate([np.arange(starts[r], ends[r]) for r in runs])
+        A[sel] = X[sel] @ cfg.acc_x.T + U[sel] @ cfg.acc_u.T
+    return A
+
+
+def _pairs(index: Any, pairs: Sequence[tuple[str, str | None]]) -> tuple[np.ndarray, np.ndarray]:
+    """Coordinate indices (a, b) of two-ended parts (b = -1: no b side)."""
+    return (np.array([index(a) for a, _ in pairs], dtype=np.int64),
+            np.array([-1 if b is None else index(b) for _, b in pairs], dtype=np.int64))
+
+
+def build_result(asm: Assembly, plan: InputPlan, rows: np.ndarray,
+                 events: Sequence[TransitionEvent], meta: dict[str, Any],
+                 with_energy: bool = True) -> SimulationResult:
+    """The result of the recorded ``rows`` (the kernel's layout, see the module docstring)."""
+    net = asm.network
+    n, m, ns = asm.n, asm.m, asm.n_sources
+    names = tuple(e.name for e in net.frictions)
+    ne, N, nsh = len(names), len(rows), len(net.shafts)
+    o = 1 + 2 * n + 2 * m
+    A = _accelerations(asm, names, rows[:, 1:o - 2 * m], rows[:, o - 2 * m:o - m],
+                       rows[:, o:o + ne])
+    sh_a, sh_b = _pairs(net.index, [(s.a, s.b) for s in net.shafts])
+    el_a, el_b = _pairs(net.index, [(e.a, e.b) for e in net.frictions])
+    t, q, w = np.empty(N), np.empty((N, n)), np.empty((N, n))
+    U, UM = np.empty((N, m)), np.empty((N, m))
+    modes = np.empty((N, ne), dtype=np.int8)
+    F, tst, tint, slip, torque, mu = (np.empty((N, ne)) for _ in range(6))
+    shaft = np.empty((N, nsh))
+    _fill(np.ascontiguousarray(rows), n, m, ne, sh_a, sh_b,
+          np.array([s.k for s in net.shafts], dtype=float),
+          np.array([s.c for s in net.shafts], dtype=float), el_a, el_b, ns, plan.el_i,
+          plan.el_f, plan.tab, t, q, w, U, UM, modes, F, tst, tint, shaft, slip, torque, mu)
+    rec = Recording(t, q, w, U, UM, modes, F, tst, tint)
+    energy = energy_terms(asm, rec, A) if with_energy else \
+        EnergyTerms(*(np.full(N, np.nan) for _ in range(6)))
+    return SimulationResult(
+        network_name=net.name, coordinate_names=asm.names,
+        shaft_names=tuple(s.name for s in net.shafts), element_names=names,
+        source_names=tuple(s.name for s in net.sources), t=t, q=q, omega=w, alpha=A,
+        shaft_torque=shaft, source_torque=U[:, :ns].copy(), element_state=modes,
+        slip=slip, element_torque=torque, tst=tst, tint=tint, normal_force=F, mu=mu,
+        energy=energy, events=tuple(events), meta=meta)
+
+
+def _gauss4() -> tuple[np.ndarray, np.ndarray]:
+    x, wts = np.polynomial.legendre.leggauss(4)
+    return 0.5 * (x + 1.0), 0.5 * wts
+
+
+def energy_terms(asm: Assembly, rec: Recording, A: np.ndarray) -> EnergyTerms:
+    """Exact-in-time bookkeeping of the inputs as held (the quadratic hold through each step's
+    u0, u_mid, u1), with Hermite speeds, by 4-point Gauss quadrature per step."""
+    net = asm.network
+    ns = asm.n_sources
+    t, q, w, U, UM, modes = rec.t, rec.q, rec.omega, rec.U, rec.UM, rec.modes
+    J = asm.J
+    # quadratic forms per sample as (X @ A) * X summed (BLAS; a three-operand einsum is ~10x
+    # slower here)
+    ke = 0.5 * ((w * J) * w).sum(axis=1)
+    pe = 0.5 * ((q @ asm.K) * q).sum(axis=1)
+    gx, gw = _gauss4()
+    dt = np.diff(t)
+    # a step is a pair of consecutive samples with dt > 0; the input over the step follows the
+    # hold through the start sample's u, the end sample's u_mid and u.  Event samples (dt == 0)
+    # carry the post-transition inputs.
+    w0, w1 = w[:-1], w[1:]
+    a0, a1 = A[:-1], A[1:]
+    u0, u1 = U[:-1], U[1:]
+    um = UM[1:]
+    ub = 4.0 * um - 3.0 * u0 - u1  # u(s) = u0 + ub s + uc s^2 over each step (the hold used)
+    uc = 2.0 * (u0 + u1) - 4.0 * um
+    h = dt[:, None]
+    p_in = np.zeros(len(dt))
+    p_fr = np.zeros(len(dt))
+    p_visc = np.zeros(len(dt))
+    src_nodes = [net.index(s.node) for s in net.sources]
+    sides = [(net.index(e.a), -1 if e.b is None else net.index(e.b)) for e in net.frictions]
+    for x, wt in zip(gx, gw, strict=True):
+        h00, h10, h01, h11 = (2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x, -2 * x**3 + 3 * x**2,
+                              x**3 - x**2)
+        ws = h00 * w0 + h10 * h * a0 + h01 * w1 + h11 * h * a1
+        us = u0 + ub * x + uc * x * x
+        pin = np.zeros(len(dt))
+        for jj, node in enumerate(src_nodes):
+            pin += us[:, jj] * ws[:, node]
+        pfr = np.zeros(len(dt))
+        for j, (ia, ib) in enumerate(sides):
+            rel = ws[:, ia] - (ws[:, ib] if ib >= 0 else 0.0)
+            pfr += np.where(modes[:-1, j] == _SLIPPING, us[:, ns + j] * rel, 0.0)
+        p_in += wt * pin
+        p_fr += wt * pfr
+        p_visc += wt * ((ws @ asm.C) * ws).sum(axis=1)
+    zero = np.zeros(1)
+    input_work = np.concatenate([zero, np.cumsum(p_in * dt)])
+    fric = np.concatenate([zero, np.cumsum(p_fr * dt)])
+    visc = np.concatenate([zero, np.cumsum(p_visc * dt)])
+    # lock projections: kinetic-energy jumps at zero-length sample pairs
+    jump = np.where(dt == 0.0, ke[:-1] - ke[1:] + pe[:-1] - pe[1:], 0.0)
+    lock = np.concatenate([zero, np.cumsum(jump)])
+    return EnergyTerms(ke, pe, input_work, visc, fric, lock)
