@@ -33,7 +33,7 @@ def _events(result: Any) -> list[dict[str, Any]]:
 
 def _run_shift(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
     from ..metrics import AT13_ROLES, Roles, friction_area, trace_from_result
-    from ..powertrain.shift import ShiftOptions, run_shift
+    from ..powertrain.shift import ShiftOptions, simulate_shift
 
     po = opts.get("pressure_oscillation")
     pb = opts.get("pressure_burst")
@@ -45,8 +45,8 @@ def _run_shift(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
         ramp_at=opts["ramp_at"], turbine_oscillation=opts["turbine_oscillation"],
         t_end=float(opts["t_end"]), dt=float(opts["dt"]), event_tol=float(opts["event_tol"]),
         tint_method=opts["tint"], record=True, overrides=sets)
-    _report, result, sim = run_shift(so, energy=False)  # no metric reads the energy
-    assert result is not None  # recorded
+    sim, _setup, _wall = simulate_shift(so)
+    result = sim.result(energy=False)  # no metric reads the energy terms
     net = sim.network
     roles = Roles(**{**AT13_ROLES.__dict__,
                      "wheel_radius": float(sets.get("r_w", AT13_ROLES.wheel_radius or 0.31))})

@@ -17,7 +17,8 @@ Inputs (names accepted by ``Simulator.set_override``; the built-in profiles are 
 * ``"B1"`` -- B1 servo apply pressure, Pa (apply force = pressure x ``A_B1``);
 * ``"turbine_torque"`` -- turbine torque, Nm (replaces the static torque-converter model).
 
-:func:`run_shift` runs the shift and extracts the event times (:class:`ShiftReport`).
+:func:`run_shift` runs the shift and extracts the event times (:class:`ShiftReport`);
+:func:`simulate_shift` is its run alone (the atlas worker's: it computes metrics instead).
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ __all__ = [
     "phase_of",
     "run_shift",
     "shift_report",
+    "simulate_shift",
 ]
 
 C1_INPUT = "C1"
@@ -264,14 +266,13 @@ def shift_report(events: tuple[TransitionEvent, ...] | list[TransitionEvent],
     return ShiftReport(tp, ip, first, lockup, ss, nb, ca, wall, options, b1_first)
 
 
-def run_shift(options: ShiftOptions | None = None, progress: Callable[[float], None] | None = None,
-              energy: bool = True) -> tuple[ShiftReport, SimulationResult | None, Simulator]:
-    """Run one shift; returns the report, the recorded result (None if not recording) and the
-    simulator (for its final state).
-
-    ``energy=False`` builds the result without the energy bookkeeping
-    (``Simulator.result(energy=False)``: the same arrays bit for bit, the energy terms NaN), for
-    callers that read no energy (the atlas worker)."""
+def simulate_shift(options: ShiftOptions | None = None,
+                   progress: Callable[[float], None] | None = None
+                   ) -> tuple[Simulator, ShiftSetup, float]:
+    """Build and run one shift: the simulator at ``t_end`` (its events, its recording), the
+    setup it ran, and the wall time of the run (s).  :func:`run_shift` adds the result and the
+    report; the atlas worker takes the result itself (``Simulator.result(energy=False)``) and
+    computes its metrics instead of the report."""
     setup = build_shift(options)
     sim = Simulator(setup.network, setup.solver)
     t0 = time.perf_counter()
@@ -287,6 +288,16 @@ def run_shift(options: ShiftOptions | None = None, progress: Callable[[float], N
             sim.advance(dt)
             if progress is not None and (k & 255) == 0:
                 progress(sim.t)
-    wall = time.perf_counter() - t0
+    return sim, setup, time.perf_counter() - t0
+
+
+def run_shift(options: ShiftOptions | None = None, progress: Callable[[float], None] | None = None,
+              energy: bool = True) -> tuple[ShiftReport, SimulationResult | None, Simulator]:
+    """Run one shift; returns the report, the recorded result (None if not recording) and the
+    simulator (for its final state).
+
+    ``energy=False`` builds the result without the energy bookkeeping
+    (``Simulator.result(energy=False)``: the same arrays bit for bit, the energy terms NaN)."""
+    sim, setup, wall = simulate_shift(options, progress)
     result = sim.result(energy=energy) if setup.solver.record else None
     return shift_report(sim.events, result, wall, setup.options), result, sim
