@@ -2,10 +2,10 @@
 
 The kernel is compiled in nopython mode with numba's on-disk cache. The cache must live where the
 user may write, not beside the installed sources (an install may be read-only): unless
-``NUMBA_CACHE_DIR`` is set, it is ``$XDG_CACHE_HOME/clutch_rig/numba`` (default
-``~/.cache/clutch_rig/numba``), or a per-user directory under the system temporary directory when
-neither can be created. ``NUMBA_DISABLE_JIT=1`` runs the same kernel source interpreted (coverage,
-debugging).
+``NUMBA_CACHE_DIR`` is set, it is :func:`user_cache_dir` ``("numba")``:
+``$XDG_CACHE_HOME/clutch_rig/numba`` (default ``~/.cache/clutch_rig/numba``), or a per-user
+directory under the system temporary directory when neither can be created.
+``NUMBA_DISABLE_JIT=1`` runs the same kernel source interpreted (coverage, debugging).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CACHE_DIR", "jit", "jit_enabled"]
+__all__ = ["CACHE_DIR", "jit", "jit_enabled", "user_cache_dir"]
 
 
 def _writable(path: Path) -> bool:
@@ -29,17 +29,23 @@ def _writable(path: Path) -> bool:
     return True
 
 
-def _cache_dir() -> str:
-    given = os.environ.get("NUMBA_CACHE_DIR")
-    if given:
-        return given
+def user_cache_dir(name: str) -> Path:
+    """The per-user cache directory ``name`` of clutch_rig (created): under
+    ``$XDG_CACHE_HOME/clutch_rig`` (default ``~/.cache/clutch_rig``), or under a per-user
+    directory of the system temporary directory when that cannot be written. Raises OSError when
+    neither can be created."""
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    path = Path(base) / "clutch_rig" / "numba"
+    path = Path(base) / "clutch_rig" / name
     if not _writable(path):
         uid = os.getuid() if hasattr(os, "getuid") else os.getpid()
-        path = Path(tempfile.gettempdir()) / f"clutch_rig-numba-{uid}"
+        path = Path(tempfile.gettempdir()) / f"clutch_rig-{name}-{uid}"
         path.mkdir(parents=True, exist_ok=True)
-    return str(path)
+    return path
+
+
+def _cache_dir() -> str:
+    given = os.environ.get("NUMBA_CACHE_DIR")
+    return given if given else str(user_cache_dir("numba"))
 
 
 CACHE_DIR = _cache_dir()

@@ -12,19 +12,31 @@ Static engine/pump balance (the engine and pump inertias sit in J1, paper assump
 turbine speed ``omega_t`` the pump speed is the root of ``T_e(omega_p) = (omega_p / K(SR))^2``
 with ``SR = omega_t / omega_p``; the turbine torque is then a function of the turbine speed only,
 tabulated on a grid for the engine as a speed-dependent torque source.
+
+A table is solved once per user: it is kept in the per-user cache directory
+(:func:`clutch_rig.physics.jit.user_cache_dir` ``("converter")``) under a digest of everything it
+depends on (the converter, the speeds, this module's source, numpy's and scipy's versions), so a
+warm process reads it back bit for bit and never imports scipy.optimize (~0.15-0.3 s of a
+``clutch-rig shift``). A stored table that is unreadable or does not match is solved again; a
+cache directory that cannot be written only costs the solve.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import hashlib
 import itertools
+import json
 import math
+import os
+import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
 
 from ..errors import ConfigError
 
@@ -91,6 +103,8 @@ class StaticTorqueConverter:
                 hi *= 2.0
                 if hi > 1e6:
                     raise ConfigError("torque converter balance has no root")
+            from scipy.optimize import brentq  # only here: a warm process reads its tables
+
             wp = float(brentq(balance, lo, hi, xtol=1e-10, rtol=1e-12))
         sr = wt / wp
         tp = (wp / self.k(sr)) ** 2
@@ -109,9 +123,72 @@ class StaticTorqueConverter:
 def _converter_table(tc: StaticTorqueConverter, ws: tuple[float, ...]
                      ) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The turbine-torque table of a converter: one root solve per speed (~15 ms for the 201
-    speeds of an at13 shift). Cached per process because a sweep builds the same converter for
-    every point; a pure function of frozen, hashable inputs, so a hit equals a fresh solve."""
-    return ws, tuple(tc.turbine_torque(w) for w in ws)
+    speeds of an at13 shift, plus ~0.15-0.3 s to import scipy.optimize). Cached per process
+    because a sweep builds the same converter for every point, and per user on disk
+    (:func:`_stored_table`); a pure function of frozen, hashable inputs, so a hit equals a fresh
+    solve."""
+    key = _table_key(tc, ws)
+    stored = _stored_table(key, len(ws))
+    if stored is not None:
+        return ws, stored
+    torques = tuple(tc.turbine_torque(w) for w in ws)
+    _store_table(key, torques)
+    return ws, torques
+
+
+_TABLE_FORMAT = 1   # the stored table's layout; a new layout is a new key
+
+
+def _table_key(tc: StaticTorqueConverter, ws: tuple[float, ...]) -> str:
+    """Digest of what a table depends on: the converter's fields and the speeds (exact, as hex
+    floats), the solver and balance (this module's source) and numpy's interpolation and
+    scipy's root finder (their versions)."""
+    import scipy  # its version only (the package itself imports nothing heavy)
+
+    parts = {"format": _TABLE_FORMAT, "numpy": np.__version__, "scipy": scipy.__version__,
+             "source": hashlib.sha256(Path(__file__).read_bytes()).hexdigest(),
+             "converter": {f.name: _hex(getattr(tc, f.name)) for f in dataclasses.fields(tc)},
+             "speeds": _hex(ws)}
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
+
+
+def _hex(x: float | tuple[float, ...]) -> str | list[str]:
+    return [float(v).hex() for v in x] if isinstance(x, tuple) else float(x).hex()
+
+
+def _table_path(key: str) -> Path:
+    from ..physics.jit import user_cache_dir  # imported by the engine already
+
+    return user_cache_dir("converter") / f"{key}.json"
+
+
+def _stored_table(key: str, n: int) -> tuple[float, ...] | None:
+    """The stored table of ``key``, or None (none, unreadable, or not ``n`` finite numbers)."""
+    try:
+        doc = json.loads(_table_path(key).read_text(encoding="utf-8"))
+        torques = tuple(float.fromhex(v) for v in doc["turbine_torque"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if doc.get("key") != key or len(torques) != n or not all(map(math.isfinite, torques)):
+        return None
+    return torques
+
+
+def _store_table(key: str, torques: tuple[float, ...]) -> None:
+    """Write the table atomically (a reader sees the whole file or none); a directory that
+    cannot be written is left alone."""
+    try:
+        path = _table_path(key)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".table-", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                json.dump({"key": key, "turbine_torque": _hex(torques)}, f)
+            os.replace(tmp, path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
+    except OSError:
+        return
 
 
 def torque_converter_from_dict(d: Mapping[str, Any]) -> StaticTorqueConverter:

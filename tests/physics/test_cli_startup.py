@@ -1,0 +1,139 @@
+"""What a warm ``clutch-rig shift`` process does before and after its run (issue 10: a warm shift
+in < 1.5 s wall; the speed itself is printed by ``scripts/bench at13``, never asserted here):
+it imports only its own subcommand's module, reads the torque converter's turbine-torque table
+back from the per-user cache instead of importing scipy.optimize and solving it, and numba does
+not import ``coverage`` when no coverage session can be running.
+
+Reference values: a stored table must equal a fresh solve (``operating_point``) bit for bit; the
+full parser is the reference of the one-subcommand parser."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+import clutch_rig
+from clutch_rig.cli import build_parser
+from clutch_rig.powertrain.shift import ShiftOptions, build_shift
+from clutch_rig.powertrain.torque_converter import StaticTorqueConverter, _converter_table
+
+_PKG = str(Path(clutch_rig.__file__).resolve().parents[1])
+SPEEDS = (0.0, 50.0, 150.0, 300.0)
+
+_CHILD = """
+import json, sys
+before = {m: m in sys.modules for m in ("coverage", "scipy.optimize")}
+from clutch_rig.cli import main
+rc = main(["shift", "--t-end", "0.002", "--quiet"])
+mods = ("clutch_rig.bag", "clutch_rig.bag.analyze", "mcap", "coverage", "scipy.optimize")
+print(json.dumps({"rc": rc, "before": before, "after": {m: m in sys.modules for m in mods}}))
+"""
+
+
+def _converter() -> StaticTorqueConverter:
+    return build_shift(ShiftOptions()).model.converter
+
+
+def _fresh(tc: StaticTorqueConverter) -> tuple[float, ...]:
+    return tuple(tc.operating_point(w).turbine_torque for w in SPEEDS)
+
+
+def _no_solve(self: StaticTorqueConverter, omega_t: float) -> float:
+    raise AssertionError("solved although the table is stored")
+
+
+@pytest.fixture
+def cache_home(tmp_path, monkeypatch) -> Path:
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    return tmp_path / "cache" / "clutch_rig" / "converter"
+
+
+def _entries(cache_home: Path) -> set[Path]:
+    return set(cache_home.glob("*.json"))
+
+
+def test_stored_table_is_read_back_bit_for_bit(cache_home, monkeypatch):
+    tc = _converter()  # (a first build_shift in this process stores the shift's own table)
+    known = _entries(cache_home)
+    solved = _converter_table.__wrapped__(tc, SPEEDS)  # the per-process cache bypassed
+    assert len(_entries(cache_home) - known) == 1
+    monkeypatch.setattr(StaticTorqueConverter, "turbine_torque", _no_solve)
+    stored = _converter_table.__wrapped__(tc, SPEEDS)
+    monkeypatch.undo()
+    assert stored == solved and stored[1] == _fresh(tc)
+
+
+def test_another_converter_or_grid_is_its_own_entry(cache_home):
+    tc = _converter()
+    known = _entries(cache_home)
+    _converter_table.__wrapped__(tc, SPEEDS)
+    _converter_table.__wrapped__(tc, SPEEDS[:3])
+    other = StaticTorqueConverter(tc.engine_speed, tuple(1.1 * t for t in tc.engine_torque),
+                                  tc.sr, tc.capacity_factor, tc.torque_ratio)
+    more = _converter_table.__wrapped__(other, SPEEDS)[1]
+    assert len(_entries(cache_home) - known) == 3
+    assert more == _fresh(other) != _fresh(tc)
+
+
+@pytest.mark.parametrize("damage", ["garbage", "short", "nan", "other key"])
+def test_a_damaged_entry_is_solved_again_and_replaced(cache_home, damage):
+    tc = _converter()
+    known = _entries(cache_home)
+    _converter_table.__wrapped__(tc, SPEEDS)
+    (entry,) = _entries(cache_home) - known
+    doc = json.loads(entry.read_text())
+    if damage == "garbage":
+        entry.write_text('{"key": "')  # cut short, as by a full disk
+    elif damage == "short":
+        entry.write_text(json.dumps({**doc, "turbine_torque": doc["turbine_torque"][:-1]}))
+    elif damage == "nan":
+        entry.write_text(json.dumps({**doc, "turbine_torque": ["nan"] * len(SPEEDS)}))
+    else:
+        entry.write_text(json.dumps({**doc, "key": "0" * 64}))
+    assert _converter_table.__wrapped__(tc, SPEEDS)[1] == _fresh(tc)
+    assert json.loads(entry.read_text()) == doc
+
+
+def test_an_unwritable_cache_only_costs_the_solve(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(blocker))     # ~/.cache cannot be created
+    monkeypatch.setattr(tempfile, "tempdir", str(blocker))  # nor the temporary fallback
+    tc = _converter()
+    assert _converter_table.__wrapped__(tc, SPEEDS)[1] == _fresh(tc)
+
+
+def test_one_subcommand_parser_parses_as_the_full_one():
+    argv = ["shift", "--friction", "negative", "--ramp-at", "1.58", "--set", "C1_slope=5e4",
+            "--quiet"]
+    one, full = build_parser("shift").parse_args(argv), build_parser().parse_args(argv)
+    assert vars(one).keys() == vars(full).keys()
+    assert all(v == vars(full)[k] for k, v in vars(one).items() if k != "func")
+    assert one.func is full.func
+
+
+@pytest.mark.slow
+def test_a_warm_shift_process_imports_no_converter_solver_bag_reader_or_coverage(tmp_path):
+    # interpreted kernel (NUMBA_DISABLE_JIT): the imports are the same, no compile in a fresh cache
+    env = {**os.environ, "PYTHONPATH": _PKG, "XDG_CACHE_HOME": str(tmp_path / "cache"),
+           "NUMBA_DISABLE_JIT": "1"}
+    env.pop("NUMBA_CACHE_DIR", None)
+    runs = []
+    for _ in range(2):  # the first solves and stores the converter table, the second reads it
+        r = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True,
+                           env=env, cwd=tmp_path, timeout=600, check=True)
+        runs.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    cold, warm = runs
+    assert cold["rc"] == warm["rc"] == 0
+    assert cold["after"]["scipy.optimize"] and not warm["after"]["scipy.optimize"]
+    for run in runs:
+        assert not run["after"]["clutch_rig.bag"] and not run["after"]["mcap"]
+        assert not run["after"]["clutch_rig.bag.analyze"]
+        if not run["before"]["coverage"]:  # no coverage session in the child (e.g. pytest-cov)
+            assert not run["after"]["coverage"]
