@@ -1,6 +1,7 @@
 """The pool's workers run single-threaded BLAS even when the caller's environment does not ask for
 it (the fork server imports numpy before forking the workers, so the thread count has to be in
-the environment the server starts with), and the caller's environment is left as it was."""
+the environment the server starts with), and with the malloc settings of WORKER_ENV (glibc
+reads them at process start); the caller's environment is left as it was."""
 
 from __future__ import annotations
 
@@ -9,11 +10,16 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
+
+import clutch_rig
+
+SRC = str(Path(clutch_rig.__file__).resolve().parents[1])
 
 _PROBE = textwrap.dedent("""
     import json, os
     import numpy as np
-    from clutch_rig.atlas.backends import PoolBackend, _THREAD_VARS
+    from clutch_rig.atlas.backends import PoolBackend, WORKER_ENV
 
     def probe():
         # the environment this process was started with (the fork server's: fork keeps it),
@@ -23,14 +29,14 @@ _PROBE = textwrap.dedent("""
         a = np.ones((4000, 64))
         for _ in range(3):
             a.T @ a
-        return ({v: (env.get(v.encode()) or b"").decode() for v in _THREAD_VARS},
+        return ({v: (env.get(v.encode()) or b"").decode() for v in WORKER_ENV},
                 len(os.listdir("/proc/self/task")))
 
     if __name__ == "__main__":
         with PoolBackend(1) as b:
             started_with, threads = b._pool().submit(probe).result(timeout=300)
         print(json.dumps({"worker_env": started_with, "worker_threads": threads,
-                          "caller_env": {v: os.environ.get(v) for v in _THREAD_VARS}}))
+                          "caller_env": {v: os.environ.get(v) for v in WORKER_ENV}}))
 """)
 
 
@@ -38,12 +44,18 @@ def test_pool_workers_start_with_single_threaded_blas(tmp_path) -> None:
     script = tmp_path / "probe.py"
     script.write_text(_PROBE)
     env = {k: v for k, v in os.environ.items()
-           if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+           if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+           and not k.startswith("MALLOC_")}
+    # the checkout's package (not an older installed copy)
+    env["PYTHONPATH"] = SRC + os.pathsep + env.get("PYTHONPATH", "")
     out = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True,
                          timeout=600, check=True)
     got = json.loads(out.stdout.strip().splitlines()[-1])
+    # the malloc settings of clutch_rig.atlas.backends (32 MB mmap threshold, 256 MB trim)
     assert got["worker_env"] == {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-                                 "MKL_NUM_THREADS": "1"}
+                                 "MKL_NUM_THREADS": "1", "MALLOC_MMAP_THRESHOLD_": "33554432",
+                                 "MALLOC_TRIM_THRESHOLD_": "268435456"}
     assert got["worker_threads"] == 1
     assert got["caller_env"] == {"OMP_NUM_THREADS": None, "OPENBLAS_NUM_THREADS": None,
-                                 "MKL_NUM_THREADS": None}
+                                 "MKL_NUM_THREADS": None, "MALLOC_MMAP_THRESHOLD_": None,
+                                 "MALLOC_TRIM_THRESHOLD_": None}

@@ -24,6 +24,13 @@ __all__ = ["Backend", "DaskBackend", "PoolBackend", "default_workers"]
 
 #: single-threaded BLAS in the workers: the points are the parallelism
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+#: glibc malloc in the workers: blocks up to 32 MB (the largest threshold glibc takes on 64-bit)
+#: from the heap, and the heap not trimmed below 256 MB, so a point's result arrays (~15 MB for
+#: a 2.5 s shift) reuse the pages of the previous point instead of fresh mmaps: 3300-5000 page
+#: faults and ~7-11 ms of kernel time per shift -> ~20 faults and ~1 ms (a warm worker, medians)
+_MALLOC_VARS = {"MALLOC_MMAP_THRESHOLD_": str(32 << 20), "MALLOC_TRIM_THRESHOLD_": str(256 << 20)}
+#: the environment a worker process starts with (a caller's own setting of a variable wins)
+WORKER_ENV = {**dict.fromkeys(_THREAD_VARS, "1"), **_MALLOC_VARS}
 MAX_POOL_RESTARTS = 3
 
 
@@ -40,16 +47,18 @@ def _init_worker() -> None:
 
 
 def _start_forkserver(ctx: Any) -> None:
-    """Start the pool's fork server with single-threaded BLAS in its environment.
+    """Start the pool's fork server with :data:`WORKER_ENV` (single-threaded BLAS, the malloc
+    settings) in its environment.
 
     The server imports numpy (and warms the kernel) before it forks the workers, so the thread
     count must be in the environment the server starts with: set in a worker's initializer it
     comes too late (OpenBLAS has started its threads: two workers on two cores would run four
-    BLAS threads, spinning against each other).  The caller's own environment is restored."""
-    saved = {v: os.environ.get(v) for v in _THREAD_VARS}
+    BLAS threads, spinning against each other); glibc reads its malloc settings at process start
+    too.  The caller's own environment is restored."""
+    saved = {v: os.environ.get(v) for v in WORKER_ENV}
     try:
-        for v in _THREAD_VARS:
-            os.environ.setdefault(v, "1")
+        for v, value in WORKER_ENV.items():
+            os.environ.setdefault(v, value)
         ctx.set_forkserver_preload(["clutch_rig.atlas.warm"])
         from multiprocessing import forkserver
 
@@ -172,9 +181,15 @@ class DaskBackend(Backend):
         self._log = log or (lambda s: print(s, file=sys.stderr))
         self._cluster: Any = None
         if address == "local":
+            import dask
+
             n = workers or default_workers()
-            self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                         dashboard_address=":0")
+            # the pool's worker environment, set before the nannies spawn the workers (Dask's
+            # own default trims the heap at 64 kB: every point's arrays freshly page-faulted)
+            env = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), **WORKER_ENV}
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
+                self._cluster = LocalCluster(n_workers=n, threads_per_worker=1,
+                                             processes=True, dashboard_address=":0")
             self.client = Client(self._cluster)
             self.description = f"Dask LocalCluster, {n} worker(s)"
         else:
