@@ -117,14 +117,27 @@ def test_remapped_namespace_runs_a_shift_end_to_end(spawn, python, tmp_path: Pat
 
 
 # -- joint states ----------------------------------------------------------------------------------
-def test_joint_states_equal_the_state_of_the_same_stamp(spawn, python, tmp_path: Path) -> None:
-    spawn(SIM, "--ros-args", "-p", "auto_start:=false", "-p", "duration:=2.0")
+@pytest.mark.parametrize(("rate", "every_ns"), [
+    (None, 10_000_000),  # the default joint_states_rate, 100 Hz (nodes/sim.py SIM_PARAMS)
+    (500.0, 2_000_000),  # a configured one: every 2nd period of the 1 kHz loop
+])
+def test_joint_states_equal_the_state_of_the_same_stamp(spawn, python, tmp_path: Path,
+                                                        rate: float | None,
+                                                        every_ns: int) -> None:
+    """Joint states at joint_states_rate: each one equals the state of its stamp, and they come
+    on the rate's grid of sim time (every n-th loop period, from the first)."""
+    extra = [] if rate is None else ["-p", f"joint_states_rate:={rate}"]
+    spawn(SIM, "--ros-args", "-p", "auto_start:=false", "-p", "duration:=2.0", *extra)
     spawn(CONTROLLER)
     doc = probe(spawn, python, tmp_path / "run.json", "run", 60, "3.0")
-    assert doc["n_common"] >= 500, (doc["n_state"], doc["n_joints"], doc["n_common"])
+    n_expected = 2_000_000_000 // every_ns  # 2 s of sim time (best effort: a few may be lost)
+    assert doc["n_common"] >= n_expected // 2, (doc["n_state"], doc["n_joints"], doc["n_common"])
+    assert doc["n_joints"] <= n_expected + 1  # at the rate, not every period (+ the stamp 0 s)
+    assert all(k % every_ns == 0 for k in doc["joint_stamps_ns"]), doc["joint_stamps_ns"][:20]
     assert doc["mismatches"] == []
     assert doc["efforts_empty"]
-    assert doc["distinct_positions"] >= 500  # the shaft angles move: the comparison means something
+    # the shaft angles move: the comparison means something
+    assert doc["distinct_positions"] >= n_expected // 2
     ex = doc["example"]
     assert ex["joints"]["names"][:3] == ["turbine", "drum", "c1_hub"]  # the 13-DOF coordinates
     assert ex["joints"]["position"] == ex["state"]["angle"]

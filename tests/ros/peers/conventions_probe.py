@@ -34,6 +34,7 @@ from clutch_msgs.msg import PowertrainState, RigDiagnostics
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -106,7 +107,10 @@ def graph(p: Probe, timeout: float, nodes: list[str]) -> dict[str, Any]:
     # the endpoints of a node are known a little after the node itself: wait for each node's
     # /rosout publisher (every node has one) and then for the reports of every node
     def endpoints_known() -> bool:
-        return all(n.get_publisher_names_and_types_by_node(name, p.ns) for name in nodes)
+        try:
+            return all(n.get_publisher_names_and_types_by_node(name, p.ns) for name in nodes)
+        except _rclpy.NodeNameNonExistentError:  # the graph cache can drop a node for a moment
+            return False
 
     p.spin_for(timeout, endpoints_known)
     names = {f"{p.ns.strip('/')}/{name}: " for name in nodes}
@@ -169,6 +173,7 @@ def run(p: Probe, timeout: float, seconds: float) -> dict[str, Any]:
         "efforts_empty": all(not joints[k]["effort"] for k in common),
         "example": {"state": states[common[-1]], "joints": joints[common[-1]]} if common else None,
         "distinct_positions": len({tuple(joints[k]["position"]) for k in common}),
+        "joint_stamps_ns": sorted(joints),
         "phases": phases,
         "reports_before_start": p.sim_reports()[:t_start],
         "reports": p.sim_reports()[t_start:],

@@ -38,7 +38,10 @@ from one publisher at a time (:mod:`clutch_rig.rig.control`).
 With ``real_time_factor`` > 0 the node holds a PM QoS wake-up latency request
 (``cpu_dma_latency`` us, default 0; -1: none) while it runs, see
 :class:`clutch_rig.rig.realtime.WakeupLatency`; where it is not permitted the node says so and
-runs without it.
+runs without it. Its physics thread then runs under SCHED_FIFO at ``thread_priority`` (default 10;
+0: the normal scheduler; where not permitted it says so and runs without): on a machine shared
+with the controller, the recorder and other work the normal scheduler left it runnable but not
+running for up to ~1.5 ms of a period's work (docs/realtime.md, real-time priority).
 
 Services: ``~/reset``, ``~/start_shift`` and ``~/release_control`` (std_srvs/Trigger). Before the
 shift starts (with ``auto_start`` false, or after a reset) the model holds its initial steady
@@ -198,7 +201,7 @@ SIM_PARAMS = (
           (0.0, 1.0), live=True),
     Param("cpu_dma_latency", 0, "PM QoS wake-up latency request [us] (-1: none)",
           lambda v: None if v >= -1 else "must be >= -1", (-1, 10**7)),
-    Param("thread_priority", 0, "SCHED_FIFO priority of the physics thread while paced "
+    Param("thread_priority", 10, "SCHED_FIFO priority of the physics thread while paced "
           "(1-99; 0: the normal scheduler)", lambda v: None if 0 <= v <= 99 else
           "must be within 0-99", (0, 99)),
     Param("command_budget", 50, "commands admitted per loop period from the publishers in "
@@ -691,7 +694,8 @@ class SimNode(Node):
         self._pub_state.publish(self._enc_state.encode(
             ns, state.t, self._phase(state), state.q, state.omega, state.alpha,
             state.shaft_torque))
-        if self._periods % self._joints_every == 0:  # at joint_states_rate: every n-th period
+        # at joint_states_rate: every n-th period of sim time (0, n, 2n, ... periods)
+        if round(state.t * self._publish_rate) % self._joints_every == 0:
             self._pub_joints.publish(self._enc_joints.encode(ns, state.q, state.omega))
         self._pub_friction.publish(self._enc_friction.encode(
             ns, state.t, [_STATE_CODE[e.state] for e in state.elements],
