@@ -25,7 +25,13 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from clutch_rig.bag.reader import BagReadResult
+    from clutch_rig.rig.realtime import WakeupLatency
+
+    from .endpoint_events import EndpointEvents
 
 
 def _int_in(lo: int, hi: int | None) -> Callable[[str], int]:
@@ -94,86 +100,97 @@ def _sleep_until(deadline: float) -> None:
             time.sleep(remaining - SPIN_S)
 
 
-def main(argv: list[str] | None = None) -> int:
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
+Log = Callable[[str], None]
+Message = tuple[int, str, bytes]  # (log_time ns, topic, CDR bytes)
 
-    from clutch_rig.bag.qos import profiles_from_yaml
-    from clutch_rig.bag.reader import BagReadResult, NotAnMcapFileError, iter_raw
-    from clutch_rig.rig.health import ReplaySample, replay_health
-    from clutch_rig.rig.realtime import WakeupLatency
 
-    from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
-    from .endpoint_events import NO_DEFAULT_PUBLISHER_EVENTS, EndpointEvents
-    from .params import DEFAULT_NAMESPACE
-    from .record import dict_to_qos, import_message_type, parse_command_line
-    from .transport import rig_transport
-
-    raw_argv = sys.argv if argv is None else ["replay", *argv]
-    args = parse_command_line(build_parser(), raw_argv)
-
+def _logger(quiet: bool) -> Log:
     def log(msg: str) -> None:
-        if not args.quiet:
+        if not quiet:
             print(f"[replay] {msg}", file=sys.stderr, flush=True)
+
+    return log
+
+
+def _load(bag: str, topics: list[str] | None, log: Log
+          ) -> tuple[list[Message], BagReadResult] | None:
+    """The bag's messages in log-time order and what was read; None (said in one line) when the
+    bag cannot be read or holds nothing to publish."""
+    from clutch_rig.bag.reader import BagReadResult, NotAnMcapFileError, iter_raw
 
     try:
         res = BagReadResult()
         messages = [
             (m.log_time, ch.topic, m.data)
-            for _s, ch, m in iter_raw(args.bag, topics=args.topics, result=res)
+            for _s, ch, m in iter_raw(bag, topics=topics, result=res)
         ]
     except OSError as exc:
-        print(f"[replay] error: cannot read {args.bag}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
+        print(f"[replay] error: cannot read {bag}: {exc.strerror or exc}", file=sys.stderr)
+        return None
     except NotAnMcapFileError as exc:
         print(f"[replay] error: {str(exc).splitlines()[0]}", file=sys.stderr)
-        return 2
+        return None
     if res.truncated:
         log(f"bag is truncated ({res.error or 'no footer'}); replaying the {len(messages)} "
             "messages before the cut")
     if not messages:
-        which = f" on the topics {args.topics}" if args.topics else ""
-        print(f"[replay] error: no messages in {args.bag}{which}", file=sys.stderr)
-        return 2
+        which = f" on the topics {topics}" if topics else ""
+        print(f"[replay] error: no messages in {bag}{which}", file=sys.stderr)
+        return None
     messages.sort(key=lambda x: x[0])
+    return messages, res
 
-    stop = {"flag": False}
 
-    def on_signal(_signum: int, _frame: Any) -> None:
-        stop["flag"] = True
+class _StopFlag:
+    """Set by SIGINT / SIGTERM; the waiting and playback loops poll it."""
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    if args.rt_priority > 0:
-        # Before rclpy.init: the middleware's threads inherit the policy of this thread.
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
-            log(f"SCHED_FIFO priority {args.rt_priority}")
-        except (PermissionError, OSError) as exc:
-            log(f"warning: cannot use SCHED_FIFO priority {args.rt_priority} ({exc}); "
-                "normal scheduling")
-    wakeup = None
-    if args.cpu_dma_latency >= 0:
-        try:
-            wakeup = WakeupLatency.request(args.cpu_dma_latency)
-            log(f"holding a {args.cpu_dma_latency} us CPU wake-up latency request (PM QoS)")
-        except OSError as exc:
-            log(f"no CPU wake-up latency request ({WakeupLatency.DEVICE}: {exc.strerror})")
-    _profile, cleanup = rig_transport()  # the middleware reads it until the process ends
-    atexit.register(cleanup)
+    def __init__(self) -> None:
+        self.set = False
+        signal.signal(signal.SIGINT, self._on_signal)
+        signal.signal(signal.SIGTERM, self._on_signal)
+
+    def _on_signal(self, _signum: int, _frame: Any) -> None:
+        self.set = True
+
+
+def _set_priority(priority: int, log: Log) -> None:
+    """SCHED_FIFO ``priority`` for this thread (0: none). Before rclpy.init: the middleware's
+    threads inherit the policy of this thread."""
+    if priority <= 0:
+        return
     try:
-        rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # malformed --ros-args
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"[replay] error: cannot start ROS: {reason}", file=sys.stderr, flush=True)
-        if wakeup is not None:
-            wakeup.release()
-        return 2
-    node = rclpy.create_node("replay", namespace=DEFAULT_NAMESPACE)
-    events = EndpointEvents(log)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        log(f"SCHED_FIFO priority {priority}")
+    except (PermissionError, OSError) as exc:
+        log(f"warning: cannot use SCHED_FIFO priority {priority} ({exc}); normal scheduling")
+
+
+def _request_wakeup(latency_us: int, log: Log) -> WakeupLatency | None:
+    """A held PM QoS CPU wake-up latency request (-1: none; a refused one is logged)."""
+    from clutch_rig.rig.realtime import WakeupLatency
+
+    wakeup = None
+    if latency_us < 0:
+        return wakeup
+    try:
+        wakeup = WakeupLatency.request(latency_us)
+        log(f"holding a {latency_us} us CPU wake-up latency request (PM QoS)")
+    except OSError as exc:
+        log(f"no CPU wake-up latency request ({WakeupLatency.DEVICE}: {exc.strerror})")
+    return wakeup
+
+
+def _start_health(node: Any, events: EndpointEvents, counts: dict[str, float]
+                  ) -> tuple[threading.Event, threading.Thread]:
+    """The /diagnostics thread: once a second, the playback loop's ``counts`` as the replay's
+    health. Returns its stop event and the thread."""
+    import rclpy
+
+    from clutch_rig.rig.health import ReplaySample, replay_health
+
+    from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
+
     health = Diagnostics(node, "playback")
-    # the playback loop's counters, read once a second by the /diagnostics thread
-    counts = {"published": 0, "late": 0, "late_max": 0.0}
     health_stop = threading.Event()
 
     def report_health() -> None:
@@ -190,6 +207,28 @@ def main(argv: list[str] | None = None) -> int:
 
     health_thread = threading.Thread(target=report_health, name="diagnostics", daemon=True)
     health_thread.start()
+    return health_stop, health_thread
+
+
+def _offered_qos(channel: Any) -> Any:
+    """The QoS the channel's publishers offered when it was recorded (depth 100 if unknown)."""
+    from clutch_rig.bag.qos import profiles_from_yaml
+
+    from .record import dict_to_qos
+
+    profiles = profiles_from_yaml(channel.metadata.get("offered_qos_profiles", ""))
+    if profiles:
+        return dict_to_qos(profiles[0])
+    from rclpy.qos import QoSProfile
+
+    return QoSProfile(depth=100)
+
+
+def _publishers(node: Any, res: BagReadResult, messages: list[Message], events: EndpointEvents,
+                log: Log) -> dict[str, Any]:
+    """One publisher per recorded topic that has messages and an importable type."""
+    from .endpoint_events import NO_DEFAULT_PUBLISHER_EVENTS
+    from .record import import_message_type
 
     publishers: dict[str, Any] = {}
     used = {topic for _t, topic, _d in messages}
@@ -204,17 +243,94 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as exc:
             log(f"warning: skipping {ch.topic}: type {schema.name} not importable ({exc})")
             continue
-        profiles = profiles_from_yaml(ch.metadata.get("offered_qos_profiles", ""))
-        if profiles:
-            qos = dict_to_qos(profiles[0])
-        else:
-            from rclpy.qos import QoSProfile
-
-            qos = QoSProfile(depth=100)
+        qos = _offered_qos(ch)
         publishers[ch.topic] = node.create_publisher(
             msg_type, ch.topic, qos, event_callbacks=NO_DEFAULT_PUBLISHER_EVENTS)
         events.watch_publisher(publishers[ch.topic], ch.topic)
         log(f"publishing {ch.topic} [{schema.name}] ({qos.reliability.name.lower()})")
+    return publishers
+
+
+def _wait_for_subscribers(publishers: dict[str, Any], n: int, timeout: float, stop: _StopFlag,
+                          log: Log) -> None:
+    t_end = time.monotonic() + timeout
+    while not stop.set and time.monotonic() < t_end:
+        if all(p.get_subscription_count() >= n for p in publishers.values()):
+            break
+        time.sleep(0.05)
+    else:
+        if not stop.set:
+            log(f"warning: not every topic has {n} subscribers; starting anyway")
+
+
+def _play(messages: list[Message], publishers: dict[str, Any], rate: float, loop: bool,
+          stop: _StopFlag, counts: dict[str, float], log: Log) -> tuple[int, float, int]:
+    """Publish every message at its deadline (once, or until stopped with ``loop``); returns
+    (published, worst lateness s, number later than LATE_S)."""
+    first = messages[0][0]
+    span = (messages[-1][0] - first) / 1e9 / rate
+    log(f"replaying {len(messages)} messages over {span:.2f} s at rate {rate:g}"
+        + (" (looping)" if loop else ""))
+    published = 0
+    late_max = 0.0
+    n_late = 0
+    gc.collect()
+    gc.freeze()  # the bag's messages stay alive: keep the collector from scanning them
+    gc.disable()  # no collector pauses inside the timed loop (the loop allocates little)
+    while not stop.set:
+        t0 = time.monotonic() + 0.01
+        for log_time, topic, data in messages:
+            if stop.set:
+                break
+            deadline = t0 + (log_time - first) / 1e9 / rate
+            _sleep_until(deadline)
+            late = time.monotonic() - deadline
+            late_max = max(late_max, late)
+            n_late += late > LATE_S
+            publishers[topic].publish(data)
+            published += 1
+            counts["published"], counts["late"], counts["late_max"] = published, n_late, late_max
+        if not loop:
+            break
+    gc.enable()
+    return published, late_max, n_late
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from .endpoint_events import EndpointEvents
+    from .params import DEFAULT_NAMESPACE
+    from .record import parse_command_line
+    from .transport import rig_transport
+
+    raw_argv = sys.argv if argv is None else ["replay", *argv]
+    args = parse_command_line(build_parser(), raw_argv)
+    log = _logger(args.quiet)
+    loaded = _load(args.bag, args.topics, log)
+    if loaded is None:
+        return 2
+    messages, res = loaded
+    stop = _StopFlag()
+    _set_priority(args.rt_priority, log)
+    wakeup = _request_wakeup(args.cpu_dma_latency, log)
+    _profile, cleanup = rig_transport()  # the middleware reads it until the process ends
+    atexit.register(cleanup)
+    try:
+        rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # malformed --ros-args
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"[replay] error: cannot start ROS: {reason}", file=sys.stderr, flush=True)
+        if wakeup is not None:
+            wakeup.release()
+        return 2
+    node = rclpy.create_node("replay", namespace=DEFAULT_NAMESPACE)
+    events = EndpointEvents(log)
+    # the playback loop's counters, read once a second by the /diagnostics thread
+    counts = {"published": 0, "late": 0, "late_max": 0.0}
+    health_stop, health_thread = _start_health(node, events, counts)
+    publishers = _publishers(node, res, messages, events, log)
     messages = [m for m in messages if m[1] in publishers]
     events.start(0.2)
     if not messages:
@@ -226,44 +342,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     if args.wait_subscribers:
-        t_end = time.monotonic() + args.wait_timeout
-        while not stop["flag"] and time.monotonic() < t_end:
-            if all(p.get_subscription_count() >= args.wait_subscribers
-                   for p in publishers.values()):
-                break
-            time.sleep(0.05)
-        else:
-            if not stop["flag"]:
-                log(f"warning: not every topic has {args.wait_subscribers} subscribers; "
-                    "starting anyway")
+        _wait_for_subscribers(publishers, args.wait_subscribers, args.wait_timeout, stop, log)
     time.sleep(max(0.0, args.delay))
-
-    first = messages[0][0]
-    span = (messages[-1][0] - first) / 1e9 / args.rate
-    log(f"replaying {len(messages)} messages over {span:.2f} s at rate {args.rate:g}"
-        + (" (looping)" if args.loop else ""))
-    published = 0
-    late_max = 0.0
-    n_late = 0
-    gc.collect()
-    gc.freeze()  # the bag's messages stay alive: keep the collector from scanning them
-    gc.disable()  # no collector pauses inside the timed loop (the loop allocates little)
-    while not stop["flag"]:
-        t0 = time.monotonic() + 0.01
-        for log_time, topic, data in messages:
-            if stop["flag"]:
-                break
-            deadline = t0 + (log_time - first) / 1e9 / args.rate
-            _sleep_until(deadline)
-            late = time.monotonic() - deadline
-            late_max = max(late_max, late)
-            n_late += late > LATE_S
-            publishers[topic].publish(data)
-            published += 1
-            counts["published"], counts["late"], counts["late_max"] = published, n_late, late_max
-        if not args.loop:
-            break
-    gc.enable()
+    published, late_max, n_late = _play(messages, publishers, args.rate, args.loop, stop, counts,
+                                        log)
     log(f"published {published} messages; worst lateness {late_max * 1e3:.2f} ms, "
         f"{n_late} later than {LATE_S * 1e3:g} ms")
     time.sleep(0.3)  # let reliable data drain
