@@ -1,0 +1,143 @@
+"""The arrays one simulator hands the compiled kernel: state, work and recording buffers.
+
+:class:`KernelState` allocates them in the layout of :func:`clutch_rig.physics.kernel.layout`
+and names the slices the Python side reads and writes (``X``, ``u``, ``mode``, ...: views, never
+rebound, written in place), so the engine never does offset arithmetic itself. It also owns the
+recording buffer: rows are appended by the kernel (:func:`clutch_rig.physics.kernel.record`) and
+read back as :meth:`rows`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..state import ClutchState
+from . import kernel as kn
+from .input_plan import InputPlan
+
+__all__ = ["KernelState"]
+
+
+class KernelState:
+    """State (``fst``, ``ist``), layout (``ctl``), parameters (``fpar``), work (``wk``) and
+    recording (``rec``) arrays of one simulator."""
+
+    def __init__(self, plan: InputPlan, n: int, m: int, ne: int, ns: int, *, quad: bool,
+                 paper: bool, record: bool, arm_slip: float, speed_limit: float) -> None:
+        self.n, self.m, self.ne = n, m, ne
+        self.record_samples = record
+        ctl = kn.layout(n, m, ne, ns, len(plan.rows), plan.stack)
+        ctl[kn.C_OPEN], ctl[kn.C_SLIP], ctl[kn.C_STUCK] = (
+            int(ClutchState.OPEN), int(ClutchState.SLIPPING), int(ClutchState.STUCK))
+        ctl[kn.C_QUAD], ctl[kn.C_PAPER], ctl[kn.C_RECORD] = int(quad), int(paper), int(record)
+        self.ctl = ctl
+        self.fpar = np.zeros(kn.P_SIZE)
+        self.fpar[kn.P_ARM] = arm_slip
+        self.fpar[kn.P_SLIMIT] = speed_limit
+        self.fst = np.zeros(int(ctl[kn.O_FST_END]))
+        self.ist = np.zeros(int(ctl[kn.O_IST_END]), dtype=np.int64)
+        self.wk = np.zeros(int(ctl[kn.O_WK_END]))
+        self.out = np.zeros(3)
+        f, i = self._fview, self._iview
+        self.X, self.u = f(kn.O_X, 2 * n), f(kn.O_U, m)
+        self.alpha, self.alpha_prev = f(kn.O_A, n), f(kn.O_AP, n)
+        self.F, self.tst = f(kn.O_F, ne), f(kn.O_TST, ne)
+        self.tint_vec, self.tint_el = f(kn.O_TV, ne), f(kn.O_TE, ne)
+        self.dir = f(kn.O_DIR, ne)
+        self.mode, self.armed, self.gmem_set = i(kn.O_MODE, ne), i(kn.O_ARM, ne), i(kn.O_GMH, ne)
+        self._plan = plan
+        self.rec = np.empty((256, int(ctl[kn.C_REC_W])))
+        self._kargs: tuple[np.ndarray, ...] = (np.empty(0),)
+
+    def _fview(self, slot: int, size: int) -> np.ndarray:
+        o = int(self.ctl[slot])
+        return self.fst[o:o + size]
+
+    def _iview(self, slot: int, size: int) -> np.ndarray:
+        o = int(self.ctl[slot])
+        return self.ist[o:o + size]
+
+    def _wview(self, slot: int, size: int, off: int = 0) -> np.ndarray:
+        o = int(self.ctl[slot]) + off
+        return self.wk[o:o + size]
+
+    @property
+    def t(self) -> float:
+        return float(self.fst[0])
+
+    def clear(self) -> None:
+        """All state zero and an empty recording."""
+        self.fst[:] = 0.0
+        self.ist[:] = 0
+        self.rec = np.empty((256, self.rec.shape[1]))
+
+    def kargs(self, model: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+        """The kernel's state, plan and model arrays (in its argument order after the
+        configuration arrays), built once per recording buffer (the arrays are updated in
+        place; the tuple saves its rebuilding per kernel call)."""
+        ka = self._kargs
+        if ka[-1] is not self.rec:
+            p = self._plan
+            pk, S, J, Kmat = model
+            ka = (self.fst, self.ist, self.ctl, self.fpar, p.el_i, p.el_f, p.src_i, p.src_f,
+                  p.tab, p.prog_i, p.prog_f, pk, S, J, Kmat, self.wk, self.rec)
+            self._kargs = ka
+        return ka
+
+    @property
+    def nrec(self) -> int:
+        return int(self.ist[self.ctl[kn.O_NREC]])
+
+    def rows(self) -> np.ndarray:
+        """The recorded rows so far (a view)."""
+        return self.rec[:self.nrec]
+
+    def reserve(self, rows: int) -> None:
+        """Room for ``rows`` more samples at once."""
+        need = self.nrec + rows
+        if need > self.rec.shape[0]:
+            self.grow(need)
+
+    def grow(self, rows: int = 0) -> None:
+        """A recording buffer twice as long (at least ``rows``), the samples so far copied."""
+        rec = self.rec
+        new = np.empty((max(2 * rec.shape[0], rows), rec.shape[1]))
+        r = self.nrec
+        new[:r] = rec[:r]
+        self.rec = new
+
+    def ensure_room(self) -> None:
+        if self.record_samples and self.nrec >= self.rec.shape[0]:
+            self.grow()
+
+    def record(self, um: np.ndarray, force: bool = False) -> None:
+        """Append the current state as a sample with mid-step inputs ``um`` (when recording,
+        or ``force``)."""
+        if not (force or self.record_samples):
+            return
+        if self.nrec >= self.rec.shape[0]:
+            self.grow()
+        kn.record(self.fst, self.ist, self.ctl, um, self.rec)
+
+    def count_step(self) -> int:
+        """One more accepted step; the step count."""
+        i = int(self.ctl[kn.O_NSTEP])
+        self.ist[i] += 1
+        return int(self.ist[i])
+
+    def work(self) -> tuple[np.ndarray, ...]:
+        """Copies of the kernel's last trial: X1, u1, F, tst, u_mid, alpha1."""
+        n2, m, ne = 2 * self.n, self.m, self.ne
+        w = self._wview
+        return (w(kn.O_Y, n2).copy(), w(kn.O_U1, m).copy(), w(kn.O_F1, ne).copy(),
+                w(kn.O_TST1, ne).copy(), w(kn.O_UM, m).copy(), w(kn.O_Y, self.n, n2).copy())
+
+    def tint1(self, k: int) -> np.ndarray:
+        """Copy of the kernel's step-end constraint torques (k stuck elements)."""
+        return self._wview(kn.O_TI1, k).copy()
+
+    def candidates(self) -> list[tuple[int, int]]:
+        """(kernel candidate code, element) of the flagged step."""
+        wk = self.wk
+        o = int(self.ctl[kn.O_CAND])
+        return [(int(wk[o + 1 + 2 * c]), int(wk[o + 2 + 2 * c])) for c in range(int(wk[o]))]
