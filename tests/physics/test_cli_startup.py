@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 import clutch_rig
-from clutch_rig.cli import build_parser
+from clutch_rig.cli import _GC_THRESHOLD, build_parser
 from clutch_rig.powertrain.shift import ShiftOptions, build_shift
 from clutch_rig.powertrain.torque_converter import StaticTorqueConverter, _converter_table
 
@@ -137,3 +137,29 @@ def test_a_warm_shift_process_imports_no_converter_solver_bag_reader_or_coverage
         assert not run["after"]["clutch_rig.bag.analyze"]
         if not run["before"]["coverage"]:  # no coverage session in the child (e.g. pytest-cov)
             assert not run["after"]["coverage"]
+
+
+_TUNED = """
+import gc, json, os, sys
+sys.argv = ["clutch-rig", "shift", "--t-end", "0.002", "--quiet"]
+from clutch_rig import cli
+rc = cli.main()  # argv None: this process' own command
+print(json.dumps({"rc": rc, "blas": os.environ.get("OPENBLAS_NUM_THREADS"),
+                  "threshold": gc.get_threshold(), "frozen": gc.get_freeze_count()}))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("given", [None, "2"])
+def test_a_cli_process_runs_tuned_unless_told(tmp_path, given):
+    # cli._tune_process: one OpenBLAS thread unless OPENBLAS_NUM_THREADS is set, the collector's
+    # thresholds cli._GC_THRESHOLD, the survivors frozen before exit
+    env = {**os.environ, "PYTHONPATH": _PKG, "NUMBA_DISABLE_JIT": "1"}
+    env.pop("OPENBLAS_NUM_THREADS", None)
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    r = subprocess.run([sys.executable, "-c", _TUNED], capture_output=True, text=True, env=env,
+                       cwd=tmp_path, timeout=600, check=True)
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert got["rc"] == 0 and got["blas"] == (given or "1")
+    assert tuple(got["threshold"]) == _GC_THRESHOLD and got["frozen"] > 10_000

@@ -86,7 +86,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run one subcommand; ``argv`` None: this process' own command line (``sys.argv``), and the
     process ends when it returns."""
     if argv is None:
-        gc.set_threshold(*_GC_THRESHOLD)
+        _tune_process()
         try:
             return _run(sys.argv[1:])
         finally:
@@ -94,6 +94,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             # not traverse it (~0.1 s after a shift)
             gc.freeze()
     return _run(argv)
+
+
+def _tune_process() -> None:
+    """A clutch-rig process: the collector's thresholds (:data:`_GC_THRESHOLD`) and, unless
+    the caller chose, one OpenBLAS thread. The commands' matrices are small (a few dozen
+    columns; the largest products are the result's energy terms, samples x 26 x 26): extra BLAS
+    threads buy nothing and spin on the CPUs after each product (a warm ``clutch-rig shift``:
+    ~0.3 s of CPU and, on a loaded machine, of wall). Its results do not change (measured: the
+    shift's result.npz, events.json and summary.json are the same bit for bit with 1 or 2
+    threads). Pool workers a command starts inherit the setting."""
+    if "numpy" not in sys.modules:  # read when numpy loads OpenBLAS
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    gc.set_threshold(*_GC_THRESHOLD)
 
 
 def _run(argv: Sequence[str]) -> int:

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import os
+import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -20,7 +22,7 @@ import numpy as np
 from ..physics.jit import jit
 from ..physics.kernel import matvec_t
 
-__all__ = ["compile_and_start", "compute_limit", "shift_cli_wall"]
+__all__ = ["compile_and_start", "compute_limit", "shift_cli_runs", "shift_cli_wall"]
 
 _SNIPPET = """
 import json, time
@@ -59,16 +61,33 @@ def compile_and_start() -> dict[str, Any]:
             "compile_s": cold["first_run_s"] - warm["first_run_s"]}
 
 
-def shift_cli_wall() -> float:
-    """Wall time of a whole warm ``clutch-rig shift`` process (the nominal shift, dt 1e-4)."""
+def shift_cli_runs(runs: int = 5) -> dict[str, Any]:
+    """Whole warm ``clutch-rig shift`` processes (the nominal shift, dt 1e-4), after one that
+    warms the caches (the kernel's, the converter table's): each one's wall and CPU time (user +
+    system, all its threads), and their ranges and medians. On a shared machine the wall
+    follows the load; the CPU time is what the process itself costs."""
     pkg = Path(__file__).resolve().parents[2]
     env = dict(os.environ,
                PYTHONPATH=os.pathsep.join([str(pkg), os.environ.get("PYTHONPATH", "")]))
     cmd = [sys.executable, "-m", "clutch_rig.cli", "shift", "--quiet"]
     subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=600)  # warm the cache
-    w0 = time.perf_counter()
-    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=600)
-    return time.perf_counter() - w0
+    walls, cpus = [], []
+    for _ in range(runs):
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        w0 = time.perf_counter()
+        subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=600)
+        walls.append(time.perf_counter() - w0)
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
+    return {"wall_s": walls, "cpu_s": cpus, "wall_median_s": statistics.median(walls),
+            "wall_range_s": (min(walls), max(walls)), "cpu_median_s": statistics.median(cpus),
+            "cpu_range_s": (min(cpus), max(cpus))}
+
+
+def shift_cli_wall(runs: int = 5) -> float:
+    """Median wall time of ``runs`` whole warm ``clutch-rig shift`` processes
+    (:func:`shift_cli_runs`)."""
+    return float(shift_cli_runs(runs)["wall_median_s"])
 
 
 @jit()
