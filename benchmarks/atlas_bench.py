@@ -54,22 +54,26 @@ def bench_spec(shifts: int, t_end: float, dt: float, event_tol: float) -> AtlasS
 
 
 def timed(spec: AtlasSpec, backend: Backend, root: Path, name: str,
-          warm: AtlasSpec | None) -> tuple[float, float, float]:
+          warm: AtlasSpec | None) -> tuple[float, float, float, float]:
     """Wall time of the sweep on a backend whose workers have first run the ``warm`` sweep
     (steady state: process start-up and JIT cache loading are not per-point costs), the sum of
-    the points' own wall times (in the workers) and the sweep process's CPU time."""
+    the points' own wall times (in the workers), the sweep process's CPU time and the pool
+    workers' CPU time (NaN for Dask)."""
     import pyarrow.parquet as pq
 
     if warm is not None:
         run_sweep(warm, root / f"{name}_warm", backend, progress=False)
+    cpu_w = backend.worker_cpu if isinstance(backend, PoolBackend) else None
+    w0 = cpu_w() if cpu_w else math.nan
     t0, c0 = time.perf_counter(), time.process_time()
     rep = run_sweep(spec, root / name, backend, progress=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    wcpu = cpu_w() - w0 if cpu_w else math.nan
     rows = pq.read_table(rep.table).to_pylist()
     if rep.ran != rep.points or rep.failed:
         errors = {r["error"] for r in rows if r["error"]}
         raise SystemExit(f"{name}: {rep.ran}/{rep.points} run, {rep.failed} failed: {errors}")
-    return wall, sum(r["wall_time"] for r in rows), cpu
+    return wall, sum(r["wall_time"] for r in rows), cpu, wcpu
 
 
 def _spin(n: int) -> float:
@@ -190,6 +194,7 @@ def main(argv: list[str] | None = None) -> int:
         workers = {"pool1": 1, "pool2": 2, "dask2": 2, "pool2+dask": 2}
 
         ratios: list[tuple[float, float]] = []  # (pool 1 -> 2 ratio, machine reference)
+        cpu_pt: dict[str, list[float]] = {}  # pool: (workers' + sweep process's CPU) per point
 
         def rounds(backends: dict[str, Backend], tag: str) -> None:
             # interleaved repeats, best of each: the machine is shared, its load drifts
@@ -197,13 +202,17 @@ def main(argv: list[str] | None = None) -> int:
                 ref = machine_scaling() if "pool1" in backends else math.nan
                 walls = {}
                 for name, b in backends.items():
-                    w, busy, cpu = timed(spec, b, root, f"{name}_{tag}{k}",
-                                         warm if k == 0 else None)
+                    w, busy, cpu, wcpu = timed(spec, b, root, f"{name}_{tag}{k}",
+                                               warm if k == 0 else None)
                     walls[name] = w
                     best[name] = min(best.get(name, w), w)
                     per, use = 1e3 * busy / a.shifts, 100 * busy / (workers[name] * w)
+                    if math.isfinite(wcpu):
+                        cpu_pt.setdefault(name, []).append((wcpu + cpu) / a.shifts)
+                    wc = (f", worker CPU {1e3 * wcpu / a.shifts:.0f} ms per point"
+                          if math.isfinite(wcpu) else "")
                     print(f"  repeat {k + 1}: {name} {w:.2f} s; per point {per:.0f} ms in the "
-                          f"worker, workers busy {use:.0f} %, sweep process CPU "
+                          f"worker{wc}, workers busy {use:.0f} %, sweep process CPU "
                           f"{1e3 * cpu / a.shifts:.1f} ms per point")
                 if "pool1" in walls:
                     r = walls["pool1"] / walls["pool2"]
@@ -239,6 +248,11 @@ def main(argv: list[str] | None = None) -> int:
               f"target >= {TARGET_SCALING}x: {'met' if w1 / w2 >= TARGET_SCALING else 'NOT met'}")
         print(f"target >= {TARGET_PER_MIN:.0f} shifts/min with the pool: "
               f"{'met' if r2 >= TARGET_PER_MIN else 'NOT met'} ({r2:.0f})")
+        c1 = min(cpu_pt["pool1"])
+        print(f"CPU per point (pool workers + sweep process, best repeat): 1 worker "
+              f"{1e3 * c1:.1f} ms, 2 workers {1e3 * min(cpu_pt['pool2']):.1f} ms; what two idle "
+              f"cores would give at the 1-worker figure: {120.0 / c1:.0f} shifts/min (an "
+              f"estimate: CPU time does not count waiting for a loaded machine's cores)")
         if "dask2" in best:
             wd, wp = best["dask2"], best["pool2+dask"]
             print(f"Dask LocalCluster, 2 workers: {wd:7.2f} s  {60.0 * a.shifts / wd:8.1f} "

@@ -110,6 +110,22 @@ class PoolBackend(Backend):
                                                  initializer=_init_worker)
         return self._executor
 
+    def worker_cpu(self) -> float:
+        """CPU time (user + system, s) the pool's live worker processes have used so far (Linux
+        ``/proc``; 0 without a pool), for benchmarks: unlike wall time it does not count the
+        time a loaded machine keeps a worker waiting."""
+        procs = getattr(self._executor, "_processes", None) or {}
+        tick = os.sysconf("SC_CLK_TCK")
+        total = 0.0
+        for pid in list(procs):
+            try:
+                with open(f"/proc/{pid}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:  # exited meanwhile
+                continue
+            total += (int(fields[11]) + int(fields[12])) / tick  # utime, stime
+        return total
+
     def _drop_pool(self) -> None:
         if self._executor is not None:
             self._executor.shutdown(wait=True, cancel_futures=True)
