@@ -53,10 +53,11 @@ from .errors import InputValidationError, SolverDivergence, UnknownElementError
 from .friction import ConstantMu, LinearMu
 from .network import Network
 from .physics import kernel as kn
+from .physics.evaluate import Evaluator, StepProbe, Trial
 from .physics.initial import initial_state
 from .physics.input_plan import InputPlan
 from .physics.kstate import KernelState
-from .physics.locate import Candidate, earliest, event_roots
+from .physics.locate import earliest, event_roots
 from .physics.options import SolverOptions
 from .physics.recording import build_result
 from .physics.snapshot import ElementSnapshot, SimState, Snapshotter
@@ -78,8 +79,6 @@ OPEN, SLIPPING, STUCK = int(ClutchState.OPEN), int(ClutchState.SLIPPING), int(Cl
 #: the kernel's candidate codes as the event kinds they may become
 _CAND = {kn.CAND_LOCK: EventKind.LOCK, kn.CAND_BREAK: EventKind.BREAK_AWAY,
          kn.CAND_OPEN: EventKind.OPEN, kn.CAND_CLOSE: EventKind.CLOSE}
-#: a located trial step: X1, u1, F, tst, u_mid
-_Trial = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
 class Simulator:
@@ -121,7 +120,8 @@ class Simulator:
                        np.ascontiguousarray(asm.S), np.ascontiguousarray(asm.J),
                        np.ascontiguousarray(asm.K))
         self._fused_key = ("engine-step", self._quad, o.tint_method, plan.rows)
-        self._cfg_arrays: dict[frozenset[str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._ev = Evaluator(plan, self._model, self._rows_x, asm.m, self._ne, self._paper,
+                             self._side)
         self._snap = Snapshotter(network, asm.names)
         self.reset()
 
@@ -302,7 +302,7 @@ class Simulator:
         self._locate_and_transition(h, cands, prop)
 
     def _trial(self, X0: np.ndarray, u0: np.ndarray, t0: float, h: float, prop: Propagator
-               ) -> _Trial:
+               ) -> Trial:
         """The kernel's step without acceptance from (t0, X0, u0): X1, u1, F, tst, u_mid."""
         Fz, Fp = self._fused(prop)
         p, k = self._plan, self._k
@@ -344,7 +344,7 @@ class Simulator:
         self._state_free = not dep
         k.ctl[kn.C_DEP] = int(dep)
         k.ctl[kn.C_K] = len(cfg.stuck_order)
-        self._cfg_arr = self._cfg_arrays_of(cfg)
+        self._cfg_arr = self._ev.cfg_arrays(cfg)
         self._prop: Propagator = propagator(self.asm, cfg, self.options.dt)
         self._step_args = (*self._fused(self._prop), *self._cfg_arr)
         if project:
@@ -352,49 +352,18 @@ class Simulator:
 
     def _inputs(self, t: float, X: np.ndarray, modes: np.ndarray | None = None,
                 dirs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """u(t, X), the normal forces and the holding torques (stuck: -1, see _holding) for the
-        current modes (or the given ones), by the kernel's input evaluation."""
-        p, k = self._plan, self._k
-        nr = len(self._rows_x)
-        wv = np.zeros(2 * nr)
-        if not self._state_free:
-            wv[:nr] = X[self._rows_x]
-        u, um = np.zeros(self._m), np.zeros(self._m)
-        Fs, tst = np.zeros(self._ne), np.zeros(self._ne)
-        kn.eval_inputs(t, t, wv, not self._state_free, False,
-                       k.mode if modes is None else modes, k.dir if dirs is None else dirs, k.ctl,
-                       p.el_i, p.el_f, p.src_i, p.src_f, p.tab, p.prog_i, p.prog_f,
-                       np.zeros(p.stack), u, um, Fs, tst)
-        return u, Fs, tst
+        """u(t, X), normal forces, holding torques for the current (or the given) modes."""
+        k = self._k
+        return self._ev.inputs(t, X, k.mode if modes is None else modes,
+                               k.dir if dirs is None else dirs, k.ctl, not self._state_free)
 
     def _holding(self, tint: np.ndarray, Fs: np.ndarray, tst: np.ndarray,
                  cfg: Configuration | None = None) -> None:
-        so = self._cfg_arrays_of(cfg or self._cfg)[0]
-        kn.holding(np.ascontiguousarray(tint, dtype=float), len(so), Fs, tst, so,
-                   self._plan.el_i, self._plan.el_f)
-
-    def _cfg_arrays_of(self, cfg: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        arr = self._cfg_arrays.get(cfg.stuck)
-        if arr is None:
-            arr = (np.array(cfg.stuck_order, dtype=np.int64), np.ascontiguousarray(cfg.tint_x),
-                   np.ascontiguousarray(cfg.tint_u))
-            self._cfg_arrays[cfg.stuck] = arr
-        return arr
+        self._ev.holding(tint, Fs, tst, cfg or self._cfg)
 
     def _tint(self, X: np.ndarray, u: np.ndarray, alpha_prev: np.ndarray,
               cfg: Configuration | None = None) -> np.ndarray:
-        cfg = cfg or self._cfg
-        if not cfg.stuck_order:
-            return np.zeros(0)
-        if not self._paper:
-            return cfg.tint_x.dot(X) + cfg.tint_u.dot(u)
-        so = self._cfg_arrays_of(cfg)[0]
-        out = np.empty(len(so))
-        pk, S, J, _ = self._model
-        kn.paper_tint(np.ascontiguousarray(X), np.ascontiguousarray(u),
-                      np.ascontiguousarray(alpha_prev), len(so), so, pk, S, J, self._plan.el_i,
-                      out)
-        return out
+        return self._ev.tint(X, u, alpha_prev, cfg or self._cfg)
 
     def _refresh(self) -> None:
         """Recompute u, forces, accelerations, Tint, Tst at the current (t, X)."""
@@ -451,85 +420,23 @@ class Simulator:
             self._check_divergence()
 
     # ---------------------------------------------------------------- event location --------
-    def _event_gd(self, kind: EventKind, j: int, X: np.ndarray, u: np.ndarray, Fs: np.ndarray,
-                  tst: np.ndarray, a_prev: np.ndarray, du: np.ndarray, dtst: float
-                  ) -> tuple[float, float]:
-        """Event function (negative before, >= 0 at / after the event) and its time derivative
-        at a state of the current configuration (exact for a lock; inputs taken linear over the
-        step, as the integrator does, for a break-away)."""
-        ia, ib = self._side[j]
-        n = self._n
-        cfg = self._cfg
-        alpha = cfg.acc_x.dot(X) + cfg.acc_u.dot(u)
-        d = self._k.dir[j]
-        if kind == EventKind.LOCK:
-            s = d * (X[n + ia] - (X[n + ib] if ib >= 0 else 0.0))
-            ds = d * (alpha[ia] - (alpha[ib] if ib >= 0 else 0.0))
-            return -float(s), -float(ds)
-        k = cfg.stuck_order.index(j)
-        tint = self._tint(X, u, a_prev)
-        self._holding(tint, Fs, tst)
-        tk = float(tint[k])
-        tx = cfg.tint_x[k]
-        dT = float(tx[:n] @ X[n:] + tx[n:] @ alpha + cfg.tint_u[k] @ du)
-        sg = 1.0 if tk >= 0 else -1.0
-        return abs(tk) - float(tst[j]), sg * dT - dtst
-
-    def _candidates(self, h: float, cands: list[tuple[EventKind, int]],
-                    trial: Callable[[float], _Trial], start: tuple[np.ndarray, ...]
-                    ) -> list[Candidate]:
-        """The flagged candidates with their event functions over the step from ``start``
-        (t0's X0, u0, a0, F0, tst0) of size h."""
-        t0 = self.t
-        X0, u0, a0, F0, tst0 = start
-        _, u1, _, tst1, _ = trial(h)
-        du = (u1 - u0) / h
-        out = []
-        for kind, j in cands:
-            if kind in (EventKind.OPEN, EventKind.CLOSE):
-                out.append(Candidate(kind, j, force=_force_event(self._force, kind, j, t0)))
-                continue
-            dtst = (tst1[j] - tst0[j]) / h if kind == EventKind.BREAK_AWAY else 0.0
-
-            def fg(tau: float, kind: EventKind = kind, j: int = j, dtst: float = dtst
-                   ) -> tuple[float, float]:
-                if tau == 0.0:
-                    return self._event_gd(kind, j, X0, u0, F0.copy(), tst0.copy(), a0, du, dtst)
-                X, u, Fs, tst, _ = trial(tau)
-                return self._event_gd(kind, j, X, u, Fs, tst.copy(), a0, du, dtst)
-
-            out.append(Candidate(kind, j, fg=fg, disarmed=(
-                kind == EventKind.LOCK and not self._k.armed[j])))
-        return out
-
     def _locate_and_transition(self, h: float, cands: list[tuple[EventKind, int]],
                                prop_full: Propagator) -> None:
-        k = self._k
-        t0 = self.t
-        start = (k.X.copy(), k.u.copy(), k.alpha.copy(), k.F.copy(), k.tst.copy())
-        X0, u0, a0 = start[:3]
-        asm, cfg = self.asm, self._cfg
-        memo: dict[float, _Trial] = {}
-
-        def trial(tau: float) -> _Trial:
-            r = memo.get(tau)
-            if r is None:
-                p = prop_full if tau == h else propagator(asm, cfg, tau, cache=False)
-                r = self._trial(X0, u0, t0, tau, p)
-                memo[tau] = r
-            return r
-
-        X1, u1, Fs1, tst1, _ = trial(h)
+        k, cfg, t0 = self._k, self._cfg, self.t
+        a0 = k.alpha.copy()
+        probe = StepProbe(self.asm, cfg, h, prop_full,
+                          (t0, k.X.copy(), k.u.copy(), a0, k.F.copy(), k.tst.copy()), self._trial)
+        X1, u1, Fs1, tst1, _ = probe.trial(h)
         if cfg.stuck_order:
             self._holding(self._tint(X1, u1, a0), Fs1, tst1)
         tol = self.options.event_tol
-        roots = event_roots(self._candidates(h, cands, trial, start), h, tol,
-                            self.options.max_event_iterations)
+        roots = event_roots(probe.candidates(self._ev, cands, k.dir, k.armed, self._force), h,
+                            tol, self.options.max_event_iterations)
         tau_star, by_kind = earliest(roots, tol) if roots else (h, {})
         if not roots or tau_star > 0.0:
             # the step up to the first event (the whole step: a false alarm of the interior
             # checks)
-            X, u, Fs, tst, um = trial(tau_star)
+            X, u, Fs, tst, um = probe.trial(tau_star)
             tint = self._tint(X, u, a0)
             self._holding(tint, Fs, tst)
             self._accept(t0 + tau_star, X, u, Fs, tst, None, tint, a0, um)
@@ -581,19 +488,6 @@ class Simulator:
         if record:
             self._events.extend(sorted(out.events, key=lambda e: e.element))
             k.record(k.u)
-
-
-def _force_event(force: Callable[[int, float], float], kind: EventKind, j: int, t0: float
-                 ) -> Callable[[float], float]:
-    """OPEN: event once F <= 0; CLOSE: event once F > 0 (strictly)."""
-    if kind == EventKind.OPEN:
-        return lambda tau: -force(j, t0 + tau)
-
-    def close(tau: float) -> float:
-        F = force(j, t0 + tau)
-        return F if F > 0.0 else F - 1e-30
-
-    return close
 
 
 def _checked_override(name: str, kind: str, value: float) -> float:

@@ -1,0 +1,169 @@
+"""The physics of a lock configuration at one state, for the Python side's event handling.
+
+:class:`Evaluator` evaluates, by the kernel's compiled functions, what the engine needs at an
+event candidate or a transition: the inputs u(t, X) with the normal forces, the exact (or the
+paper's) constraint torques Tint of the stuck elements, their holding torques Tst, and the event
+functions of a lock or break-away with their time derivatives (:meth:`Evaluator.event_gd`).
+:class:`StepProbe` is the flagged step seen from its start: exact partial steps ``trial(tau)``
+(memoised, on the propagator of each tau) and the candidates' event functions over them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ..assembly import Assembly, Configuration, Propagator, propagator
+from ..state import EventKind
+from . import kernel as kn
+from .input_plan import InputPlan
+from .locate import Candidate
+
+__all__ = ["Evaluator", "StepProbe", "Trial"]
+
+#: a trial step: X1, u1, F, tst, u_mid
+Trial = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+class Evaluator:
+    """Inputs, constraint and holding torques and event functions of one simulator's network
+    (``model``: the kernel's [-K, -C], S, J, K)."""
+
+    def __init__(self, plan: InputPlan, model: tuple[np.ndarray, ...], rows_x: np.ndarray,
+                 m: int, ne: int, paper: bool, side: Sequence[tuple[int, int]]) -> None:
+        self._plan, self._model, self._rows_x = plan, model, rows_x
+        self._m, self._ne, self._paper, self._side = m, ne, paper, side
+        self._arrays: dict[frozenset[str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def cfg_arrays(self, cfg: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The kernel's arrays of a configuration: stuck order, tint_x, tint_u (kept)."""
+        arr = self._arrays.get(cfg.stuck)
+        if arr is None:
+            arr = (np.array(cfg.stuck_order, dtype=np.int64), np.ascontiguousarray(cfg.tint_x),
+                   np.ascontiguousarray(cfg.tint_u))
+            self._arrays[cfg.stuck] = arr
+        return arr
+
+    def inputs(self, t: float, X: np.ndarray, modes: np.ndarray, dirs: np.ndarray,
+               ctl: np.ndarray, state_dep: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """u(t, X), the normal forces and the holding torques (stuck: -1, see :meth:`holding`)
+        for the given modes and directions, by the kernel's input evaluation."""
+        p = self._plan
+        nr = len(self._rows_x)
+        wv = np.zeros(2 * nr)
+        if state_dep:
+            wv[:nr] = X[self._rows_x]
+        u, um = np.zeros(self._m), np.zeros(self._m)
+        Fs, tst = np.zeros(self._ne), np.zeros(self._ne)
+        kn.eval_inputs(t, t, wv, state_dep, False, modes, dirs, ctl, p.el_i, p.el_f, p.src_i,
+                       p.src_f, p.tab, p.prog_i, p.prog_f, np.zeros(p.stack), u, um, Fs, tst)
+        return u, Fs, tst
+
+    def holding(self, tint: np.ndarray, Fs: np.ndarray, tst: np.ndarray,
+                cfg: Configuration) -> None:
+        """The holding torques of the stuck elements into ``tst`` (in place)."""
+        so = self.cfg_arrays(cfg)[0]
+        kn.holding(np.ascontiguousarray(tint, dtype=float), len(so), Fs, tst, so,
+                   self._plan.el_i, self._plan.el_f)
+
+    def tint(self, X: np.ndarray, u: np.ndarray, alpha_prev: np.ndarray,
+             cfg: Configuration) -> np.ndarray:
+        """Constraint torques of the stuck elements (exact, or the paper's estimate)."""
+        if not cfg.stuck_order:
+            return np.zeros(0)
+        if not self._paper:
+            return cfg.tint_x.dot(X) + cfg.tint_u.dot(u)
+        so = self.cfg_arrays(cfg)[0]
+        out = np.empty(len(so))
+        pk, S, J, _ = self._model
+        kn.paper_tint(np.ascontiguousarray(X), np.ascontiguousarray(u),
+                      np.ascontiguousarray(alpha_prev), len(so), so, pk, S, J, self._plan.el_i,
+                      out)
+        return out
+
+    def event_gd(self, cfg: Configuration, kind: EventKind, j: int, d: float, X: np.ndarray,
+                 u: np.ndarray, Fs: np.ndarray, tst: np.ndarray, a_prev: np.ndarray,
+                 du: np.ndarray, dtst: float) -> tuple[float, float]:
+        """Event function (negative before, >= 0 at / after the event) and its time derivative
+        at a state of ``cfg`` (exact for a lock of an element sliding in direction ``d``;
+        inputs taken linear over the step, as the integrator does, for a break-away)."""
+        ia, ib = self._side[j]
+        n = len(X) // 2
+        alpha = cfg.acc_x.dot(X) + cfg.acc_u.dot(u)
+        if kind == EventKind.LOCK:
+            s = d * (X[n + ia] - (X[n + ib] if ib >= 0 else 0.0))
+            ds = d * (alpha[ia] - (alpha[ib] if ib >= 0 else 0.0))
+            return -float(s), -float(ds)
+        k = cfg.stuck_order.index(j)
+        tint = self.tint(X, u, a_prev, cfg)
+        self.holding(tint, Fs, tst, cfg)
+        tk = float(tint[k])
+        tx = cfg.tint_x[k]
+        dT = float(tx[:n] @ X[n:] + tx[n:] @ alpha + cfg.tint_u[k] @ du)
+        sg = 1.0 if tk >= 0 else -1.0
+        return abs(tk) - float(tst[j]), sg * dT - dtst
+
+
+class StepProbe:
+    """A flagged step of size ``h`` of configuration ``cfg`` from ``start`` = (t0, X0, u0, a0,
+    F0, tst0); ``step(X0, u0, t0, tau, prop)`` is the kernel's trial step."""
+
+    def __init__(self, asm: Assembly, cfg: Configuration, h: float, prop_full: Propagator,
+                 start: tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+                 step: Callable[[np.ndarray, np.ndarray, float, float, Propagator], Trial]
+                 ) -> None:
+        self.asm, self.cfg, self.h, self._full, self.start = asm, cfg, h, prop_full, start
+        self._step = step
+        self._memo: dict[float, Trial] = {}
+
+    def trial(self, tau: float) -> Trial:
+        """The exact partial step to ``tau`` (memoised: the same tuple per tau)."""
+        r = self._memo.get(tau)
+        if r is None:
+            p = self._full if tau == self.h else propagator(self.asm, self.cfg, tau, cache=False)
+            t0, X0, u0 = self.start[:3]
+            r = self._step(X0, u0, t0, tau, p)
+            self._memo[tau] = r
+        return r
+
+    def candidates(self, ev: Evaluator, cands: Sequence[tuple[EventKind, int]],
+                   dirs: np.ndarray, armed: np.ndarray,
+                   force: Callable[[int, float], float]) -> list[Candidate]:
+        """The flagged candidates with their event functions over this step."""
+        t0, X0, u0, a0, F0, tst0 = self.start
+        h, cfg = self.h, self.cfg
+        _, u1, _, tst1, _ = self.trial(h)
+        du = (u1 - u0) / h
+        out = []
+        for kind, j in cands:
+            if kind in (EventKind.OPEN, EventKind.CLOSE):
+                out.append(Candidate(kind, j, force=_force_event(force, kind, j, t0)))
+                continue
+            dtst = (tst1[j] - tst0[j]) / h if kind == EventKind.BREAK_AWAY else 0.0
+            d = float(dirs[j])
+
+            def fg(tau: float, kind: EventKind = kind, j: int = j, dtst: float = dtst,
+                   d: float = d) -> tuple[float, float]:
+                if tau == 0.0:
+                    return ev.event_gd(cfg, kind, j, d, X0, u0, F0.copy(), tst0.copy(), a0, du,
+                                       dtst)
+                X, u, Fs, tst, _ = self.trial(tau)
+                return ev.event_gd(cfg, kind, j, d, X, u, Fs, tst.copy(), a0, du, dtst)
+
+            out.append(Candidate(kind, j, fg=fg,
+                                 disarmed=(kind == EventKind.LOCK and not armed[j])))
+        return out
+
+
+def _force_event(force: Callable[[int, float], float], kind: EventKind, j: int, t0: float
+                 ) -> Callable[[float], float]:
+    """OPEN: event once F <= 0; CLOSE: event once F > 0 (strictly)."""
+    if kind == EventKind.OPEN:
+        return lambda tau: -force(j, t0 + tau)
+
+    def close(tau: float) -> float:
+        F = force(j, t0 + tau)
+        return F if F > 0.0 else F - 1e-30
+
+    return close
