@@ -138,3 +138,16 @@ def test_every_subcommand_reports_errors_in_one_line(argv, code, needle, tmp_pat
     assert cap.err.count("\n") == 1, cap.err
     assert needle in cap.err and "Traceback" not in cap.err
     assert cap.out == ""
+
+
+def test_shift_out_keeps_the_energy_terms(tmp_path, capsys):
+    # without --out the shift skips the energy bookkeeping (its report and metrics do not read
+    # it); result.npz keeps it: finite, and the run's input work grows (the engine drives)
+    assert main(["shift", "--t-end", "0.05", "--quiet", "--json", "--out", str(tmp_path)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["result_dir"] == str(tmp_path)
+    res = SimulationResult.load(tmp_path)
+    for name in ("kinetic", "potential", "input_work", "viscous_dissipation",
+                 "friction_dissipation", "lock_loss"):
+        assert np.isfinite(getattr(res.energy, name)).all(), name
+    assert res.energy.input_work[-1] > 0

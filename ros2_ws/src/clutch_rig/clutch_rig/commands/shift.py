@@ -61,7 +61,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(str(exc)) from exc
     bar = progress_bar(args, opts.t_end, "shift")
     try:
-        report, result, _sim = run_shift(opts, progress=bar.callback())
+        # the energy terms are only in result.npz (the report and metrics do not read them;
+        # ~40-60 ms of a nominal shift's result)
+        report, result, _sim = run_shift(opts, progress=bar.callback(),
+                                         energy=bool(args.out))
     finally:
         bar.close()
     data = report.to_dict()
