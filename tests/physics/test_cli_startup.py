@@ -1,8 +1,9 @@
 """What a warm ``clutch-rig shift`` process does before and after its run (issue 10: a warm shift
 in < 1.5 s wall; the speed itself is printed by ``scripts/bench at13``, never asserted here):
 it imports only its own subcommand's module, reads the torque converter's turbine-torque table
-back from the per-user cache instead of importing scipy.optimize and solving it, and numba does
-not import ``coverage`` when no coverage session can be running.
+back from the per-user cache instead of importing scipy.optimize and solving it, never imports
+matplotlib, pyarrow or dask, and numba does not import ``coverage`` when no coverage session can
+be running.
 
 Reference values: a stored table must equal a fresh solve (``operating_point``) bit for bit; the
 full parser is the reference of the one-subcommand parser."""
@@ -31,7 +32,8 @@ import json, sys
 before = {m: m in sys.modules for m in ("coverage", "scipy.optimize")}
 from clutch_rig.cli import main
 rc = main(["shift", "--t-end", "0.002", "--quiet"])
-mods = ("clutch_rig.bag", "clutch_rig.bag.analyze", "mcap", "coverage", "scipy.optimize")
+mods = ("clutch_rig.bag", "clutch_rig.bag.analyze", "mcap", "coverage", "scipy.optimize",
+        "matplotlib", "pyarrow", "dask")
 print(json.dumps({"rc": rc, "before": before, "after": {m: m in sys.modules for m in mods}}))
 """
 
@@ -119,7 +121,7 @@ def test_one_subcommand_parser_parses_as_the_full_one():
 
 
 @pytest.mark.slow
-def test_a_warm_shift_process_imports_no_converter_solver_bag_reader_or_coverage(tmp_path):
+def test_a_warm_shift_process_imports_only_what_it_runs(tmp_path):
     # interpreted kernel (NUMBA_DISABLE_JIT): the imports are the same, no compile in a fresh cache
     env = {**os.environ, "PYTHONPATH": _PKG, "XDG_CACHE_HOME": str(tmp_path / "cache"),
            "NUMBA_DISABLE_JIT": "1"}
@@ -133,8 +135,9 @@ def test_a_warm_shift_process_imports_no_converter_solver_bag_reader_or_coverage
     assert cold["rc"] == warm["rc"] == 0
     assert cold["after"]["scipy.optimize"] and not warm["after"]["scipy.optimize"]
     for run in runs:
-        assert not run["after"]["clutch_rig.bag"] and not run["after"]["mcap"]
-        assert not run["after"]["clutch_rig.bag.analyze"]
+        for module in ("clutch_rig.bag", "clutch_rig.bag.analyze", "mcap", "matplotlib",
+                       "pyarrow", "dask"):
+            assert not run["after"][module], module
         if not run["before"]["coverage"]:  # no coverage session in the child (e.g. pytest-cov)
             assert not run["after"]["coverage"]
 
