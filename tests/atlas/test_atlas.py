@@ -186,6 +186,44 @@ def test_other_spec_in_out_dir_is_refused(tmp_path: Path) -> None:
         _pool_sweep(parse_spec(doc), tmp_path, 1)
 
 
+@pytest.mark.parametrize("base", [
+    {"friction": "negative", "t_end": 1.4, "pressure_oscillation":
+     {"amplitude_pct": 2.5, "frequency_hz": 80.0}},
+    {"t_end": 1.1, "turbine_oscillation": 10.0},   # the per-step turbine command
+])
+def test_shift_point_row_is_the_cli_run_and_its_metrics(base: dict[str, Any]) -> None:
+    """A shift point's row (worker path: simulate_shift, result without energy, the trace of
+    the role elements only) holds exactly what the CLI's path gives: run_shift, the full result,
+    the trace of every element, shift_metrics -- the reference, compared bit for bit."""
+    from clutch_rig import metrics as mt
+    from clutch_rig.atlas.runner import run_point
+    from clutch_rig.powertrain.shift import ShiftOptions, run_shift
+
+    spec = parse_spec({"model": "shift", "base": base,
+                       "axes": [{"param": "set.C1_slope", "values": [2.4e5]}]})
+    row = run_point(spec.points()[0].config)
+    assert row["status"] == "ok", row["error"]
+    po = base.get("pressure_oscillation")
+    opts = ShiftOptions(friction=base.get("friction", "positive"), t_end=base["t_end"],
+                        event_tol=1e-6, turbine_oscillation=base.get("turbine_oscillation"),
+                        pressure_oscillation=None if po is None else
+                        (po["amplitude_pct"], po["frequency_hz"]),
+                        overrides={"C1_slope": 2.4e5})
+    _rep, res, sim = run_shift(opts)
+    assert res is not None
+    area = mt.friction_area(sim.network.friction("C1").geometry)
+    want = mt.shift_metrics(mt.trace_from_result(res, mt.AT13_ROLES, area),
+                            mt.MetricOptions(forcing_hz=None if po is None
+                                             else po["frequency_hz"]))
+    assert row["metrics"].keys() == want.keys()
+    diff = {k: (row["metrics"][k], v) for k, v in want.items()
+            if not (row["metrics"][k] == v or (math.isnan(v) and math.isnan(row["metrics"][k])))}
+    assert not diff
+    assert [(e["time"], e["element"], e["kind"]) for e in row["events"]] == [
+        (e.time, e.element, e.kind.value) for e in res.events]
+    assert row["events"], "the case has events"
+
+
 def test_journal_rows_torn_line_corrupt_line_and_old_parquet_parts(tmp_path: Path) -> None:
     """Rows in flight as journal lines: the exact floats (NaN too) come back; a last line torn
     by a kill (no newline) is ignored; a corrupt complete line is refused with its place; a
