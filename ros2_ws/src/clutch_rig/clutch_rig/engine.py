@@ -56,7 +56,7 @@ from .physics import kernel as kn
 from .physics.evaluate import Evaluator, StepProbe, Trial
 from .physics.initial import initial_state
 from .physics.input_plan import InputPlan
-from .physics.kstate import KernelState
+from .physics.kstate import KernelState, grid_target
 from .physics.locate import earliest, event_roots
 from .physics.options import SolverOptions
 from .physics.recording import build_result
@@ -212,17 +212,8 @@ class Simulator:
         if not (math.isfinite(duration) and duration >= 0):
             raise InputValidationError("advance: duration must be finite and >= 0")
         n_before = len(self._events)
-        t_target = self.t + duration
         dt = self._dt
-        # A target that is a grid point up to rounding lands exactly on it. Without this, many
-        # short calls (the real-time node advances by one step at a time) accumulate rounding in
-        # t, fall off the grid by more than eps after ~1e5 calls and then take a sliver step plus
-        # an off-size step per call, each needing a fresh matrix exponential (10x slower).
-        grid = round(t_target / dt) * dt
-        if abs(t_target - grid) <= 1e-9 * dt:
-            t_target = grid
-        eps = 1e-12 * max(1.0, abs(t_target))
-        t_stop = t_target - eps
+        t_target, eps, t_stop = grid_target(self.t, duration, dt)
         # steps end on the grid t = i * dt (anchored at t = 0): after an event inside a step the
         # remainder to the next grid point is a partial step, so samples stay aligned
         if self.options.record:
@@ -377,14 +368,7 @@ class Simulator:
         tint = self._tint(X, u, k.alpha_prev if self._ap_valid else k.alpha)
         self._holding(tint, Fs, tst)
         k.tst[:] = tst
-        self._set_tint(tint)
-
-    def _set_tint(self, tint: np.ndarray) -> None:
-        k = self._k
-        k.tint_vec[:len(tint)] = tint
-        k.tint_el[:] = math.nan
-        for q, j in enumerate(self._cfg.stuck_order):
-            k.tint_el[j] = tint[q]
+        k.set_tint(tint, cfg.stuck_order)
 
     def _energy(self, X: np.ndarray) -> float:
         n = self._n
@@ -404,19 +388,10 @@ class Simulator:
         # 0 * x is 0 for every finite x and NaN for inf / NaN: one cheap finiteness test
         if not math.isfinite(X.dot(np.zeros(X.size))):
             raise SolverDivergence(f"diverged at t={t:.9g} s: non-finite state")
-        k = self._k
-        k.fst[0] = t
-        k.X[:] = X
-        k.u[:] = u
-        k.F[:] = Fs
-        k.tst[:] = tst
-        k.alpha_prev[:] = a_prev
         self._ap_valid = True
         cfg = self._cfg
-        k.alpha[:] = (cfg.acc_x.dot(X) + cfg.acc_u.dot(u)) if a is None else a
-        self._set_tint(tint)
-        k.record(um)
-        if k.count_step() & 127 == 0:
+        alpha = (cfg.acc_x.dot(X) + cfg.acc_u.dot(u)) if a is None else a
+        if self._k.accept(t, X, u, Fs, tst, alpha, tint, a_prev, um, cfg.stuck_order) & 127 == 0:
             self._check_divergence()
 
     # ---------------------------------------------------------------- event location --------
@@ -471,13 +446,8 @@ class Simulator:
         alpha_prev = (k.alpha_prev if use_prev else k.alpha).copy()
 
         def evaluate(modes: np.ndarray, dirs: np.ndarray, stuck: frozenset[int]) -> Evaluation:
-            cfg = self.asm.configuration(frozenset(self._names[j] for j in stuck))
-            w_p = cfg.proj @ X[n:] if cfg.dof else np.zeros(n)
-            Xp = np.concatenate([X[:n], w_p])
-            u, Fs, tst = self._inputs(t, Xp, modes, dirs)
-            tint = self._tint(Xp, u, alpha_prev, cfg)
-            self._holding(tint, Fs, tst, cfg)
-            return Evaluation(cfg.stuck_order, tint, Fs, tst)
+            return self._ev.joint(self.asm, t, X, modes, dirs, k.ctl, self._names, stuck,
+                                  alpha_prev)
 
         out = resolve(Instant(t, X[n:], lock, brk, opened, closed, tint_now, k.tst),
                       self._names, self._side, k.mode, k.dir, k.armed, evaluate)

@@ -19,6 +19,7 @@ from ..state import EventKind
 from . import kernel as kn
 from .input_plan import InputPlan
 from .locate import Candidate
+from .transitions import Evaluation
 
 __all__ = ["Evaluator", "StepProbe", "Trial"]
 
@@ -81,6 +82,20 @@ class Evaluator:
                       np.ascontiguousarray(alpha_prev), len(so), so, pk, S, J, self._plan.el_i,
                       out)
         return out
+
+    def joint(self, asm: Assembly, t: float, X: np.ndarray, modes: np.ndarray,
+              dirs: np.ndarray, ctl: np.ndarray, names: Sequence[str], stuck: frozenset[int],
+              alpha_prev: np.ndarray) -> Evaluation:
+        """The physics of a trial lock configuration ``stuck`` at (t, X), the speeds projected
+        onto it (momentum-conserving), for :func:`clutch_rig.physics.transitions.resolve`."""
+        n = len(X) // 2
+        cfg = asm.configuration(frozenset(names[j] for j in stuck))
+        w_p = cfg.proj @ X[n:] if cfg.dof else np.zeros(n)
+        Xp = np.concatenate([X[:n], w_p])
+        u, Fs, tst = self.inputs(t, Xp, modes, dirs, ctl, True)
+        tint = self.tint(Xp, u, alpha_prev, cfg)
+        self.holding(tint, Fs, tst, cfg)
+        return Evaluation(cfg.stuck_order, tint, Fs, tst)
 
     def event_gd(self, cfg: Configuration, kind: EventKind, j: int, d: float, X: np.ndarray,
                  u: np.ndarray, Fs: np.ndarray, tst: np.ndarray, a_prev: np.ndarray,

@@ -44,23 +44,21 @@ def hermite_first_root(y0: float, m0: float, y1: float, m1: float, s_hi: float) 
     """First sign change (from y0 < 0) of the Hermite cubic in (0, s_hi] by bisection; the
     linear interpolant if the cubic does not change sign there."""
     a, b, c, d = cubic(y0, m0, y1, m1)
-
-    def p(s: float) -> float:
-        return ((a * s + b) * s + c) * s + d
-
+    # the cubic is evaluated inline, ((a s + b) s + c) s + d (a nested function cost ~half of
+    # this function's time: it runs ~55 times per located event)
     lo, hi = 0.0, s_hi
-    if p(hi) < 0.0:
+    if ((a * hi + b) * hi + c) * hi + d < 0.0:
         return s_hi * (-y0) / (y1 - y0) if y1 != y0 else 0.5 * s_hi
     # the first crossing may precede another: scan coarsely, then bisect
     for i in range(1, 9):
         s = s_hi * i / 8
-        if p(s) >= 0.0:
+        if ((a * s + b) * s + c) * s + d >= 0.0:
             hi = s
             break
         lo = s
     for _ in range(48):
         mid = 0.5 * (lo + hi)
-        if p(mid) >= 0.0:
+        if ((a * mid + b) * mid + c) * mid + d >= 0.0:
             hi = mid
         else:
             lo = mid

@@ -9,13 +9,15 @@ read back as :meth:`rows`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..state import ClutchState
 from . import kernel as kn
 from .input_plan import InputPlan
 
-__all__ = ["KernelState"]
+__all__ = ["KernelState", "grid_target"]
 
 
 class KernelState:
@@ -125,6 +127,30 @@ class KernelState:
         self.ist[i] += 1
         return int(self.ist[i])
 
+    def set_tint(self, tint: np.ndarray, stuck_order: tuple[int, ...]) -> None:
+        """The constraint torques of the stuck elements (in constraint order and per element,
+        NaN for the others)."""
+        self.tint_vec[:len(tint)] = tint
+        self.tint_el[:] = math.nan
+        for q, j in enumerate(stuck_order):
+            self.tint_el[j] = tint[q]
+
+    def accept(self, t: float, X: np.ndarray, u: np.ndarray, Fs: np.ndarray, tst: np.ndarray,
+               alpha: np.ndarray, tint: np.ndarray, a_prev: np.ndarray, um: np.ndarray,
+               stuck_order: tuple[int, ...]) -> int:
+        """A step computed in Python's event handling becomes the state (and a sample); the
+        step count."""
+        self.fst[0] = t
+        self.X[:] = X
+        self.u[:] = u
+        self.F[:] = Fs
+        self.tst[:] = tst
+        self.alpha_prev[:] = a_prev
+        self.alpha[:] = alpha
+        self.set_tint(tint, stuck_order)
+        self.record(um)
+        return self.count_step()
+
     def work(self) -> tuple[np.ndarray, ...]:
         """Copies of the kernel's last trial: X1, u1, F, tst, u_mid, alpha1."""
         n2, m, ne = 2 * self.n, self.m, self.ne
@@ -141,3 +167,18 @@ class KernelState:
         wk = self.wk
         o = int(self.ctl[kn.O_CAND])
         return [(int(wk[o + 1 + 2 * c]), int(wk[o + 2 + 2 * c])) for c in range(int(wk[o]))]
+
+
+def grid_target(t: float, duration: float, dt: float) -> tuple[float, float, float]:
+    """(t_target, eps, t_stop) of an advance by ``duration`` from ``t`` on the grid i * dt.
+
+    A target that is a grid point up to rounding lands exactly on it. Without this, many short
+    calls (the real-time node advances by one step at a time) accumulate rounding in t, fall off
+    the grid by more than eps after ~1e5 calls and then take a sliver step plus an off-size step
+    per call, each needing a fresh matrix exponential (10x slower)."""
+    t_target = t + duration
+    grid = round(t_target / dt) * dt
+    if abs(t_target - grid) <= 1e-9 * dt:
+        t_target = grid
+    eps = 1e-12 * max(1.0, abs(t_target))
+    return t_target, eps, t_target - eps
