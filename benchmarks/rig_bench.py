@@ -41,12 +41,16 @@ the sim's log).
 
 Measurement aids: ``--record-arg`` passes recorder options (``--shm-port-queue 512 --lease 20``
 is the recorder as Fast DDS's defaults had it), ``--sim-env`` / ``--sim-shm-segment-mb`` start
-the sim with a Fast DDS profile, ``--keep DIR`` keeps bag, logs and records, ``--analyze DIR``
-prints a kept run again.
+the sim with a Fast DDS profile, ``--sim-param NAME:=VALUE`` passes a sim parameter (e.g.
+``thread_priority:=0``: the physics thread on the normal scheduler), ``--sim-probe`` runs the sim
+with its physics thread instrumented (:data:`clutch_rig.bench.rigprobe.SIM_PROBE`: per period the
+wake-up lateness, the work's CPU, run-queue delay and other off-CPU time, its parts, and the
+executor's wake-ups; the ``probe_*`` lines), ``--keep DIR`` keeps bag, logs and records,
+``--analyze DIR`` prints a kept run again.
 
 Not a test: the numbers depend on the machine and on what else runs on it.
 
-    scripts/bench rig [--seconds 60] [--flood] [--kill-recorder] [--live] [--json]
+    scripts/bench rig [--seconds 60] [--flood] [--kill-recorder] [--live] [--sim-probe] [--json]
 """
 
 from __future__ import annotations

@@ -55,7 +55,7 @@ out, window = sys.argv[1], float(sys.argv[2])
 rclpy.init()
 n = rclpy.create_node("bench_counter")
 st = {"first": None, "count": 0, "diag": None, "rx": [], "sim": []}
-def on_state(m):
+def on_state(m, _info=None):  # CommandIntake passes the message info too
     now = time.monotonic()
     if st["first"] is None:
         st["first"] = now
@@ -63,7 +63,7 @@ def on_state(m):
         st["count"] += 1
         st["rx"].append(now)
         st["sim"].append(m.sim_time)
-def on_diag(m):
+def on_diag(m, _info=None):
     st["diag"] = dict(steps=m.steps, misses=m.deadline_misses, p50=m.step_time_p50,
                       p99=m.step_time_p99, sim_time=m.sim_time, status=m.status)
 deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,

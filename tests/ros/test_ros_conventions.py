@@ -79,6 +79,11 @@ def test_one_node_per_process_named_after_its_executable(spawn, python, tmp_path
             "/clutch_rig/events", "/clutch_rig/diagnostics", "/clock",
             "/diagnostics"} <= set(doc["publishers"]["sim"]), doc["publishers"]["sim"]
     assert "/clock" in doc["subscriptions"]["shift_controller"]
+    # /clock: the sim's writer reliable (a stalled recorder gets it resent), the controller's
+    # reader best effort (nodes/shift_controller.py CLOCK_QOS, as rclpy's TimeSource)
+    clock = {(side, node): rel for side, node, rel in doc["clock_endpoints"]}
+    assert clock[("publisher", "sim")] == "RELIABLE", doc["clock_endpoints"]
+    assert clock[("subscription", "shift_controller")] == "BEST_EFFORT", doc["clock_endpoints"]
     assert {"/clutch_rig/cmd/apply_pressure", "/diagnostics"} <= set(
         doc["publishers"]["shift_controller"])
     assert [tuple(x) for x in doc["diagnostics"]] == [

@@ -128,6 +128,12 @@ def graph(p: Probe, timeout: float, nodes: list[str]) -> dict[str, Any]:
                                     n.get_publisher_names_and_types_by_node(name, p.ns))
                        for name in nodes},
         "diagnostics": sorted({(r["name"], r["hardware_id"]) for r in p.reports}),
+        # who reads and writes /clock, and how reliably (the controller: best effort)
+        "clock_endpoints": sorted(
+            (side, i.node_name, i.qos_profile.reliability.name)
+            for side, infos in (("publisher", n.get_publishers_info_by_topic("/clock")),
+                                ("subscription", n.get_subscriptions_info_by_topic("/clock")))
+            for i in infos if i.node_name in nodes),
     }
 
 
