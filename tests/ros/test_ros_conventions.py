@@ -158,12 +158,15 @@ def test_parameters_are_described_and_live_ones_take_effect(spawn, python,
     spawn(CONTROLLER)
     doc = probe(spawn, python, tmp_path / "params.json", "params", 60,
                 "min_turbine_torque=5000.0", "timeout_behaviour=\"sideways\"",
-                "max_pressure=0.0", "physics_dt=0.001", "max_pressure=1.0")
+                "max_pressure=0.0", "physics_dt=0.001", "joint_states_rate=300.0",
+                "thread_priority=20", "joint_states_rate=500.0", "max_pressure=1.0")
     sim = doc["descriptors"]["sim"]
     assert sim["physics_dt"]["read_only"] and sim["physics_dt"]["float_range"] == [[1e-7, 1e-2]]
     assert not sim["max_pressure"]["read_only"] and sim["max_pressure"]["float_range"]
     assert sim["command_budget"]["int_range"] == [[1, 10**7]]
     assert not sim["timeout_behaviour"]["read_only"]
+    assert not sim["joint_states_rate"]["read_only"] and sim["thread_priority"]["read_only"]
+    assert sim["thread_priority"]["int_range"] == [[0, 99]]
     for node, ds in doc["descriptors"].items():
         for name, d in ds.items():
             if name not in ("use_sim_time", "start_type_description_service"):
@@ -182,9 +185,17 @@ def test_parameters_are_described_and_live_ones_take_effect(spawn, python,
     assert not bad["successful"] and "must be a positive number" in bad["reason"]
     bad = results[("physics_dt", "0.001")]
     assert not bad["successful"] and "read-only" in bad["reason"]
+    bad = results[("joint_states_rate", "300.0")]  # 1000 Hz / 300 Hz is not a whole number
+    assert not bad["successful"] and bad["reason"] == (
+        "parameter joint_states_rate must be publish_rate (1000 Hz) divided by a whole number, "
+        "got 300 Hz")
+    bad = results[("thread_priority", "20")]
+    assert not bad["successful"] and "read-only" in bad["reason"]
+    assert results[("joint_states_rate", "500.0")]["successful"]
     assert results[("max_pressure", "1.0")]["successful"]
     assert doc["values"] == {"max_pressure": 1.0, "min_turbine_torque": -1000.0,
-                             "physics_dt": 1e-4, "timeout_behaviour": "profile"}
+                             "physics_dt": 1e-4, "timeout_behaviour": "profile",
+                             "joint_states_rate": 500.0, "thread_priority": 10}
     # in effect: rejections now (none before), and the sim's /diagnostics says WARN about them
     assert doc["before"]["rejected"] == 0, doc["before"]
     assert doc["after"]["rejected"] > 100, doc["after"]
