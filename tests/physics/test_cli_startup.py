@@ -111,6 +111,17 @@ def test_an_unwritable_cache_only_costs_the_solve(tmp_path, monkeypatch):
     assert _converter_table.__wrapped__(tc, SPEEDS)[1] == _fresh(tc)
 
 
+def test_a_module_without_readable_source_solves_and_stores_nothing(cache_home, monkeypatch):
+    # e.g. an install of .pyc files only: the key covers the source, so no key, no store
+    from clutch_rig.powertrain import torque_converter
+
+    tc = _converter()
+    known = _entries(cache_home)
+    monkeypatch.setattr(torque_converter, "__file__", str(cache_home / "missing" / "tc.py"))
+    assert _converter_table.__wrapped__(tc, SPEEDS)[1] == _fresh(tc)
+    assert _entries(cache_home) == known
+
+
 def test_one_subcommand_parser_parses_as_the_full_one():
     argv = ["shift", "--friction", "negative", "--ramp-at", "1.58", "--set", "C1_slope=5e4",
             "--quiet"]

@@ -128,25 +128,30 @@ def _converter_table(tc: StaticTorqueConverter, ws: tuple[float, ...]
     (:func:`_stored_table`); a pure function of frozen, hashable inputs, so a hit equals a fresh
     solve."""
     key = _table_key(tc, ws)
-    stored = _stored_table(key, len(ws))
+    stored = None if key is None else _stored_table(key, len(ws))
     if stored is not None:
         return ws, stored
     torques = tuple(tc.turbine_torque(w) for w in ws)
-    _store_table(key, torques)
+    if key is not None:
+        _store_table(key, torques)
     return ws, torques
 
 
 _TABLE_FORMAT = 1   # the stored table's layout; a new layout is a new key
 
 
-def _table_key(tc: StaticTorqueConverter, ws: tuple[float, ...]) -> str:
+def _table_key(tc: StaticTorqueConverter, ws: tuple[float, ...]) -> str | None:
     """Digest of what a table depends on: the converter's fields and the speeds (exact, as hex
     floats), the solver and balance (this module's source) and numpy's interpolation and
-    scipy's root finder (their versions)."""
+    scipy's root finder (their versions); None when the source cannot be read (no store)."""
     import scipy  # its version only (the package itself imports nothing heavy)
 
+    try:
+        source = Path(__file__).read_bytes()
+    except OSError:
+        return None
     parts = {"format": _TABLE_FORMAT, "numpy": np.__version__, "scipy": scipy.__version__,
-             "source": hashlib.sha256(Path(__file__).read_bytes()).hexdigest(),
+             "source": hashlib.sha256(source).hexdigest(),
              "converter": {f.name: _hex(getattr(tc, f.name)) for f in dataclasses.fields(tc)},
              "speeds": _hex(ws)}
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
