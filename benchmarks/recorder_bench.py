@@ -1,19 +1,33 @@
-"""Recorder benchmark (issue 6): throughput and CPU share of the installed ``record`` executable
-on loopback at the rig's rates.
+"""Recorder benchmark (issues 6 and 11): the CPU the ``record`` executable costs at the rig's rates.
 
-A synthetic rig process (tests/ros/peers/rig_publisher.py) publishes, like the sim node, at
-1 kHz PowertrainState + 1 kHz FrictionElementStates + 1 kHz /clock (sensor-data / default QoS),
-10 Hz RigDiagnostics and the StickSlipEvents (reliable), on an isolated localhost-only domain;
-the recorder records all rig topics.  Printed: messages/s and MB/s recorded (payload and file),
-the share of published messages recorded, and the recorder's CPU share (user + system time over
-the publishing window, as a fraction of one core).
+The recorder records all rig topics on an isolated localhost-only domain while separate publisher
+processes (tests/ros/peers/rec_rig_mix.py) send it the demo rig's message mix, with the rig's QoS
+and transport: a *sim* process with ``/clock`` (reliable), ``state``, ``joint_states`` and
+``friction`` (sensor data) at 1 kHz each, ``diagnostics`` at 10 Hz, events and ``/diagnostics``;
+a *controller* process with the two apply-pressure commands per 1 ms period (reliable) and
+``/diagnostics`` -- ~6 000 messages/s (``--joint-rate 100``: joint states at 100 Hz, ~5 100/s).
 
-    python benchmarks/recorder_bench.py [--duration 20] [--rate 1000] [--source synthetic|sim]
+Printed per run: messages recorded of those published (per topic when any is missing); the
+recorder's CPU (user + system from /proc over the publishing window) as a share of one core, per
+thread (its Python main thread, Fast DDS's shared-memory receive thread, ...) and in microseconds
+per recorded message; beside it the CPU share of a null 1 kHz loop on each CPU
+(:mod:`clutch_rig.bench.peer`: what merely waking up every millisecond costs on this machine now)
+and of the publishers; the bag's size and zstd ratio.
 
-``--source sim`` records the real sim node (installed ``lib/clutch_rig/sim``, 13-DOF model, its
-own rates) instead; the published count is then not known, the rest is measured the same way.
+The machine is shared and noisy: compare recorders by ``--compare``, which runs them alternately
+(``--repeat`` rounds) under the same load, and read the ranges.  A recorder is ``installed``
+(the built ``lib/clutch_rig/record``), ``src`` (this checkout's source tree, no rebuild) or
+``git:REV`` (the package as committed at REV, e.g. ``git:HEAD~3``), optionally followed by
+recorder options (``--compare "src,src --take rclpy"``).
 
-Run in the built ROS environment (``source scripts/lib/env.sh && ros_env``).
+    python benchmarks/recorder_bench.py [--duration 20] [--joint-rate 1000] [--repeat 1]
+        [--recorder installed|src|git:REV] [--compare A,B] [--source mix|sim] [--json]
+
+``--source sim`` records the real sim node alone (installed ``lib/clutch_rig/sim``, its own
+rates, no controller) instead of the mix.
+
+Run in the built ROS environment (``scripts/bench recorder``).  Not a test: nothing is asserted
+but that the recorder loses nothing (exit 1 if a published message is missing).
 """
 
 from __future__ import annotations
@@ -21,27 +35,54 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
+import re
 import select
 import signal
 import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
-RECORD = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig" / "record"
-PUBLISHER = REPO / "tests" / "ros" / "peers" / "rig_publisher.py"
-SIM = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig" / "sim"
+SRC = REPO / "ros2_ws" / "src" / "clutch_rig"
+sys.path.insert(0, str(SRC))  # this checkout's helpers
+
+from clutch_rig.bench.domain import free_domain_id  # noqa: E402
+from clutch_rig.bench.peer import start_peers, stop_peers  # noqa: E402
+from clutch_rig.bench.procstat import CpuSample, sample, shares  # noqa: E402
+
+LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
+MIX = REPO / "tests" / "ros" / "peers" / "rec_rig_mix.py"
+RUN_FROM = ("import sys; sys.path.insert(0, sys.argv.pop(1)); "
+            "from clutch_rig.nodes.record import main; sys.exit(main())")
 
 
-def _cpu_seconds(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    ticks = int(fields[11]) + int(fields[12])  # utime + stime
-    return ticks / os.sysconf("SC_CLK_TCK")
+def recorder_command(spec: str, tmp: Path) -> list[str]:
+    """The command line that starts recorder ``spec`` (see the module docstring): its first
+    word names the recorder, the others are passed to it (``"src --take rclpy"``)."""
+    name, *extra = spec.split()
+    return [*_recorder(name, tmp), *extra]
+
+
+def _recorder(spec: str, tmp: Path) -> list[str]:
+    if spec == "installed":
+        return [str(LIB / "record")]
+    if spec == "src":
+        return [sys.executable, "-c", RUN_FROM, str(SRC)]
+    if spec.startswith("git:"):
+        rev = spec[4:]
+        dest = tmp / f"git_{abs(hash(rev))}"
+        if not dest.exists():
+            dest.mkdir()
+            archive = subprocess.run(
+                ["git", "-C", str(REPO), "archive", rev, "ros2_ws/src/clutch_rig/clutch_rig"],
+                check=True, capture_output=True).stdout
+            subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+        return [sys.executable, "-c", RUN_FROM, str(dest / "ros2_ws" / "src" / "clutch_rig")]
+    raise SystemExit(f"unknown recorder {spec!r} (installed | src | git:REV)")
 
 
 def _wait_line(proc: subprocess.Popen[str], needle: str, timeout: float) -> None:
@@ -57,145 +98,215 @@ def _wait_line(proc: subprocess.Popen[str], needle: str, timeout: float) -> None
                 break
         elif proc.poll() is not None:
             break
-    raise RuntimeError(f"publisher did not start ({needle!r} not seen)")
+    raise RuntimeError(f"{proc.args!r}: {needle!r} not printed within {timeout:g} s")
 
 
-def run(duration: float = 20.0, rate: float = 1000.0) -> dict[str, Any]:
-    sys.path.insert(0, str(REPO / "ros2_ws" / "src" / "clutch_rig"))
-    from clutch_rig.bag.reader import BagReadResult, iter_raw, read_summary
-
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(random.randint(101, 200))
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    env["PYTHONUNBUFFERED"] = "1"
-    with tempfile.TemporaryDirectory(prefix="recorder_bench_") as tmp:
-        bag = Path(tmp) / "bench.mcap"
-        rec = subprocess.Popen([str(RECORD), "-o", str(bag), "--quiet"], env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        pub = subprocess.Popen(
-            [sys.executable, str(PUBLISHER), "--duration", str(duration), "--rate", str(rate),
-             "--wait-subs", "1", "--clock", "--wait-on", "state,friction,events,clock"],
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )
-        try:
-            _wait_line(pub, "PUBLISHING", 60.0)
-            cpu0, t0 = _cpu_seconds(rec.pid), time.monotonic()
-            out, err = pub.communicate(timeout=duration + 60)
-            cpu1, t1 = _cpu_seconds(rec.pid), time.monotonic()
-            if pub.returncode != 0:
-                raise RuntimeError(f"publisher failed: {err}")
-            sent = json.loads([ln for ln in out.splitlines() if ln.startswith("{")][-1])
-            rec.send_signal(signal.SIGINT)
-            _o, rec_err = rec.communicate(timeout=60)
-            if rec.returncode != 0:
-                raise RuntimeError(f"recorder failed ({rec.returncode}): {rec_err}")
-        finally:
-            for p in (pub, rec):
-                if p.poll() is None:
-                    p.kill()
-                    p.wait()
-        summary = read_summary(bag)
-        res = BagReadResult()
-        payload = sum(len(m.data) for _s, _c, m in iter_raw(bag, result=res))
-        n_rec = summary.statistics.message_count
-        file_bytes = bag.stat().st_size
-    wall = (sent["end_ns"] - sent["start_ns"]) / 1e9
-    n_sent = sum(sent["counts"].values())
-    return {
-        "duration_s": wall,
-        "published": n_sent,
-        "recorded": n_rec,
-        "recorded_share": n_rec / n_sent if n_sent else 0.0,
-        "per_topic": {"published": sent["counts"], "recorded": dict(res.counts)},
-        "msgs_per_s": n_rec / wall,
-        "payload_mb_per_s": payload / wall / 1e6,
-        "file_mb_per_s": file_bytes / wall / 1e6,
-        "compression_ratio": payload / file_bytes if file_bytes else 0.0,
-        "recorder_cpu_share": (cpu1 - cpu0) / (t1 - t0),
-    }
+def _threads(a: CpuSample, b: CpuSample, wall: float) -> dict[str, float]:
+    """CPU share per thread kind (thread name without its id; threads of one name summed)."""
+    out: Counter[str] = Counter()
+    for name, share in shares(a, b, wall)[1].items():
+        out[re.sub(r"[.\d]+$", "", name.rsplit("/", 1)[0])] += share  # dds.shm.7411 -> dds.shm
+    return dict(out.most_common())
 
 
-def run_sim(duration: float = 20.0) -> dict[str, Any]:
-    """The recorder against the real sim node for ``duration`` simulated (= wall) seconds."""
-    sys.path.insert(0, str(REPO / "ros2_ws" / "src" / "clutch_rig"))
+def _bag_counts(bag: Path) -> tuple[dict[str, int], int]:
     from clutch_rig.bag.reader import BagReadResult, iter_raw
 
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(random.randint(101, 200))
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    res = BagReadResult()
+    payload = sum(len(m.data) for _s, _c, m in iter_raw(bag, result=res))
+    return dict(res.counts), payload
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    with tempfile.TemporaryDirectory(prefix="recorder_bench_") as tmp:
-        bag = Path(tmp) / "bench.mcap"
-        rec = subprocess.Popen([str(RECORD), "-o", str(bag), "--quiet"], env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        sim = subprocess.Popen(
-            [str(SIM), "--ros-args", "-p", f"duration:={duration}", "-p", "exit_on_finish:=true"],
-            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        try:
-            t_end = time.monotonic() + 60
-            while time.monotonic() < t_end and (not bag.exists() or bag.stat().st_size < 4096):
-                time.sleep(0.05)  # the first closed chunk: the recorder is receiving
-            cpu0, t0 = _cpu_seconds(rec.pid), time.monotonic()
-            sim.communicate(timeout=duration + 120)
-            cpu1, t1 = _cpu_seconds(rec.pid), time.monotonic()
-            rec.send_signal(signal.SIGINT)
-            _o, rec_err = rec.communicate(timeout=60)
-            if rec.returncode != 0:
-                raise RuntimeError(f"recorder failed ({rec.returncode}): {rec_err}")
-        finally:
-            for p in (sim, rec):
-                if p.poll() is None:
-                    p.kill()
-                    p.wait()
-        res = BagReadResult()
-        times = []
-        payload = 0
-        for _s, _c, m in iter_raw(bag, result=res):
-            times.append(m.log_time)
-            payload += len(m.data)
-        file_bytes = bag.stat().st_size
-    wall = (max(times) - min(times)) / 1e9 if times else 0.0
+    return env
+
+
+def _stop_recorder(rec: subprocess.Popen[str]) -> None:
+    rec.send_signal(signal.SIGINT)
+    _o, err = rec.communicate(timeout=120)
+    if rec.returncode != 0:
+        raise RuntimeError(f"recorder failed ({rec.returncode}): {err[-2000:]}")
+
+
+def run_mix(recorder: str, tmp: Path, duration: float, joint_rate: float) -> dict[str, Any]:
+    """One run of ``recorder`` against the rig's mix for ``duration`` s."""
+    env = _env()
+    bag = tmp / "bench.mcap"
+    bag.unlink(missing_ok=True)
+    rec = subprocess.Popen([*recorder_command(recorder, tmp), "-o", str(bag), "--quiet"],
+                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                           text=True)
+    common = ["--duration", str(duration), "--wait-subs", "1"]
+    pubs = [subprocess.Popen([sys.executable, str(MIX), "--role", role, *common, *extra],
+                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for role, extra in (("sim", ["--joint-rate", str(joint_rate)]),
+                                ("controller", []))]
+    peers: list[Any] = []
+    try:
+        for p in pubs:
+            try:
+                _wait_line(p, "PUBLISHING", 120.0)
+            except RuntimeError:
+                if rec.poll() is not None:
+                    raise RuntimeError(f"recorder ended ({rec.returncode}): "
+                                       f"{rec.communicate()[1][-2000:]}") from None
+                raise
+        peers = start_peers(tmp, duration)
+        time.sleep(0.5)  # the first messages, the recorder's start-up work done
+        r0 = sample(rec.pid)
+        p0 = [sample(p.pid) for p in pubs]
+        t0 = time.monotonic()
+        window = max(1.0, duration - 1.5)
+        time.sleep(window)
+        wall = time.monotonic() - t0
+        r1 = sample(rec.pid)
+        p1 = [sample(p.pid) for p in pubs]
+        sent: Counter[str] = Counter()
+        for p in pubs:
+            out, err = p.communicate(timeout=duration + 120)
+            if p.returncode != 0:
+                raise RuntimeError(f"publisher failed: {err[-2000:]}")
+            result = json.loads([ln for ln in out.splitlines() if ln.startswith("{")][-1])
+            for topic, k in result["counts"].items():
+                sent[topic if topic.startswith("/") else f"/clutch_rig/{topic}"
+                     if topic != "clock" else "/clock"] += k
+        timelines = stop_peers(peers)
+        peers = []
+        _stop_recorder(rec)
+    finally:
+        for p in [*pubs, rec, *(q for q, _path in peers)]:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    recorded, payload = _bag_counts(bag)
+    cpu = shares(r0, r1, wall)[0]
+    rate = sum(sent.values()) / duration  # messages per second into the recorder
+    missing = {t: k - recorded.get(t, 0) for t, k in sent.items() if recorded.get(t, 0) < k}
     return {
-        "duration_s": wall,
-        "published": None,
-        "recorded": len(times),
-        "recorded_share": None,
-        "per_topic": {"recorded": dict(res.counts)},
-        "msgs_per_s": len(times) / wall if wall else 0.0,
-        "payload_mb_per_s": payload / wall / 1e6 if wall else 0.0,
-        "file_mb_per_s": file_bytes / wall / 1e6 if wall else 0.0,
-        "compression_ratio": payload / file_bytes if file_bytes else 0.0,
-        "recorder_cpu_share": (cpu1 - cpu0) / (t1 - t0),
+        "recorder": recorder,
+        "window_s": wall,
+        "published": sum(sent.values()),
+        "recorded": sum(recorded.get(t, 0) for t in sent),
+        "missing": missing,
+        "msgs_per_s": rate,
+        "recorder_cpu_pct": 100.0 * cpu,
+        "recorder_threads_pct": {k: 100.0 * v for k, v in _threads(r0, r1, wall).items()
+                                 if v >= 0.001},
+        "recorder_us_per_msg": 1e6 * cpu / rate,
+        "publishers_cpu_pct": [100.0 * shares(a, b, wall)[0] for a, b in zip(p0, p1, strict=True)],
+        "null_loop_cpu_pct": [100.0 * t.cpu_share for t in timelines],
+        "file_mb": bag.stat().st_size / 1e6,
+        "compression_ratio": payload / bag.stat().st_size,
     }
+
+
+def run_sim(recorder: str, tmp: Path, duration: float) -> dict[str, Any]:
+    """``recorder`` against the real sim node alone for ``duration`` simulated (= wall) s."""
+    env = _env()
+    bag = tmp / "bench.mcap"
+    bag.unlink(missing_ok=True)
+    rec = subprocess.Popen([*recorder_command(recorder, tmp), "-o", str(bag), "--quiet"],
+                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                           text=True)
+    sim = subprocess.Popen(
+        [str(LIB / "sim"), "--ros-args", "-p", f"duration:={duration}", "-p",
+         "exit_on_finish:=true"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        text=True)
+    try:
+        t_end = time.monotonic() + 120
+        while time.monotonic() < t_end and (not bag.exists() or bag.stat().st_size < 4096):
+            time.sleep(0.05)  # the first closed chunk: the recorder is receiving
+        r0, t0 = sample(rec.pid), time.monotonic()
+        sim.communicate(timeout=duration + 120)
+        r1 = sample(rec.pid)
+        wall = time.monotonic() - t0
+        _stop_recorder(rec)
+    finally:
+        for p in (sim, rec):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    recorded, payload = _bag_counts(bag)
+    cpu = shares(r0, r1, wall)[0]
+    n = sum(recorded.values())
+    return {
+        "recorder": recorder, "window_s": wall, "published": None, "recorded": n,
+        "missing": {}, "msgs_per_s": n / duration,
+        "recorder_cpu_pct": 100.0 * cpu,
+        "recorder_threads_pct": {k: 100.0 * v for k, v in _threads(r0, r1, wall).items()
+                                 if v >= 0.001},
+        "recorder_us_per_msg": 1e6 * cpu * duration / n if n else float("nan"),
+        "publishers_cpu_pct": [], "null_loop_cpu_pct": [],
+        "file_mb": bag.stat().st_size / 1e6, "compression_ratio": payload / bag.stat().st_size,
+    }
+
+
+def _line(r: dict[str, Any]) -> str:
+    threads = ", ".join(f"{k} {v:.1f}" for k, v in list(r["recorder_threads_pct"].items())[:4])
+    pubs = "/".join(f"{v:.0f}" for v in r["publishers_cpu_pct"]) or "-"
+    peers = "/".join(f"{v:.1f}" for v in r["null_loop_cpu_pct"]) or "-"
+    lost = f", MISSING {r['missing']}" if r["missing"] else ""
+    rec = f"{r['recorded']} of {r['published']}" if r["published"] else f"{r['recorded']}"
+    return (f"  {r['recorder']:<14} recorder {r['recorder_cpu_pct']:5.1f} % of a core "
+            f"({r['recorder_us_per_msg']:.1f} us/msg at {r['msgs_per_s']:.0f} msgs/s; "
+            f"{threads}) | null loop {peers} % | publishers {pubs} % | {rec} recorded{lost}, "
+            f"{r['file_mb']:.1f} MB, zstd {r['compression_ratio']:.2f}")
+
+
+def _ranges(results: list[dict[str, Any]]) -> None:
+    by: dict[str, list[dict[str, Any]]] = {}
+    for r in results:
+        by.setdefault(r["recorder"], []).append(r)
+    for name, rs in by.items():
+        cpu = [r["recorder_cpu_pct"] for r in rs]
+        us = [r["recorder_us_per_msg"] for r in rs]
+        kinds = sorted({k for r in rs for k in r["recorder_threads_pct"]},
+                       key=lambda k: -max(r["recorder_threads_pct"].get(k, 0) for r in rs))[:3]
+        per = "; ".join(
+            f"{k} {min(r['recorder_threads_pct'].get(k, 0) for r in rs):.1f}-"
+            f"{max(r['recorder_threads_pct'].get(k, 0) for r in rs):.1f} %" for k in kinds)
+        print(f"  {name:<14} {len(rs)} runs: recorder {min(cpu):.1f}-{max(cpu):.1f} % of a core, "
+              f"{min(us):.1f}-{max(us):.1f} us CPU per message ({per})")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=20.0)
-    ap.add_argument("--rate", type=float, default=1000.0)
-    ap.add_argument("--source", choices=("synthetic", "sim"), default="synthetic",
-                    help="what publishes: the synthetic rig at --rate (default) or the sim node")
-    ap.add_argument("--json", action="store_true", help="print the result as JSON only")
+    ap.add_argument("--duration", type=float, default=20.0, help="publishing time per run [s]")
+    ap.add_argument("--joint-rate", type=float, default=1000.0,
+                    help="joint_states rate of the mix [Hz] (the sim's today: 1000)")
+    ap.add_argument("--source", choices=("mix", "sim"), default="mix",
+                    help="what publishes: the rig's mix (default) or the sim node alone")
+    ap.add_argument("--recorder", default="installed", help="installed | src | git:REV")
+    ap.add_argument("--compare", default="", help="comma list of recorders run alternately")
+    ap.add_argument("--repeat", type=int, default=1, help="rounds (each recorder once a round)")
+    ap.add_argument("--json", action="store_true", help="print the results as JSON only")
     args = ap.parse_args(argv)
-    r = run(args.duration, args.rate) if args.source == "synthetic" else run_sim(args.duration)
+    recorders = [s for s in args.compare.split(",") if s] or [args.recorder]
+    results = []
+    with tempfile.TemporaryDirectory(prefix="recorder_bench_") as tmp_name:
+        tmp = Path(tmp_name)
+        if not args.json:
+            what = (f"the rig's mix, joint_states at {args.joint_rate:g} Hz"
+                    if args.source == "mix" else "the sim node alone")
+            print(f"recorder benchmark: {args.duration:g} s of {what}, "
+                  f"{args.repeat} round(s) of {', '.join(recorders)}; load "
+                  f"{os.getloadavg()[0]:.2f}", flush=True)
+        for _ in range(args.repeat):
+            for spec in recorders:
+                r = (run_mix(spec, tmp, args.duration, args.joint_rate) if args.source == "mix"
+                     else run_sim(spec, tmp, args.duration))
+                results.append(r)
+                if not args.json:
+                    print(_line(r), flush=True)
     if args.json:
-        print(json.dumps(r, indent=2))
-        return 0
-    if args.source == "sim":
-        print(f"recorder benchmark: {r['duration_s']:.1f} s of the sim node "
-              f"({r['per_topic']['recorded']})")
-        print(f"  recorded        {r['recorded']} messages")
-    else:
-        print(f"recorder benchmark: {r['duration_s']:.1f} s at {args.rate:g} Hz "
-              "(state + friction + /clock, 10 Hz diagnostics, events)")
-        print(f"  recorded        {r['recorded']} of {r['published']} published messages "
-              f"({100 * r['recorded_share']:.2f} %)")
-    print(f"  throughput      {r['msgs_per_s']:.0f} msgs/s, {r['payload_mb_per_s']:.2f} MB/s "
-          f"payload, {r['file_mb_per_s']:.2f} MB/s to disk "
-          f"(zstd ratio {r['compression_ratio']:.1f})")
-    print(f"  recorder CPU    {100 * r['recorder_cpu_share']:.1f} % of one core")
-    return 0 if r["recorded_share"] is None or r["recorded_share"] >= 0.995 else 1
+        print(json.dumps(results, indent=2))
+    elif len(results) > 1:
+        print("ranges:")
+        _ranges(results)
+    return 1 if any(r["missing"] for r in results) else 0
 
 
 if __name__ == "__main__":

@@ -10,18 +10,23 @@ What the file holds (the ``ros2`` profile as rosbag2's MCAP storage plugin write
   within a chunk in non-decreasing ``log_time`` (a message older than the newest one in the open
   chunk closes that chunk first, so no chunk ever holds an inversion; the recorder merges its
   subscriptions through :class:`LogTimeOrder` so that this is rare);
-* zstd chunks with message indexes, statistics and summary, plus a ``rosbag2`` metadata record
-  whose ``serialized_metadata`` is the rosbag2 ``metadata.yaml`` document.
+* zstd chunks (level 1; ``compression`` ``lz4`` or ``none`` on request) with message indexes,
+  statistics and summary, plus a ``rosbag2`` metadata record whose ``serialized_metadata`` is the
+  rosbag2 ``metadata.yaml`` document; the records themselves are laid out by
+  :class:`.mcap_file.McapFile`.
 
 Chunks are closed by size (``chunk_size``) and by time (``chunk_interval``, checked on every write
-and by :meth:`BagWriter.flush_if_due`, which the recorder also calls from a timer), and each closed
-chunk is handed to the kernel at once, so a killed recorder loses at most the open chunk.
+and by :meth:`BagWriter.flush_if_due`, which the recorder also calls between its passes), and each
+closed chunk is handed to the kernel at once, so a killed recorder loses at most the open chunk.
+:meth:`BagWriter.write_batch` takes a pass's messages at once (the recorder's path);
+:meth:`BagWriter.write` one.
 """
 
 from __future__ import annotations
 
+import bisect
 import contextlib
-import heapq
+import operator
 import os
 import stat
 import time
@@ -29,14 +34,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from mcap.writer import CompressionType, Writer
-
 from ..errors import RecorderStartError, RecorderWriteError
 from . import qos as qos_yaml
 from . import rosbag2_metadata
+from .mcap_file import COMPRESSIONS, McapFile
 from .schema import message_definition, schema_name
 
-LIBRARY = "clutch_rig recorder (python mcap)"
+LIBRARY = "clutch_rig recorder"
 DEFAULT_MIN_FREE_BYTES = 64 * 1024 * 1024
 
 
@@ -78,6 +82,10 @@ def _open_checked(path: Path, overwrite: bool, min_free_bytes: int) -> BinaryIO:
         raise RecorderStartError(f"cannot record to {path}: {exc.strerror or exc}") from exc
 
 
+#: the log time of a held ``(channel_id, log_time, publish_time, data)``
+_log_time = operator.itemgetter(1)
+
+
 class LogTimeOrder:
     """Merges messages taken from several subscriptions into log-time order.
 
@@ -87,35 +95,42 @@ class LogTimeOrder:
     received at least ``holdback_ns`` before the start of the current pass (every message the
     middleware had received by then is taken during that pass).  Released messages come out in
     ``(log_time, push order)`` order.
+
+    Held messages are one list of ``(channel_id, log_time, publish_time, data)`` in push order;
+    a release sorts it by log time (a stable sort: equal log times keep their push order; what a
+    pass adds is one ascending run per subscription after the sorted rest, which the sort merges
+    in linear time) and cuts it where the log times pass the limit.
     """
 
     def __init__(self, holdback_ns: int) -> None:
         if holdback_ns < 0:
             raise ValueError(f"holdback_ns must be >= 0, got {holdback_ns}")
         self.holdback_ns = int(holdback_ns)
-        self._heap: list[tuple[int, int, int, int, bytes]] = []
-        self._n = 0
+        self._held: list[tuple[int, int, int, bytes]] = []
 
     def __len__(self) -> int:
-        return len(self._heap)
+        return len(self._held)
 
     def push(self, log_time: int, channel_id: int, publish_time: int, data: bytes) -> None:
-        self._n += 1
-        heapq.heappush(self._heap, (log_time, self._n, channel_id, publish_time, data))
+        self._held.append((channel_id, log_time, publish_time, data))
+
+    def extend(self, messages: list[tuple[int, int, int, bytes]]) -> None:
+        """Push ``(channel_id, log_time, publish_time, data)`` messages, in the order taken."""
+        self._held.extend(messages)
 
     def release(self, pass_start_ns: int | None) -> list[tuple[int, int, int, bytes]]:
         """``(channel_id, log_time, publish_time, data)`` of every message received at or before
         ``pass_start_ns - holdback_ns``, oldest first (``None``: everything held)."""
-        heap = self._heap
-        out: list[tuple[int, int, int, bytes]] = []
+        held = self._held
+        if not held:
+            return []
+        held.sort(key=_log_time)
         if pass_start_ns is None:
-            limit = None
-        else:
-            limit = pass_start_ns - self.holdback_ns
-        pop = heapq.heappop
-        while heap and (limit is None or heap[0][0] <= limit):
-            log_time, _n, cid, pub, data = pop(heap)
-            out.append((cid, log_time, pub, data))
+            self._held = []
+            return held
+        k = bisect.bisect_right(held, pass_start_ns - self.holdback_ns, key=_log_time)
+        out = held[:k]
+        del held[:k]
         return out
 
 
@@ -130,19 +145,23 @@ class BagWriter:
         min_free_bytes: int = DEFAULT_MIN_FREE_BYTES,
         chunk_interval: float = 0.5,
         chunk_size: int = 1024 * 1024,
+        compression: str = "zstd",
+        compression_level: int | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
+        if compression not in COMPRESSIONS:
+            raise RecorderStartError(
+                f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}")
         self.path = Path(path).absolute()
         self.min_free_bytes = int(min_free_bytes)
         self.chunk_interval = float(chunk_interval)
+        self.chunk_size = int(chunk_size)
         self._clock = clock
         self._file = _open_checked(self.path, overwrite, self.min_free_bytes)
-        self._writer = Writer(
-            self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD
-        )
+        self._mcap = McapFile(self._file, compression, compression_level)
         try:
-            self._writer.start(profile="ros2", library=LIBRARY)
-            self._writer.flush()
+            self._mcap.start(profile="ros2", library=LIBRARY)
+            self._mcap.flush()
             os.fsync(self._file.fileno())
         except OSError as exc:
             with contextlib.suppress(OSError):
@@ -154,13 +173,8 @@ class BagWriter:
         self._schemas: dict[str, int] = {}
         self._topics: dict[int, rosbag2_metadata.TopicInfo] = {}
         self._by_topic: dict[str, int] = {}
-        self._seq: dict[int, int] = {}
-        self._start_ns: int | None = None
-        self._end_ns = 0
         self._last_flush = self._clock()
         self._last_space_check = self._last_flush
-        self._unflushed = 0
-        self._chunk_max_log = -1  # newest log_time in the open chunk (an upper bound)
         self.order_breaks = 0  # chunks closed early so that a late message starts a new one
         self.closed = False
 
@@ -179,64 +193,54 @@ class BagWriter:
         if topic in self._by_topic:
             return self._by_topic[topic]
         sname = schema_name(type_name)
-        if sname not in self._schemas:
-            text = message_definition(sname)
-            self._schemas[sname] = self._writer.register_schema(
-                name=sname, encoding="ros2msg", data=text.encode("utf-8")
-            )
         profiles = list(offered_qos_profiles or [])
-        cid = self._writer.register_channel(
-            topic=topic,
-            message_encoding="cdr",
-            schema_id=self._schemas[sname],
-            metadata={
+        try:
+            if sname not in self._schemas:
+                text = message_definition(sname)
+                self._schemas[sname] = self._mcap.add_schema(sname, "ros2msg",
+                                                             text.encode("utf-8"))
+            cid = self._mcap.add_channel(topic, "cdr", self._schemas[sname], {
                 "offered_qos_profiles": qos_yaml.profiles_to_yaml(profiles),
                 "topic_type_hash": type_hash,
-            },
-        )
+            })
+        except OSError as exc:
+            raise RecorderWriteError(f"writing {self.path} failed: {exc.strerror or exc}") from exc
         self._topics[cid] = rosbag2_metadata.TopicInfo(
             name=topic, type=sname, offered_qos_profiles=profiles, type_description_hash=type_hash
         )
         self._by_topic[topic] = cid
-        self._seq[cid] = 0
         return cid
 
     # -- messages --------------------------------------------------------------------------
     def write(self, channel_id: int, log_time: int, publish_time: int, data: bytes) -> None:
         """Append one message; one older than the open chunk's newest closes that chunk first."""
-        if log_time < self._chunk_max_log:
-            self.order_breaks += 1
-            self.flush()
-        if log_time > self._chunk_max_log:
-            self._chunk_max_log = log_time
-        seq = self._seq[channel_id] + 1
-        self._seq[channel_id] = seq
+        self.write_batch([(channel_id, int(log_time), int(publish_time), data)])
+
+    def write_batch(self, batch: list[tuple[int, int, int, bytes]]) -> None:
+        """Append ``(channel_id, log_time, publish_time, data)`` messages in the order given
+        (in log-time order, as :meth:`LogTimeOrder.release` gives them); wherever a log time goes
+        back, the open chunk is closed first, so that no chunk ever holds an inversion."""
+        mcap = self._mcap
         try:
-            self._writer.add_message(
-                channel_id=channel_id,
-                log_time=int(log_time),
-                data=data,
-                publish_time=int(publish_time),
-                sequence=seq & 0xFFFFFFFF,
-            )
+            done = mcap.add_messages(batch)
+            while done < len(batch):  # a message older than the open chunk's newest
+                self.order_breaks += 1
+                self.flush()
+                done += mcap.add_messages(batch[done:])
+            if mcap.chunk_bytes >= self.chunk_size:
+                self._close_chunk()
         except OSError as exc:
             raise RecorderWriteError(f"writing {self.path} failed: {exc.strerror or exc}") from exc
-        self._topics[channel_id].message_count += 1
-        if self._start_ns is None or log_time < self._start_ns:
-            self._start_ns = int(log_time)
-        if log_time > self._end_ns:
-            self._end_ns = int(log_time)
-        self._unflushed += 1
         self.flush_if_due()
 
     def flush_if_due(self, now: float | None = None) -> bool:
         """Close the open chunk if it is older than ``chunk_interval``; check free space."""
         now = self._clock() if now is None else now
         flushed = False
-        if self._unflushed and now - self._last_flush >= self.chunk_interval:
+        if self._mcap.chunk_messages and now - self._last_flush >= self.chunk_interval:
             self.flush()
             flushed = True
-        elif not self._unflushed:
+        elif not self._mcap.chunk_messages:
             self._last_flush = now
         if self._is_regular and now - self._last_space_check >= 1.0:
             self._last_space_check = now
@@ -248,42 +252,49 @@ class BagWriter:
                 )
         return flushed
 
+    def _close_chunk(self) -> None:
+        self._mcap.close_chunk()
+        self._mcap.flush()
+
     def flush(self) -> None:
         """Close the open chunk and hand everything written so far to the kernel."""
         try:
-            self._writer.flush()
+            self._close_chunk()
         except OSError as exc:
             raise RecorderWriteError(f"writing {self.path} failed: {exc.strerror or exc}") from exc
-        self._unflushed = 0
-        self._chunk_max_log = -1
         self._last_flush = self._clock()
 
     @property
     def message_counts(self) -> dict[str, int]:
-        return {t.name: t.message_count for t in self._topics.values()}
+        counts = self._mcap.counts
+        return {t.name: counts[cid] for cid, t in self._topics.items()}
 
     def close(self, custom_data: dict[str, str] | None = None) -> dict[str, int]:
         """Finalize: last chunk, ``rosbag2`` metadata record, summary, statistics; fsync."""
         if self.closed:
             return self.message_counts
         self.closed = True
-        start = self._start_ns or 0
+        mcap = self._mcap
+        for cid, topic in self._topics.items():
+            topic.message_count = mcap.counts[cid]
+        start = max(mcap.message_start, 0)
         meta = rosbag2_metadata.bag_metadata(
             relative_path=self.path.name,
             topics=list(self._topics.values()),
             start_ns=start,
-            end_ns=self._end_ns or start,
+            end_ns=max(mcap.message_end, start),
             custom_data=custom_data,
         )
         try:
-            self._writer.add_metadata(
+            mcap.close_chunk()
+            mcap.add_metadata(
                 "rosbag2",
                 {
                     "serialized_metadata": rosbag2_metadata.serialize(meta),
                     "ros_distro": rosbag2_metadata.ROS_DISTRO,
                 },
             )
-            self._writer.finish()
+            mcap.finish()
             self._file.flush()
             if self._is_regular:
                 os.fsync(self._file.fileno())

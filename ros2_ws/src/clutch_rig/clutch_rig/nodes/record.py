@@ -193,8 +193,11 @@ def requested_profile(kind: str, depth: int) -> Any:
     )
 
 
-#: sleep between two passes over the subscriptions [s]: a batch of ~20 messages per 1 kHz topic
-POLL_PERIOD = 0.02
+#: sleep between two passes over the subscriptions [s]: a batch of ~50 messages per 1 kHz topic.
+#: A pass costs ~0.2 ms of CPU even when nothing is waiting (ten takes after a sleep, with cold
+#: caches): 1 % of a core at 20 ms, 0.4 % at 50 ms (benchmarks/recorder_bench.py); the readers'
+#: --depth of 1000 holds 1 s of a 1 kHz topic, so the period costs 5 % of the stall margin.
+POLL_PERIOD = 0.05
 #: the recorder participant's lease [s]: how long the rig's writers go on serving a recorder that
 #: died without saying goodbye (SIGKILL, a crash) before they drop it (Fast DDS default 20 s)
 LEASE_S = 3.0
@@ -284,6 +287,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--chunk-size", type=positive_int, default=1024 * 1024,
                    help="chunk size limit [bytes]")
+    p.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
+                   help="chunk compression (default zstd, level 1)")
+    p.add_argument("--take", choices=("direct", "rclpy"), default="direct",
+                   help="how messages are taken: rcl's serialized take through ctypes "
+                        "(default) or rclpy's take_message")
     p.add_argument(
         "--min-free-mb", type=nonnegative_float, default=64.0,
         help="refuse to start below this much free disk space (default 64 MB)",
@@ -310,6 +318,72 @@ def _wanted(topic: str, explicit: set[str] | None, prefix: str) -> bool:
     if explicit is not None:
         return topic in explicit
     return topic.startswith(prefix) or topic in EXTRA_TOPICS
+
+
+#: rcl's return code when a subscription has nothing to take (rcl/types.h
+#: RCL_RET_SUBSCRIPTION_TAKE_FAILED)
+_TAKE_FAILED = 401
+
+
+def _loaded(name: str) -> str:
+    """The path this process loaded shared library ``name`` from (rclpy has loaded rcl's), or
+    the bare name for the dynamic loader's own search."""
+    try:
+        with open("/proc/self/maps") as maps:
+            for line in maps:
+                path = line.rstrip("\n").rpartition(" ")[2]
+                if path.endswith("/" + name):
+                    return path
+    except OSError:
+        pass
+    return name
+
+
+class DirectTake:
+    """``rcl_take_serialized_message`` called through ctypes: a message's CDR bytes and its two
+    time stamps, without the dict of six entries (publisher GID, sequence numbers, ...) that
+    rclpy's ``take_message`` builds for every message (~1 us of its ~3 us at the rig's rates).
+
+    Only what rcl's ABI has kept since ROS 2 Foxy is relied on: the serialized message is an
+    ``rcutils_uint8_array_t`` {buffer, buffer_length, buffer_capacity, allocator} (rcl grows it
+    as needed with its allocator), and ``rmw_message_info_t`` begins with ``source_timestamp``
+    and ``received_timestamp`` (int64 ns); the info is given 256 bytes, more than the whole
+    struct. ``record --take rclpy`` uses rclpy's own take instead."""
+
+    def __init__(self) -> None:
+        import ctypes
+
+        c_void_p, c_size_t, c_int = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int
+
+        class _Allocator(ctypes.Structure):
+            _fields_ = [(n, c_void_p) for n in
+                        ("allocate", "deallocate", "reallocate", "zero_allocate", "state")]
+
+        class _Array(ctypes.Structure):
+            _fields_ = [("buffer", c_void_p), ("buffer_length", c_size_t),
+                        ("buffer_capacity", c_size_t), ("allocator", _Allocator)]
+
+        rcl = ctypes.CDLL(_loaded("librcl.so"))
+        rcutils = ctypes.CDLL(_loaded("librcutils.so"))
+        get_allocator = rcutils.rcutils_get_default_allocator
+        get_allocator.argtypes, get_allocator.restype = [], _Allocator
+        init = rcutils.rcutils_uint8_array_init
+        init.argtypes, init.restype = [c_void_p, c_size_t, c_void_p], c_int
+        self._fini = rcutils.rcutils_uint8_array_fini
+        self._fini.argtypes, self._fini.restype = [c_void_p], c_int
+        self.take = rcl.rcl_take_serialized_message
+        self.take.argtypes, self.take.restype = [c_void_p, c_void_p, c_void_p, c_void_p], c_int
+        self._allocator = get_allocator()
+        self.message = _Array()
+        if init(ctypes.byref(self.message), 4096, ctypes.byref(self._allocator)) != 0:
+            raise OSError("rcutils_uint8_array_init failed")
+        self.message_ref = ctypes.byref(self.message)
+        self.info = (ctypes.c_int64 * 32)()  # [0] source, [1] received timestamp
+        self.info_ref = ctypes.byref(self.info)
+        self.string_at = ctypes.string_at
+
+    def close(self) -> None:
+        self._fini(self.message_ref)
 
 
 class _Stream:
@@ -366,29 +440,25 @@ def main(argv: list[str] | None = None) -> int:
         cleanup_profile()
 
 
+def _error(text: str) -> None:
+    print(f"[record] error: {text}", file=sys.stderr, flush=True)
+
+
 def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
          log: Callable[[str], None], stop: dict[str, Any]) -> int:
+    """Start ROS and the bag (exit 2 if either cannot start), record until ``stop``, finalize."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from clutch_rig.bag.schema import installed_type_hash
-    from clutch_rig.bag.writer import (
-        BagWriter,
-        LogTimeOrder,
-        RecorderStartError,
-        RecorderWriteError,
-    )
-    from clutch_rig.rig.health import RecorderSample, recorder_health
+    from clutch_rig.bag.writer import BagWriter, RecorderStartError, RecorderWriteError
 
-    from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
-    from .endpoint_events import NO_DEFAULT_SUBSCRIPTION_EVENTS, EndpointEvents
     from .params import DEFAULT_NAMESPACE
 
     try:
         rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # malformed --ros-args
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"[record] error: cannot start ROS: {reason}", file=sys.stderr, flush=True)
+        _error(f"cannot start ROS: {reason}")
         return 2
     try:
         writer = BagWriter(
@@ -397,49 +467,99 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
             min_free_bytes=int(args.min_free_mb * 1e6),
             chunk_interval=args.chunk_interval,
             chunk_size=args.chunk_size,
+            compression=args.compression,
         )
     except RecorderStartError as exc:
-        print(f"[record] error: {exc}", file=sys.stderr, flush=True)
+        _error(str(exc))
         rclpy.try_shutdown()
         return 2
+    rec = Recorder(args, explicit, log, rclpy.create_node(NODE, namespace=DEFAULT_NAMESPACE),
+                   writer)
+    log(f"writing {writer.path}" + (f" (topics {sorted(explicit)})" if explicit else ""))
+    try:
+        rec.subscribe_known()
+    except Exception as exc:
+        _error(f"cannot subscribe to the rig's topics: {exc}")
+        stop["requested"] = True
+        rec.failure = str(exc)
+    try:
+        rec.run(stop)
+    except (RecorderWriteError, RuntimeError) as exc:  # a write or a take failed
+        rec.failure = str(exc)
+    code = rec.finish()
+    rclpy.try_shutdown()
+    return code
 
-    node = rclpy.create_node(NODE, namespace=DEFAULT_NAMESPACE)
-    prefix = node.get_namespace().rstrip("/") + "/"
-    health = Diagnostics(node, "bag")  # /diagnostics at 1 Hz
-    health_state: dict[str, Any] = {"before": None, "next": 0.0, "taken": 0, "matched": False}
 
-    def report_health() -> None:
-        now = RecorderSample(
-            messages=health_state["taken"], topics=len(streams),
-            known_matched=health_state["matched"], write_error=failure["error"] or "",
-            qos_incompatible=sum(events.summary().values()))
-        health.publish(recorder_health(now, health_state["before"]),
-                       node.get_clock().now().to_msg())
-        health_state["before"] = now
-    events = EndpointEvents(log)
-    failure: dict[str, str | None] = {"error": None}
-    streams: list[_Stream] = []
-    by_topic: dict[str, _Stream | None] = {}
-    order = LogTimeOrder(HOLDBACK_NS)
-    matched_at: dict[str, int | None] = {"ns": None}
+class Recorder:
+    """One recording: the node's subscriptions (polled, never run by an executor), their
+    messages merged into log-time order and written to the bag in batches, discovery of further
+    topics, the matched-topics report, /diagnostics.
 
-    def ignore(_msg: Any, _info: Any) -> None:  # never called: subscriptions are polled
-        return None
+    Per pass (every ``--poll-period`` while idle) :meth:`drain` takes everything each
+    subscription holds -- one ``take`` per message, the tuple the bag needs built right there --
+    and hands the pass to :class:`~clutch_rig.bag.writer.LogTimeOrder` and
+    :meth:`~clutch_rig.bag.writer.BagWriter.write_batch` as one list: no per-message method
+    calls beyond the take and the bag's one ``struct`` pack."""
 
-    def subscribe(topic: str, type_name: str, qos: Any, kind: str | None) -> None:
+    def __init__(self, args: Any, explicit: set[str] | None, log: Callable[[str], None],
+                 node: Any, writer: Any) -> None:
+        from clutch_rig.bag.writer import LogTimeOrder
+
+        from .diagnostics import Diagnostics
+        from .endpoint_events import EndpointEvents
+
+        self.args = args
+        self.explicit = explicit
+        self.log = log
+        self.node = node
+        self.writer = writer
+        self.prefix = node.get_namespace().rstrip("/") + "/"
+        self.health = Diagnostics(node, "bag")  # /diagnostics at 1 Hz
+        self.health_before: Any = None
+        self.health_next = 0.0
+        self.taken = 0
+        self.all_matched = False
+        self.matched_ns: int | None = None
+        self.events = EndpointEvents(log)
+        self.failure: str | None = None
+        self.streams: list[_Stream] = []
+        self.by_topic: dict[str, _Stream | None] = {}
+        self.order = LogTimeOrder(HOLDBACK_NS)
+        self.known = [k for k in (t.resolved(node.get_namespace()) for t in KNOWN_TOPICS)
+                      if _wanted(k.name, explicit, self.prefix)]
+        self.direct: DirectTake | None = None
+        self._take = self._take_rclpy
+        if args.take == "direct":
+            try:
+                self.direct = DirectTake()
+                self._take = self._take_direct
+            except (OSError, AttributeError) as exc:  # no rcl library / symbol found
+                log(f"warning: taking messages through rclpy ({exc})")
+
+    # -- subscriptions ----------------------------------------------------------------------
+    def subscribe(self, topic: str, type_name: str, qos: Any, kind: str | None) -> None:
+        from .endpoint_events import NO_DEFAULT_SUBSCRIPTION_EVENTS
+
         msg_type = import_message_type(type_name)
-        sub = node.create_subscription(msg_type, topic, ignore, qos, raw=True,
-                                       event_callbacks=NO_DEFAULT_SUBSCRIPTION_EVENTS)
-        events.watch_subscription(sub, topic)
+        sub = self.node.create_subscription(msg_type, topic, _never_called, qos, raw=True,
+                                            event_callbacks=NO_DEFAULT_SUBSCRIPTION_EVENTS)
+        self.events.watch_subscription(sub, topic)
         st = _Stream(topic, type_name, sub, kind)
-        streams.append(st)
-        by_topic[topic] = st
-        log(f"recording {topic} [{type_name}] ({qos.reliability.name.lower()}"
-            f"{', transient local' if qos.durability.name == 'TRANSIENT_LOCAL' else ''})")
+        self.streams.append(st)
+        self.by_topic[topic] = st
+        self.log(f"recording {topic} [{type_name}] ({qos.reliability.name.lower()}"
+                 f"{', transient local' if qos.durability.name == 'TRANSIENT_LOCAL' else ''})")
 
-    def register(st: _Stream) -> int:
+    def subscribe_known(self) -> None:
+        for k in self.known:
+            self.subscribe(k.name, k.type_name, requested_profile(k.qos, self.args.depth), k.qos)
+
+    def register(self, st: _Stream) -> int:
         """The topic's channel, at its first message: the offered QoS as the graph shows it."""
-        infos = [i for i in node.get_publishers_info_by_topic(st.topic)
+        from clutch_rig.bag.schema import installed_type_hash
+
+        infos = [i for i in self.node.get_publishers_info_by_topic(st.topic)
                  if i.topic_type == st.type_name]
         if infos:
             offers = [qos_to_dict(i.qos_profile) for i in infos]
@@ -448,144 +568,197 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
         else:  # the graph has not caught up: what the rig's publisher of this topic offers
             offers = [qos_to_dict(offered_profile(st.qos_kind))] if st.qos_kind else []
             type_hash = ""
-        st.cid = writer.add_channel(st.topic, st.type_name, offers,
-                                    type_hash or installed_type_hash(st.type_name))
-        log(f"first message on {st.topic}")
+        st.cid = self.writer.add_channel(st.topic, st.type_name, offers,
+                                         type_hash or installed_type_hash(st.type_name))
+        self.log(f"first message on {st.topic}")
         return st.cid
 
-    def discover() -> None:
+    def discover(self) -> None:
+        """Subscribe to every wanted topic the graph shows with a publisher (its QoS known)."""
+        node = self.node
         for topic, types in node.get_topic_names_and_types():
-            if topic in by_topic or not _wanted(topic, explicit, prefix):
+            if topic in self.by_topic or not _wanted(topic, self.explicit, self.prefix):
                 continue
             infos = node.get_publishers_info_by_topic(topic)
             if not infos:
                 continue  # no publisher yet: its QoS is not known
             type_name = types[0]
             if len(types) > 1:
-                log(f"warning: {topic} has several types {types}; recording {type_name}")
+                self.log(f"warning: {topic} has several types {types}; recording {type_name}")
             infos = [i for i in infos if i.topic_type == type_name] or infos
             try:
-                qos = request_qos_for_offers([i.qos_profile for i in infos], depth=args.depth)
-                subscribe(topic, type_name, qos, None)
+                qos = request_qos_for_offers([i.qos_profile for i in infos],
+                                             depth=self.args.depth)
+                self.subscribe(topic, type_name, qos, None)
             except Exception as exc:
-                log(f"warning: cannot record {topic} ({type_name}): {exc}")
-                by_topic[topic] = None
+                self.log(f"warning: cannot record {topic} ({type_name}): {exc}")
+                self.by_topic[topic] = None
 
-    known = [k for k in (t.resolved(node.get_namespace()) for t in KNOWN_TOPICS)
-             if _wanted(k.name, explicit, prefix)]
-
-    def check_matched() -> bool:
+    def check_matched(self) -> bool:
         """Log publisher-count changes of the known topics; True once all have one."""
-        for st in streams:
+        for st in self.streams:
             if not st.known:
                 continue
             n = st.sub.get_publisher_count()
             if n != st.publishers:
                 st.publishers = n
-                log(f"matched {st.topic}: {n} publisher(s)")
-        all_matched = all(st.publishers > 0 for st in streams if st.known)
-        health_state["matched"] = all_matched
-        if all_matched and matched_at["ns"] is None:
-            matched_at["ns"] = time.time_ns()
-            log(f"all {len(known)} rig topics matched")
-        return all_matched
+                self.log(f"matched {st.topic}: {n} publisher(s)")
+        self.all_matched = all(st.publishers > 0 for st in self.streams if st.known)
+        if self.all_matched and self.matched_ns is None:
+            self.matched_ns = time.time_ns()
+            self.log(f"all {len(self.known)} rig topics matched")
+        return self.all_matched
 
-    def drain(pass_start: int) -> tuple[int, bool]:
+    # -- messages ---------------------------------------------------------------------------
+    def _take_rclpy(self, st: _Stream, out: list[tuple[int, int, int, bytes]]) -> int:
+        """Append ``(channel, log_time, publish_time, data)`` of up to ``--depth`` messages of
+        ``st`` to ``out``; returns how many. ``log_time`` is the middleware's reception
+        timestamp, so when the recorder takes a message does not change it."""
+        sub = st.sub
+        msg_type = sub.msg_type
+        depth = self.args.depth
+        append = out.append
+        cid = st.cid
+        k = 0
+        handle = sub.handle
+        with handle:  # the handle stays valid while in use
+            take = handle.take_message
+            while k < depth:
+                taken = take(msg_type, True)
+                if taken is None:
+                    break
+                data, info = taken
+                if cid is None:
+                    cid = self.register(st)
+                append((cid, info["received_timestamp"], info["source_timestamp"], data))
+                k += 1
+        return k
+
+    def _take_direct(self, st: _Stream, out: list[tuple[int, int, int, bytes]]) -> int:
+        """:meth:`_take_rclpy` through :class:`DirectTake`."""
+        direct = self.direct
+        assert direct is not None
+        take, message, info = direct.take, direct.message, direct.info
+        message_ref, info_ref, string_at = direct.message_ref, direct.info_ref, direct.string_at
+        depth = self.args.depth
+        append = out.append
+        cid = st.cid
+        k = 0
+        handle = st.sub.handle
+        with handle:  # the handle stays valid while in use
+            pointer = handle.pointer
+            while k < depth:
+                rc = take(pointer, message_ref, info_ref, None)
+                if rc:
+                    if rc == _TAKE_FAILED:
+                        break
+                    raise RuntimeError(f"taking a message of {st.topic} failed (rcl {rc})")
+                if cid is None:
+                    cid = self.register(st)
+                append((cid, info[1], info[0], string_at(message.buffer, message.buffer_length)))
+                k += 1
+        return k
+
+    def drain(self, pass_start: int) -> tuple[int, bool]:
         """Take every message the middleware holds for each subscription, then write, in log-time
         order, those no other subscription can still precede (:class:`LogTimeOrder`). Returns
         the number taken and whether a subscription had ``--depth`` waiting (more may be).
 
         The subscriptions are polled instead of run through an rclpy executor: a wait-set
-        round trip per message is most of rclpy's per-message cost.  ``log_time`` is the
-        middleware's reception timestamp, so the poll period does not affect it."""
-        n = 0
+        round trip per message is most of rclpy's per-message cost."""
+        taken: list[tuple[int, int, int, bytes]] = []
         capped = False
-        push = order.push
-        for st in streams:
-            sub = st.sub
-            handle, msg_type = sub.handle, sub.msg_type
-            k = 0
-            while k < args.depth:
-                with handle:
-                    taken = handle.take_message(msg_type, True)
-                if taken is None:
-                    break
-                data, info = taken
-                cid = st.cid if st.cid is not None else register(st)
-                push(info["received_timestamp"], cid, info["source_timestamp"], data)
-                k += 1
-            n += k
-            capped = capped or k == args.depth
-        health_state["taken"] += n
-        write = writer.write
-        for cid, log_time, publish_time, data in order.release(pass_start):
-            write(cid, log_time, publish_time, data)
-        return n, capped
+        depth = self.args.depth
+        for st in self.streams:
+            if self._take(st, taken) == depth:
+                capped = True
+        if taken:
+            self.taken += len(taken)
+            self.order.extend(taken)
+        self.writer.write_batch(self.order.release(pass_start))
+        return len(taken), capped
 
-    log(f"writing {writer.path}" + (f" (topics {sorted(explicit)})" if explicit else ""))
-    try:
-        for k in known:
-            subscribe(k.name, k.type_name, requested_profile(k.qos, args.depth), k.qos)
-    except Exception as exc:
-        print(f"[record] error: cannot subscribe to the rig's topics: {exc}", file=sys.stderr,
-              flush=True)
-        stop["requested"] = True
-        failure["error"] = str(exc)
-    next_discovery = 0.0
-    try:
+    # -- the loop ---------------------------------------------------------------------------
+    def run(self, stop: dict[str, Any]) -> None:
+        """Record until ``stop["requested"]``, then :meth:`final_drain`."""
+        from .diagnostics import DIAGNOSTICS_PERIOD
+
+        next_discovery = 0.0
+        period = self.args.discovery_period
         while not stop["requested"]:
             now = time.monotonic()
             if now >= next_discovery:
-                events.poll()
-                discover()
+                self.events.poll()
+                self.discover()
                 # until every known topic is matched, look four times as often
-                period = args.discovery_period if check_matched() else args.discovery_period / 4
-                next_discovery = now + period
+                next_discovery = now + (period if self.check_matched() else period / 4)
             # one pass per poll period takes a batch (the readers' histories hold
             # --depth messages each): a pass per message cost a wake-up per message
-            if not drain(time.time_ns())[1]:
-                time.sleep(args.poll_period)
-            writer.flush_if_due()
-            if now >= health_state["next"]:
-                report_health()
-                health_state["next"] = now + DIAGNOSTICS_PERIOD
-        # Stop requested: take what the middleware has already received, then finalize. A
-        # publisher that goes on publishing never leaves the subscriptions idle: at most
-        # FINAL_DRAIN_S after the request the recorder finalizes anyway.
+            if not self.drain(time.time_ns())[1]:
+                time.sleep(self.args.poll_period)
+            if now >= self.health_next:
+                self.report_health()
+                self.health_next = now + DIAGNOSTICS_PERIOD
+        self.final_drain()
+
+    def final_drain(self) -> None:
+        """Take what the middleware has already received, then write everything held. A
+        publisher that goes on publishing never leaves the subscriptions idle: at most
+        FINAL_DRAIN_S after the stop request the recorder finalizes anyway."""
         idle_since = stop_at = time.monotonic()
         while (time.monotonic() - idle_since < 0.2
                and time.monotonic() - stop_at < FINAL_DRAIN_S):
-            if drain(time.time_ns())[0]:
+            if self.drain(time.time_ns())[0]:
                 idle_since = time.monotonic()
             else:
                 time.sleep(0.01)
-        for cid, log_time, publish_time, data in order.release(None):
-            writer.write(cid, log_time, publish_time, data)
-    except RecorderWriteError as exc:
-        failure["error"] = str(exc)
-    code = 0
-    events.poll()
-    incompatible = events.summary()
-    try:
-        counts = writer.close(custom_data={
-            "clutch_rig.all_topics_matched_ns": str(matched_at["ns"] or ""),
-            "clutch_rig.incompatible_endpoints": json.dumps(incompatible, sort_keys=True),
-            "clutch_rig.chunks_closed_for_order": str(writer.order_breaks),
-        })
-        log(f"closed {writer.path}: {sum(counts.values())} messages " + str(counts))
-        if incompatible:
-            log(f"warning: incompatible endpoints seen: {incompatible}")
-    except RecorderWriteError as exc:
-        failure["error"] = failure["error"] or str(exc)
-    if failure["error"] is not None:
-        print(f"[record] error: {failure['error']}", file=sys.stderr, flush=True)
-        code = 3
-        report_health()  # ERROR: the write failure
-        health.wait_for_all_acked(1.0)
-    events.close()
-    node.destroy_node()
-    rclpy.try_shutdown()
-    return code
+        self.writer.write_batch(self.order.release(None))
+
+    def report_health(self) -> None:
+        from clutch_rig.rig.health import RecorderSample, recorder_health
+
+        now = RecorderSample(
+            messages=self.taken, topics=len(self.streams), known_matched=self.all_matched,
+            write_error=self.failure or "", qos_incompatible=sum(self.events.summary().values()))
+        self.health.publish(recorder_health(now, self.health_before),
+                            self.node.get_clock().now().to_msg())
+        self.health_before = now
+
+    def finish(self) -> int:
+        """Finalize the bag (rosbag2 custom data: when all rig topics matched, the incompatible
+        endpoints seen, the chunks closed early for order) and release the node. Returns the exit
+        code: 0, or 3 after a write failure."""
+        from clutch_rig.bag.writer import RecorderWriteError
+
+        self.events.poll()
+        incompatible = self.events.summary()
+        writer = self.writer
+        try:
+            counts = writer.close(custom_data={
+                "clutch_rig.all_topics_matched_ns": str(self.matched_ns or ""),
+                "clutch_rig.incompatible_endpoints": json.dumps(incompatible, sort_keys=True),
+                "clutch_rig.chunks_closed_for_order": str(writer.order_breaks),
+            })
+            self.log(f"closed {writer.path}: {sum(counts.values())} messages " + str(counts))
+            if incompatible:
+                self.log(f"warning: incompatible endpoints seen: {incompatible}")
+        except RecorderWriteError as exc:
+            self.failure = self.failure or str(exc)
+        code = 0
+        if self.failure is not None:
+            _error(self.failure)
+            code = 3
+            self.report_health()  # ERROR: the write failure
+            self.health.wait_for_all_acked(1.0)
+        self.events.close()
+        self.node.destroy_node()
+        if self.direct is not None:
+            self.direct.close()
+        return code
+
+
+def _never_called(_msg: Any, _info: Any) -> None:  # the subscriptions are polled
+    return None
 
 
 if __name__ == "__main__":
