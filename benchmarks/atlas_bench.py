@@ -245,7 +245,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"scaling 1 -> 2 workers: {w1 / w2:.2f}x best against best (per repeat "
               f"{min(rs):.2f}-{max(rs):.2f}x) | machine's own 2-process reference "
               f"{min(refs):.2f}-{max(refs):.2f}x (2.0x on two idle cores) | "
-              f"target >= {TARGET_SCALING}x: {'met' if w1 / w2 >= TARGET_SCALING else 'NOT met'}")
+              f"target >= {TARGET_SCALING}x: {'met' if w1 / w2 >= TARGET_SCALING else 'NOT met'}"
+              + (f" -- not conclusive either way: the machine itself gave two processes less "
+                 f"than {TARGET_SCALING}x in these repeats" if min(refs) < TARGET_SCALING
+                 else ""))
         print(f"target >= {TARGET_PER_MIN:.0f} shifts/min with the pool: "
               f"{'met' if r2 >= TARGET_PER_MIN else 'NOT met'} ({r2:.0f})")
         c1 = min(cpu_pt["pool1"])
