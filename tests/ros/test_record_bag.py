@@ -126,6 +126,24 @@ def test_round_trip_sigint_complete(spawn, python, tmp_path: Path) -> None:
     assert len(pngs) == 4 and all(p.stat().st_size > 10_000 for p in pngs)
 
 
+def test_rclpy_take_and_lz4_chunks_record_the_same(spawn, python, tmp_path: Path) -> None:
+    """The recorder's other take (rclpy's ``take_message`` instead of rcl's serialized take
+    through ctypes) and another chunk compression: every message decodes into what was published,
+    none missing beyond the round trip's bound."""
+    bag = tmp_path / "alt.mcap"
+    rec = spawn(RECORD, "-o", bag, "--take", "rclpy", "--compression", "lz4")
+    pub = spawn(python, PUBLISHER, "--duration", "2.0", "--wait-subs", "1")
+    pub_out, pub_err = pub.communicate(timeout=90)
+    assert pub.returncode == 0, pub_err
+    sent = publisher_result(pub_out)["counts"]
+    _out, err = stop(rec, signal.SIGINT)
+    assert rec.returncode == 0, err
+    recorded = _check_values(bag)
+    for name, n_sent in sent.items():
+        assert recorded[f"/clutch_rig/{name}"] >= 0.995 * n_sent, (name, recorded, sent)
+    assert {ci.compression for ci in read_summary(bag).chunk_indexes} == {"lz4"}
+
+
 def test_sigterm_while_publishing_finalizes(spawn, python, tmp_path: Path) -> None:
     bag = tmp_path / "term.mcap"
     rec = spawn(RECORD, "-o", bag, "/clutch_rig/state", "/clutch_rig/events")
