@@ -19,8 +19,10 @@
     duration: 0.0               # s of sim time, then stop advancing (0: forever) (live)
     exit_on_finish: false       # (live)
     diagnostics_rate: 10.0      # Hz (live)
+    joint_states_rate: 100.0    # Hz of sim time, sensor_msgs/JointState; publish_rate must be a whole multiple (live)
     spin_margin: 0.0            # s: spin (instead of sleep) this long before each deadline (live)
     cpu_dma_latency: 0          # us, PM QoS wake-up latency request while running (-1: none)
     command_budget: 50          # commands admitted per loop period from each topic's controller, and as many from all others; the rest dropped and counted
     switch_interval: 1.0e-4     # s, the interpreter's GIL switch interval (sys.setswitchinterval) (live)
+    thread_priority: 10         # SCHED_FIFO priority of the physics thread while paced (0: normal scheduler; not permitted: logged, normal scheduler)
     peer_check_time: 2.0        # s from start-up: look this long for another sim before publishing
