@@ -44,9 +44,12 @@ CAND_LOCK, CAND_BREAK, CAND_OPEN, CAND_CLOSE = range(4)
 (C_OPEN, C_SLIP, C_STUCK, C_QUAD, C_PAPER, C_RECORD, C_DEP, C_N, C_M, C_NE, C_NS, C_NROWS,
  C_K, C_NY, C_REC_W,
  O_T, O_X, O_U, O_A, O_AP, O_F, O_TST, O_TV, O_TE, O_DIR, O_GM, O_FST_END,
- O_NSTEP, O_NREC, O_MODE, O_ARM, O_GMH, O_IST_END,
+ O_NSTEP, O_NREC, O_MODE, O_ARM, O_GMH, O_LAZY, O_IST_END,
  O_Z, O_Y, O_WV, O_U1, O_UM, O_F1, O_TST1, O_TI1, O_STK, O_CAND, O_WK_END,
- C_STACK, C_SIZE) = range(46)
+ C_STACK, C_SIZE) = range(47)
+# ---- the lazy accelerations of one kernel call (ist[O_LAZY + ...], see _settle)
+L_AOK, L_APOK, L_ZC, L_ZP, L_YA, L_USE, L_SIZE = range(7)
+NZBUF = 3  # z buffers: the trial's, the current state's, the previous state's
 # ---- fpar slots
 P_ARM, P_ELIMIT, P_SLIMIT, P_SIZE = range(4)
 # ---- element int columns
@@ -83,12 +86,13 @@ def layout(n: int, m: int, ne: int, ns: int, nrows: int, stack: int) -> np.ndarr
         o += size
     ctl[O_FST_END] = o
     o = 0
-    for slot, size in ((O_NSTEP, 1), (O_NREC, 1), (O_MODE, ne), (O_ARM, ne), (O_GMH, ne)):
+    for slot, size in ((O_NSTEP, 1), (O_NREC, 1), (O_MODE, ne), (O_ARM, ne), (O_GMH, ne),
+                       (O_LAZY, L_SIZE)):
         ctl[slot] = o
         o += size
     ctl[O_IST_END] = o
     o = 0
-    for slot, size in ((O_Z, n2 + 3 * m), (O_Y, 3 * n + ne), (O_WV, 2 * nrows), (O_U1, m),
+    for slot, size in ((O_Z, NZBUF * (n2 + 3 * m)), (O_Y, 3 * n + ne), (O_WV, 2 * nrows), (O_U1, m),
                        (O_UM, m), (O_F1, ne), (O_TST1, ne), (O_TI1, ne), (O_STK, stack),
                        (O_CAND, 2 * ne + 2)):
         ctl[slot] = o
@@ -100,7 +104,7 @@ def layout(n: int, m: int, ne: int, ns: int, nrows: int, stack: int) -> np.ndarr
 
 # ------------------------------------------------------------------------ inputs ---------------
 
-@jit(refcount=False)
+@jit(inline=True, refcount=False)
 def lookup(tab: np.ndarray, off: int, ln: int, x: float) -> float:
     """Clamped linear table (rows xs, ys, dy, dx of ``tab`` from ``off``); an interval of zero
     width (a step of a piecewise-linear profile) takes the value at its right end.
@@ -218,7 +222,7 @@ def _eval_stack(prog_i: np.ndarray, prog_f: np.ndarray, tab: np.ndarray, start: 
     return stack[0]
 
 
-@jit(refcount=False)
+@jit(inline=True, refcount=False)
 def friction_mu(el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, j: int, s: float) -> float:
     kind = el_i[j, E_MU_KIND]
     if kind == MU_CONST:
@@ -237,7 +241,7 @@ def friction_mu_many(el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, j: int
         out[i] = friction_mu(el_i, el_f, tab, j, abs(s[i]))
 
 
-@jit(refcount=False)
+@jit(inline=True, refcount=False)
 def capacity(el_i: np.ndarray, el_f: np.ndarray, j: int, mu: float, F: float,
              d: float) -> float:
     """Torque magnitude at coefficient ``mu`` (clutch eqs 8/18, band eqs 28/29; 0 for F <= 0)."""
@@ -293,8 +297,10 @@ def eval_inputs(t1: float, tm: float, wv: np.ndarray, has_w: bool, mid: bool,
     ns = ctl[C_NS]
     for j in range(ctl[C_NE]):
         col = ns + j
-        # normal_force() written out for the common one-op programs (a call chain costs more
-        # than the lookup it ends in)
+        # normal_force() written out for the common one-op programs, here and at the midpoint
+        # (a call chain costs more than the lookup it ends in); lookup, friction_mu, capacity
+        # and holding are inlined for the same reason (each compiled call passes its arrays as
+        # unpacked structs: ~15 % of a 13-DOF step, measured)
         pl = el_i[j, E_PROG_LEN]
         if pl == 0:
             F = el_f[j, EF_F_CONST]
@@ -319,7 +325,13 @@ def eval_inputs(t1: float, tm: float, wv: np.ndarray, has_w: bool, mid: bool,
             u1[col] = d * capacity(el_i, el_f, j, friction_mu(el_i, el_f, tab, j, s1), F, d)
             tst[j] = capacity(el_i, el_f, j, el_f[j, EF_MU_S], F, d)
             if mid:
-                Fm = normal_force(el_i, el_f, prog_i, prog_f, tab, j, tm, stack)
+                if pl == 0:
+                    Fm = F
+                elif pl == 1 and prog_i[el_i[j, E_PROG], 0] == OP_TABLE:
+                    k = el_i[j, E_PROG]
+                    Fm = lookup(tab, prog_i[k, 1], int(prog_f[k, 0]), tm) * el_f[j, EF_AREA]
+                else:
+                    Fm = normal_force(el_i, el_f, prog_i, prog_f, tab, j, tm, stack)
                 sm = sm if sm > 0.0 else 0.0
                 um[col] = d * capacity(el_i, el_f, j, friction_mu(el_i, el_f, tab, j, sm), Fm,
                                        d)
@@ -329,7 +341,7 @@ def eval_inputs(t1: float, tm: float, wv: np.ndarray, has_w: bool, mid: bool,
             tst[j] = -1.0 if md == stuck_c else 0.0
 
 
-@jit(refcount=False)
+@jit(inline=True, refcount=False)
 def holding(tint: np.ndarray, k: int, Fs: np.ndarray, tst: np.ndarray, so: np.ndarray,
             el_i: np.ndarray, el_f: np.ndarray) -> None:
     """Holding torques capacity(mu_s, F, sgn Tint) of the stuck elements ``so[:k]``."""
@@ -385,17 +397,94 @@ def _copy(src: np.ndarray, so: int, dst: np.ndarray, do: int, n: int) -> None:
 
 
 @jit(refcount=False)
-def matvec_t(AT: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
-    """y = A @ x with A given transposed (``AT`` = A.T, C-contiguous): column by column, so the
-    inner loop runs over independent outputs (vectorised) while every y[i] is still summed over
-    the columns in order -- the same rounding as the row-wise dot product."""
-    nr = AT.shape[1]
-    for i in range(nr):
+def _mv(AT: np.ndarray, x: np.ndarray, y: np.ndarray, r0: int, r1: int, r2: int,
+        r3: int) -> None:
+    """y[i] = (A @ x)[i] for the rows i in [r0, r1) and [r2, r3), with A given transposed
+    (``AT`` = A.T, C-contiguous; x may be longer than A has columns).
+
+    Column by column, two columns per pass over y, so the inner loops run over independent
+    outputs (vectorised) while every y[i] is still summed over the columns strictly in order,
+    ``(y + a_c x_c) + a_c' x_c'`` -- the same rounding as the row-wise dot product, whatever
+    the vector width. A column whose x is exactly 0 is skipped (its terms are +-0: every sum
+    is the same number; the inputs of open and stuck elements are such columns). Out of line:
+    inlined into the step, the loops over a slice of the work array were no longer vectorised
+    (the step's product ~2x slower)."""
+    for i in range(r0, r1):
         y[i] = 0.0
-    for c in range(AT.shape[0]):
+    for i in range(r2, r3):
+        y[i] = 0.0
+    nc = AT.shape[0]
+    c = 0
+    while True:
+        while c < nc and x[c] == 0.0:
+            c += 1
+        if c >= nc:
+            return
+        d = c + 1
+        while d < nc and x[d] == 0.0:
+            d += 1
         xc = x[c]
-        for i in range(nr):
-            y[i] += AT[c, i] * xc
+        if d >= nc:
+            for i in range(r0, r1):
+                y[i] += AT[c, i] * xc
+            for i in range(r2, r3):
+                y[i] += AT[c, i] * xc
+            return
+        xd = x[d]
+        for i in range(r0, r1):
+            y[i] = (y[i] + AT[c, i] * xc) + AT[d, i] * xd
+        for i in range(r2, r3):
+            y[i] = (y[i] + AT[c, i] * xc) + AT[d, i] * xd
+        c = d + 1
+
+
+@jit(refcount=False)
+def matvec_t(AT: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+    """y = A @ x with A given transposed (``AT`` = A.T, C-contiguous; x may be longer than A
+    has columns): the kernel's mat-vec (:func:`_mv`) over all rows."""
+    _mv(AT, x, y, 0, AT.shape[1], 0, 0)
+
+
+@jit(inline=True, refcount=False)
+def _trial_z(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray,
+             Fp: np.ndarray, mode: np.ndarray, dirs: np.ndarray, ctl: np.ndarray,
+             el_i: np.ndarray, el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray,
+             tab: np.ndarray, prog_i: np.ndarray, prog_f: np.ndarray, wk: np.ndarray, zo: int,
+             full: bool) -> None:
+    """:func:`trial` with z = [X0; u0; u_mid; u1] at ``wk[zo:]``; ``full`` False: the rows of
+    alpha1 in y are left out (see :func:`_need_a1`)."""
+    n = ctl[C_N]
+    n2 = 2 * n
+    m = ctl[C_M]
+    _copy(X0, 0, wk, zo, n2)
+    _copy(u0, 0, wk, zo + n2, m)
+    ow = ctl[O_WV]
+    wv = wk[ow:ow + 2 * ctl[C_NROWS]]
+    dep = ctl[C_DEP] != 0
+    if dep:
+        _mv(Fp, wk[zo:zo + Fp.shape[0]], wv, 0, Fp.shape[1], 0, 0)
+    u1 = wk[ctl[O_U1]:ctl[O_U1] + m]
+    um = wk[ctl[O_UM]:ctl[O_UM] + m]
+    Fs = wk[ctl[O_F1]:ctl[O_F1] + ctl[C_NE]]
+    tst = wk[ctl[O_TST1]:ctl[O_TST1] + ctl[C_NE]]
+    stack = wk[ctl[O_STK]:ctl[O_STK] + ctl[C_STACK]]
+    quad = ctl[C_QUAD] != 0
+    eval_inputs(t0 + h, t0 + 0.5 * h, wv, dep, quad, mode, dirs, ctl, el_i, el_f, src_i, src_f,
+                tab, prog_i, prog_f, stack, u1, um, Fs, tst)
+    if quad:
+        _copy(um, 0, wk, zo + n2 + m, m)
+    else:
+        for c in range(m):
+            wk[zo + n2 + m + c] = 0.0
+            um[c] = 0.5 * (u0[c] + u1[c])
+    _copy(u1, 0, wk, zo + n2 + 2 * m, m)
+    ny = Fz.shape[1]
+    z = wk[zo:zo + Fz.shape[0]]
+    y = wk[ctl[O_Y]:ctl[O_Y] + ny]
+    if full:
+        _mv(Fz, z, y, 0, ny, 0, 0)
+    else:
+        _mv(Fz, z, y, 0, n2, n2 + n, ny)
 
 
 @jit(inline=True, refcount=False)
@@ -407,31 +496,68 @@ def trial(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray, F
     corrector with the quadratic (or linear) hold, fused with the step-end accelerations and
     exact constraint torques. Results in ``wk``: y = [X1; alpha1; Tint1] at O_Y, u1, u_mid, F,
     tst (stuck: -1)."""
-    n2 = 2 * ctl[C_N]
-    m = ctl[C_M]
-    z = wk[ctl[O_Z]:ctl[O_Z] + n2 + 3 * m]
-    _copy(X0, 0, z, 0, n2)
-    _copy(u0, 0, z, n2, m)
-    wv = wk[ctl[O_WV]:ctl[O_WV] + 2 * ctl[C_NROWS]]
-    dep = ctl[C_DEP] != 0
-    if dep:
-        matvec_t(Fp, z, wv)
-    u1 = wk[ctl[O_U1]:ctl[O_U1] + m]
-    um = wk[ctl[O_UM]:ctl[O_UM] + m]
-    Fs = wk[ctl[O_F1]:ctl[O_F1] + ctl[C_NE]]
-    tst = wk[ctl[O_TST1]:ctl[O_TST1] + ctl[C_NE]]
-    stack = wk[ctl[O_STK]:ctl[O_STK] + ctl[C_STACK]]
-    quad = ctl[C_QUAD] != 0
-    eval_inputs(t0 + h, t0 + 0.5 * h, wv, dep, quad, mode, dirs, ctl, el_i, el_f, src_i, src_f,
-                tab, prog_i, prog_f, stack, u1, um, Fs, tst)
-    if quad:
-        _copy(um, 0, z, n2 + m, m)
-    else:
-        for c in range(m):
-            z[n2 + m + c] = 0.0
-            um[c] = 0.5 * (u0[c] + u1[c])
-    _copy(u1, 0, z, n2 + 2 * m, m)
-    matvec_t(Fz, z, wk[ctl[O_Y]:ctl[O_Y] + Fz.shape[1]])
+    _trial_z(t0, h, X0, u0, Fz, Fp, mode, dirs, ctl, el_i, el_f, src_i, src_f, tab, prog_i,
+             prog_f, wk, ctl[O_Z], True)
+
+
+# The accelerations inside one kernel call (run / step_once) are lazy: a step computes the rows
+# X1 and Tint1 of y = Fz @ z only; alpha1 (14 of the 13-DOF shift's 43 rows) is needed by a
+# step's guards only near a lock (the Hermite dip of a falling slip) or a break-away, by the
+# paper's Tint estimate, and by Python after the call. An accepted step without it keeps its z
+# (one of NZBUF buffers at O_Z), and the state's alpha (fst O_A; O_AP the previous state's) is
+# the rows [2n, 3n) of Fz @ that z, computed when needed and before the call returns
+# (_settle): the same sums in the same order as the full product, so the same numbers.
+
+@jit(inline=True, refcount=False)
+def _need_a0(Fz: np.ndarray, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray,
+             wk: np.ndarray) -> None:
+    """fst O_A = the current state's alpha."""
+    lz = ctl[O_LAZY]
+    ist[lz + L_USE] = 1
+    if ist[lz + L_AOK] == 0:
+        n2 = 2 * ctl[C_N]
+        zo = ctl[O_Z] + ist[lz + L_ZC] * Fz.shape[0]
+        _mv(Fz, wk[zo:zo + Fz.shape[0]], fst[ctl[O_A] - n2:], n2, n2 + ctl[C_N], 0, 0)
+        ist[lz + L_AOK] = 1
+
+
+@jit(inline=True, refcount=False)
+def _need_a1(Fz: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.ndarray,
+             zo: int) -> None:
+    """The trial's alpha1 rows of y (z at ``wk[zo:]``)."""
+    lz = ctl[O_LAZY]
+    ist[lz + L_USE] = 1
+    if ist[lz + L_YA] == 0:
+        n2 = 2 * ctl[C_N]
+        _mv(Fz, wk[zo:zo + Fz.shape[0]], wk[ctl[O_Y]:], n2, n2 + ctl[C_N], 0, 0)
+        ist[lz + L_YA] = 1
+
+
+@jit(inline=True, refcount=False)
+def _settle(Fz: np.ndarray, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray,
+            wk: np.ndarray) -> None:
+    """Before a kernel call returns: fst O_AP and O_A hold the accelerations (the engine's
+    state is never lazy between calls)."""
+    lz = ctl[O_LAZY]
+    if ist[lz + L_APOK] == 0:
+        n2 = 2 * ctl[C_N]
+        zo = ctl[O_Z] + ist[lz + L_ZP] * Fz.shape[0]
+        _mv(Fz, wk[zo:zo + Fz.shape[0]], fst[ctl[O_AP] - n2:], n2, n2 + ctl[C_N], 0, 0)
+        ist[lz + L_APOK] = 1
+    _need_a0(Fz, fst, ist, ctl, wk)
+
+
+@jit(inline=True, refcount=False)
+def _zfree(ist: np.ndarray, ctl: np.ndarray) -> int:
+    """A z buffer that holds neither the current nor the previous state's pending alpha."""
+    lz = ctl[O_LAZY]
+    for b in range(NZBUF):
+        if ist[lz + L_AOK] == 0 and ist[lz + L_ZC] == b:
+            continue
+        if ist[lz + L_APOK] == 0 and ist[lz + L_ZP] == b:
+            continue
+        return b
+    return 0
 
 
 @jit(refcount=False)
@@ -461,9 +587,10 @@ def _guards(h: float, X0: np.ndarray, a0: np.ndarray, u0: np.ndarray, X1: np.nda
             a1: np.ndarray, u1: np.ndarray, Fs1: np.ndarray, tst1: np.ndarray,
             tint1: np.ndarray, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray,
             fpar: np.ndarray, el_i: np.ndarray, so: np.ndarray, tx: np.ndarray,
-            tu: np.ndarray, cand: np.ndarray) -> int:
+            tu: np.ndarray, cand: np.ndarray, Fz: np.ndarray, wk: np.ndarray, zo: int) -> int:
     """Event candidates of a trial step (kind, element pairs in ``cand``, as floats); their
-    number."""
+    number. ``a0`` / ``a1`` are read only after :func:`_need_a0` / :func:`_need_a1` (the trial's
+    z at ``wk[zo:]``)."""
     n = ctl[C_N]
     ne = ctl[C_NE]
     open_c, slip_c, stuck_c = ctl[C_OPEN], ctl[C_SLIP], ctl[C_STUCK]
@@ -508,9 +635,11 @@ def _guards(h: float, X0: np.ndarray, a0: np.ndarray, u0: np.ndarray, X1: np.nda
         s0 = d * (X0[xa] - (X0[xb] if xb >= 0 else 0.0))
         if s1 >= s0 and s0 > 4.0 * abs(s1 - s0):
             continue  # rising slip far from zero: no dip possible within the step
+        _need_a0(Fz, fst, ist, ctl, wk)
         ds0 = d * (a0[ia] - (a0[ib] if ib >= 0 else 0.0))
         if ds0 >= 0.0 or s1 > s0 - ds0 * h:
             continue  # no dip possible: slip rising at start, or end above the tangent
+        _need_a1(Fz, ist, ctl, wk, zo)
         ds1 = d * (a1[ia] - (a1[ib] if ib >= 0 else 0.0))
         if ds1 > 0.0 and _hermite_min(s0, ds0 * h, s1, ds1 * h) < 0.0:
             cand[2 * nc], cand[2 * nc + 1] = CAND_LOCK, j
@@ -539,6 +668,8 @@ def _guards(h: float, X0: np.ndarray, a0: np.ndarray, u0: np.ndarray, X1: np.nda
             if paper or max(g0, g1) + abs(g1 - g0) + abs(g1 - 2.0 * g0 + gm1) < 0.0:
                 continue
             # derivative estimates for the Hermite interior check
+            _need_a0(Fz, fst, ist, ctl, wk)
+            _need_a1(Fz, ist, ctl, wk, zo)
             sg = 1.0 if tint1[q] >= 0 else -1.0
             dT1 = 0.0
             dT0 = 0.0
@@ -623,10 +754,10 @@ def record(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, um: np.ndarray,
 @jit(inline=True, refcount=False)
 def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.ndarray,
            tint1: np.ndarray, so: np.ndarray, J: np.ndarray, K: np.ndarray, fpar: np.ndarray,
-           rec: np.ndarray) -> int:
-    """Accept the trial in ``wk`` (X1, alpha1, u1, u_mid, F, tst; Tint ``tint1``) at ``t1``:
-    ACCEPTED, or NONFINITE (nothing changed), or DIVERGED (accepted; the 128-step guard
-    tripped)."""
+           rec: np.ndarray, zt: int) -> int:
+    """Accept the trial in ``wk`` (X1, u1, u_mid, F, tst, alpha1 if computed, else its z in
+    buffer ``zt``; Tint ``tint1``) at ``t1``: ACCEPTED, or NONFINITE (nothing changed), or
+    DIVERGED (accepted; the 128-step guard tripped)."""
     n = ctl[C_N]
     n2 = 2 * n
     m = ctl[C_M]
@@ -640,8 +771,20 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
     _copy(wk, ctl[O_U1], fst, ctl[O_U], m)
     _copy(wk, ctl[O_F1], fst, ctl[O_F], ne)
     _copy(wk, ctl[O_TST1], fst, ctl[O_TST], ne)
-    _copy(fst, ctl[O_A], fst, ctl[O_AP], n)
-    _copy(wk, oy + n2, fst, ctl[O_A], n)
+    lz = ctl[O_LAZY]
+    # alpha_prev := the old state's alpha (or its pending z); alpha := alpha1 (or its z)
+    if ist[lz + L_AOK]:
+        _copy(fst, ctl[O_A], fst, ctl[O_AP], n)
+        ist[lz + L_APOK] = 1
+    else:
+        ist[lz + L_APOK] = 0
+        ist[lz + L_ZP] = ist[lz + L_ZC]
+    if ist[lz + L_YA]:
+        _copy(wk, oy + n2, fst, ctl[O_A], n)
+        ist[lz + L_AOK] = 1
+    else:
+        ist[lz + L_AOK] = 0
+        ist[lz + L_ZC] = zt
     k = ctl[C_K]
     ote = ctl[O_TE]
     for j in range(ne):
@@ -659,15 +802,22 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
 
 
 @jit(inline=True, refcount=False)
-def step_once(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray,
-              tx: np.ndarray, tu: np.ndarray, fst: np.ndarray, ist: np.ndarray,
-              ctl: np.ndarray, fpar: np.ndarray, el_i: np.ndarray, el_f: np.ndarray,
-              src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray, prog_i: np.ndarray,
-              prog_f: np.ndarray, pk: np.ndarray, S: np.ndarray, J: np.ndarray,
-              K: np.ndarray, wk: np.ndarray, rec: np.ndarray) -> int:
-    """One step of size ``h`` ending at ``t1`` from the current state: ACCEPTED (or DIVERGED /
-    NONFINITE), or EVENT with the candidates at ``wk[O_CAND:]`` (count first) and the trial
-    left in ``wk`` (nothing accepted)."""
+def _begin(ist: np.ndarray, ctl: np.ndarray) -> None:
+    """At a kernel call's start: the engine's accelerations are current (nothing lazy)."""
+    lz = ctl[O_LAZY]
+    ist[lz + L_AOK] = 1
+    ist[lz + L_APOK] = 1
+    ist[lz + L_YA] = 0
+
+
+@jit(inline=True, refcount=False)
+def _step(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray,
+          tx: np.ndarray, tu: np.ndarray, fst: np.ndarray, ist: np.ndarray,
+          ctl: np.ndarray, fpar: np.ndarray, el_i: np.ndarray, el_f: np.ndarray,
+          src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray, prog_i: np.ndarray,
+          prog_f: np.ndarray, pk: np.ndarray, S: np.ndarray, J: np.ndarray,
+          K: np.ndarray, wk: np.ndarray, rec: np.ndarray) -> int:
+    """:func:`step_once` inside a kernel call (the accelerations lazy, see :func:`_settle`)."""
     n = ctl[C_N]
     n2 = 2 * n
     m = ctl[C_M]
@@ -678,8 +828,16 @@ def step_once(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarra
     a0 = fst[ctl[O_A]:ctl[O_A] + n]
     mode = ist[ctl[O_MODE]:ctl[O_MODE] + ne]
     dirs = fst[ctl[O_DIR]:ctl[O_DIR] + ne]
-    trial(t0, h, X0, u0, Fz, Fp, mode, dirs, ctl, el_i, el_f, src_i, src_f, tab, prog_i, prog_f,
-          wk)
+    zt = _zfree(ist, ctl)
+    zo = ctl[O_Z] + zt * Fz.shape[0]
+    # the whole product when the last step used the accelerations (a falling slip near a lock,
+    # a stuck element near a break-away: the next one will too), else without alpha1's rows
+    lz = ctl[O_LAZY]
+    full = ist[lz + L_USE] != 0
+    ist[lz + L_USE] = 0
+    _trial_z(t0, h, X0, u0, Fz, Fp, mode, dirs, ctl, el_i, el_f, src_i, src_f, tab, prog_i,
+             prog_f, wk, zo, full)
+    ist[lz + L_YA] = 1 if full else 0
     y = wk[ctl[O_Y]:ctl[O_Y] + Fz.shape[1]]
     X1 = y[:n2]
     a1 = y[n2:n2 + n]
@@ -690,17 +848,36 @@ def step_once(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarra
     k = ctl[C_K]
     if k:
         if ctl[C_PAPER]:
+            _need_a0(Fz, fst, ist, ctl, wk)
             paper_tint(X1, u1, a0, k, so, pk, S, J, el_i, tint1)
         else:
             _copy(y, n2 + n, tint1, 0, k)
         holding(tint1, k, Fs1, tst1, so, el_i, el_f)
     cand = wk[ctl[O_CAND]:ctl[O_CAND] + 2 * ne + 2]
     nc = _guards(h, X0, a0, u0, X1, a1, u1, Fs1, tst1, tint1, fst, ist, ctl, fpar, el_i, so, tx,
-                 tu, cand[1:])
+                 tu, cand[1:], Fz, wk, zo)
     if nc:
         cand[0] = nc
+        _need_a1(Fz, ist, ctl, wk, zo)  # the engine reads the whole trial
         return EVENT
-    return accept(t1, fst, ist, ctl, wk, tint1, so, J, K, fpar, rec)
+    return accept(t1, fst, ist, ctl, wk, tint1, so, J, K, fpar, rec, zt)
+
+
+@jit(inline=True, refcount=False)
+def step_once(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray,
+              tx: np.ndarray, tu: np.ndarray, fst: np.ndarray, ist: np.ndarray,
+              ctl: np.ndarray, fpar: np.ndarray, el_i: np.ndarray, el_f: np.ndarray,
+              src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray, prog_i: np.ndarray,
+              prog_f: np.ndarray, pk: np.ndarray, S: np.ndarray, J: np.ndarray,
+              K: np.ndarray, wk: np.ndarray, rec: np.ndarray) -> int:
+    """One step of size ``h`` ending at ``t1`` from the current state: ACCEPTED (or DIVERGED /
+    NONFINITE), or EVENT with the candidates at ``wk[O_CAND:]`` (count first) and the trial
+    left in ``wk`` (nothing accepted)."""
+    _begin(ist, ctl)
+    s = _step(h, t1, Fz, Fp, so, tx, tu, fst, ist, ctl, fpar, el_i, el_f, src_i, src_f, tab,
+              prog_i, prog_f, pk, S, J, K, wk, rec)
+    _settle(Fz, fst, ist, ctl, wk)
+    return s
 
 
 @jit(nogil=True, refcount=False)
@@ -713,6 +890,7 @@ def run(t_stop: float, t_target: float, dt: float, eps: float, max_steps: int,
     """Full grid steps (t = i dt, anchored at 0) of the matrices ``Fz``/``Fp`` (step dt) until
     ``t_stop``; returns the status, with ``out`` = [steps taken, h, t_next] (h, t_next of the
     step that is not a full one for PARTIAL). The GIL is released."""
+    _begin(ist, ctl)
     k = 0
     status = DONE
     while True:
@@ -736,13 +914,14 @@ def run(t_stop: float, t_target: float, dt: float, eps: float, max_steps: int,
         if ctl[C_RECORD] and ist[ctl[O_NREC]] >= rec.shape[0]:
             status = FULL
             break
-        s = step_once(h, t_next, Fz, Fp, so, tx, tu, fst, ist, ctl, fpar, el_i, el_f, src_i,
-                      src_f, tab, prog_i, prog_f, pk, S, J, K, wk, rec)
+        s = _step(h, t_next, Fz, Fp, so, tx, tu, fst, ist, ctl, fpar, el_i, el_f, src_i, src_f,
+                  tab, prog_i, prog_f, pk, S, J, K, wk, rec)
         k += 1
         if s != ACCEPTED:
             out[1], out[2] = h, t_next
             status = s
             break
     out[0] = k
+    _settle(Fz, fst, ist, ctl, wk)
     return status
 
