@@ -61,7 +61,7 @@ from .physics.locate import earliest, event_roots
 from .physics.options import SolverOptions
 from .physics.recording import build_result
 from .physics.snapshot import ElementSnapshot, SimState, Snapshotter
-from .physics.stepmats import fused
+from .physics.stepmats import fused, partial_fused
 from .physics.transitions import Evaluation, Instant, resolve
 from .result import SimulationResult, TransitionEvent
 from .state import ClutchState, EventKind
@@ -292,10 +292,9 @@ class Simulator:
             return
         self._locate_and_transition(h, cands, prop)
 
-    def _trial(self, X0: np.ndarray, u0: np.ndarray, t0: float, h: float, prop: Propagator
-               ) -> Trial:
+    def _trial(self, X0: np.ndarray, u0: np.ndarray, t0: float, h: float, Fz: np.ndarray,
+               Fp: np.ndarray) -> Trial:
         """The kernel's step without acceptance from (t0, X0, u0): X1, u1, F, tst, u_mid."""
-        Fz, Fp = self._fused(prop)
         p, k = self._plan, self._k
         kn.trial(t0, h, X0, u0, Fz, Fp, k.mode, k.dir, k.ctl, p.el_i, p.el_f, p.src_i, p.src_f,
                  p.tab, p.prog_i, p.prog_f, k.wk)
@@ -399,13 +398,15 @@ class Simulator:
                                prop_full: Propagator) -> None:
         k, cfg, t0 = self._k, self._cfg, self.t
         a0 = k.alpha.copy()
-        probe = StepProbe(self.asm, cfg, h, prop_full,
-                          (t0, k.X.copy(), k.u.copy(), a0, k.F.copy(), k.tst.copy()), self._trial)
+        probe = StepProbe(h, (t0, k.X.copy(), k.u.copy(), a0, k.F.copy(), k.tst.copy()),
+                          self._fused(prop_full),
+                          lambda tau: partial_fused(self.asm, cfg, tau, self._quad, self._paper,
+                                                    self._rows_x, self._m), self._trial)
         X1, u1, Fs1, tst1, _ = probe.trial(h)
         if cfg.stuck_order:
             self._holding(self._tint(X1, u1, a0), Fs1, tst1)
         tol = self.options.event_tol
-        roots = event_roots(probe.candidates(self._ev, cands, k.dir, k.armed, self._force), h,
+        roots = event_roots(probe.candidates(self._ev, cfg, cands, k.dir, k.armed, self._force), h,
                             tol, self.options.max_event_iterations)
         tau_star, by_kind = earliest(roots, tol) if roots else (h, {})
         if not roots or tau_star > 0.0:

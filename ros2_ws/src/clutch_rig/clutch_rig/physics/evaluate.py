@@ -5,7 +5,8 @@ event candidate or a transition: the inputs u(t, X) with the normal forces, the 
 paper's) constraint torques Tint of the stuck elements, their holding torques Tst, and the event
 functions of a lock or break-away with their time derivatives (:meth:`Evaluator.event_gd`).
 :class:`StepProbe` is the flagged step seen from its start: exact partial steps ``trial(tau)``
-(memoised, on the propagator of each tau) and the candidates' event functions over them.
+(memoised; the step matrices of each tau from :func:`clutch_rig.physics.stepmats.partial_fused`)
+and the candidates' event functions over them.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ..assembly import Assembly, Configuration, Propagator, propagator
+from ..assembly import Assembly, Configuration
 from ..state import EventKind
 from . import kernel as kn
 from .input_plan import InputPlan
@@ -121,33 +122,36 @@ class Evaluator:
 
 
 class StepProbe:
-    """A flagged step of size ``h`` of configuration ``cfg`` from ``start`` = (t0, X0, u0, a0,
-    F0, tst0); ``step(X0, u0, t0, tau, prop)`` is the kernel's trial step."""
+    """A flagged step of size ``h`` from ``start`` = (t0, X0, u0, a0, F0, tst0): exact partial
+    steps ``trial(tau)`` by the kernel's trial step ``step(X0, u0, t0, tau, Fz, Fp)`` on the
+    step matrices ``full`` (tau = h) or ``partial(tau)``."""
 
-    def __init__(self, asm: Assembly, cfg: Configuration, h: float, prop_full: Propagator,
-                 start: tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-                 step: Callable[[np.ndarray, np.ndarray, float, float, Propagator], Trial]
-                 ) -> None:
-        self.asm, self.cfg, self.h, self._full, self.start = asm, cfg, h, prop_full, start
-        self._step = step
+    def __init__(self, h: float, start: tuple[float, np.ndarray, np.ndarray, np.ndarray,
+                                               np.ndarray, np.ndarray],
+                 full: tuple[np.ndarray, np.ndarray],
+                 partial: Callable[[float], tuple[np.ndarray, np.ndarray]],
+                 step: Callable[[np.ndarray, np.ndarray, float, float, np.ndarray, np.ndarray],
+                                Trial]) -> None:
+        self.h, self.start, self._full, self._partial, self._step = h, start, full, partial, step
         self._memo: dict[float, Trial] = {}
 
     def trial(self, tau: float) -> Trial:
         """The exact partial step to ``tau`` (memoised: the same tuple per tau)."""
         r = self._memo.get(tau)
         if r is None:
-            p = self._full if tau == self.h else propagator(self.asm, self.cfg, tau, cache=False)
+            Fz, Fp = self._full if tau == self.h else self._partial(tau)
             t0, X0, u0 = self.start[:3]
-            r = self._step(X0, u0, t0, tau, p)
+            r = self._step(X0, u0, t0, tau, Fz, Fp)
             self._memo[tau] = r
         return r
 
-    def candidates(self, ev: Evaluator, cands: Sequence[tuple[EventKind, int]],
-                   dirs: np.ndarray, armed: np.ndarray,
+    def candidates(self, ev: Evaluator, cfg: Configuration,
+                   cands: Sequence[tuple[EventKind, int]], dirs: np.ndarray, armed: np.ndarray,
                    force: Callable[[int, float], float]) -> list[Candidate]:
-        """The flagged candidates with their event functions over this step."""
+        """The flagged candidates of configuration ``cfg`` with their event functions over this
+        step."""
         t0, X0, u0, a0, F0, tst0 = self.start
-        h, cfg = self.h, self.cfg
+        h = self.h
         _, u1, _, tst1, _ = self.trial(h)
         du = (u1 - u0) / h
         out = []
