@@ -147,3 +147,35 @@ def test_marginal_paper_method_lock_does_not_chatter():
     assert [(e.element, e.kind.value) for e in sim.events] == [("clutch", "LOCK")]
     assert abs(sim.events[0].time - 0.4532331430368) < 1e-9
     assert abs(sim.events[0].tint - 448.32401746738) < 1e-6
+
+
+def test_lazy_accelerations_are_those_of_the_full_product():
+    # Inside one kernel call the step-end accelerations are left out of the fused product
+    # unless a guard needs them (kernel._settle computes them before the call returns). The
+    # 13-DOF shift's first 0.05 s (C1 open, B1 stuck: no guard needs them) taken as one call
+    # must leave the same state, alpha and alpha_prev, bit for bit, as the same steps taken
+    # one call per step, where alpha is that of the single step of the call. Independent
+    # reference: alpha = acc_x X + acc_u u of the configuration (assembly.py). The fused rows
+    # (acc_x Fx, entries up to ~1e6 in this stiff network) differ from it by reassociation
+    # only: 2.4e-9 of the scale measured here, so 1e-7; a stale alpha (the previous state's)
+    # would be off by the one-step change, which the last assertion shows is far larger.
+    from clutch_rig.powertrain.shift import ShiftOptions, build_shift
+
+    setup = build_shift(ShiftOptions(dt=1e-4, record=False))
+    one = Simulator(setup.network, setup.solver)
+    one.advance(0.05)
+    per = Simulator(setup.network, setup.solver)
+    prev = None
+    for _ in range(500):
+        prev = per._k.alpha.copy()
+        per.advance(1e-4)
+    assert abs(one.t - 0.05) < 1e-12 and abs(per.t - one.t) < 1e-12
+    assert not one.events and not per.events
+    assert np.array_equal(one._k.X, per._k.X)
+    assert np.array_equal(one._k.alpha, per._k.alpha)
+    assert np.array_equal(one._k.alpha_prev, prev)
+    cfg = one.asm.configuration(one.state.stuck)
+    want = cfg.acc_x @ one._k.X + cfg.acc_u @ one._k.u
+    err = np.max(np.abs(one._k.alpha - want))
+    assert err <= 1e-7 * np.max(np.abs(want))
+    assert np.max(np.abs(one._k.alpha_prev - one._k.alpha)) > 100.0 * err
