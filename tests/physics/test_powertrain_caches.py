@@ -41,3 +41,25 @@ def test_another_converter_gets_its_own_table() -> None:
 
 def test_libyaml_parse_equals_the_pure_python_one() -> None:
     assert load_at13_dict() == yaml.safe_load(at13_path().read_text())
+
+
+def test_parse_kept_per_file_version_and_never_shared_with_callers(tmp_path) -> None:
+    """The parse is kept per (path, size, mtime): a caller's changes to what it got do not reach
+    the next caller, and a rewritten file is parsed again."""
+    import os
+
+    from clutch_rig.powertrain.config import load_at13
+
+    p = tmp_path / "at13.yaml"
+    p.write_text(at13_path().read_text())
+    first = load_at13_dict(p)
+    first["parameters"]["C1_t_ramp"] = -1.0  # the caller's own copy
+    assert load_at13_dict(p) == yaml.safe_load(at13_path().read_text())
+    base = dict(load_at13(p).network.parameters)["C1_t_ramp"]
+    assert base == 1.28  # configs/at13.yaml (the paper's final ramp, 1.28 s)
+    doc = yaml.safe_load(p.read_text())
+    doc["parameters"]["C1_t_ramp"] = base + 0.25
+    p.write_text(yaml.safe_dump(doc))
+    st = p.stat()
+    os.utime(p, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))  # a later version
+    assert dict(load_at13(p).network.parameters)["C1_t_ramp"] == base + 0.25

@@ -64,10 +64,26 @@ def at13_path() -> Path:
 
 
 def load_at13_dict(path: str | Path | None = None) -> dict[str, Any]:
+    """The parsed YAML document (a fresh copy the caller may change)."""
+    return copy.deepcopy(_parsed(path))
+
+
+def _parsed(path: str | Path | None) -> dict[str, Any]:
+    """The parsed document, shared: kept per process keyed by the file's resolved path, size and
+    modification time (every shift of a sweep loads the same file: the parse is ~2.8 ms, a deep
+    copy of its result ~0.5 ms). Callers copy before changing it."""
     p = Path(path) if path is not None else at13_path()
     try:
+        st = p.stat()
+        key = (str(p.resolve()), st.st_size, st.st_mtime_ns)
+    except OSError as exc:
+        raise ConfigError(f"cannot load {p}: {exc}") from exc
+    hit = _PARSED.get(key)
+    if hit is not None:
+        return hit
+    try:
         # libyaml's loader where PyYAML has it: the same documents as yaml.safe_load, ~6x
-        # faster on at13.yaml (17 -> 2.8 ms), which every shift of a sweep parses
+        # faster on at13.yaml (17 -> 2.8 ms)
         data = yaml.load(p.read_text(), Loader=_SAFE_LOADER)
     except OSError as exc:
         raise ConfigError(f"cannot load {p}: {exc}") from exc
@@ -75,7 +91,13 @@ def load_at13_dict(path: str | Path | None = None) -> dict[str, Any]:
         raise ConfigError(f"{p}: invalid YAML{yaml_error_text(exc)}") from exc
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: not a mapping")
+    if len(_PARSED) >= 16:
+        _PARSED.clear()
+    _PARSED[key] = data
     return data
+
+
+_PARSED: dict[tuple[str, int, int], dict[str, Any]] = {}
 
 
 class At13Model:
@@ -155,7 +177,7 @@ def load_at13(path: str | Path | None = None, *, friction: FrictionCurve = "posi
     paper's judder runs); ``overrides`` replace named parameters (e.g. ``C1_t_ramp``).
     """
     where = "at13 data" if data is not None else str(path if path is not None else at13_path())
-    raw = copy.deepcopy(dict(data) if data is not None else load_at13_dict(path))
+    raw = copy.deepcopy(dict(data) if data is not None else _parsed(path))
     try:
         return _load_at13(raw, friction, damping, dict(overrides or {}), initial_gear_state)
     except ConfigError as exc:
