@@ -5,10 +5,11 @@ Run: ``python -m clutch_rig.bench.fourdof [--t-end 1.0] [--repeat 5] [--no-jit-t
 (sets OPENBLAS_NUM_THREADS=1 etc. before numpy loads: one core, no BLAS thread contention).
 The engine's time is the whole ``simulate`` call (set-up, steps, events, result), printed twice:
 with a cold propagator cache (:func:`clutch_rig.assembly.clear_caches` before every run: a fresh
-process's first shift builds its configurations and matrix exponentials) and a warm one (a
-repeated run or a sweep point of the same network: the per-process caches of
-:mod:`clutch_rig.assembly` hold them). The JIT's cold-cache compile and warm start are measured
-in fresh processes (:mod:`.jit_timing`).
+process's first shift builds its configurations and matrix exponentials) and a warm one (the
+same run repeated: the per-process caches of :mod:`clutch_rig.assembly` hold the configurations,
+the full-step propagators and the post-event partial steps' ones; a sweep point with other event
+times reuses the first two only, so it lies between the two figures). The JIT's cold-cache
+compile and warm start are measured in fresh processes (:mod:`.jit_timing`).
 
 Accuracy matching: both solvers are compared with a fine reference (the engine at dt = 2.5e-5,
 which agrees with BDF at rtol = 1e-9 to ~1e-3 rad/s) by the maximum speed error over all four
@@ -167,7 +168,7 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"({e['cold_cache_cpu_s'] * 1e3:.2f} ms CPU), real-time factor "
           f"{e['cold_cache_real_time_factor']:6.1f}x; advance "
           f"{r['advance_cold_cache_wall_s'] * 1e3:.2f} ms")
-    print(f"  warm propagator cache (repeat run / sweep point):   {e['wall_s'] * 1e3:7.2f} ms wall "
+    print(f"  warm propagator cache (the same run repeated):      {e['wall_s'] * 1e3:7.2f} ms wall "
           f"({e['cpu_s'] * 1e3:.2f} ms CPU), real-time factor {e['real_time_factor']:6.1f}x; "
           f"advance {r['advance_wall_s'] * 1e3:.2f} ms (steps + {e['events']} located events; "
           f"set-up and result the rest)")
