@@ -39,6 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ros2_ws" / "src" /
 
 import numpy as np  # noqa: E402
 
+from clutch_rig.assembly import clear_caches  # noqa: E402
 from clutch_rig.bench.jit_timing import compile_and_start, compute_limit, shift_cli_wall  # noqa: E402
 from clutch_rig.engine import Simulator  # noqa: E402
 from clutch_rig.powertrain.reference import solve_bdf  # noqa: E402
@@ -57,7 +58,15 @@ def _key_times(events: list[tuple[float, str, str]]) -> dict[str, float]:
     return out
 
 
-def engine_run(dt: float, event_tol: float, record: bool) -> tuple[Simulator, float]:
+def engine_run(dt: float, event_tol: float, record: bool, cold: bool = True
+               ) -> tuple[Simulator, float]:
+    """One shift's ``advance`` (wall s). ``cold``: the per-process configuration and propagator
+    caches (:func:`clutch_rig.assembly.clear_caches`) emptied first, as for a process's first
+    shift; warm: a repeat of the same shift in the same process, which reuses every full- and
+    partial-step propagator (a sweep point of another friction or pressure reuses the full-step
+    ones only, so it falls between the two)."""
+    if cold:
+        clear_caches()
     setup = build_shift(ShiftOptions(dt=dt, event_tol=event_tol, record=record, t_end=T_END))
     sim = Simulator(setup.network, setup.solver)
     t0 = time.perf_counter()
@@ -92,6 +101,8 @@ def run_benchmark(dt: float = 1e-4, event_tol: float = 1e-6, repeat: int = 3,
     eng_speed_err = float(np.max(np.abs(_engine_grid(sim, grid)[:, cols] - w_truth)))
     walls = [engine_run(dt, event_tol, record=False)[1] for _ in range(repeat)]
     eng_wall = min(walls)
+    warm_wall = min(engine_run(dt, event_tol, record=False, cold=False)[1]
+                    for _ in range(repeat))
     steps = round(T_END / dt)
     size = 2 * sim.asm.configuration(frozenset()).dof
     limit = compute_limit(size, steps, repeat=max(repeat, 3))
@@ -120,6 +131,7 @@ def run_benchmark(dt: float = 1e-4, event_tol: float = 1e-6, repeat: int = 3,
         "model": "at13 nominal 2-3 shift", "t_end_s": T_END, "engine_dt_s": dt,
         "event_tol_s": event_tol, "engine_wall_s": eng_wall,
         "real_time_factor": T_END / eng_wall,
+        "engine_warm_wall_s": warm_wall, "warm_real_time_factor": T_END / warm_wall,
         "engine_event_err_s": eng_event_err, "engine_speed_err_rad_s": eng_speed_err,
         "engine_events": t_eng, "truth_events": t_truth,
         "bdf_rtol": chosen, "bdf_wall_s": bdf_wall, "speed_ratio_vs_bdf": bdf_wall / eng_wall,
@@ -149,7 +161,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"at13 nominal 2-3 shift, {T_END} s simulated, engine dt {a.dt:g} s, events located to "
           f"{a.event_tol:g} s")
     print(f"  engine: wall {r['engine_wall_s']:.4f} s ({r['engine_ns_per_step']:.0f} ns per step) "
-          f"-> real-time factor {r['real_time_factor']:.1f}x (target >= 200x)")
+          f"-> real-time factor {r['real_time_factor']:.1f}x (target >= 200x), caches emptied "
+          f"before each run")
+    print(f"  engine, warm caches (the same shift repeated in one process): wall "
+          f"{r['engine_warm_wall_s']:.4f} s -> {r['warm_real_time_factor']:.1f}x")
     lim = r["compute_limit"]
     print(f"  compute limit (two compiled {lim['size']}x{lim['size']} mat-vecs per step, no "
           f"inputs, no events): {lim['wall_s']:.4f} s ({lim['ns_per_step']:.0f} ns per step) -> "
