@@ -9,12 +9,21 @@ that matches what the rig's publishers offer, so nothing is lost while discovery
 graph introspection adds any other topic while it runs.  Once every known topic has a matched
 publisher the recorder logs ``all N rig topics matched`` (and ``matched TOPIC: K publisher(s)``
 whenever a count changes, ``first message on TOPIC`` once per topic): starters wait for that line
-before they start the shift.  Messages are taken raw (``raw=True``) and written as the serialized
-CDR bytes they arrived as, merged across topics into log-time order
-(:class:`clutch_rig.bag.writer.LogTimeOrder`); see :mod:`clutch_rig.bag.writer` for what the file
-contains.  The subscriptions are polled (every ``--poll-period`` when idle) rather than run by an
-executor, which keeps the recorder's CPU cost per message low; the time stamps come from the
-middleware.  Incompatible QoS or types on any of its subscriptions are logged and counted
+before they start the shift.  Messages are taken raw and written as the serialized CDR bytes they
+arrived as, merged across topics into log-time order (:class:`clutch_rig.bag.writer.LogTimeOrder`);
+see :mod:`clutch_rig.bag.writer` for what the file contains.  The time stamps come from the
+middleware.
+
+Cost (issue 11: within 10 % of a core at the rig's ~6 000 messages/s): the subscriptions are
+polled every ``--poll-period`` (50 ms) rather than run by an executor (no wake-up per message);
+a pass takes everything waiting, one ``rcl_take_serialized_message`` per message through ctypes
+(:class:`DirectTake`, without the dict rclpy builds per message; ``--take rclpy`` is rclpy's
+take), and hands the pass to the log-time merge and the bag as one list; the bag lays out each
+message with one ``struct`` pack and compresses whole chunks (zstd level 1). What is left per
+message is mostly Fast DDS's shared-memory receive thread, woken once per message
+(``scripts/bench recorder`` prints the recorder's CPU per thread).
+
+Incompatible QoS or types on any of its subscriptions are logged and counted
 (:mod:`.endpoint_events`, polled at the discovery period); the counts go into the bag's
 rosbag2 ``custom_data``.
 
@@ -371,8 +380,11 @@ class DirectTake:
         init.argtypes, init.restype = [c_void_p, c_size_t, c_void_p], c_int
         self._fini = rcutils.rcutils_uint8_array_fini
         self._fini.argtypes, self._fini.restype = [c_void_p], c_int
+        # no argtypes: every argument is passed as a ctypes object already (a c_void_p of the
+        # subscription, byref()s, None), which skips ctypes' per-call conversion (~0.4 us)
         self.take = rcl.rcl_take_serialized_message
-        self.take.argtypes, self.take.restype = [c_void_p, c_void_p, c_void_p, c_void_p], c_int
+        self.take.restype = c_int
+        self.pointer = c_void_p
         self._allocator = get_allocator()
         self.message = _Array()
         if init(ctypes.byref(self.message), 4096, ctypes.byref(self._allocator)) != 0:
@@ -646,7 +658,7 @@ class Recorder:
         k = 0
         handle = st.sub.handle
         with handle:  # the handle stays valid while in use
-            pointer = handle.pointer
+            pointer = direct.pointer(handle.pointer)  # the rcl_subscription_t
             while k < depth:
                 rc = take(pointer, message_ref, info_ref, None)
                 if rc:
