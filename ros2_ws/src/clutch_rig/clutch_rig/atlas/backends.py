@@ -12,9 +12,10 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from typing import Any
 
 from .point import PointConfig
@@ -46,6 +47,21 @@ def _init_worker() -> None:
         os.environ.setdefault(v, "1")
 
 
+@contextmanager
+def _environ_restored(names: Iterable[str]) -> Iterator[None]:
+    """On leaving, the variables ``names`` are as they were on entry (set to the same value, or
+    unset), whatever the body did to them."""
+    saved = {v: os.environ.get(v) for v in names}
+    try:
+        yield
+    finally:
+        for v, old in saved.items():
+            if old is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = old
+
+
 def _start_forkserver(ctx: Any) -> None:
     """Start the pool's fork server with :data:`WORKER_ENV` (single-threaded BLAS, the malloc
     settings) in its environment.
@@ -55,20 +71,13 @@ def _start_forkserver(ctx: Any) -> None:
     comes too late (OpenBLAS has started its threads: two workers on two cores would run four
     BLAS threads, spinning against each other); glibc reads its malloc settings at process start
     too.  The caller's own environment is restored."""
-    saved = {v: os.environ.get(v) for v in WORKER_ENV}
-    try:
+    with _environ_restored(WORKER_ENV):
         for v, value in WORKER_ENV.items():
             os.environ.setdefault(v, value)
         ctx.set_forkserver_preload(["clutch_rig.atlas.warm"])
         from multiprocessing import forkserver
 
         forkserver.ensure_running()
-    finally:
-        for v, old in saved.items():
-            if old is None:
-                os.environ.pop(v, None)
-            else:
-                os.environ[v] = old
 
 
 class Backend:
@@ -201,9 +210,14 @@ class DaskBackend(Backend):
 
             n = workers or default_workers()
             # the pool's worker environment, set before the nannies spawn the workers (Dask's
-            # own default trims the heap at 64 kB: every point's arrays freshly page-faulted)
+            # own default trims the heap at 64 kB: every point's arrays freshly page-faulted).
+            # A nanny runs in this process and applies it with os.environ.update (and
+            # PYTHONHASHSEED) before it spawns its worker: the caller's own environment is
+            # restored once the cluster is up. (A worker the nanny restarts later, after it
+            # died, sets them here again.)
             env = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), **WORKER_ENV}
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
+            with (_environ_restored([*env, "PYTHONHASHSEED"]),
+                  dask.config.set({"distributed.nanny.pre-spawn-environ": env})):
                 self._cluster = LocalCluster(n_workers=n, threads_per_worker=1,
                                              processes=True, dashboard_address=":0")
             self.client = Client(self._cluster)

@@ -39,7 +39,8 @@ With ``real_time_factor`` > 0 the node holds a PM QoS wake-up latency request
 (``cpu_dma_latency`` us, default 0; -1: none) while it runs, see
 :class:`clutch_rig.rig.realtime.WakeupLatency`; where it is not permitted the node says so and
 runs without it. Its physics thread then runs under SCHED_FIFO at ``thread_priority`` (default 10;
-0: the normal scheduler; where not permitted it says so and runs without): on a machine shared
+0: the normal scheduler; where not permitted it warns, naming the parameter, and runs without;
+the ``scheduler`` key of its /diagnostics report says which it got): on a machine shared
 with the controller, the recorder and other work the normal scheduler left it runnable but not
 running for up to ~1.5 ms of a period's work (docs/realtime.md, real-time priority).
 
@@ -271,6 +272,10 @@ class SimNode(Node):
         self._exit_on_finish: bool = v["exit_on_finish"]
         dma_latency: int = v["cpu_dma_latency"]
         self._priority: int = v["thread_priority"]
+        #: the physics thread's scheduler, for /diagnostics (set by the thread when it asks)
+        self._scheduler = ("normal (real_time_factor 0)" if self._rtf <= 0.0 else
+                           "normal (thread_priority 0)" if self._priority == 0 else
+                           "normal (SCHED_FIFO not asked for yet)")
         # a thread that wants the GIL waits up to this long for the one holding it: the physics
         # thread takes the GIL back after every compiled step (docs/realtime.md, GIL)
         sys.setswitchinterval(v["switch_interval"])
@@ -602,12 +607,7 @@ class SimNode(Node):
     # -- the real-time loop ---------------------------------------------------------------------
     def _loop(self) -> None:
         if self._rtf > 0.0 and self._priority > 0:
-            try:  # this thread only (Linux: pid 0 is the calling thread)
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
-                self.get_logger().info(f"physics thread at SCHED_FIFO priority {self._priority}")
-            except OSError as exc:
-                self.get_logger().info(f"physics thread on the normal scheduler (SCHED_FIFO "
-                                       f"{self._priority}: {exc.strerror})")
+            self._take_fifo()
         try:
             self._run_loop()
         except ClutchRigError as exc:  # SolverDivergence and engine errors
@@ -617,6 +617,23 @@ class SimNode(Node):
             if self.context.ok():  # (publishing after shutdown started: leave quietly)
                 self._fail(f"physics thread failed: {type(exc).__name__}: "
                            f"{shorten(str(exc), 300)}", EXIT_FAILED)
+
+    def _take_fifo(self) -> None:
+        """SCHED_FIFO at ``thread_priority`` for this thread only (Linux: pid 0 is the calling
+        thread); refused: a warning naming the parameter, and /diagnostics says so."""
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
+        except OSError as exc:
+            reason = exc.strerror or type(exc).__name__
+            self._scheduler = f"normal (SCHED_FIFO refused: {reason})"
+            self.get_logger().warning(
+                f"physics thread on the normal scheduler: SCHED_FIFO at thread_priority "
+                f"{self._priority} refused ({reason}); run the sim with CAP_SYS_NICE or an "
+                f"RLIMIT_RTPRIO of at least {self._priority}, or set thread_priority:=0 to "
+                f"run on the normal scheduler without this warning")
+            return
+        self._scheduler = f"SCHED_FIFO {self._priority}"
+        self.get_logger().info(f"physics thread at SCHED_FIFO priority {self._priority}")
 
     def _run_loop(self) -> None:
         clock = self._deadline
@@ -754,7 +771,8 @@ class SimNode(Node):
             status=self._status, sim_time=self._last_t, periods=self._stats.steps,
             late=self._stats.misses, step_p99=p99, accepted=self._gate.accepted,
             rejected=self._gate.rejected, dropped=self._budget.dropped,
-            timed_out=self._runtime.timed_out, qos_incompatible=self._qos_log.incompatible)
+            timed_out=self._runtime.timed_out, qos_incompatible=self._qos_log.incompatible,
+            scheduler=self._scheduler)
         with self._health_lock:
             report = sim_health(now, self._health_before)
             self._health_before = now

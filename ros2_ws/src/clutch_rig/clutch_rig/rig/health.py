@@ -22,7 +22,9 @@ Levels (the values of ``DiagnosticStatus.OK / WARN / ERROR``):
   their deadline by more than the lateness bound, or on QoS incompatibilities;
 * live: WARN when viewers' messages were refused (malformed, or not a command topic).
 
-Every key carries its unit: ``[%]``, ``[s]``, ``[ms]``, ``[count]`` or ``[Hz]``.
+Every key carries its unit: ``[%]``, ``[s]``, ``[ms]``, ``[count]`` or ``[Hz]``, or is a word
+(the sim's ``status``, ``command timeout fallback`` and ``scheduler``: the physics thread's
+scheduler, e.g. ``SCHED_FIFO 10`` or ``normal (SCHED_FIFO refused: Operation not permitted)``).
 """
 
 from __future__ import annotations
@@ -117,6 +119,9 @@ class SimSample:
     dropped: int  #: beyond the per-period command budget
     timed_out: bool  #: the command-timeout fallback is in force
     qos_incompatible: int
+    #: the physics thread's scheduler: "SCHED_FIFO 10", "normal (SCHED_FIFO refused: ...)",
+    #: "normal (real_time_factor 0)", ...; "" (unknown): no ``scheduler`` key in the report
+    scheduler: str = ""
 
 
 def sim_health(now: SimSample, before: SimSample | None,
@@ -153,6 +158,8 @@ def sim_health(now: SimSample, before: SimSample | None,
         ("command timeout fallback", "active" if now.timed_out else "inactive"),
         ("QoS incompatibilities [count]", str(now.qos_incompatible)),
     ]
+    if now.scheduler:  # a word, no unit
+        values.append(("scheduler", now.scheduler))
     return _report(problems, values, ok=now.status)
 
 
