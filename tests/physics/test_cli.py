@@ -14,7 +14,16 @@ import pytest
 
 import clutch_rig
 from clutch_rig.cli import EXIT_DIVERGED, EXIT_USAGE, main
+from clutch_rig.powertrain.torque_converter import STORE_ENV
 from clutch_rig.result import SimulationResult
+
+
+@pytest.fixture(autouse=True)
+def _own_converter_store(tmp_path, monkeypatch):
+    """The shifts' converter tables go to the test's own store, not the user's
+    ~/.cache/clutch_rig/converter (numba's cache stays where it is: moved, every child process
+    would compile the kernel again); the CLI child processes inherit it."""
+    monkeypatch.setenv(STORE_ENV, str(tmp_path / "converter-store"))
 
 
 def test_stability_json(capsys):

@@ -5,6 +5,10 @@ back from the per-user cache instead of importing scipy.optimize and solving it,
 matplotlib, pyarrow or dask, and numba does not import ``coverage`` when no coverage session can
 be running.
 
+A stored table is read only from a store no one else can have written (directory and file
+owned by this user, neither group- nor other-writable); the directories the store creates are
+0o700.
+
 Reference values: a stored table must equal a fresh solve (``operating_point``) bit for bit; the
 full parser is the reference of the one-subcommand parser."""
 
@@ -22,7 +26,11 @@ import pytest
 import clutch_rig
 from clutch_rig.cli import _GC_THRESHOLD, build_parser
 from clutch_rig.powertrain.shift import ShiftOptions, build_shift
-from clutch_rig.powertrain.torque_converter import StaticTorqueConverter, _converter_table
+from clutch_rig.powertrain.torque_converter import (
+    STORE_ENV,
+    StaticTorqueConverter,
+    _converter_table,
+)
 
 _PKG = str(Path(clutch_rig.__file__).resolve().parents[1])
 SPEEDS = (0.0, 50.0, 150.0, 300.0)
@@ -53,6 +61,7 @@ def _no_solve(self: StaticTorqueConverter, omega_t: float) -> float:
 @pytest.fixture
 def cache_home(tmp_path, monkeypatch) -> Path:
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.delenv(STORE_ENV, raising=False)
     return tmp_path / "cache" / "clutch_rig" / "converter"
 
 
@@ -122,6 +131,128 @@ def test_a_module_without_readable_source_solves_and_stores_nothing(cache_home, 
     assert _entries(cache_home) == known
 
 
+# -- the store trusts only what this user alone can have written -----------------------------------
+def _store_one(tc: StaticTorqueConverter, store: Path, monkeypatch) -> Path:
+    """Solve SPEEDS into the private store ``store`` (STORE_ENV); the one new table file."""
+    monkeypatch.setenv(STORE_ENV, str(store))
+    known = _entries(store)
+    _converter_table.__wrapped__(tc, SPEEDS)
+    (entry,) = _entries(store) - known
+    return entry
+
+
+def _solves(tc: StaticTorqueConverter, monkeypatch) -> int:
+    """How many speeds the next table of SPEEDS solves (0: read back from the store)."""
+    calls = []
+    solve = StaticTorqueConverter.turbine_torque
+
+    def counting(self: StaticTorqueConverter, omega_t: float) -> float:
+        calls.append(omega_t)
+        return solve(self, omega_t)
+
+    with monkeypatch.context() as m:
+        m.setattr(StaticTorqueConverter, "turbine_torque", counting)
+        assert _converter_table.__wrapped__(tc, SPEEDS)[1] == _fresh(tc)
+    return len(calls)
+
+
+def test_the_store_creates_its_directories_0o700(cache_home, tmp_path, monkeypatch):
+    tc = _converter()
+    _converter_table.__wrapped__(tc, SPEEDS)
+    for d in (cache_home.parent, cache_home):  # .../clutch_rig and .../clutch_rig/converter
+        assert d.stat().st_mode & 0o777 == 0o700, oct(d.stat().st_mode)
+    store = tmp_path / "given" / "store"
+    entry = _store_one(tc, store, monkeypatch)
+    assert store.stat().st_mode & 0o777 == 0o700
+    assert entry.stat().st_mode & 0o077 == 0  # mkstemp: 0o600
+    assert _solves(tc, monkeypatch) == 0  # and read back
+
+
+def test_a_store_directory_others_may_write_is_ignored(tmp_path, monkeypatch):
+    tc = _converter()
+    store = tmp_path / "store"
+    entry = _store_one(tc, store, monkeypatch)
+    assert _solves(tc, monkeypatch) == 0
+    store.chmod(0o777)  # anyone may now have put (or replaced) the table
+    before = entry.read_bytes()
+    entry.unlink()
+    entry.write_bytes(before)
+    assert _solves(tc, monkeypatch) == len(SPEEDS)
+    entry.unlink()  # and nothing is stored there
+    assert _solves(tc, monkeypatch) == len(SPEEDS) and not _entries(store)
+    store.chmod(0o770)  # group-writable: the same
+    entry.write_bytes(before)
+    assert _solves(tc, monkeypatch) == len(SPEEDS)
+    store.chmod(0o700)
+    assert _solves(tc, monkeypatch) == 0
+
+
+def test_a_cache_home_others_may_write_is_ignored(cache_home, tmp_path, monkeypatch):
+    tmp = tmp_path / "tmp"  # the temporary fallback's place (not the machine's /tmp)
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    fallback = tmp / f"clutch_rig-converter-{os.getuid()}"
+    tc = _converter()
+    known = _entries(cache_home)
+    _converter_table.__wrapped__(tc, SPEEDS)
+    (entry,) = _entries(cache_home) - known
+    assert _solves(tc, monkeypatch) == 0 and not fallback.exists()
+    cache_home.chmod(0o777)
+    stored = {e: e.stat().st_ino for e in _entries(cache_home)}
+    assert _solves(tc, monkeypatch) == len(SPEEDS)  # not read from there: solved, and stored
+    # not there (a store replaces the file: a new inode) but in the private fallback instead
+    assert {e: e.stat().st_ino for e in _entries(cache_home)} == stored
+    assert [e.name for e in _entries(fallback)] == [entry.name]
+    assert _solves(tc, monkeypatch) == 0
+
+
+def test_a_table_file_others_may_write_is_ignored(tmp_path, monkeypatch):
+    tc = _converter()
+    entry = _store_one(tc, tmp_path / "store", monkeypatch)
+    entry.chmod(0o666)
+    assert _solves(tc, monkeypatch) == len(SPEEDS)
+    entry.chmod(0o600)
+    assert _solves(tc, monkeypatch) == 0
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
+                    reason="giving a directory to another user needs root")
+def test_a_store_of_another_user_is_ignored(tmp_path, monkeypatch):
+    tc = _converter()
+    store = tmp_path / "store"
+    entry = _store_one(tc, store, monkeypatch)
+    os.chown(store, 65534, -1)  # nobody (Debian's uid 65534), mode still 0o700
+    assert _solves(tc, monkeypatch) == len(SPEEDS)
+    os.chown(store, os.getuid(), -1)
+    os.chown(entry, 65534, -1)
+    assert _solves(tc, monkeypatch) == len(SPEEDS)
+    os.chown(entry, os.getuid(), -1)
+    assert _solves(tc, monkeypatch) == 0
+
+
+def test_a_temporary_fallback_made_by_someone_else_is_ignored(tmp_path, monkeypatch):
+    # ~/.cache unusable: the store falls back to tempdir/clutch_rig-converter-<uid>, a name
+    # another user can predict and create first, here with mode 0o777 and a table in it
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(blocker))
+    monkeypatch.delenv(STORE_ENV, raising=False)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    tc = _converter()
+    fallback = tmp / f"clutch_rig-converter-{os.getuid()}"
+    _converter_table.__wrapped__(tc, SPEEDS)  # a private fallback: created 0o700 and used
+    assert fallback.stat().st_mode & 0o777 == 0o700 and _entries(fallback)
+    assert _solves(tc, monkeypatch) == 0
+    fallback.chmod(0o777)
+    assert _solves(tc, monkeypatch) == len(SPEEDS)
+    for e in _entries(fallback):
+        e.unlink()
+    _converter_table.__wrapped__(tc, SPEEDS)
+    assert not _entries(fallback)
+
+
 def test_one_subcommand_parser_parses_as_the_full_one():
     argv = ["shift", "--friction", "negative", "--ramp-at", "1.58", "--set", "C1_slope=5e4",
             "--quiet"]
@@ -137,6 +268,7 @@ def test_a_warm_shift_process_imports_only_what_it_runs(tmp_path):
     env = {**os.environ, "PYTHONPATH": _PKG, "XDG_CACHE_HOME": str(tmp_path / "cache"),
            "NUMBA_DISABLE_JIT": "1"}
     env.pop("NUMBA_CACHE_DIR", None)
+    env.pop(STORE_ENV, None)
     runs = []
     for _ in range(2):  # the first solves and stores the converter table, the second reads it
         r = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True,
@@ -168,7 +300,8 @@ print(json.dumps({"rc": rc, "blas": os.environ.get("OPENBLAS_NUM_THREADS"),
 def test_a_cli_process_runs_tuned_unless_told(tmp_path, given):
     # cli._tune_process: one OpenBLAS thread unless OPENBLAS_NUM_THREADS is set, the collector's
     # thresholds cli._GC_THRESHOLD, the survivors frozen before exit
-    env = {**os.environ, "PYTHONPATH": _PKG, "NUMBA_DISABLE_JIT": "1"}
+    env = {**os.environ, "PYTHONPATH": _PKG, "NUMBA_DISABLE_JIT": "1",
+           STORE_ENV: str(tmp_path / "converter-store")}  # not the user's store
     env.pop("OPENBLAS_NUM_THREADS", None)
     if given is not None:
         env["OPENBLAS_NUM_THREADS"] = given

@@ -4,24 +4,63 @@ The kernel is compiled in nopython mode with numba's on-disk cache. The cache mu
 user may write, not beside the installed sources (an install may be read-only): unless
 ``NUMBA_CACHE_DIR`` is set, it is :func:`user_cache_dir` ``("numba")``:
 ``$XDG_CACHE_HOME/clutch_rig/numba`` (default ``~/.cache/clutch_rig/numba``), or a per-user
-directory under the system temporary directory when neither can be created.
+directory under the system temporary directory when that cannot be created. A cache directory
+is *private* (:func:`private_dir`: owned by this user, neither group- nor other-writable; the
+directories this module creates are 0o700): what is read back from it is trusted (numba loads
+its pickled index, the converter store its tables). The temporary fallback
+``/tmp/clutch_rig-<name>-<uid>`` has a predictable name, so another user may have made it
+first: one that is not private is not used; with no private directory at all, numba compiles
+into a fresh private temporary directory of this process (compiled again by the next process).
 ``NUMBA_DISABLE_JIT=1`` runs the same kernel source interpreted (coverage, debugging).
 """
 
 from __future__ import annotations
 
 import os
+import stat
 import sys
 import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CACHE_DIR", "jit", "jit_enabled", "user_cache_dir"]
+__all__ = ["CACHE_DIR", "jit", "jit_enabled", "make_private_dir", "private", "private_dir",
+           "user_cache_dir"]
 
 
-def _writable(path: Path) -> bool:
+def private(st: os.stat_result) -> bool:
+    """Whether what ``st`` describes is owned by this process' user and writable by no one else
+    (neither group- nor other-writable)."""
+    owner = os.getuid() if hasattr(os, "getuid") else st.st_uid
+    return st.st_uid == owner and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+
+
+def private_dir(path: Path) -> bool:
+    """Whether ``path`` is a directory (a link to one counts as its target) that is
+    :func:`private`."""
     try:
-        path.mkdir(parents=True, exist_ok=True)
+        st = os.stat(path)
+    except OSError:
+        return False
+    return stat.S_ISDIR(st.st_mode) and private(st)
+
+
+def make_private_dir(path: Path, levels: int = 1) -> None:
+    """Create ``path`` (its last ``levels`` components 0o700, the parents as usual) unless it
+    exists; raises OSError when it cannot be created or is not :func:`private_dir`."""
+    tail = [path, *path.parents][:levels][::-1]
+    tail[0].parent.mkdir(parents=True, exist_ok=True)
+    for p in tail:
+        try:
+            p.mkdir(mode=0o700)
+        except FileExistsError:
+            pass
+    if not private_dir(path):
+        raise OSError(f"{path}: not a directory of this user that only it may write")
+
+
+def _usable(path: Path, levels: int) -> bool:
+    try:
+        make_private_dir(path, levels)
         with tempfile.NamedTemporaryFile(dir=path, prefix=".probe-"):
             pass
     except OSError:
@@ -30,22 +69,29 @@ def _writable(path: Path) -> bool:
 
 
 def user_cache_dir(name: str) -> Path:
-    """The per-user cache directory ``name`` of clutch_rig (created): under
-    ``$XDG_CACHE_HOME/clutch_rig`` (default ``~/.cache/clutch_rig``), or under a per-user
-    directory of the system temporary directory when that cannot be written. Raises OSError when
-    neither can be created."""
+    """The per-user cache directory ``name`` of clutch_rig, created 0o700 and
+    :func:`private_dir`: ``$XDG_CACHE_HOME/clutch_rig/<name>`` (default
+    ``~/.cache/clutch_rig/<name>``), or ``clutch_rig-<name>-<uid>`` in the system temporary
+    directory when that cannot be written. Raises OSError when neither is a private directory
+    this user can write (e.g. the temporary one was made by another user first)."""
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     path = Path(base) / "clutch_rig" / name
-    if not _writable(path):
+    if not _usable(path, 2):
         uid = os.getuid() if hasattr(os, "getuid") else os.getpid()
         path = Path(tempfile.gettempdir()) / f"clutch_rig-{name}-{uid}"
-        path.mkdir(parents=True, exist_ok=True)
+        if not _usable(path, 1):
+            raise OSError(f"no private cache directory for {name}: {path} is not one")
     return path
 
 
 def _cache_dir() -> str:
     given = os.environ.get("NUMBA_CACHE_DIR")
-    return given if given else str(user_cache_dir("numba"))
+    if given:
+        return given
+    try:
+        return str(user_cache_dir("numba"))
+    except OSError:  # compiled again in every process, but never loaded from a shared place
+        return tempfile.mkdtemp(prefix="clutch_rig-numba-")
 
 
 CACHE_DIR = _cache_dir()

@@ -14,11 +14,16 @@ with ``SR = omega_t / omega_p``; the turbine torque is then a function of the tu
 tabulated on a grid for the engine as a speed-dependent torque source.
 
 A table is solved once per user: it is kept in the per-user cache directory
-(:func:`clutch_rig.physics.jit.user_cache_dir` ``("converter")``) under a digest of everything it
-depends on (the converter, the speeds, this module's source, numpy's and scipy's versions), so a
-warm process reads it back bit for bit and never imports scipy.optimize (~0.15-0.3 s of a
-``clutch-rig shift``). A stored table that is unreadable or does not match is solved again; a
-cache directory that cannot be written only costs the solve.
+(:func:`clutch_rig.physics.jit.user_cache_dir` ``("converter")``; the environment variable
+``CLUTCH_RIG_CONVERTER_CACHE``, when set and not empty, names another directory, e.g. a test's
+own) under a digest of everything it depends on (the converter, the speeds, this module's
+source, numpy's and scipy's versions), so a warm process reads it back bit for bit and never
+imports scipy.optimize (~0.15-0.3 s of a ``clutch-rig shift``). A stored table that is
+unreadable or does not match is solved again; a cache directory that cannot be written only
+costs the solve. What is read back is trusted, so the store is used only where no one else can
+have written it: the directory (created 0o700) and the table file must be owned by this user
+and neither group- nor other-writable (:func:`clutch_rig.physics.jit.private`); otherwise the
+table is solved and nothing is stored.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import itertools
 import json
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -161,16 +167,39 @@ def _hex(x: float | tuple[float, ...]) -> str | list[str]:
     return [float(v).hex() for v in x] if isinstance(x, tuple) else float(x).hex()
 
 
-def _table_path(key: str) -> Path:
-    from ..physics.jit import user_cache_dir  # imported by the engine already
+#: names the converter store's directory instead of the per-user cache (module docstring)
+STORE_ENV = "CLUTCH_RIG_CONVERTER_CACHE"
 
+
+def _table_path(key: str) -> Path:
+    """The table file of ``key`` in the store's directory (created 0o700); OSError when that
+    cannot be created or is not private to this user."""
+    from ..physics.jit import make_private_dir, user_cache_dir  # imported by the engine already
+
+    given = os.environ.get(STORE_ENV)
+    if given:
+        make_private_dir(Path(given))
+        return Path(given) / f"{key}.json"
     return user_cache_dir("converter") / f"{key}.json"
 
 
+def _read_private(path: Path) -> str:
+    """The text of ``path``, a regular file private to this user (else OSError); checked on the
+    open file, so it is the file that is read."""
+    from ..physics.jit import private
+
+    with open(path, encoding="utf-8") as f:
+        st = os.fstat(f.fileno())
+        if not (stat.S_ISREG(st.st_mode) and private(st)):
+            raise OSError(f"{path}: not a file of this user that only it may write")
+        return f.read()
+
+
 def _stored_table(key: str, n: int) -> tuple[float, ...] | None:
-    """The stored table of ``key``, or None (none, unreadable, or not ``n`` finite numbers)."""
+    """The stored table of ``key``, or None (none, unreadable, not private to this user, or not
+    ``n`` finite numbers)."""
     try:
-        doc = json.loads(_table_path(key).read_text(encoding="utf-8"))
+        doc = json.loads(_read_private(_table_path(key)))
         torques = tuple(float.fromhex(v) for v in doc["turbine_torque"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
