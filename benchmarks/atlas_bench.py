@@ -158,6 +158,20 @@ def point_profile(spec: AtlasSpec, n: int) -> dict[str, list[float]]:
     return parts
 
 
+def scaling_verdict(ratio: float, refs: list[float]) -> str:
+    """The 1 -> 2 worker scaling ``ratio`` against :data:`TARGET_SCALING`: "met" or "NOT met";
+    "inconclusive" when the machine's own 2-process reference (``refs``, one per repeat of the
+    same rounds) was below the target in any of them -- the machine did not offer two
+    processes that much, so the pool's figure says nothing about the pool."""
+    known = [r for r in refs if math.isfinite(r)]
+    if not known or len(known) < len(refs):
+        return "inconclusive (no machine reference in some of these repeats)"
+    if min(known) < TARGET_SCALING:
+        return (f"inconclusive (the machine itself gave two processes {min(known):.2f}x, less "
+                f"than {TARGET_SCALING}x, in these repeats)")
+    return "met" if ratio >= TARGET_SCALING else "NOT met"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shifts", type=int, default=24)
@@ -245,10 +259,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"scaling 1 -> 2 workers: {w1 / w2:.2f}x best against best (per repeat "
               f"{min(rs):.2f}-{max(rs):.2f}x) | machine's own 2-process reference "
               f"{min(refs):.2f}-{max(refs):.2f}x (2.0x on two idle cores) | "
-              f"target >= {TARGET_SCALING}x: {'met' if w1 / w2 >= TARGET_SCALING else 'NOT met'}"
-              + (f" -- not conclusive either way: the machine itself gave two processes less "
-                 f"than {TARGET_SCALING}x in these repeats" if min(refs) < TARGET_SCALING
-                 else ""))
+              f"target >= {TARGET_SCALING}x: {scaling_verdict(w1 / w2, refs)}")
         print(f"target >= {TARGET_PER_MIN:.0f} shifts/min with the pool: "
               f"{'met' if r2 >= TARGET_PER_MIN else 'NOT met'} ({r2:.0f})")
         c1 = min(cpu_pt["pool1"])
