@@ -402,40 +402,38 @@ def _mv(AT: np.ndarray, x: np.ndarray, y: np.ndarray, r0: int, r1: int, r2: int,
     """y[i] = (A @ x)[i] for the rows i in [r0, r1) and [r2, r3), with A given transposed
     (``AT`` = A.T, C-contiguous; x may be longer than A has columns).
 
-    Column by column, two columns per pass over y, so the inner loops run over independent
+    Column by column, four columns per pass over y, so the inner loops run over independent
     outputs (vectorised) while every y[i] is still summed over the columns strictly in order,
-    ``(y + a_c x_c) + a_c' x_c'`` -- the same rounding as the row-wise dot product, whatever
-    the vector width. A column whose x is exactly 0 is skipped (its terms are +-0: every sum
-    is the same number; the inputs of open and stuck elements are such columns). Out of line:
-    inlined into the step, the loops over a slice of the work array were no longer vectorised
-    (the step's product ~2x slower)."""
+    ``(((y + a_c x_c) + a_c+1 x_c+1) + ...)`` -- the same rounding as the row-wise dot product,
+    whatever the vector width. Four columns a pass: a pass has a fixed cost (loop set-up,
+    alias checks, y loaded and stored) that dominated these short loops (12 rows of the
+    predictor: ~3 ns per pass). Out of line: inlined into the step, the loops over a slice of
+    the work array were no longer vectorised (the step's product ~2x slower)."""
     for i in range(r0, r1):
         y[i] = 0.0
     for i in range(r2, r3):
         y[i] = 0.0
     nc = AT.shape[0]
     c = 0
-    while True:
-        while c < nc and x[c] == 0.0:
-            c += 1
-        if c >= nc:
-            return
-        d = c + 1
-        while d < nc and x[d] == 0.0:
-            d += 1
-        xc = x[c]
-        if d >= nc:
-            for i in range(r0, r1):
-                y[i] += AT[c, i] * xc
-            for i in range(r2, r3):
-                y[i] += AT[c, i] * xc
-            return
-        xd = x[d]
+    while c + 4 <= nc:
+        xa = x[c]
+        xb = x[c + 1]
+        xc = x[c + 2]
+        xd = x[c + 3]
         for i in range(r0, r1):
-            y[i] = (y[i] + AT[c, i] * xc) + AT[d, i] * xd
+            y[i] = (((y[i] + AT[c, i] * xa) + AT[c + 1, i] * xb) + AT[c + 2, i] * xc) \
+                + AT[c + 3, i] * xd
         for i in range(r2, r3):
-            y[i] = (y[i] + AT[c, i] * xc) + AT[d, i] * xd
-        c = d + 1
+            y[i] = (((y[i] + AT[c, i] * xa) + AT[c + 1, i] * xb) + AT[c + 2, i] * xc) \
+                + AT[c + 3, i] * xd
+        c += 4
+    while c < nc:
+        xa = x[c]
+        for i in range(r0, r1):
+            y[i] += AT[c, i] * xa
+        for i in range(r2, r3):
+            y[i] += AT[c, i] * xa
+        c += 1
 
 
 @jit(refcount=False)
