@@ -98,7 +98,8 @@ def test_refused_sched_fifo_warns_and_diagnostics_say_so(spawn, python) -> None:
               "prlimit", "--rtprio=0", "--"]
     values, log = _scheduler_of(spawn, python, prefix)
     # sched_setscheduler(2): EPERM, "Operation not permitted" (strerror)
-    assert values["scheduler"] == "normal (SCHED_FIFO refused: Operation not permitted)", values
+    assert values["scheduler"] == "normal (SCHED_FIFO refused: Operation not permitted)", (
+        values, log[-3000:])
     warn = [line for line in log.splitlines() if "[WARN]" in line and "SCHED_FIFO" in line]
     assert warn, log[-3000:]
     assert "thread_priority 10 refused" in warn[0], warn
@@ -109,9 +110,9 @@ def test_default_gets_sched_fifo(spawn, python) -> None:
     if not _fifo_permitted():
         pytest.skip(f"this user (uid {os.getuid()}) may not set SCHED_FIFO")
     values, log = _scheduler_of(spawn, python, [])
-    assert values["scheduler"] == "SCHED_FIFO 10", values
+    assert values["scheduler"] == "SCHED_FIFO 10", (values, log[-3000:])
     assert "physics thread at SCHED_FIFO priority 10" in log, log[-3000:]
-    assert "refused" not in log
+    assert "refused" not in log, log[-3000:]
 
 
 def test_thread_priority_0_asks_for_nothing_and_does_not_warn(spawn, python) -> None:
@@ -121,5 +122,5 @@ def test_thread_priority_0_asks_for_nothing_and_does_not_warn(spawn, python) -> 
     prefix = [setpriv, "--inh-caps=-sys_nice", "--bounding-set=-sys_nice", "--",
               "prlimit", "--rtprio=0", "--"]
     values, log = _scheduler_of(spawn, python, prefix, "thread_priority:=0")
-    assert values["scheduler"] == "normal (thread_priority 0)", values
+    assert values["scheduler"] == "normal (thread_priority 0)", (values, log[-3000:])
     assert "SCHED_FIFO" not in log, log[-3000:]
