@@ -6,7 +6,7 @@ import os
 import random
 import socket
 
-__all__ = ["domain_in_use", "free_domain_id", "leftover_ports"]
+__all__ = ["domain_in_use", "free_domain_id", "leftover_ports", "port_depth", "shallow_ports"]
 
 
 def domain_in_use(domain: int) -> bool:
@@ -25,6 +25,11 @@ def domain_in_use(domain: int) -> bool:
 SHM_DIR = "/dev/shm"
 
 
+def _port_files(domain: int) -> list[str]:
+    base = 7400 + 250 * domain
+    return [f for k in range(61) if os.path.exists(f := f"{SHM_DIR}/fastdds_port{base + k}")]
+
+
 def leftover_ports(domain: int) -> bool:
     """Whether shared-memory ports of ``domain`` are left in /dev/shm by participants that are
     gone (a killed process, or one whose port a writer still held). A port's depth is fixed by
@@ -32,17 +37,41 @@ def leftover_ports(domain: int) -> bool:
     (nodes/transport.py), so a run on such a domain may get another process's 512-deep port.
     Port ids of a domain: 7400 + 250 * domain + 0..60 (RTPS port mapping: multicast d0/d2,
     unicast d1/d3 with 2 per participant id, ~25 participants)."""
-    base = 7400 + 250 * domain
-    return any(os.path.exists(f"{SHM_DIR}/fastdds_port{base + k}") for k in range(61))
+    return bool(_port_files(domain))
+
+
+#: a port file's size for a depth: a 42160-byte header and 20 bytes per descriptor (Fast DDS
+#: 2.x/3.x SharedMemGlobal port layout, measured on this machine's files: 512 -> 52400,
+#: 16384 -> 369840, 65536 -> 1352880 bytes)
+def port_depth(size: int) -> int:
+    return max(0, (size - 42160) // 20)
+
+
+def shallow_ports(domain: int, depth: int = 65536) -> bool:
+    """Whether a leftover port of ``domain`` holds fewer than ``depth`` descriptors (the rig's
+    processes create 65536-deep ones, nodes/transport.py): such a port, opened as it is by the
+    next participant with its id, loses messages in a stall of ~0.1 s at the rig's rates."""
+    for f in _port_files(domain):
+        try:
+            if port_depth(os.path.getsize(f)) < depth:
+                return True
+        except OSError:
+            continue
+    return False
 
 
 def free_domain_id() -> int:
     """A random ROS_DOMAIN_ID (1-232, Fast DDS's range) no process on this host uses yet: two
     rigs on one domain would mix their topics. Preferably one without leftover shared-memory
-    ports either (:func:`leftover_ports`); RuntimeError when none is found."""
-    for clean in (True, False):
-        for _ in range(200):
-            domain = random.randint(1, 232)
-            if not domain_in_use(domain) and not (clean and leftover_ports(domain)):
+    ports (:func:`leftover_ports`), else one whose leftover ports are all as deep as the rig's
+    own (:func:`shallow_ports`: on a host where earlier runs left ports in most domains, a
+    512-deep one lost 0.4 s of states in a 0.5 s recorder stall); RuntimeError when none is
+    found."""
+    tiers = (lambda d: not leftover_ports(d), lambda d: not shallow_ports(d), lambda d: True)
+    for ok in tiers:
+        candidates = [d for d in range(1, 233) if ok(d)]
+        random.shuffle(candidates)
+        for domain in candidates:
+            if not domain_in_use(domain):
                 return domain
     raise RuntimeError("no free ROS domain id found")
