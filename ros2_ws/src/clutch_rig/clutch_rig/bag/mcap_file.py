@@ -8,7 +8,7 @@ statistics, chunk indexes, metadata indexes, summary offsets); Footer with the s
 
 Why not :class:`mcap.writer.Writer`: it builds a ``Message`` dataclass and writes each field of
 it through ``BytesIO`` seeks (~8 us a message here, most of the recorder's Python time at the
-rig's ~6 000 messages/s). Here a message is one 31-byte head (``struct.pack``) and its payload
+rig's ~5 100 messages/s with joint_states at 100 Hz). Here a message is one 31-byte head (``struct.pack``) and its payload
 appended to the open chunk's list of parts, and its index entry two integers on a list; the
 chunk is joined, CRC'd and compressed once when it closes. The rare records (header, schema,
 channel, chunk, metadata, summary) are encoded by the ``mcap`` package's own record classes.
@@ -176,6 +176,10 @@ class McapFile:
             offset += _HEAD + size
             n += 1
         if n == 0:
+            if not self.chunk_messages and batch:
+                # an empty chunk accepts any log time >= -1 (its newest): only a negative one,
+                # which no MCAP time can be, gets here; returning 0 would loop the caller forever
+                raise ValueError(f"log time {batch[0][1]} is not a uint64 (MCAP spec: Message)")
             return 0
         first = batch[0][1]
         self.chunk_bytes = offset

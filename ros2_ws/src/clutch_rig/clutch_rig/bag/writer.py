@@ -84,6 +84,29 @@ def _open_checked(path: Path, overwrite: bool, min_free_bytes: int) -> BinaryIO:
 
 #: the log time of a held ``(channel_id, log_time, publish_time, data)``
 _log_time = operator.itemgetter(1)
+_publish_time = operator.itemgetter(2)
+#: MCAP times are uint64 nanoseconds (mcap.dev/spec, Message)
+_U64 = 1 << 64
+
+
+def _out_of_range(batch: list[tuple[int, int, int, bytes]]) -> int:
+    """How many messages of ``batch`` have a log or publish time MCAP cannot hold (two
+    ``min``/``max`` scans; the per-message count only when one is out)."""
+    if not batch:
+        return 0
+    logs = list(map(_log_time, batch))
+    pubs = list(map(_publish_time, batch))
+    if min(logs) >= 0 and min(pubs) >= 0 and max(logs) < _U64 and max(pubs) < _U64:
+        return 0
+    return sum(1 for m in batch if not (0 <= m[1] < _U64 and 0 <= m[2] < _U64))
+
+
+def _bad_first(batch: list[tuple[int, int, int, bytes]]) -> str:
+    """The first message of ``batch`` with a time MCAP cannot hold, for the error text."""
+    for cid, log_time, publish_time, _data in batch:
+        if not (0 <= log_time < _U64 and 0 <= publish_time < _U64):
+            return f"{cid}, log time {log_time}, publish time {publish_time}"
+    return "none"
 
 
 class LogTimeOrder:
@@ -221,6 +244,16 @@ class BagWriter:
         (in log-time order, as :meth:`LogTimeOrder.release` gives them); wherever a log time goes
         back, the open chunk is closed first, so that no chunk ever holds an inversion."""
         mcap = self._mcap
+        bad = _out_of_range(batch)
+        if bad:
+            # write the rest, then refuse: a time outside uint64 cannot be encoded (it would
+            # raise struct.error half-way through a message) and loses only itself
+            good = [m for m in batch if 0 <= m[1] < _U64 and 0 <= m[2] < _U64]
+            if good:
+                self.write_batch(good)
+            raise RecorderWriteError(
+                f"{bad} message(s) not written to {self.path}: log/publish time outside "
+                f"0..2**64-1 ns (first: channel {_bad_first(batch)})")
         try:
             done = mcap.add_messages(batch)
             while done < len(batch):  # a message older than the open chunk's newest

@@ -46,6 +46,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 import time
@@ -334,18 +335,34 @@ def _wanted(topic: str, explicit: set[str] | None, prefix: str) -> bool:
 _TAKE_FAILED = 401
 
 
-def _loaded(name: str) -> str:
-    """The path this process loaded shared library ``name`` from (rclpy has loaded rcl's), or
-    the bare name for the dynamic loader's own search."""
+def _loaded(name: str) -> Any:
+    """The copy of shared library ``name`` (e.g. ``librcl.so``) this process has already loaded
+    (rclpy's): ``dlopen`` with ``RTLD_NOLOAD`` binds a loaded object only, by the path
+    /proc/self/maps shows for it (when that file still exists) or by its soname; never a second
+    copy, which would be handed the ``rcl_subscription_t`` of the first. Raises OSError when
+    none is loaded (the caller then takes through rclpy)."""
+    import ctypes
+
+    mode = os.RTLD_NOLOAD | os.RTLD_NOW
+    candidates: list[str] = []
     try:
         with open("/proc/self/maps") as maps:
             for line in maps:
-                path = line.rstrip("\n").rpartition(" ")[2]
-                if path.endswith("/" + name):
-                    return path
+                path = line.rstrip("\n").partition("/")[2]
+                path = "/" + path if path else ""
+                base = os.path.basename(path)
+                if (base == name or base.startswith(name + ".")) and os.path.exists(path):
+                    if path not in candidates:
+                        candidates.append(path)
     except OSError:
         pass
-    return name
+    candidates.append(name)  # the soname, as the loader knows the loaded object
+    for candidate in candidates:
+        try:
+            return ctypes.CDLL(candidate, mode=mode)
+        except OSError:
+            continue
+    raise OSError(f"{name} is not loaded in this process")
 
 
 class DirectTake:
@@ -372,14 +389,17 @@ class DirectTake:
             _fields_ = [("buffer", c_void_p), ("buffer_length", c_size_t),
                         ("buffer_capacity", c_size_t), ("allocator", _Allocator)]
 
-        rcl = ctypes.CDLL(_loaded("librcl.so"))
-        rcutils = ctypes.CDLL(_loaded("librcutils.so"))
+        rcl = _loaded("librcl.so")
+        rcutils = _loaded("librcutils.so")
         get_allocator = rcutils.rcutils_get_default_allocator
         get_allocator.argtypes, get_allocator.restype = [], _Allocator
         init = rcutils.rcutils_uint8_array_init
         init.argtypes, init.restype = [c_void_p, c_size_t, c_void_p], c_int
         self._fini = rcutils.rcutils_uint8_array_fini
         self._fini.argtypes, self._fini.restype = [c_void_p], c_int
+        #: clears rcl's thread-local error state after a failed take (rcutils/error_handling.h)
+        self.reset_error = rcutils.rcutils_reset_error
+        self.reset_error.argtypes, self.reset_error.restype = [], None
         # no argtypes: every argument is passed as a ctypes object already (a c_void_p of the
         # subscription, byref()s, None), which skips ctypes' per-call conversion (~0.4 us)
         self.take = rcl.rcl_take_serialized_message
@@ -462,7 +482,7 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from clutch_rig.bag.writer import BagWriter, RecorderStartError, RecorderWriteError
+    from clutch_rig.bag.writer import BagWriter, RecorderStartError
 
     from .params import DEFAULT_NAMESPACE
 
@@ -496,8 +516,9 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
         rec.failure = str(exc)
     try:
         rec.run(stop)
-    except (RecorderWriteError, RuntimeError) as exc:  # a write or a take failed
-        rec.failure = str(exc)
+    except Exception as exc:  # a write, a take or a registration failed
+        rec.failure = str(exc).strip().splitlines()[0] if str(exc).strip() else repr(exc)
+        rec.write_held()
     code = rec.finish()
     rclpy.try_shutdown()
     return code
@@ -546,8 +567,11 @@ class Recorder:
             try:
                 self.direct = DirectTake()
                 self._take = self._take_direct
+                log("taking messages through rcl_take_serialized_message (ctypes)")
             except (OSError, AttributeError) as exc:  # no rcl library / symbol found
                 log(f"warning: taking messages through rclpy ({exc})")
+        else:
+            log("taking messages through rclpy's take_message (--take rclpy)")
 
     # -- subscriptions ----------------------------------------------------------------------
     def subscribe(self, topic: str, type_name: str, qos: Any, kind: str | None) -> None:
@@ -664,6 +688,7 @@ class Recorder:
                 if rc:
                     if rc == _TAKE_FAILED:
                         break
+                    direct.reset_error()
                     raise RuntimeError(f"taking a message of {st.topic} failed (rcl {rc})")
                 if cid is None:
                     cid = self.register(st)
@@ -681,12 +706,14 @@ class Recorder:
         taken: list[tuple[int, int, int, bytes]] = []
         capped = False
         depth = self.args.depth
-        for st in self.streams:
-            if self._take(st, taken) == depth:
-                capped = True
-        if taken:
-            self.taken += len(taken)
-            self.order.extend(taken)
+        try:
+            for st in self.streams:
+                if self._take(st, taken) == depth:
+                    capped = True
+        finally:  # a take that fails keeps what this pass took before it
+            if taken:
+                self.taken += len(taken)
+                self.order.extend(taken)
         self.writer.write_batch(self.order.release(pass_start))
         return len(taken), capped
 
@@ -725,6 +752,19 @@ class Recorder:
             else:
                 time.sleep(0.01)
         self.writer.write_batch(self.order.release(None))
+
+    def write_held(self) -> None:
+        """After a failure: write every message :class:`LogTimeOrder` holds (all topics), so
+        that what was taken is in the bag; a second write failure is only logged."""
+        from clutch_rig.bag.writer import RecorderWriteError
+
+        held = self.order.release(None)
+        if not held:
+            return
+        try:
+            self.writer.write_batch(held)
+        except (RecorderWriteError, OSError) as exc:
+            self.log(f"warning: {len(held)} held message(s) not written: {exc}")
 
     def report_health(self) -> None:
         from clutch_rig.rig.health import RecorderSample, recorder_health
