@@ -2,10 +2,11 @@
 
 The recorder records all rig topics on an isolated localhost-only domain while separate publisher
 processes (tests/ros/peers/rec_rig_mix.py) send it the demo rig's message mix, with the rig's QoS
-and transport: a *sim* process with ``/clock`` (reliable), ``state``, ``joint_states`` and
-``friction`` (sensor data) at 1 kHz each, ``diagnostics`` at 10 Hz, events and ``/diagnostics``;
-a *controller* process with the two apply-pressure commands per 1 ms period (reliable) and
-``/diagnostics`` -- ~6 000 messages/s (``--joint-rate 100``: joint states at 100 Hz, ~5 100/s).
+and transport: a *sim* process with ``/clock`` (reliable), ``state`` and ``friction`` (sensor
+data) at 1 kHz each, ``joint_states`` at ``--joint-rate`` (default 100 Hz, the sim's
+``joint_states_rate`` default in params/sim.yaml), ``diagnostics`` at 10 Hz, events and
+``/diagnostics``; a *controller* process with the two apply-pressure commands per 1 ms period
+(reliable) and ``/diagnostics`` -- ~5 100 messages/s (``--joint-rate 1000``: ~6 000/s).
 
 Printed per run: messages recorded of those published (per topic when any is missing); the
 recorder's CPU (user + system from /proc over the publishing window) as a share of one core, per
@@ -20,7 +21,7 @@ The machine is shared and noisy: compare recorders by ``--compare``, which runs 
 ``git:REV`` (the package as committed at REV, e.g. ``git:HEAD~3``), optionally followed by
 recorder options (``--compare "src,src --take rclpy"``).
 
-    python benchmarks/recorder_bench.py [--duration 20] [--joint-rate 1000] [--repeat 1]
+    python benchmarks/recorder_bench.py [--duration 20] [--joint-rate 100] [--repeat 1]
         [--recorder installed|src|git:REV] [--compare A,B] [--source mix|sim] [--json]
 
 ``--source sim`` records the real sim node alone (installed ``lib/clutch_rig/sim``, its own
@@ -275,8 +276,9 @@ def _ranges(results: list[dict[str, Any]]) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0, help="publishing time per run [s]")
-    ap.add_argument("--joint-rate", type=float, default=1000.0,
-                    help="joint_states rate of the mix [Hz] (the sim's today: 1000)")
+    ap.add_argument("--joint-rate", type=float, default=100.0,
+                    help="joint_states rate of the mix [Hz] (default 100: the sim's "
+                         "joint_states_rate default, params/sim.yaml)")
     ap.add_argument("--source", choices=("mix", "sim"), default="mix",
                     help="what publishes: the rig's mix (default) or the sim node alone")
     ap.add_argument("--recorder", default="installed", help="installed | src | git:REV")

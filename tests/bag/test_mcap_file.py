@@ -105,3 +105,59 @@ def test_unknown_compression_is_refused(tmp_path: Path) -> None:
     with pytest.raises(RecorderStartError, match="compression must be one of"):
         BagWriter(tmp_path / "x.mcap", min_free_bytes=0, compression="gzip")
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_summary_section_as_the_spec_lays_it_out(tmp_path: Path) -> None:
+    """MCAP specification (mcap.dev/spec), "Summary Section", "Summary Offset", "Footer":
+    every Summary Offset points at a group of records of its opcode that starts at
+    ``group_start`` and is ``group_length`` bytes long; the offsets follow the groups and start
+    at ``summary_offset_start``; ``summary_crc`` is the CRC-32 of the bytes from
+    ``summary_start`` through ``summary_offset_start`` of the Footer (i.e. the file without its
+    last 4 + 8 bytes: the CRC and the closing magic). Read with the independent ``mcap``
+    stream reader."""
+    import zlib
+
+    from mcap.records import (
+        ChunkIndex,
+        DataEnd,
+        Footer,
+        MetadataIndex,
+        Statistics,
+        SummaryOffset,
+    )
+
+    path = tmp_path / "summary.mcap"
+    _write(path, _messages(3000), batch=100, chunk_size=50_000)
+    raw = path.read_bytes()
+    with path.open("rb") as f:
+        records = list(StreamReader(f, validate_crcs=True).records)
+    footer = records[-1]
+    assert isinstance(footer, Footer) and isinstance(records[-2], SummaryOffset)
+    assert footer.summary_crc == zlib.crc32(raw[footer.summary_start:-12])
+    assert sum(isinstance(r, DataEnd) for r in records) == 1
+    offsets = [r for r in records if isinstance(r, SummaryOffset)]
+    assert offsets[0].group_start == footer.summary_start
+    ends = [o.group_start + o.group_length for o in offsets]
+    assert ends[-1] == footer.summary_offset_start
+    assert [o.group_start for o in offsets[1:]] == ends[:-1]  # contiguous groups
+    for o in offsets:
+        group = raw[o.group_start:o.group_start + o.group_length]
+        k = 0
+        while k < len(group):  # "Records": opcode u8, length u64, content
+            assert group[k] == o.group_opcode, (o, k)
+            k += 9 + struct.unpack_from("<Q", group, k + 1)[0]
+        assert k == len(group)
+    assert [o.group_opcode for o in offsets] == [0x03, 0x04, 0x0B, 0x08, 0x0D]
+    stats = next(r for r in records if isinstance(r, Statistics))
+    chunk_indexes = [r for r in records if isinstance(r, ChunkIndex)]
+    assert stats.message_count == 3000 and stats.chunk_count == len(chunk_indexes) > 3
+    assert stats.channel_count == 2 and stats.schema_count == 2 and stats.metadata_count == 1
+    assert stats.channel_message_counts == {1: 1000, 2: 2000}  # /clock: every 3rd (_messages)
+    assert stats.message_start_time == 10**18 and stats.message_end_time == 10**18 + 2999 * MS
+    for ci in chunk_indexes:  # the index points at its chunk and its message indexes
+        assert raw[ci.chunk_start_offset] == 0x06
+        assert all(raw[off] == 0x07 for off in ci.message_index_offsets.values())
+        assert (ci.chunk_start_offset + ci.chunk_length
+                == min(ci.message_index_offsets.values()))
+    meta = next(r for r in records if isinstance(r, MetadataIndex))
+    assert raw[meta.offset] == 0x0C and meta.name == "rosbag2"

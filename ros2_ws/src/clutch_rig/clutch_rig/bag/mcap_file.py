@@ -1,22 +1,32 @@
 """An MCAP file written chunk by chunk, with the per-message work reduced to one ``struct`` pack.
 
-:class:`McapFile` lays out what the MCAP specification (mcap.dev/spec) prescribes for a chunked,
-indexed file: magic, Header; Schema and Channel records in the data section as they are
+Written from the MCAP specification (https://mcap.dev/spec; section names below are the spec's).
+:class:`McapFile` lays out a chunked, indexed file as "File Structure" and "Summary Section"
+describe it: Magic, Header; Schema and Channel records in the data section as they are
 registered (always before the chunk holding their first message); Chunk records, each followed by
-one MessageIndex per channel in it; Metadata; DataEnd; the summary (schemas, channels,
-statistics, chunk indexes, metadata indexes, summary offsets); Footer with the summary CRC; magic.
+one Message Index per channel in it; Metadata; Data End; the summary section (Schema, Channel,
+Statistics, Chunk Index, Metadata Index groups, then the Summary Offset records that locate each
+group); Footer; Magic. Every record is "opcode uint8, length uint64, content" ("Records"); the
+fields of each are encoded here from the spec's field tables ("Serialization": little-endian
+integers; String = uint32 byte length + UTF-8; Bytes and Array = uint32 byte length + contents,
+except the Chunk's records, uint64; Map = uint32 byte length + key/value pairs). CRCs are CRC-32
+(zlib's, the polynomial the spec names): the Chunk's ``uncompressed_crc`` over its uncompressed
+records, the Footer's ``summary_crc`` over the summary section through the Footer's
+``summary_offset_start``; Data End's ``data_section_crc`` is 0 ("not available").
 
 Why not :class:`mcap.writer.Writer`: it builds a ``Message`` dataclass and writes each field of
 it through ``BytesIO`` seeks (~8 us a message here, most of the recorder's Python time at the
-rig's ~5 100 messages/s with joint_states at 100 Hz). Here a message is one 31-byte head (``struct.pack``) and its payload
-appended to the open chunk's list of parts, and its index entry two integers on a list; the
-chunk is joined, CRC'd and compressed once when it closes. The rare records (header, schema,
-channel, chunk, metadata, summary) are encoded by the ``mcap`` package's own record classes.
-The result is read back by the independent ``mcap`` reader in the tests (CRCs validated).
+rig's ~5 100 messages/s with joint_states at 100 Hz, params/sim.yaml). Here a message is one
+31-byte head (``struct.pack``) and its payload appended to the open chunk's list of parts, and
+its index entry two integers on a list; the chunk is joined, CRC'd and compressed once when it
+closes. Schema and Channel records are encoded once and written twice (data section and
+summary, as the spec's "Summary Section" allows: copies of the data section's records). The
+result is read back by the independent ``mcap`` reader in the tests (CRCs validated).
 
 Compression: zstd at level 1 by default: ~0.8 us a message against ~2.9 us at the zstd default
 level 3, for a ratio within 1 % of it on the rig's messages (``benchmarks/recorder_bench.py``);
-``lz4`` and ``none`` are the other chunk compressions MCAP readers know.
+``lz4`` and ``none`` are the other chunk compressions MCAP readers know ("Chunk":
+``compression`` is "zstd", "lz4" or "" for none).
 """
 
 from __future__ import annotations
@@ -25,35 +35,51 @@ import struct
 import sys
 import zlib
 from array import array
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import BinaryIO
-
-from mcap.data_stream import RecordBuilder
-from mcap.opcode import Opcode
-from mcap.records import (
-    Channel,
-    Chunk,
-    ChunkIndex,
-    DataEnd,
-    Footer,
-    Header,
-    McapRecord,
-    Metadata,
-    MetadataIndex,
-    Schema,
-    Statistics,
-    SummaryOffset,
-)
 
 __all__ = ["COMPRESSIONS", "MAGIC", "McapFile"]
 
+#: "Magic": 0x89 "MCAP" 0x30 "\r\n", at the start and the end of the file
 MAGIC = b"\x89MCAP0\r\n"
-#: opcode, record length, channel id, sequence, log time, publish time: a Message record's head
+
+# "Opcodes" (the spec's table)
+OP_HEADER = 0x01
+OP_FOOTER = 0x02
+OP_SCHEMA = 0x03
+OP_CHANNEL = 0x04
+OP_MESSAGE = 0x05
+OP_CHUNK = 0x06
+OP_MESSAGE_INDEX = 0x07
+OP_CHUNK_INDEX = 0x08
+OP_STATISTICS = 0x0B
+OP_METADATA = 0x0C
+OP_METADATA_INDEX = 0x0D
+OP_SUMMARY_OFFSET = 0x0E
+OP_DATA_END = 0x0F
+
+_RECORD_HEAD = struct.Struct("<BQ")  # "Records": opcode, content length
+#: a Message record's head: opcode, length, channel_id u16, sequence u32, log_time, publish_time
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 _HEAD = _MESSAGE_HEAD.size  # 31
-_FIXED = _HEAD - 9  # the head's bytes counted in the record length (all but opcode and length)
-_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, channel id, entries' byte length
-_FOOTER_PREFIX = struct.Struct("<BQQQ")
+_FIXED = _HEAD - _RECORD_HEAD.size  # the head's bytes counted in the record length
+#: "Message Index": record head, channel_id u16, byte length of the (log_time, offset) array
+_INDEX_HEAD = struct.Struct("<BQHI")
+#: "Chunk" up to its records: message_start_time, message_end_time, uncompressed_size,
+#: uncompressed_crc u32 (then compression String, records uint64-prefixed)
+_CHUNK_TIMES = struct.Struct("<QQQI")
+#: "Chunk Index" before its message_index_offsets map: start and end time, chunk start offset,
+#: chunk length
+_CHUNK_INDEX_HEAD = struct.Struct("<QQQQ")
+#: "Statistics" before its channel_message_counts map: message_count u64, schema_count u16,
+#: channel, attachment, metadata, chunk counts u32, message start and end time
+_STATS_HEAD = struct.Struct("<QHIIIIQQ")
+#: "Footer": record head, summary_start, summary_offset_start (the summary CRC follows)
+_FOOTER_HEAD = struct.Struct("<BQQQ")
+_FOOTER_CONTENT = 8 + 8 + 4
+_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+_U16_U64 = struct.Struct("<HQ")  # one entry of a Map<uint16, uint64>
+_SUMMARY_OFFSET = struct.Struct("<BQQ")  # group_opcode, group_start, group_length
 _LITTLE = sys.byteorder == "little"
 #: chunk compressions (the names a Chunk record carries)
 COMPRESSIONS = ("zstd", "lz4", "none")
@@ -73,10 +99,28 @@ def _compressor(compression: str, level: int | None) -> Callable[[bytes], bytes]
     raise ValueError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
 
 
-def _record(rec: McapRecord) -> bytes:
-    rb = RecordBuilder()
-    rec.write(rb)
-    return bytes(rb.end())
+# -- "Serialization" ----------------------------------------------------------------------------
+def _string(text: str) -> bytes:
+    raw = text.encode("utf-8")
+    return _U32.pack(len(raw)) + raw
+
+
+def _prefixed(content: bytes) -> bytes:
+    """Bytes, Array or Map: a uint32 byte length, then the content."""
+    return _U32.pack(len(content)) + content
+
+
+def _string_map(entries: dict[str, str]) -> bytes:
+    return _prefixed(b"".join(_string(k) + _string(v) for k, v in entries.items()))
+
+
+def _u16_u64_map(entries: Iterable[tuple[int, int]]) -> bytes:
+    return _prefixed(b"".join(_U16_U64.pack(k, v) for k, v in entries))
+
+
+def _record(opcode: int, *fields: bytes) -> bytes:
+    content = b"".join(fields)
+    return _RECORD_HEAD.pack(opcode, len(content)) + content
 
 
 def _u64_bytes(values: list[int]) -> bytes:
@@ -97,10 +141,11 @@ class McapFile:
         self.compression = compression
         self._compress = _compressor(compression, level)
         self._pos = 0
-        self._schemas: list[Schema] = []
-        self._channels: list[Channel] = []
-        self._chunk_indexes: list[ChunkIndex] = []
-        self._metadata_indexes: list[MetadataIndex] = []
+        # the summary's groups, each as the encoded records it will hold
+        self._schema_records: list[bytes] = []
+        self._channel_records: list[bytes] = []
+        self._chunk_index_records: list[bytes] = []
+        self._metadata_index_records: list[bytes] = []
         #: per channel id (index): messages written so far (the last sequence number)
         self.counts: list[int] = [0]
         self.message_start = -1
@@ -125,26 +170,33 @@ class McapFile:
 
     # -- records ----------------------------------------------------------------------------
     def start(self, profile: str, library: str) -> None:
-        self._write(MAGIC)
-        self._write(_record(Header(profile=profile, library=library)))
+        """Magic and "Header" (profile, library)."""
+        self._write(MAGIC + _record(OP_HEADER, _string(profile), _string(library)))
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
-        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
-        self._schemas.append(schema)
-        self._write(_record(schema))
-        return schema.id
+        """A "Schema" record (id u16 > 0, name, encoding, data); returns its id."""
+        sid = len(self._schema_records) + 1
+        if sid > 0xFFFF:
+            raise ValueError("more than 65535 schemas")
+        rec = _record(OP_SCHEMA, _U16.pack(sid), _string(name), _string(encoding),
+                      _prefixed(data))
+        self._schema_records.append(rec)
+        self._write(rec)
+        return sid
 
     def add_channel(self, topic: str, message_encoding: str, schema_id: int,
                     metadata: dict[str, str]) -> int:
-        channel = Channel(id=len(self._channels) + 1, topic=topic,
-                          message_encoding=message_encoding, schema_id=schema_id,
-                          metadata=dict(metadata))
-        if channel.id > 0xFFFF:
+        """A "Channel" record (id u16, schema_id u16, topic, message_encoding, metadata map);
+        returns its id."""
+        cid = len(self._channel_records) + 1
+        if cid > 0xFFFF:
             raise ValueError("more than 65535 channels")
-        self._channels.append(channel)
+        rec = _record(OP_CHANNEL, _U16.pack(cid), _U16.pack(schema_id), _string(topic),
+                      _string(message_encoding), _string_map(metadata))
+        self._channel_records.append(rec)
         self.counts.append(0)
-        self._write(_record(channel))
-        return channel.id
+        self._write(rec)
+        return cid
 
     def add_messages(self, batch: Sequence[tuple[int, int, int, bytes]]) -> int:
         """Append ``(channel_id, log_time, publish_time, data)`` messages to the open chunk in the
@@ -166,7 +218,7 @@ class McapFile:
             seq = counts[cid] + 1
             counts[cid] = seq
             size = len(data)
-            append(pack(5, _FIXED + size, cid, seq & 0xFFFFFFFF, log_time, publish_time))
+            append(pack(OP_MESSAGE, _FIXED + size, cid, seq & 0xFFFFFFFF, log_time, publish_time))
             append(data)
             entries = index.get(cid)
             if entries is None:
@@ -194,78 +246,79 @@ class McapFile:
         return n
 
     def close_chunk(self) -> None:
-        """Write the open chunk (compressed) and its message indexes; no-op if it is empty."""
+        """Write the open chunk and, after it, one "Message Index" per channel in it (the
+        ``(log_time, offset)`` of each of its messages, offsets into the uncompressed records);
+        keep its "Chunk Index" for the summary. No-op if the chunk is empty."""
         if not self.chunk_messages:
             return
-        data = b"".join(self._parts)
-        compressed = self._compress(data)
-        start = self._chunk_start
-        end = self._chunk_end
+        records = b"".join(self._parts)
+        compressed = self._compress(records)
         name = "" if self.compression == "none" else self.compression
-        chunk = _record(Chunk(compression=name, data=compressed, message_start_time=start,
-                              message_end_time=end, uncompressed_crc=zlib.crc32(data),
-                              uncompressed_size=len(data)))
-        chunk_offset = self._pos
-        self._write(chunk)
-        index_start = self._pos
-        offsets: dict[int, int] = {}
+        fields = (_CHUNK_TIMES.pack(self._chunk_start, self._chunk_end, len(records),
+                                    zlib.crc32(records))
+                  + _string(name) + _U64.pack(len(compressed)))
+        chunk_start = self._pos
+        self._write(_RECORD_HEAD.pack(OP_CHUNK, len(fields) + len(compressed)) + fields)
+        self._write(compressed)
+        chunk_length = self._pos - chunk_start
+        index_offsets: list[tuple[int, int]] = []
         for cid in sorted(self._index):
             entries = _u64_bytes(self._index[cid])
-            offsets[cid] = self._pos
-            self._write(_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + len(entries), cid,
-                                         len(entries)))
-            self._write(entries)
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=start, message_end_time=end, chunk_start_offset=chunk_offset,
-            chunk_length=len(chunk), message_index_offsets=offsets,
-            message_index_length=self._pos - index_start, compression=name,
-            compressed_size=len(compressed), uncompressed_size=len(data)))
+            index_offsets.append((cid, self._pos))
+            self._write(_INDEX_HEAD.pack(OP_MESSAGE_INDEX, 2 + 4 + len(entries), cid,
+                                         len(entries)) + entries)
+        self._chunk_index_records.append(_record(
+            OP_CHUNK_INDEX,
+            _CHUNK_INDEX_HEAD.pack(self._chunk_start, self._chunk_end, chunk_start,
+                                   chunk_length),
+            _u16_u64_map(index_offsets),
+            _U64.pack(self._pos - chunk_start - chunk_length),  # message_index_length
+            _string(name),
+            _U64.pack(len(compressed)), _U64.pack(len(records))))
         self._reset_chunk()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        rec = _record(Metadata(name=name, metadata=dict(data)))
-        self._metadata_indexes.append(MetadataIndex(offset=self._pos, length=len(rec),
-                                                    name=name))
+        """A "Metadata" record (name, metadata map) and its "Metadata Index" for the summary
+        (offset, length, name)."""
+        rec = _record(OP_METADATA, _string(name), _string_map(data))
+        self._metadata_index_records.append(_record(
+            OP_METADATA_INDEX, _U64.pack(self._pos), _U64.pack(len(rec)), _string(name)))
         self._write(rec)
 
+    def _statistics(self) -> bytes:
+        """The "Statistics" record; its times are 0 when no message was written."""
+        per_channel = [(cid, n) for cid, n in enumerate(self.counts) if cid and n]
+        return _record(OP_STATISTICS, _STATS_HEAD.pack(
+            sum(self.counts), len(self._schema_records), len(self._channel_records),
+            0, len(self._metadata_index_records), len(self._chunk_index_records),
+            max(self.message_start, 0), max(self.message_end, 0)), _u16_u64_map(per_channel))
+
     def finish(self) -> None:
-        """Close the open chunk, then DataEnd, the summary, the footer and the closing magic."""
+        """Close the open chunk; then "Data End", the summary section, "Footer" and Magic.
+
+        The summary is its groups (each one kind of record, none empty), then one "Summary
+        Offset" per group (group_opcode, group_start, group_length: absolute file offsets).
+        The Footer's summary_crc covers the summary section and the Footer's own fields before
+        the CRC (opcode, length, summary_start, summary_offset_start)."""
         self.close_chunk()
-        self._write(_record(DataEnd(data_section_crc=0)))
+        self._write(_record(OP_DATA_END, _U32.pack(0)))
         summary_start = self._pos
-        rb = RecordBuilder()
-        groups: list[SummaryOffset] = []
-
-        def group(opcode: int, records: list[Schema] | list[Channel] | list[Statistics]
-                  | list[ChunkIndex] | list[MetadataIndex]) -> None:
+        groups = [(OP_SCHEMA, self._schema_records), (OP_CHANNEL, self._channel_records),
+                  (OP_STATISTICS, [self._statistics()]),
+                  (OP_CHUNK_INDEX, self._chunk_index_records),
+                  (OP_METADATA_INDEX, self._metadata_index_records)]
+        section: list[bytes] = []
+        offsets: list[bytes] = []
+        at = summary_start
+        for opcode, records in groups:
             if not records:
-                return
-            first = rb.count
-            for r in records:
-                r.write(rb)
-            groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + first,
-                                        group_length=rb.count - first))
-
-        stats = Statistics(
-            message_count=sum(self.counts), schema_count=len(self._schemas),
-            channel_count=len(self._channels), attachment_count=0,
-            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
-            message_start_time=max(self.message_start, 0),
-            message_end_time=max(self.message_end, 0),
-            channel_message_counts={c.id: self.counts[c.id] for c in self._channels
-                                    if self.counts[c.id]})
-        group(Opcode.SCHEMA, self._schemas)
-        group(Opcode.CHANNEL, self._channels)
-        group(Opcode.STATISTICS, [stats])
-        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
-        group(Opcode.METADATA_INDEX, self._metadata_indexes)
-        offsets_start = summary_start + rb.count
-        for g in groups:
-            g.write(rb)
-        summary = bytes(rb.end())
-        crc = zlib.crc32(_FOOTER_PREFIX.pack(Opcode.FOOTER, 20, summary_start, offsets_start),
-                         zlib.crc32(summary))
-        self._write(summary)
-        self._write(_record(Footer(summary_start=summary_start,
-                                   summary_offset_start=offsets_start, summary_crc=crc)))
-        self._write(MAGIC)
+                continue
+            group = b"".join(records)
+            offsets.append(_record(OP_SUMMARY_OFFSET, _SUMMARY_OFFSET.pack(opcode, at,
+                                                                           len(group))))
+            section.append(group)
+            at += len(group)
+        summary = b"".join(section + offsets)
+        footer_head = _FOOTER_HEAD.pack(OP_FOOTER, _FOOTER_CONTENT, summary_start, at)
+        crc = zlib.crc32(footer_head, zlib.crc32(summary))
+        self._write(summary + footer_head + _U32.pack(crc) + MAGIC)

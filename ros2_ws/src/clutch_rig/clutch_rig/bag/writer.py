@@ -15,9 +15,13 @@ What the file holds (the ``ros2`` profile as rosbag2's MCAP storage plugin write
   rosbag2 ``metadata.yaml`` document; the records themselves are laid out by
   :class:`.mcap_file.McapFile`.
 
-Chunks are closed by size (``chunk_size``) and by time (``chunk_interval``, checked on every write
-and by :meth:`BagWriter.flush_if_due`, which the recorder also calls between its passes), and each
-closed chunk is handed to the kernel at once, so a killed recorder loses at most the open chunk.
+Chunks are closed by size (``chunk_size``, checked once per :meth:`BagWriter.write_batch`, after
+the batch is appended: a chunk can exceed ``chunk_size`` by up to one batch, i.e. one recorder
+pass) and by time (``chunk_interval``, checked after every batch and by
+:meth:`BagWriter.flush_if_due`, which the recorder also calls between its passes); each closed
+chunk is handed to the kernel at once. A killed recorder therefore loses the open chunk (at most
+``chunk_interval`` of messages), plus what it had not yet written: the messages held back for
+log-time order (the recorder's 20 ms window, :class:`LogTimeOrder`) and the pass in flight.
 :meth:`BagWriter.write_batch` takes a pass's messages at once (the recorder's path);
 :meth:`BagWriter.write` one.
 """
