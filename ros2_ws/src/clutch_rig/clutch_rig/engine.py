@@ -122,7 +122,7 @@ class Simulator:
         self._fused_key = ("engine-step", self._quad, o.tint_method, plan.rows)
         self._ev = Evaluator(plan, self._model, self._rows_x, asm.m, self._ne, self._paper,
                              self._side)
-        self._snap = Snapshotter(network, asm.names)
+        self._snap = Snapshotter(network, asm.names, self._k)
         self.reset()
 
     # ------------------------------------------------------------------ public API -----------
@@ -199,9 +199,7 @@ class Simulator:
 
     @property
     def state(self) -> SimState:
-        k = self._k
-        return self._snap.take(self.t, k.X, k.u, k.alpha, k.F, k.tst, k.tint_el, k.dir, k.mode,
-                               self._cfg.stuck)
+        return self._snap.take(self._cfg.stuck)
 
     def advance(self, duration: float, progress: Callable[[float], None] | None = None,
                 before_step: Callable[[], None] | None = None) -> list[TransitionEvent]:

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from ..errors import ClutchRigError
 from ..state import ClutchState
 from . import kernel as kn
 from .input_plan import InputPlan
@@ -47,6 +48,11 @@ class KernelState:
         self.tint_vec, self.tint_el = f(kn.O_TV, ne), f(kn.O_TE, ne)
         self.dir = f(kn.O_DIR, ne)
         self.mode, self.armed, self.gmem_set = i(kn.O_MODE, ne), i(kn.O_ARM, ne), i(kn.O_GMH, ne)
+        # X, u and alpha one after the other (the kernel's layout): one view of the three, so
+        # that a snapshot copies them at once
+        if not (ctl[kn.O_U] == ctl[kn.O_X] + 2 * n and ctl[kn.O_A] == ctl[kn.O_U] + m):
+            raise ClutchRigError("kernel layout: X, u and alpha are not contiguous in fst")
+        self.x_u_alpha = f(kn.O_X, 3 * n + m)
         self._plan = plan
         self.rec = np.empty((256, int(ctl[kn.C_REC_W])))
         self._kargs: tuple[np.ndarray, ...] = (np.empty(0),)

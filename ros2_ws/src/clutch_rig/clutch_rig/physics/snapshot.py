@@ -1,5 +1,10 @@
 """Read-only snapshots of a simulator: :class:`SimState` with one :class:`ElementSnapshot` per
-friction element (built in the real-time loop: see :func:`frozen`)."""
+friction element, built by :class:`Snapshotter` from the kernel state.
+
+The real-time node takes one every loop period, so a snapshot is built without the generated
+``__init__`` of the frozen dataclasses (its per-field ``object.__setattr__``): the instance is
+made with ``object.__new__`` and given its field dictionary at once (neither class has a
+``__post_init__``)."""
 
 from __future__ import annotations
 
@@ -8,19 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UnknownElementError
+from ..friction import ConstantMu, FrictionModel
 from ..network import Network
 from ..state import ClutchState
+from . import kernel as kn
+from .kstate import KernelState
 
-__all__ = ["ElementSnapshot", "SimState", "Snapshotter", "frozen"]
-
-
-def frozen(cls: type, fields: dict) -> object:
-    """An instance of the frozen dataclass ``cls`` (no ``__post_init__``) with the given field
-    values, without the per-field ``object.__setattr__`` of the generated ``__init__`` (the
-    snapshots of ``Simulator.state`` are built in the real-time loop)."""
-    obj: object = object.__new__(cls)
-    obj.__dict__.update(fields)
-    return obj
+__all__ = ["ElementSnapshot", "SimState", "Snapshotter"]
 
 
 @dataclass(frozen=True)
@@ -71,23 +70,47 @@ _SLIPPING, _STUCK = int(ClutchState.SLIPPING), int(ClutchState.STUCK)
 
 
 class Snapshotter:
-    """Builds :class:`SimState` snapshots of one network's simulator (its static data once)."""
+    """Builds :class:`SimState` snapshots of one simulator's :class:`KernelState`.
 
-    def __init__(self, network: Network, coordinate_names: tuple[str, ...]) -> None:
+    Everything that does not change between snapshots is worked out once here: the names, the
+    offsets of every element's quantities in the kernel's float state ``fst``, the shaft
+    difference matrix and the constant friction coefficients. A snapshot then reads the whole
+    float state with one ``tolist`` and the modes with another, and builds the element
+    snapshots from those lists in one pass (the real-time node takes one every loop period)."""
+
+    def __init__(self, network: Network, coordinate_names: tuple[str, ...],
+                 k: KernelState) -> None:
         n = len(coordinate_names)
+        self._k = k
         self._coords = coordinate_names
         self._n = n
-        self._ns = len(network.sources)
-        self._names = tuple(e.name for e in network.frictions)
-        self._side = [(network.index(e.a), -1 if e.b is None else network.index(e.b))
-                      for e in network.frictions]
-        self._mu = [e.friction for e in network.frictions]
+        ns = len(network.sources)
+        ctl = k.ctl
+
+        def at(slot: int, i: int = 0) -> int:
+            return int(ctl[slot]) + i
+
+        self._t = at(kn.O_T)
+        # q, omega, the source torques and alpha: views of one copy of k.x_u_alpha
+        self._w, self._u, self._a = n, 2 * n, 2 * n + k.m
+        self._ns = ns
+        # per element: name, fst index of omega_a and of omega_b (-1: ground), of its torque
+        # while slipping, force, holding torque, shearing torque and direction, and its mu: a
+        # float when constant, else the model (called with |slip|)
+        self._el: list[tuple[str, int, int, int, int, int, int, int, float | FrictionModel]] = []
+        for j, e in enumerate(network.frictions):
+            ia = at(kn.O_X, n + network.index(e.a))
+            ib = -1 if e.b is None else at(kn.O_X, n + network.index(e.b))
+            mu: float | FrictionModel = (float(e.friction.mu) if type(e.friction) is ConstantMu
+                                         else e.friction)
+            self._el.append((e.name, ia, ib, at(kn.O_U, ns + j), at(kn.O_F, j), at(kn.O_TST, j),
+                             at(kn.O_TE, j), at(kn.O_DIR, j), mu))
         sh = network.shafts
-        self._shaft_k = np.array([x.k for x in sh])
-        self._shaft_c = np.array([x.c for x in sh])
-        # shaft twists and twist rates [qa - qb; wa - wb] = Dsh @ X: +-1 entries, so each row
-        # is the one rounded difference (all other terms are exact zeros)
         nsh = len(sh)
+        # the shafts' stiffness and damping side by side, so that [k * twist; c * twist rate] is
+        # one product with [qa - qb; wa - wb] = Dsh @ X (+-1 entries: each row is the one
+        # rounded difference, all other terms exact zeros)
+        self._shaft_kc = np.array([x.k for x in sh] + [x.c for x in sh], dtype=float)
         Dsh = np.zeros((2 * nsh, 2 * n))
         for i, x in enumerate(sh):
             a = network.index(x.a)
@@ -96,37 +119,43 @@ class Snapshotter:
                 b = network.index(x.b)
                 Dsh[i, b] = Dsh[nsh + i, n + b] = -1.0
         self._Dsh = Dsh
-        self._nsh = nsh
+        self._d = np.empty(2 * nsh)
+        self._d_k, self._d_c = self._d[:nsh], self._d[nsh:]
         self._shaft_names = tuple(x.name for x in sh)
 
-    def take(self, t: float, X: np.ndarray, u: np.ndarray, alpha: np.ndarray, F: np.ndarray,
-             tst: np.ndarray, tint_el: np.ndarray, dirs: np.ndarray, modes: np.ndarray,
-             stuck: frozenset[str]) -> SimState:
-        """The snapshot of the given (kernel) arrays; every array in it is a copy."""
-        n, nsh, ns = self._n, self._nsh, self._ns
-        Xc = X.copy()
-        xl = Xc.tolist()
-        d = self._Dsh.dot(Xc)
-        st = self._shaft_k * d[:nsh] + self._shaft_c * d[nsh:]
+    def take(self, stuck: frozenset[str]) -> SimState:
+        """The snapshot of the kernel state now; every array in it is a copy."""
+        k = self._k
+        f = k.fst.tolist()
+        blk = k.x_u_alpha.copy()
+        # shaft torques k * twist + c * twist rate: the same products and sum as element-wise
+        # k * (Dsh @ X)[:nsh] + c * (Dsh @ X)[nsh:], through preallocated halves
+        d = self._Dsh.dot(k.X, out=self._d)
+        np.multiply(d, self._shaft_kc, out=d)
         elems = []
-        Fs, tsts, tints = F.tolist(), tst.tolist(), tint_el.tolist()
-        dl, ul = dirs.tolist(), u.tolist()
-        for j, mode in enumerate(modes.tolist()):
-            ia, ib = self._side[j]
-            s = xl[n + ia] - (xl[n + ib] if ib >= 0 else 0.0)
+        new, es, cs, setattr_ = object.__new__, ElementSnapshot, _CLUTCH_STATE, object.__setattr__
+        for (name, ia, ib, iu, iF, itst, ite, idir, mu), mode in zip(self._el, k.mode.tolist(),
+                                                                      strict=True):
+            s = f[ia] - (f[ib] if ib >= 0 else 0.0)
             direction = 0
             if mode == _STUCK:
-                torque = tints[j]
+                torque = f[ite]
             elif mode == _SLIPPING:
-                torque = ul[ns + j]
-                direction = 1 if dl[j] > 0.0 else -1
+                torque = f[iu]
+                direction = 1 if f[idir] > 0.0 else -1
             else:
                 torque = 0.0
-            elems.append(frozen(ElementSnapshot, {
-                "name": self._names[j], "state": _CLUTCH_STATE[mode], "slip": s,
-                "torque": torque, "tst": tsts[j], "tint": tints[j], "normal_force": Fs[j],
-                "mu": float(self._mu[j](abs(s))), "direction": direction}))
-        return frozen(SimState, {  # type: ignore[return-value]
-            "t": t, "coordinate_names": self._coords, "q": Xc[:n], "omega": Xc[n:],
-            "alpha": alpha.copy(), "shaft_names": self._shaft_names, "shaft_torque": st,
-            "source_torque": u[:ns].copy(), "elements": tuple(elems), "stuck": stuck})
+            e = new(es)
+            setattr_(e, "__dict__", {
+                "name": name, "state": cs[mode], "slip": s, "torque": torque, "tst": f[itst],
+                "tint": f[ite], "normal_force": f[iF],
+                "mu": mu if isinstance(mu, float) else float(mu(abs(s))), "direction": direction})
+            elems.append(e)
+        w, u, a = self._w, self._u, self._a
+        sim_state = new(SimState)
+        setattr_(sim_state, "__dict__", {
+            "t": f[self._t], "coordinate_names": self._coords, "q": blk[:w], "omega": blk[w:u],
+            "alpha": blk[a:], "shaft_names": self._shaft_names,
+            "shaft_torque": np.add(self._d_k, self._d_c), "source_torque": blk[u:u + self._ns],
+            "elements": tuple(elems), "stuck": stuck})
+        return sim_state
