@@ -7,6 +7,7 @@ SIGTERM finalization, SIGKILL loss bound, and start-up errors for unwritable / f
 
 from __future__ import annotations
 
+import json
 import math
 import signal
 import time
@@ -35,6 +36,12 @@ from ._bag_helpers import (
 )
 
 pytestmark = pytest.mark.ros
+
+FAILING_TAKE = Path(__file__).parent / "peers" / "rec_failing_take.py"
+#: the recorder's log lines naming its take (nodes/record.py, Recorder.__init__)
+DIRECT_LINE = "[record] taking messages through rcl_take_serialized_message (ctypes)"
+RCLPY_LINE = "[record] taking messages through rclpy's take_message (--take rclpy)"
+FALLBACK_LINE = "[record] warning: taking messages through rclpy ("
 
 EXPECTED = {
     "/clutch_rig/state": synthetic.powertrain_state,
@@ -79,6 +86,8 @@ def test_round_trip_sigint_complete(spawn, python, tmp_path: Path) -> None:
     assert rec.poll() is None, rec.stderr.read() if rec.stderr else ""
     _out, err = stop(rec, signal.SIGINT)
     assert rec.returncode == 0, err
+    # the default take is rcl's serialized take through ctypes, not the silent fallback
+    assert DIRECT_LINE in err and FALLBACK_LINE not in err, err
 
     listened = Counter(t for t, *_ in load_listener(seen))
     recorded = _check_values(bag)
@@ -138,10 +147,89 @@ def test_rclpy_take_and_lz4_chunks_record_the_same(spawn, python, tmp_path: Path
     sent = publisher_result(pub_out)["counts"]
     _out, err = stop(rec, signal.SIGINT)
     assert rec.returncode == 0, err
+    assert RCLPY_LINE in err and DIRECT_LINE not in err, err  # --take rclpy took effect
     recorded = _check_values(bag)
     for name, n_sent in sent.items():
         assert recorded[f"/clutch_rig/{name}"] >= 0.995 * n_sent, (name, recorded, sent)
     assert {ci.compression for ci in read_summary(bag).chunk_indexes} == {"lz4"}
+
+
+def _by_payload(bag: Path) -> dict[tuple[str, bytes], tuple[int, int]]:
+    """``(topic, CDR bytes) -> (log_time, publish_time)`` of every message (the synthetic rig's
+    messages are all different: each carries its own sim_time)."""
+    out: dict[tuple[str, bytes], tuple[int, int]] = {}
+    for _schema, channel, message in iter_raw(bag):
+        key = (channel.topic, bytes(message.data))
+        assert key not in out, f"{channel.topic}: the same message twice"
+        out[key] = (message.log_time, message.publish_time)
+    return out
+
+
+def test_direct_and_rclpy_take_give_the_same_messages(spawn, python, tmp_path: Path) -> None:
+    """Two recorders on the same publisher, one per take (the default: rcl's serialized take
+    through ctypes; ``--take rclpy``: rclpy's take_message): the messages both recorded have the
+    same CDR bytes and the same publish_time (the publisher's source timestamp, one value every
+    reader gets); each log_time is a reception time, at or after that source timestamp and in
+    the order of the source timestamps on each topic (one publisher, one reader: received in the
+    order sent). A ctypes take reading the wrong field of rmw_message_info_t, or bytes of the
+    wrong length, fails one of these."""
+    direct_bag, rclpy_bag = tmp_path / "direct.mcap", tmp_path / "rclpy.mcap"
+    direct = spawn(RECORD, "-o", direct_bag)
+    via_rclpy = spawn(RECORD, "-o", rclpy_bag, "--take", "rclpy")
+    pub = spawn(python, PUBLISHER, "--duration", "2.0", "--wait-subs", "2")
+    pub_out, pub_err = pub.communicate(timeout=90)
+    assert pub.returncode == 0, pub_err
+    sent = publisher_result(pub_out)["counts"]
+    _out, err_direct = stop(direct, signal.SIGINT)
+    _out, err_rclpy = stop(via_rclpy, signal.SIGINT)
+    assert direct.returncode == 0 and via_rclpy.returncode == 0, (err_direct, err_rclpy)
+    assert DIRECT_LINE in err_direct and FALLBACK_LINE not in err_direct, err_direct
+    assert RCLPY_LINE in err_rclpy, err_rclpy
+
+    a, b = _by_payload(direct_bag), _by_payload(rclpy_bag)
+    both = a.keys() & b.keys()
+    for name, n_sent in sent.items():  # nearly all of them, as in the round trip
+        topic = f"/clutch_rig/{name}"
+        n_both = sum(1 for t, _d in both if t == topic)
+        assert n_both >= 0.995 * n_sent, (topic, n_both, n_sent)
+    assert {t for t, _d in both} >= {f"/clutch_rig/{n}" for n in sent}
+    for key in both:
+        (log_a, pub_a), (log_b, pub_b) = a[key], b[key]
+        assert pub_a == pub_b, (key[0], pub_a, pub_b)
+        assert pub_a <= log_a and pub_b <= log_b, (key[0], pub_a, log_a, log_b)
+    for stamps in (a, b):
+        per_topic: dict[str, list[tuple[int, int]]] = {}
+        for (topic, _d), (log_time, publish_time) in stamps.items():
+            if topic.startswith("/clutch_rig/"):  # the rig publisher's topics
+                per_topic.setdefault(topic, []).append((publish_time, log_time))
+        for topic, rows in per_topic.items():
+            logs = [lt for _pt, lt in sorted(rows)]
+            assert logs == sorted(logs), f"{topic}: reception out of source order"
+
+
+def test_failing_take_keeps_every_message_taken(spawn, python, tmp_path: Path) -> None:
+    """Issue: a take failing with an rcl error (not 401 "take failed") lost the messages taken
+    in that pass and everything held for log-time order. The real recorder with a fault
+    injected into rcl_take_serialized_message after 1500 messages (peers/rec_failing_take.py):
+    it stops by itself with one error line and exit code 3, and the finalized bag holds every
+    one of the messages rcl handed over."""
+    bag = tmp_path / "failed.mcap"
+    rec = spawn(python, FAILING_TAKE, "1500", "-o", bag)
+    pub = spawn(python, PUBLISHER, "--duration", "6.0", "--wait-subs", "1")
+    out, err = rec.communicate(timeout=90)
+    pub.kill()
+    assert rec.returncode == 3, err
+    errors = [line for line in err.splitlines() if "error" in line]
+    assert errors == ["[record] error: taking a message of " + errors[0].split(" of ", 1)[1]]
+    assert errors[0].endswith("failed (rcl 1)"), errors
+    taken = json.loads(out.strip().splitlines()[-1])["taken"]
+    assert taken == 1500
+    res = BagReadResult()
+    n = sum(1 for _ in iter_raw(bag, result=res))
+    assert res.complete and not res.truncated, res.error
+    summary = read_summary(bag)
+    assert summary is not None and summary.statistics.message_count == n == taken
+    assert not any(line.startswith("Traceback") for line in err.splitlines()), err
 
 
 def test_sigterm_while_publishing_finalizes(spawn, python, tmp_path: Path) -> None:
