@@ -363,3 +363,43 @@ def test_disk_full_while_recording_is_a_clear_error(spawn, python, tmp_path: Pat
     res = BagReadResult()
     n = sum(1 for _ in iter_decoded(bag, result=res))
     assert n > 100 and bag.stat().st_size <= 200_000
+
+
+_BIND_PROBE = """
+import ctypes, sys
+from clutch_rig.nodes.record import _loaded
+if sys.argv[1] == "rclpy":
+    import rclpy  # loads librcl.so, as the recorder's process has by the time it binds
+    lib = _loaded("librcl.so")
+    mapped = [l.split()[-1] for l in open("/proc/self/maps") if l.rstrip().endswith("/librcl.so")]
+    same = ctypes.CDLL(mapped[0], mode=ctypes.RTLD_GLOBAL)
+    addr = ctypes.cast(lib.rcl_take_serialized_message, ctypes.c_void_p).value
+    print("same" if addr == ctypes.cast(same.rcl_take_serialized_message,
+                                         ctypes.c_void_p).value else "other")
+else:
+    try:
+        _loaded("librcl.so")
+        print("bound")
+    except OSError as exc:
+        print("refused", exc)
+    ctypes.CDLL("librcl.so")  # loadable: a plain CDLL would have loaded a (second) copy
+    print("loadable")
+"""
+
+
+@pytest.mark.parametrize(("mode", "want"), [
+    ("rclpy", ["same"]),
+    ("bare", ["refused librcl.so is not loaded in this process", "loadable"])])
+def test_direct_take_binds_only_the_loaded_rcl(python, ros_domain_env, mode: str,
+                                               want: list[str]) -> None:
+    """DirectTake's library lookup (nodes/record.py ``_loaded``): with rclpy imported it binds
+    the very copy of librcl.so rclpy loaded (same function address); without, it refuses
+    (RTLD_NOLOAD), although the dynamic loader could load the library from its search path, so
+    that the recorder falls back to rclpy's take instead of handing rclpy's subscription to a
+    second copy of rcl."""
+    import subprocess
+
+    proc = subprocess.run([python, "-c", _BIND_PROBE, mode], env=ros_domain_env,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split("\n")[:-1] == want, proc.stdout
