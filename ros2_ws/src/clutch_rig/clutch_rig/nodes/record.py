@@ -14,8 +14,9 @@ arrived as, merged across topics into log-time order (:class:`clutch_rig.bag.wri
 see :mod:`clutch_rig.bag.writer` for what the file contains.  The time stamps come from the
 middleware.
 
-Cost (issue 11: within 10 % of a core at the rig's ~6 000 messages/s): the subscriptions are
-polled every ``--poll-period`` (50 ms) rather than run by an executor (no wake-up per message);
+Cost (issue 11: within 10 % of a core at the rig's ~5 100 messages/s, joint_states at the
+sim's default 100 Hz, params/sim.yaml): the subscriptions are polled every ``--poll-period``
+(50 ms) rather than run by an executor (no wake-up per message);
 a pass takes everything waiting, one ``rcl_take_serialized_message`` per message through ctypes
 (:class:`DirectTake`, without the dict rclpy builds per message; ``--take rclpy`` is rclpy's
 take), and hands the pass to the log-time merge and the bag as one list; the bag lays out each
