@@ -47,22 +47,23 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .assembly import Assembly, Configuration, Propagator, assemble, propagator
-from .divergence import divergence
-from .errors import InputValidationError, SolverDivergence, UnknownElementError
+from .assembly import Assembly, Propagator, assemble, propagator
+from .errors import InputValidationError, SolverDivergence
 from .friction import ConstantMu, LinearMu
 from .network import Network
 from .physics import kernel as kn
-from .physics.evaluate import Evaluator, StepProbe, Trial
-from .physics.initial import initial_state
+from .physics.evaluate import Evaluator, StepProbe
+from .physics.guard import DivergenceGuard
+from .physics.initial import initial_modes, initial_state, slips
 from .physics.input_plan import InputPlan
 from .physics.kstate import KernelState, grid_target
 from .physics.locate import earliest, event_roots
 from .physics.options import SolverOptions
+from .physics.overrides import Overrides
 from .physics.recording import build_result
 from .physics.snapshot import ElementSnapshot, SimState, Snapshotter
 from .physics.stepmats import fused, partial_fused
-from .physics.transitions import Evaluation, Instant, resolve
+from .physics.transitions import Evaluation, Instant, SameInstant, resolve
 from .result import SimulationResult, TransitionEvent
 from .state import ClutchState, EventKind
 
@@ -112,9 +113,7 @@ class Simulator:
         self._const_mu = [isinstance(e.friction, ConstantMu) or (
             isinstance(e.friction, LinearMu) and e.friction.slope == 0.0)
             for e in network.frictions]
-        self._input_of = {**{e.input_name: ("element", j) for j, e in enumerate(network.frictions)},
-                          **{s.name: ("source", j) for j, s in enumerate(network.sources)}}
-        self._ovr: dict[str, float] = {}
+        self._ovr = Overrides(network, plan)
         self._dt = o.dt
         self._model = (np.ascontiguousarray(np.hstack([-asm.K, -asm.C])),
                        np.ascontiguousarray(asm.S), np.ascontiguousarray(asm.J),
@@ -123,6 +122,9 @@ class Simulator:
         self._ev = Evaluator(plan, self._model, self._rows_x, asm.m, self._ne, self._paper,
                              self._side)
         self._snap = Snapshotter(network, asm.names, self._k)
+        self._guard = DivergenceGuard(asm, self._model[2], self._model[3], self._k.fpar,
+                                      o.speed_limit)
+        self._same_t = SameInstant()
         self.reset()
 
     # ------------------------------------------------------------------ public API -----------
@@ -135,63 +137,37 @@ class Simulator:
         k = self._k
         k.clear()
         k.X[:] = initial_state(self.asm)
-        k.mode[:] = SLIPPING
-        k.dir[:] = 1.0
         k.armed[:] = 1
         k.tint_el[:] = math.nan
         self._ap_valid = False
         self._events: list[TransitionEvent] = []
-        self._last_event_t = math.nan
-        self._same_t_events = 0
-        self._cfg = self.asm.configuration(frozenset())
-        stuck0 = set(self.network.initial.stuck)
+        self._same_t.clear()
         w = k.X[self._n:]
-        slip = [w[ia] - (w[ib] if ib >= 0 else 0.0) for ia, ib in self._side]
-        for j in range(self._ne):
-            if self._force(j, 0.0) <= 0.0:
-                k.mode[j] = OPEN
-            elif self._names[j] in stuck0:
-                k.mode[j] = STUCK
-            else:
-                k.dir[j] = 1.0 if slip[j] >= 0 else -1.0
+        k.mode[:], k.dir[:] = initial_modes(self._names, self.network.initial.stuck,
+                                            slips(self._side, w),
+                                            [self._force(j, 0.0) for j in range(self._ne)])
         self._set_config(self._stuck_names(), project=True)
-        zero = [j for j, (ia, ib) in enumerate(self._side) if k.mode[j] == SLIPPING and
-                abs(w[ia] - (w[ib] if ib >= 0 else 0.0)) <= 1e-12]
+        zero = [j for j, s in enumerate(slips(self._side, w))
+                if k.mode[j] == SLIPPING and abs(s) <= 1e-12]
         self._refresh()
         if zero:
             self._resolve(lock=zero, brk=[], opened=[], closed=[], record=False)
         self._refresh()
         k.alpha_prev[:] = k.alpha
         self._ap_valid = True
-        self._E0 = self._energy(k.X)
-        k.fpar[kn.P_ELIMIT] = self.options.energy_limit or (1e6 * self._E0 + 1e9)
+        k.fpar[kn.P_ELIMIT] = self.options.energy_limit or (1e6 * self._guard.energy(k.X) + 1e9)
         k.record(k.u, force=True)
 
     def set_override(self, input_name: str, value: float | None) -> None:
         """Replace the named input (element normal force / pressure, or torque source value
         before its gain) by a constant from the next step on; ``None`` restores the profile."""
-        if input_name not in self._input_of:
-            raise UnknownElementError(
-                f"unknown input {input_name!r} (known: {sorted(self._input_of)})")
-        kind, j = self._input_of[input_name]
-        if value is not None:
-            value = _checked_override(input_name, kind, value)
-        if self._ovr.get(input_name) == value:
-            return
-        if value is None:
-            self._ovr.pop(input_name, None)
-        else:
-            self._ovr[input_name] = value
-        if kind == "element":
-            self._plan.override_element(j, value)
-        else:
-            self._plan.override_source(j, value)
-        # the next step starts from the new input (not a ramp from the old one)
-        self._refresh()
-        self._k.record(self._k.u)
+        if self._ovr.set(input_name, value):
+            # the next step starts from the new input (not a ramp from the old one)
+            self._refresh()
+            self._k.record(self._k.u)
 
     def overrides(self) -> dict[str, float]:
-        return dict(self._ovr)
+        return self._ovr.active()
 
     @property
     def events(self) -> tuple[TransitionEvent, ...]:
@@ -228,7 +204,7 @@ class Simulator:
                 if progress is not None and (k & 255) == 0:
                     progress(self.t)
         if k:
-            self._check_divergence()
+            self._guard.check(self._k.X, self.t)
         if progress is not None:
             progress(self.t)
         return self._events[n_before:]
@@ -276,7 +252,7 @@ class Simulator:
         if status == kn.ACCEPTED:
             return
         if status == kn.DIVERGED:
-            self._check_divergence()
+            self._guard.check(self._k.X, self.t)
             return
         if status == kn.NONFINITE:
             raise SolverDivergence(f"diverged at t={t1:.9g} s: non-finite state")
@@ -290,36 +266,12 @@ class Simulator:
             return
         self._locate_and_transition(h, cands, prop)
 
-    def _trial(self, X0: np.ndarray, u0: np.ndarray, t0: float, h: float, Fz: np.ndarray,
-               Fp: np.ndarray) -> Trial:
-        """The kernel's step without acceptance from (t0, X0, u0): X1, u1, F, tst, u_mid."""
-        p, k = self._plan, self._k
-        kn.trial(t0, h, X0, u0, Fz, Fp, k.mode, k.dir, k.ctl, p.el_i, p.el_f, p.src_i, p.src_f,
-                 p.tab, p.prog_i, p.prog_f, k.wk)
-        X1, u1, Fs, tst, um, _ = k.work()
-        return X1, u1, Fs, tst, um
-
-    def _check_divergence(self) -> None:
-        X = self._k.X
-        _pk, _S, J, Kmat = self._model
-        # the kernel's own compiled test first (~1 us; the numpy form below cost ~40 us of
-        # every 1 ms period in the sim node, which checks after each advance); the reason is
-        # worked out only for a state that fails it
-        if not kn.diverged(X, J, Kmat, self._k.fpar):
-            return
-        why = divergence(self._energy(X), float(self._k.fpar[kn.P_ELIMIT]), X[self._n:],
-                         self.options.speed_limit)
-        raise SolverDivergence(f"diverged at t={self.t:.9g} s: "
-                               f"{why or 'energy or speed at its bound (kernel test)'}")
-
     # ------------------------------------------------------------------ internals ------------
     def _stuck_names(self) -> frozenset[str]:
         return frozenset(self._names[j] for j in range(self._ne) if self._k.mode[j] == STUCK)
 
     def _force(self, j: int, t: float) -> float:
-        p = self._plan
-        return float(kn.normal_force(p.el_i, p.el_f, p.prog_i, p.prog_f, p.tab, j, t,
-                                    np.zeros(p.stack)))
+        return self._ev.force(j, t)
 
     def _set_config(self, stuck: frozenset[str], project: bool) -> None:
         cfg = self.asm.configuration(stuck)
@@ -338,40 +290,18 @@ class Simulator:
         if project:
             k.X[self._n:] = cfg.proj @ k.X[self._n:]
 
-    def _inputs(self, t: float, X: np.ndarray, modes: np.ndarray | None = None,
-                dirs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """u(t, X), normal forces, holding torques for the current (or the given) modes."""
-        k = self._k
-        return self._ev.inputs(t, X, k.mode if modes is None else modes,
-                               k.dir if dirs is None else dirs, k.ctl, not self._state_free)
-
-    def _holding(self, tint: np.ndarray, Fs: np.ndarray, tst: np.ndarray,
-                 cfg: Configuration | None = None) -> None:
-        self._ev.holding(tint, Fs, tst, cfg or self._cfg)
-
-    def _tint(self, X: np.ndarray, u: np.ndarray, alpha_prev: np.ndarray,
-              cfg: Configuration | None = None) -> np.ndarray:
-        return self._ev.tint(X, u, alpha_prev, cfg or self._cfg)
-
     def _refresh(self) -> None:
         """Recompute u, forces, accelerations, Tint, Tst at the current (t, X)."""
-        k = self._k
+        k, cfg = self._k, self._cfg
         X = k.X
-        u, Fs, tst = self._inputs(self.t, X)
+        u, Fs, tst = self._ev.inputs(self.t, X, k.mode, k.dir, k.ctl, not self._state_free)
         k.u[:] = u
         k.F[:] = Fs
-        cfg = self._cfg
         k.alpha[:] = cfg.acc_x.dot(X) + cfg.acc_u.dot(u)
-        tint = self._tint(X, u, k.alpha_prev if self._ap_valid else k.alpha)
-        self._holding(tint, Fs, tst)
+        tint = self._ev.tint(X, u, k.alpha_prev if self._ap_valid else k.alpha, cfg)
+        self._ev.holding(tint, Fs, tst, cfg)
         k.tst[:] = tst
         k.set_tint(tint, cfg.stuck_order)
-
-    def _energy(self, X: np.ndarray) -> float:
-        n = self._n
-        q, w = X[:n], X[n:]
-        with np.errstate(all="ignore"):
-            return 0.5 * float(w @ (self.asm.J * w)) + 0.5 * float(q @ (self.asm.K @ q))
 
     def _fused(self, prop: Propagator) -> tuple[np.ndarray, np.ndarray]:
         """The kernel's step matrices of a propagator of the current configuration."""
@@ -389,7 +319,7 @@ class Simulator:
         cfg = self._cfg
         alpha = (cfg.acc_x.dot(X) + cfg.acc_u.dot(u)) if a is None else a
         if self._k.accept(t, X, u, Fs, tst, alpha, tint, a_prev, um, cfg.stuck_order) & 127 == 0:
-            self._check_divergence()
+            self._guard.check(self._k.X, self.t)
 
     # ---------------------------------------------------------------- event location --------
     def _locate_and_transition(self, h: float, cands: list[tuple[EventKind, int]],
@@ -399,10 +329,10 @@ class Simulator:
         probe = StepProbe(h, (t0, k.X.copy(), k.u.copy(), a0, k.F.copy(), k.tst.copy()),
                           self._fused(prop_full),
                           lambda tau: partial_fused(self.asm, cfg, tau, self._quad, self._paper,
-                                                    self._rows_x, self._m), self._trial)
+                                                    self._rows_x, self._m), k.trial)
         X1, u1, Fs1, tst1, _ = probe.trial(h)
         if cfg.stuck_order:
-            self._holding(self._tint(X1, u1, a0), Fs1, tst1)
+            self._ev.holding(self._ev.tint(X1, u1, a0, cfg), Fs1, tst1, cfg)
         tol = self.options.event_tol
         roots = event_roots(probe.candidates(self._ev, cfg, cands, k.dir, k.armed, self._force), h,
                             tol, self.options.max_event_iterations)
@@ -411,18 +341,12 @@ class Simulator:
             # the step up to the first event (the whole step: a false alarm of the interior
             # checks)
             X, u, Fs, tst, um = probe.trial(tau_star)
-            tint = self._tint(X, u, a0)
-            self._holding(tint, Fs, tst)
+            tint = self._ev.tint(X, u, a0, cfg)
+            self._ev.holding(tint, Fs, tst, cfg)
             self._accept(t0 + tau_star, X, u, Fs, tst, None, tint, a0, um)
         if not roots:
             return
-        if self.t == self._last_event_t:
-            self._same_t_events += 1
-            if self._same_t_events > 100:
-                raise SolverDivergence(
-                    f"more than 100 transitions at t={self.t:.9g} s (Zeno chatter)")
-        else:
-            self._last_event_t, self._same_t_events = self.t, 0
+        self._same_t.note(self.t)
         self._resolve(lock=by_kind[EventKind.LOCK], brk=by_kind[EventKind.BREAK_AWAY],
                       opened=by_kind[EventKind.OPEN], closed=by_kind[EventKind.CLOSE],
                       record=True)
@@ -440,8 +364,7 @@ class Simulator:
         # same instant (a lock that slipped through a moment ago) has no step in between, so the
         # latest accelerations are the current ones (without this a marginal paper-method lock,
         # |Tint| a hair above Tst, is retried with the same numbers until the Zeno guard trips)
-        retry = self._same_t_events > 0 and self.t == self._last_event_t
-        use_prev = self._paper and self._ap_valid and not retry
+        use_prev = self._paper and self._ap_valid and not self._same_t.retry(t)
         alpha_prev = (k.alpha_prev if use_prev else k.alpha).copy()
 
         def evaluate(modes: np.ndarray, dirs: np.ndarray, stuck: frozenset[int]) -> Evaluation:
@@ -457,19 +380,6 @@ class Simulator:
         if record:
             self._events.extend(sorted(out.events, key=lambda e: e.element))
             k.record(k.u)
-
-
-def _checked_override(name: str, kind: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputValidationError(f"override {name!r}: not a number") from exc
-    if not math.isfinite(v):
-        raise InputValidationError(f"override {name!r}: value must be finite")
-    if kind == "element" and v < 0.0:
-        raise InputValidationError(
-            f"override {name!r}: normal force / pressure must be >= 0")
-    return v
 
 
 def simulate(network: Network, t_end: float, options: SolverOptions | None = None,

@@ -62,6 +62,12 @@ class Evaluator:
                        p.src_f, p.tab, p.prog_i, p.prog_f, np.zeros(p.stack), u, um, Fs, tst)
         return u, Fs, tst
 
+    def force(self, j: int, t: float) -> float:
+        """Element ``j``'s normal force at time t (its profile or override)."""
+        p = self._plan
+        return float(kn.normal_force(p.el_i, p.el_f, p.prog_i, p.prog_f, p.tab, j, t,
+                                     np.zeros(p.stack)))
+
     def holding(self, tint: np.ndarray, Fs: np.ndarray, tst: np.ndarray,
                 cfg: Configuration) -> None:
         """The holding torques of the stuck elements into ``tst`` (in place)."""

@@ -1,13 +1,17 @@
-"""The initial state of a network (speeds, angles and, if asked, quasi-static shaft twists)."""
+"""The initial state of a network: speeds, angles and, if asked, quasi-static shaft twists
+(:func:`initial_state`), and the elements' initial modes (:func:`initial_modes`)."""
 
 from __future__ import annotations
+
+from collections.abc import Collection, Sequence
 
 import numpy as np
 
 from ..assembly import Assembly
 from ..network import SpeedTable
+from ..state import ClutchState
 
-__all__ = ["initial_state"]
+__all__ = ["initial_modes", "initial_state", "slips"]
 
 
 def initial_state(asm: Assembly) -> np.ndarray:
@@ -53,3 +57,27 @@ def initial_state(asm: Assembly) -> np.ndarray:
         z = np.linalg.lstsq(Kr, resid, rcond=None)[0]
         q = q + T @ z
     return np.concatenate([q, w])
+
+
+def slips(side: Sequence[tuple[int, int]], w: np.ndarray) -> list[float]:
+    """The slip omega_a - omega_b of every element (``side``: its coordinate indices, b = -1
+    for ground)."""
+    return [float(w[ia] - (w[ib] if ib >= 0 else 0.0)) for ia, ib in side]
+
+
+def initial_modes(names: Sequence[str], stuck: Collection[str], slip: Sequence[float],
+                  force: Sequence[float]) -> tuple[list[int], list[float]]:
+    """Modes and sliding directions at t = 0: OPEN without normal force, STUCK if named in
+    ``stuck``, else SLIPPING in the direction of its slip (+1 at zero slip; the direction of a
+    non-sliding element is +1)."""
+    modes, dirs = [], []
+    for name, s, f in zip(names, slip, force, strict=True):
+        if f <= 0.0:
+            mode, d = ClutchState.OPEN, 1.0
+        elif name in stuck:
+            mode, d = ClutchState.STUCK, 1.0
+        else:
+            mode, d = ClutchState.SLIPPING, (1.0 if s >= 0 else -1.0)
+        modes.append(int(mode))
+        dirs.append(d)
+    return modes, dirs

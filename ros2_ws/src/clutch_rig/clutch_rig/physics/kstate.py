@@ -168,6 +168,16 @@ class KernelState:
         """Copy of the kernel's step-end constraint torques (k stuck elements)."""
         return self._wview(kn.O_TI1, k).copy()
 
+    def trial(self, X0: np.ndarray, u0: np.ndarray, t0: float, h: float, Fz: np.ndarray,
+              Fp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The kernel's step from (t0, X0, u0) by h on the step matrices Fz, Fp, without
+        acceptance, in the current modes: copies of X1, u1, F, tst, u_mid."""
+        p = self._plan
+        kn.trial(t0, h, X0, u0, Fz, Fp, self.mode, self.dir, self.ctl, p.el_i, p.el_f, p.src_i,
+                 p.src_f, p.tab, p.prog_i, p.prog_f, self.wk)
+        X1, u1, Fs, tst, um, _ = self.work()
+        return X1, u1, Fs, tst, um
+
     def candidates(self) -> list[tuple[int, int]]:
         """(kernel candidate code, element) of the flagged step."""
         wk = self.wk

@@ -19,10 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import SolverDivergence
 from ..result import TransitionEvent
 from ..state import ClutchState, EventKind, next_state
 
-__all__ = ["Evaluation", "Outcome", "resolve"]
+__all__ = ["Evaluation", "Instant", "Outcome", "SameInstant", "resolve"]
 
 OPEN, SLIPPING, STUCK = int(ClutchState.OPEN), int(ClutchState.SLIPPING), int(ClutchState.STUCK)
 
@@ -145,3 +146,30 @@ def resolve(at: Instant, names: Sequence[str], side: Sequence[tuple[int, int]],
             ev.append(TransitionEvent(at.t, names[j], EventKind.LOCK, float(e.tint[k]),
                                       float(e.tst[j])))
     return Outcome(modes, dirs, armed, frozenset(trial), tuple(ev))
+
+
+class SameInstant:
+    """Counts the transitions resolved at one instant in a row: a repeated transition at the
+    same time (a lock that slipped through a moment ago) is a retry, and more than ``limit``
+    of them is Zeno chatter (:class:`SolverDivergence`)."""
+
+    def __init__(self, limit: int = 100) -> None:
+        self.limit = limit
+        self.clear()
+
+    def clear(self) -> None:
+        self.t, self.count = math.nan, 0
+
+    def note(self, t: float) -> None:
+        """One more transition at ``t``."""
+        if t == self.t:
+            self.count += 1
+            if self.count > self.limit:
+                raise SolverDivergence(
+                    f"more than {self.limit} transitions at t={t:.9g} s (Zeno chatter)")
+        else:
+            self.t, self.count = t, 0
+
+    def retry(self, t: float) -> bool:
+        """Whether a transition at ``t`` repeats one resolved at that instant."""
+        return self.count > 0 and t == self.t
