@@ -165,7 +165,7 @@ def test_lazy_accelerations_are_those_of_the_full_product():
     one = Simulator(setup.network, setup.solver)
     one.advance(0.05)
     per = Simulator(setup.network, setup.solver)
-    prev = None
+    prev = per._k.alpha.copy()
     for _ in range(500):
         prev = per._k.alpha.copy()
         per.advance(1e-4)
