@@ -132,14 +132,21 @@ def _stop_recorder(rec: subprocess.Popen[str]) -> None:
         raise RuntimeError(f"recorder failed ({rec.returncode}): {err[-2000:]}")
 
 
-def run_mix(recorder: str, tmp: Path, duration: float, joint_rate: float) -> dict[str, Any]:
-    """One run of ``recorder`` against the rig's mix for ``duration`` s."""
-    env = _env()
+def _start_recorder(recorder: str, tmp: Path, env: dict[str, str]
+                    ) -> tuple[Path, subprocess.Popen[str]]:
+    """``recorder`` writing a fresh ``tmp/bench.mcap``: the bag's path and the process."""
     bag = tmp / "bench.mcap"
     bag.unlink(missing_ok=True)
     rec = subprocess.Popen([*recorder_command(recorder, tmp), "-o", str(bag), "--quiet"],
                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                            text=True)
+    return bag, rec
+
+
+def run_mix(recorder: str, tmp: Path, duration: float, joint_rate: float) -> dict[str, Any]:
+    """One run of ``recorder`` against the rig's mix for ``duration`` s."""
+    env = _env()
+    bag, rec = _start_recorder(recorder, tmp, env)
     common = ["--duration", str(duration), "--wait-subs", "1"]
     pubs = [subprocess.Popen([sys.executable, str(MIX), "--role", role, *common, *extra],
                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -207,11 +214,7 @@ def run_mix(recorder: str, tmp: Path, duration: float, joint_rate: float) -> dic
 def run_sim(recorder: str, tmp: Path, duration: float) -> dict[str, Any]:
     """``recorder`` against the real sim node alone for ``duration`` simulated (= wall) s."""
     env = _env()
-    bag = tmp / "bench.mcap"
-    bag.unlink(missing_ok=True)
-    rec = subprocess.Popen([*recorder_command(recorder, tmp), "-o", str(bag), "--quiet"],
-                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                           text=True)
+    bag, rec = _start_recorder(recorder, tmp, env)
     sim = subprocess.Popen(
         [str(LIB / "sim"), "--ros-args", "-p", f"duration:={duration}", "-p",
          "exit_on_finish:=true"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
