@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import atexit
 import gc
-import os
 import signal
 import sys
 import threading
@@ -158,11 +157,13 @@ def _set_priority(priority: int, log: Log) -> None:
     threads inherit the policy of this thread."""
     if priority <= 0:
         return
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    from clutch_rig.rig.realtime import sched_fifo
+
+    reason = sched_fifo(priority)
+    if reason is None:
         log(f"SCHED_FIFO priority {priority}")
-    except (PermissionError, OSError) as exc:
-        log(f"warning: cannot use SCHED_FIFO priority {priority} ({exc}); normal scheduling")
+    else:
+        log(f"warning: cannot use SCHED_FIFO priority {priority} ({reason}); normal scheduling")
 
 
 def _request_wakeup(latency_us: int, log: Log) -> WakeupLatency | None:

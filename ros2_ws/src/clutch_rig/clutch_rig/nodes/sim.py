@@ -57,7 +57,6 @@ from __future__ import annotations
 
 import gc
 import math
-import os
 import sys
 import threading
 import time
@@ -114,7 +113,7 @@ from ..rig.control import Claim, ControlArbiter, Source
 from ..rig.health import SimSample, sim_health
 from ..rig.ingress import IngressBudget
 from ..rig.model import build_rig_model
-from ..rig.realtime import DeadlineClock, StepStats, WakeupLatency
+from ..rig.realtime import DeadlineClock, StepStats, WakeupLatency, sched_fifo
 from ..rig.runtime import RigRuntime, RuntimeOptions, TimeoutBehaviour
 from ..state import ClutchState, EventKind
 from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
@@ -621,10 +620,8 @@ class SimNode(Node):
     def _take_fifo(self) -> None:
         """SCHED_FIFO at ``thread_priority`` for this thread only (Linux: pid 0 is the calling
         thread); refused: a warning naming the parameter, and /diagnostics says so."""
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
-        except OSError as exc:
-            reason = exc.strerror or type(exc).__name__
+        reason = sched_fifo(self._priority)
+        if reason is not None:
             self._scheduler = f"normal (SCHED_FIFO refused: {reason})"
             self.get_logger().warning(
                 f"physics thread on the normal scheduler: SCHED_FIFO at thread_priority "

@@ -29,7 +29,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["DeadlineClock", "StepStats", "WakeupLatency"]
+__all__ = ["DeadlineClock", "StepStats", "WakeupLatency", "sched_fifo"]
 
 
 class StepStats:
@@ -168,3 +168,14 @@ class WakeupLatency:
 
     def __del__(self) -> None:
         self.release()
+
+
+def sched_fifo(priority: int) -> str | None:
+    """SCHED_FIFO at ``priority`` for the calling thread only (Linux: pid 0 is the calling
+    thread; threads it starts afterwards inherit the policy): None when granted, else why the OS
+    refused (no CAP_SYS_NICE, or an RLIMIT_RTPRIO below ``priority``)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
+    return None
