@@ -258,7 +258,10 @@ def test_second_sim_is_refused_or_reported(spawn, python, tmp_path: Path,
 
 
 def test_second_controller_is_rejected_and_counted(spawn, python, tmp_path: Path) -> None:
-    sim = spawn(SIM, "--ros-args", "-p", "auto_start:=false", "-p", "command_timeout:=0.0")
+    # arbitration, not the ingress budget: a budget no burst reaches (a loaded machine delivers
+    # a stalled period's commands together), so that every command is accepted or refused
+    sim = spawn(SIM, "--ros-args", "-p", "auto_start:=false", "-p", "command_timeout:=0.0",
+                "-p", "command_budget:=1000000")
     diag = Diagnostics(spawn, python, tmp_path)
     stop_a = tmp_path / "stop_a"
     a = sender(spawn, python, tmp_path / "a.json", "--name", "controller_a", "--until", stop_a,
@@ -273,6 +276,7 @@ def test_second_controller_is_rejected_and_counted(spawn, python, tmp_path: Path
     d = diag.wait(lambda d: d["commands_not_in_control"] >= 300, "300 foreign commands counted")
     # every one of B's commands and none of A's (all valid) was refused; A still in control
     assert d["commands_not_in_control"] == 300 and d["commands_rejected"] == 300, d
+    assert d["commands_dropped"] == 0, d
     assert d["pressure_controller"].startswith("/controller_a "), d
     accepted_with_a = d["commands_accepted"]
     assert accepted_with_a > 0

@@ -270,7 +270,11 @@ def test_diagnostics_error_on_divergence(spawn, python, tmp_path: Path) -> None:
     sim = spawn(SIM, "--ros-args", "-p", f"model:={path}", "-p", "auto_start:=false",
                 "-p", "duration:=5.0")
     doc = probe(spawn, python, tmp_path / "run.json", "run", 60, "10.0")
-    _o, err = finish(sim, 60)
+    # the sim ends by itself after its last report (no signal: one would race its exit code)
+    try:
+        _o, err = sim.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        _o, err = finish(sim, 30)
     assert sim.returncode == 3, err[-2000:]
     assert levels(doc["reports_before_start"])[-1] == "OK"
     assert doc["reports"], err[-2000:]

@@ -14,6 +14,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from clutch_rig.rig.teardown import exit_deadline
+
 LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      history=HistoryPolicy.KEEP_LAST, depth=10)
@@ -47,8 +49,9 @@ def main() -> int:
         while time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.02)
         st["node_time_at_end"] = node.get_clock().now().nanoseconds * 1e-9
+        print(json.dumps(st), flush=True)
+        exit_deadline(0, "clock_follower")  # the result is out: the teardown cannot hang
         node.destroy_node()
-    print(json.dumps(st), flush=True)
     return 0
 
 

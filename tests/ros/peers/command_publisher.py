@@ -24,6 +24,8 @@ from clutch_msgs.msg import ApplyPressureCommand, TurbineTorqueCommand
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from clutch_rig.rig.teardown import exit_deadline
+
 
 def main() -> int:
     ap = argparse.ArgumentParser()
@@ -70,6 +72,7 @@ def main() -> int:
                 counts["turbine_torque"] += 1
         acked = all(p.wait_for_all_acked(Duration(seconds=10.0)) for p in (pub_p, pub_t))
         print(json.dumps({"counts": counts, "acked": acked}), flush=True)
+        exit_deadline(0, "command_publisher")  # the result is out: the teardown cannot hang
         node.destroy_node()
     return 0
 

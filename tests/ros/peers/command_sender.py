@@ -22,6 +22,8 @@ from clutch_msgs.msg import ApplyPressureCommand
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from clutch_rig.rig.teardown import exit_deadline
+
 TOPIC = "/clutch_rig/cmd/apply_pressure"
 
 
@@ -75,6 +77,7 @@ def main() -> int:
         while a.linger is not None and not os.path.exists(a.linger) \
                 and time.monotonic() < deadline:
             time.sleep(0.05)
+        exit_deadline(0, "command_sender")  # the result is out: the teardown cannot hang
         node.destroy_node()
     return 0
 

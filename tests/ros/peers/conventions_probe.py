@@ -45,6 +45,8 @@ from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from clutch_rig.rig.teardown import exit_deadline
+
 LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      history=HistoryPolicy.KEEP_LAST, depth=100)
@@ -259,9 +261,10 @@ def main() -> int:
             doc = params(p, timeout, rest)
         else:
             raise SystemExit(f"unknown mode {mode}")
+        with open(out_path, "w") as fh:
+            json.dump(doc, fh, indent=1)
+        exit_deadline(0, "conventions_probe")  # the result is out: the teardown cannot hang
         p.node.destroy_node()
-    with open(out_path, "w") as fh:
-        json.dump(doc, fh, indent=1)
     return 0
 
 

@@ -14,6 +14,8 @@ import rclpy
 from clutch_msgs.msg import RigDiagnostics
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from clutch_rig.rig.teardown import exit_deadline
+
 LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      history=HistoryPolicy.KEEP_LAST, depth=1000)
@@ -33,6 +35,7 @@ def main() -> int:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and not os.path.exists(stop_file):
             rclpy.spin_once(node, timeout_sec=0.05)
+        exit_deadline(0, "diag_log")  # the result is out: the teardown cannot hang
         node.destroy_node()
     return 0
 

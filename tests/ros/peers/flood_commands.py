@@ -20,6 +20,8 @@ from rclpy.duration import Duration
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from clutch_rig.rig.teardown import exit_deadline
+
 QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
                  history=HistoryPolicy.KEEP_ALL)
 
@@ -51,6 +53,7 @@ def main() -> int:
                     refused += 1
         acked = all(p.wait_for_all_acked(Duration(seconds=30.0)) for p in (pub_p, pub_t))
         print(json.dumps({"sent": sent, "refused": refused, "acked": acked}), flush=True)
+        exit_deadline(0, "flood_commands")  # the result is out: the teardown cannot hang
         node.destroy_node()
     return 0
 

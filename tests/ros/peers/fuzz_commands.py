@@ -16,6 +16,8 @@ from clutch_msgs.msg import ApplyPressureCommand, TurbineTorqueCommand
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from clutch_rig.rig.teardown import exit_deadline
+
 RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
                       history=HistoryPolicy.KEEP_ALL)
 BAD_PRESSURES = [math.nan, math.inf, -math.inf, -1.0, -1e9, 1e12, 2.0e6 + 1.0, 1e308]
@@ -70,9 +72,10 @@ def main() -> int:
         # reliable delivery: every command must reach the sim before this process goes away
         for pub in (pub_p, pub_t):
             pub.wait_for_all_acked(Duration(seconds=30))
+        with open(out_path, "w") as fh:
+            json.dump(sent, fh)
+        exit_deadline(0, "fuzz_commands")  # the result is out: the teardown cannot hang
         node.destroy_node()
-    with open(out_path, "w") as fh:
-        json.dump(sent, fh)
     return 0
 
 

@@ -21,6 +21,8 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
+from clutch_rig.rig.teardown import exit_deadline
+
 RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
                       history=HistoryPolicy.KEEP_LAST, depth=1000)
 
@@ -79,11 +81,12 @@ def main() -> int:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and st["status"] != "finished":
             rclpy.spin_once(node, timeout_sec=0.01)
+        with open(out_path, "w") as fh:
+            json.dump({"latencies": latencies, "c1_lock": st["c1_lock"], "sent": st["count"],
+                       "c1_samples": st["n"], "matched": st["matched"], "trace": trace[::10],
+                       "status": st["status"]}, fh)
+        exit_deadline(0, "hil_controller")  # the result is out: the teardown cannot hang
         node.destroy_node()
-    with open(out_path, "w") as fh:
-        json.dump({"latencies": latencies, "c1_lock": st["c1_lock"], "sent": st["count"],
-                   "c1_samples": st["n"], "matched": st["matched"], "trace": trace[::10],
-                   "status": st["status"]}, fh)
     return 0
 
 

@@ -10,6 +10,8 @@ import time
 import rclpy
 from clutch_msgs.msg import StickSlipEvent
 
+from clutch_rig.rig.teardown import exit_deadline
+
 
 def main() -> int:
     topic, count, timeout = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
@@ -32,10 +34,12 @@ def main() -> int:
         deadline = time.monotonic() + timeout
         while len(received) < count and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
+        for item in received:
+            print(json.dumps(item), flush=True)
+        code = 0 if len(received) >= count else 2
+        exit_deadline(code, "listener")  # the result is out: the teardown cannot hang
         node.destroy_node()
-    for item in received:
-        print(json.dumps(item), flush=True)
-    return 0 if len(received) >= count else 2
+    return code
 
 
 if __name__ == "__main__":

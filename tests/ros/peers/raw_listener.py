@@ -24,6 +24,8 @@ import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from clutch_rig.rig.teardown import exit_deadline
+
 
 def main() -> int:
     ap = argparse.ArgumentParser()
@@ -97,6 +99,7 @@ def main() -> int:
         pickle.dump(got, f)
     with open(args.out + ".qos.json", "w") as f:
         json.dump(offered, f)
+    exit_deadline(0 if got else 1, "raw_listener")  # the result is out: the teardown cannot hang
     node.destroy_node()
     rclpy.try_shutdown()
     return 0 if got else 1

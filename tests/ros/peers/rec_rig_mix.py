@@ -181,6 +181,7 @@ def main() -> int:
         return 2
 
     from clutch_rig.nodes.transport import rig_transport
+    from clutch_rig.rig.teardown import exit_deadline
 
     _profile, cleanup = rig_transport()
     import rclpy
@@ -250,6 +251,7 @@ def main() -> int:
     end_ns = time.time_ns()
     time.sleep(0.5)  # reliable data still in flight
     print(json.dumps({"counts": counts, "start_ns": start_ns, "end_ns": end_ns}), flush=True)
+    exit_deadline(0, "rec_rig_mix")  # the result is out: the teardown cannot hang
     node.destroy_node()
     rclpy.shutdown()
     cleanup()

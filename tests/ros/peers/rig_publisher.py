@@ -33,6 +33,7 @@ from clutch_msgs.msg import (
 )
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
+from clutch_rig.rig.teardown import exit_deadline
 from tests.bag import synthetic
 
 
@@ -127,6 +128,7 @@ def main() -> int:
     end_ns = time.time_ns()
     time.sleep(0.5)  # reliable data still in flight
     print(json.dumps({"counts": counts, "start_ns": start_ns, "end_ns": end_ns}), flush=True)
+    exit_deadline(0, "rig_publisher")  # the result is out: the teardown cannot hang
     node.destroy_node()
     rclpy.shutdown()
     return 0

@@ -20,6 +20,8 @@ from rclpy.qos import (
 )
 from rosgraph_msgs.msg import Clock
 
+from clutch_rig.rig.teardown import exit_deadline
+
 KEEP_ALL = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_ALL)
 LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
@@ -54,9 +56,10 @@ def main() -> int:
             rclpy.spin_once(node, timeout_sec=0.05)
             if out["state"] and out["state"][-1][1] >= until:
                 break
+        with open(out_path, "w") as fh:
+            json.dump(out, fh)
+        exit_deadline(0, "stamp_probe")  # the result is out: the teardown cannot hang
         node.destroy_node()
-    with open(out_path, "w") as fh:
-        json.dump(out, fh)
     return 0
 
 

@@ -19,6 +19,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.utilities import remove_ros_args
 from std_srvs.srv import Trigger
 
+from clutch_rig.rig.teardown import exit_deadline
+
 LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      history=HistoryPolicy.KEEP_LAST, depth=10)
@@ -61,6 +63,7 @@ def main() -> int:
         future = client.call_async(Trigger.Request())
         rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
         ok = future.result() is not None and future.result().success
+        exit_deadline(0 if ok else 1, "start_when_ready")  # done: the teardown cannot hang
         node.destroy_node()
     return 0 if ok else 1
 

@@ -22,6 +22,8 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
+from clutch_rig.rig.teardown import exit_deadline
+
 RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL,
                       history=HistoryPolicy.KEEP_LAST, depth=1000)
@@ -90,9 +92,10 @@ def main() -> int:
                 while time.monotonic() < end:
                     rclpy.spin_once(node, timeout_sec=0.02)
                 break
+        with open(out_path, "w") as fh:
+            json.dump(summary, fh)
+        exit_deadline(0, "state_probe")  # the result is out: the teardown cannot hang
         node.destroy_node()
-    with open(out_path, "w") as fh:
-        json.dump(summary, fh)
     return 0
 
 

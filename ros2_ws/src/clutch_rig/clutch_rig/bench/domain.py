@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import random
 import socket
+from contextlib import suppress
 
-__all__ = ["domain_in_use", "free_domain_id", "leftover_ports", "port_depth", "shallow_ports"]
+__all__ = ["clear_leftover_ports", "domain_in_use", "free_domain_id", "leftover_ports",
+           "port_depth", "shallow_ports"]
 
 
 def domain_in_use(domain: int) -> bool:
@@ -60,18 +63,61 @@ def shallow_ports(domain: int, depth: int = 65536) -> bool:
     return False
 
 
+def _listener_alive(port_file: str) -> bool:
+    """Whether a process listens on this port: a port's listener holds an exclusive ``flock`` on
+    ``<port>_el`` while it lives (Fast DDS ``RobustExclusiveLock``; seen in /proc/locks as
+    FLOCK WRITE on exactly those files). A lock we can take, or no such file: no listener."""
+    try:
+        fd = os.open(port_file + "_el", os.O_RDONLY)
+    except FileNotFoundError:
+        return False
+    except OSError:
+        return True  # cannot tell: assume it lives
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    else:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)
+
+
+def clear_leftover_ports(domain: int) -> bool:
+    """Remove the leftover shared-memory ports of ``domain`` (what Fast DDS's ``fastdds shm
+    clean`` does for zombie ports): the port file, its ``_el`` lock file and its named mutex
+    (``sem.fastdds_port<N>_mutex``). Only for a domain no participant uses
+    (:func:`domain_in_use`), and only ports no listener holds: True when the domain is clean
+    afterwards. The next participants of the domain then create their ports with their own
+    depth instead of opening a dead process's (nodes/transport.py)."""
+    if domain_in_use(domain):
+        return False
+    ports = _port_files(domain)
+    if any(_listener_alive(f) for f in ports):
+        return False
+    for f in ports:
+        name = os.path.basename(f)
+        for leftover in (f, f + "_el", f"{SHM_DIR}/sem.{name}_mutex"):
+            with suppress(FileNotFoundError, PermissionError):
+                os.unlink(leftover)
+    return not leftover_ports(domain)
+
+
 def free_domain_id() -> int:
     """A random ROS_DOMAIN_ID (1-232, Fast DDS's range) no process on this host uses yet: two
     rigs on one domain would mix their topics. Preferably one without leftover shared-memory
-    ports (:func:`leftover_ports`), else one whose leftover ports are all as deep as the rig's
-    own (:func:`shallow_ports`: on a host where earlier runs left ports in most domains, a
-    512-deep one lost 0.4 s of states in a 0.5 s recorder stall); RuntimeError when none is
-    found."""
-    tiers = (lambda d: not leftover_ports(d), lambda d: not shallow_ports(d), lambda d: True)
+    ports (:func:`leftover_ports`); else one whose leftover ports could be cleared
+    (:func:`clear_leftover_ports`: on a host where a day of killed processes had left ports in
+    every domain, a 512-deep one lost 0.4 s of states in a 0.5 s recorder stall); else one whose
+    leftover ports are all as deep as the rig's own (:func:`shallow_ports`), else any;
+    RuntimeError when none is free."""
+    tiers = (lambda d: not leftover_ports(d), clear_leftover_ports,
+             lambda d: not shallow_ports(d), lambda d: True)
     for ok in tiers:
-        candidates = [d for d in range(1, 233) if ok(d)]
+        candidates = list(range(1, 233))
         random.shuffle(candidates)
         for domain in candidates:
-            if not domain_in_use(domain):
+            if ok(domain) and not domain_in_use(domain):
                 return domain
     raise RuntimeError("no free ROS domain id found")

@@ -78,6 +78,7 @@ from rclpy.utilities import remove_ros_args
 from ..bag.schema import SchemaError, message_definition, normalize_type_name, schema_name
 from ..errors import ConfigError
 from ..rig.health import LiveSample, live_health
+from ..rig.teardown import exit_deadline
 from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
 from .params import DEFAULT_NAMESPACE
 from .qos import RELIABLE
@@ -545,6 +546,7 @@ def main(argv: list[str] | None = None) -> int:
             node.close()
             executor.shutdown(timeout_sec=2.0)
             spinner.join(timeout=2.0)
+            exit_deadline(code, "live")  # every client is closed: the teardown cannot hang
             node.destroy_node()
     finally:
         rclpy.try_shutdown()

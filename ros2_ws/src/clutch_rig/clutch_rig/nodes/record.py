@@ -484,6 +484,7 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
     from rclpy.signals import SignalHandlerOptions
 
     from clutch_rig.bag.writer import BagWriter, RecorderStartError
+    from clutch_rig.rig.teardown import exit_deadline
 
     from .params import DEFAULT_NAMESPACE
 
@@ -520,7 +521,8 @@ def _run(args: Any, raw_argv: list[str], explicit: set[str] | None,
     except Exception as exc:  # a write, a take or a registration failed
         rec.failure = str(exc).strip().splitlines()[0] if str(exc).strip() else repr(exc)
         rec.write_held()
-    code = rec.finish()
+    code = rec.finish()  # the bag is closed: a forced exit from here on loses nothing
+    exit_deadline(code, "record")
     rclpy.try_shutdown()
     return code
 

@@ -301,6 +301,7 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
+    from ..rig.teardown import exit_deadline
     from .endpoint_events import EndpointEvents
     from .params import DEFAULT_NAMESPACE
     from .record import parse_command_line
@@ -356,10 +357,11 @@ def main(argv: list[str] | None = None) -> int:
     if incompatible:
         log(f"warning: incompatible endpoints seen: {incompatible}")
     events.close()
-    node.destroy_node()
-    rclpy.try_shutdown()
     if wakeup is not None:
         wakeup.release()
+    exit_deadline(0, "replay")  # everything is sent: the teardown cannot hang the exit
+    node.destroy_node()
+    rclpy.try_shutdown()
     return 0
 
 

@@ -60,6 +60,7 @@ from ..rig.cdr_write import CommandEncoder
 from ..rig.health import ControllerSample, controller_health
 from ..rig.realtime import DeadlineClock
 from ..rig.shift_law import ShiftLaw
+from ..rig.teardown import exit_deadline
 from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
 from .params import (
     DEFAULT_NAMESPACE,
@@ -319,28 +320,36 @@ def run(args: list[str] | None = None) -> int:
     except _rclpy.RCLError as exc:
         cleanup()
         return _error(rcl_error_line(exc))
+    code = 0
     try:
-        try:
-            node = ShiftControllerNode(argv)
-        except ConfigError as exc:
-            return _error(str(exc))
-        executor = SingleThreadedExecutor()  # parameters, QoS events; the thread does the rest
-        executor.add_node(node)
-        try:
-            while node.context.ok():  # in slices: the inputs' QoS events are polled between
-                try:
-                    executor.spin_once(timeout_sec=0.2)
-                except _rclpy.RCLError:  # a signal shut the context down under the executor
-                    if node.context.ok():
-                        raise
-                node.poll_events()
-        finally:
-            node.stop()
+        code = _serve(argv)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        exit_deadline(code, PROG)  # nothing is left to send: the teardown cannot hang the exit
         rclpy.try_shutdown()
         cleanup()
+    return code
+
+
+def _serve(argv: list[str]) -> int:
+    """Make the node and serve it until the context ends; the exit code."""
+    try:
+        node = ShiftControllerNode(argv)
+    except ConfigError as exc:
+        return _error(str(exc))
+    executor = SingleThreadedExecutor()  # parameters, QoS events; the thread does the rest
+    executor.add_node(node)
+    try:
+        while node.context.ok():  # in slices: the inputs' QoS events are polled between
+            try:
+                executor.spin_once(timeout_sec=0.2)
+            except _rclpy.RCLError:  # a signal shut the context down under the executor
+                if node.context.ok():
+                    raise
+            node.poll_events()
+    finally:
+        node.stop()
     return 0
 
 

@@ -115,6 +115,7 @@ from ..rig.ingress import IngressBudget
 from ..rig.model import build_rig_model
 from ..rig.realtime import DeadlineClock, StepStats, WakeupLatency, sched_fifo
 from ..rig.runtime import RigRuntime, RuntimeOptions, TimeoutBehaviour
+from ..rig.teardown import exit_deadline
 from ..state import ClutchState, EventKind
 from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
 from .intake import CommandIntake, bound_sample_memory
@@ -807,32 +808,39 @@ def run(args: list[str] | None = None) -> int:
         return _error(rcl_error_line(exc), EXIT_CONFIG)
     code = 0
     try:
-        try:
-            node = SimNode(argv)
-        except ConfigError as exc:
-            return _error(str(exc), EXIT_CONFIG)
-        except SimConflictError as exc:
-            return _error(str(exc), EXIT_CONFLICT)
-        executor = SingleThreadedExecutor()  # services, timers, QoS events; not the commands
-        executor.add_node(node)
-        try:
-            # in slices, so that a shutdown (a signal) or the node's exit request ends it
-            while node.context.ok() and not node.exit_requested.is_set():
-                try:
-                    executor.spin_once(timeout_sec=0.1)
-                except _rclpy.RCLError:  # a signal shut the context down under the executor
-                    if node.context.ok():
-                        raise
-                node.poll_events()
-        finally:
-            node.stop()
-            code = node._exit_code
+        code = _serve(argv)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        exit_deadline(code, PROG)  # nothing is left to send: the teardown cannot hang the exit
         rclpy.try_shutdown()
         cleanup()
     return code
+
+
+def _serve(argv: list[str]) -> int:
+    """Make the node, serve it until a signal or its exit request, stop its threads; the exit
+    code."""
+    try:
+        node = SimNode(argv)
+    except ConfigError as exc:
+        return _error(str(exc), EXIT_CONFIG)
+    except SimConflictError as exc:
+        return _error(str(exc), EXIT_CONFLICT)
+    executor = SingleThreadedExecutor()  # services, timers, QoS events; not the commands
+    executor.add_node(node)
+    try:
+        # in slices, so that a shutdown (a signal) or the node's exit request ends it
+        while node.context.ok() and not node.exit_requested.is_set():
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except _rclpy.RCLError:  # a signal shut the context down under the executor
+                if node.context.ok():
+                    raise
+            node.poll_events()
+    finally:
+        node.stop()
+    return node._exit_code
 
 
 def main(args: list[str] | None = None) -> None:
