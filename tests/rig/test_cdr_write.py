@@ -493,4 +493,11 @@ def test_published_bytes_are_the_message_on_the_wire(two_participants: Any) -> N
         assert bytes(_padding_zeroed(raw[2 * k + 1], ours, enc)) == ours
     executor.shutdown()
     pub_node.destroy_node()
+    # one participant after the other, the second once it has seen the first leave: destroying
+    # a participant while a discovery callback is in flight can spin for ever in Fast DDS 3.2.3
+    # (eProsima/Fast-DDS#6513; docs/realtime.md, a teardown that cannot hang the exit)
+    deadline = time.monotonic() + 60.0
+    while "cdr_write_pub" in sub_node.get_node_names() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
     sub_node.destroy_node()
