@@ -58,6 +58,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -94,6 +95,16 @@ START_SHIFT = "/clutch_rig/sim/start_shift"
 RECORDER_READY = ("rig topics matched",)
 #: the controller's start-up line (clutch_rig/nodes/shift_controller.py)
 CONTROLLER_READY = "2-3 shift controller"
+#: the controller's exit line with its count of published commands, and its /diagnostics status
+#: and key carrying the same count at 1 Hz (nodes/shift_controller.py, rig/health.py)
+CONTROLLER_PUBLISHED = re.compile(r"\[shift_controller\] published (\d+) commands")
+CONTROLLER_DIAG = "clutch_rig/shift_controller: commands"
+CONTROLLER_COUNT_KEY = "commands published [count]"
+#: the sim's exit line with its intake's final counts (nodes/sim.py ``_log_intake``)
+SIM_INTAKE = re.compile(
+    r"command intake: (?P<taken>\d+) taken, (?P<accepted>\d+) accepted, (?P<rejected>\d+) "
+    r"rejected, (?P<dropped>\d+) dropped \(of them (?P<lost>\d+) lost in the middleware\), "
+    r"(?P<unseen>\d+) published before their publisher's first taken")
 PERIOD = 1e-3
 #: the controller's C1 pressure oscillation: 777000 / 10001 Hz (~77.7 Hz), sampled every 1 ms no
 #: value comes twice within 10.001 s (1000 f = 777 / 10001 with an odd denominator: not even
@@ -193,12 +204,14 @@ def read_bag(bag: Path, wall_offset: float) -> dict[str, Any]:
     """The commands and friction / state messages of the bag, reception times on the monotonic
     clock (``wall_offset``: realtime minus monotonic)."""
     from clutch_msgs.msg import ApplyPressureCommand, FrictionElementStates, PowertrainState
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import deserialize_message
 
     from clutch_rig.bag.reader import BagReadResult, iter_raw
 
     res = BagReadResult()
-    cmd_rx, cmd_val, cmd_stamp, ctl_rx, n_cmd = [], [], [], [], 0
+    cmd_rx, cmd_val, cmd_stamp, ctl_rx, ctl_pub, n_cmd = [], [], [], [], [], 0
+    ctl_diag: list[tuple[int, int]] = []  # (publish time ns, the controller's published count)
     fr_rx, fr_val, fr_sim, st_sim, st_rx = [], [], [], [], []
     counts: dict[str, int] = {}
     c1 = None
@@ -209,6 +222,7 @@ def read_bag(bag: Path, wall_offset: float) -> dict[str, Any]:
             c = deserialize_message(m.data, ApplyPressureCommand)
             if c.element in ("C1", "B1"):  # the controller's (a bad flood's are not)
                 ctl_rx.append(rx)
+                ctl_pub.append(m.publish_time)
             if c.element == "C1":
                 cmd_rx.append(rx)
                 cmd_val.append(c.pressure)
@@ -224,15 +238,65 @@ def read_bag(bag: Path, wall_offset: float) -> dict[str, Any]:
             s = deserialize_message(m.data, PowertrainState)
             st_sim.append(s.sim_time)
             st_rx.append(rx)
+        elif ch.topic == "/diagnostics":
+            for st in deserialize_message(m.data, DiagnosticArray).status:
+                if st.name == CONTROLLER_DIAG:
+                    kv = {x.key: x.value for x in st.values}
+                    if CONTROLLER_COUNT_KEY in kv:
+                        ctl_diag.append((m.publish_time, int(kv[CONTROLLER_COUNT_KEY])))
         counts[ch.topic] = counts.get(ch.topic, 0) + 1
-    a = {k: np.asarray(v, dtype=float) for k, v in dict(
+    a: dict[str, Any] = {k: np.asarray(v, dtype=float) for k, v in dict(
         cmd_rx=cmd_rx, cmd_val=cmd_val, cmd_stamp=cmd_stamp, ctl_rx=ctl_rx, fr_rx=fr_rx,
         fr_val=fr_val,
         fr_sim=fr_sim, st_sim=st_sim, st_rx=st_rx).items()}
+    a["ctl_pub_ns"] = np.asarray(ctl_pub, dtype=np.int64)
+    a["ctl_diag"] = ctl_diag
     a["pressure_commands"] = n_cmd
     a["counts"] = counts
     a["truncated"] = res.truncated or not res.complete
     return a
+
+
+def accounting(flood_sent: dict[str, int], controller: int | None,
+               sim_log: Path) -> dict[str, Any]:
+    """The exact check of "every command accepted, rejected or dropped and counted": what the
+    publishers say they sent (the floods' counts of successful publishes, the controller's exit
+    line) against the sim's final intake counts (its exit line, after every publisher stopped):
+    ``sent == accepted + rejected + dropped + unseen``, where ``dropped`` holds the budget's drops
+    and the commands the middleware lost (sequence gaps) and ``unseen`` the commands published
+    before the sim's reader had any of their publisher's (before it matched: its first sequence
+    number - 1); and the sim's own identity ``taken + lost == accepted + rejected + dropped``."""
+    m = SIM_INTAKE.search(sim_log.read_text()) if sim_log.exists() else None
+    if m is None or controller is None:
+        missing = "the sim's intake line" if m is None else "the controller's exit line"
+        return {"ok": False, "text": f"cannot be checked: {missing} is missing"}
+    n = {k: int(v) for k, v in m.groupdict().items()}
+    sent = sum(flood_sent.values()) + controller
+    arrived = n["accepted"] + n["rejected"] + n["dropped"]
+    counted = arrived + n["unseen"]
+    identity = n["taken"] + n["lost"] == arrived
+    text = (f"sent {sent} (floods {sum(flood_sent.values())}, controller {controller}), "
+            f"counted {counted} ({sent - counted:+d}) = accepted {n['accepted']} + rejected "
+            f"{n['rejected']} + dropped {n['dropped']} (of them {n['lost']} lost in the "
+            f"middleware) + {n['unseen']} published before the sim's reader matched; "
+            f"taken {n['taken']} + lost {n['lost']} {'==' if identity else '!='} {arrived}")
+    return {"ok": sent == counted and identity, "text": text, "sent": sent,
+            "counted": counted, "intake": n}
+
+
+def recorder_commands(b: dict[str, Any]) -> str | None:
+    """Did the recorder lose controller commands? The controller's own count (its /diagnostics,
+    in the bag at 1 Hz) between its first and last report against the controller commands the
+    bag holds published in between (publish time = the source timestamp; the count is read
+    just before its report is published, so either end may differ by a command or two)."""
+    reports = b["ctl_diag"]
+    if len(reports) < 2:
+        return None
+    (t0, k0), (t1, k1) = reports[0], reports[-1]
+    pub = b["ctl_pub_ns"]
+    held = int(((pub > t0) & (pub <= t1)).sum())
+    return (f"{k1 - k0} published between its first and last /diagnostics ({(t1 - t0) * 1e-9:.1f}"
+            f" s), {held} in the bag ({held - (k1 - k0):+d})")
 
 
 def main(argv: list[str] | None = None) -> int:  # noqa: C901 - one linear run
@@ -348,6 +412,15 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901 - one linear run
         flood_sent = []
         for f in floods:
             flood_sent.append(json.loads(f.wait_line('"sent"', 60, stream="out")))
+        ctl_published = t_ctl_stop = None
+        if args.flood:  # the exact accounting: the controller's own final count, then the sim's
+            t_ctl_stop = time.monotonic()  # from here on a command timeout is the bench's doing
+            procs["shift_controller"].stop()
+            end = time.monotonic() + 5.0  # its stderr pipe is read by a thread: let it catch up
+            while (m := CONTROLLER_PUBLISHED.search("".join(procs["shift_controller"].err))) \
+                    is None and time.monotonic() < end:
+                time.sleep(0.05)
+            ctl_published = int(m.group(1)) if m else None
         time.sleep(1.5)  # the commands still in flight reach the sim's counters
         diag.send("stop")
         diag.p.wait(timeout=30)
@@ -377,6 +450,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901 - one linear run
         "machine_busy_pct": 100 * (mach1[0] - mach0[0]) / max(1.0, mach1[1] - mach0[1]),
         "timeout_log_lines": procs["sim"].lines_until(t_end).count("no command for"),
         "flood_sent": flood_sent, "flood": args.flood, "flood_rate": args.flood_rate,
+        "controller_published": ctl_published, "t_ctl_stop": t_ctl_stop,
         "kill_at": args.kill_at if args.kill_recorder else None,
         "peers": [str(path) for _proc, path in peers],
         "sim_probe": str(tmp / "sim_probe.npz") if args.sim_probe else None,
@@ -425,7 +499,9 @@ def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # no
     # cumulative counters as deltas over the window, peaks (a "_peak" field) as they end
     counters = {k: int(last[k]) if k.endswith("_peak") else int(last[k]) - int(first[k])
                 for k in last if k.startswith("commands_") and isinstance(last[k], int)}
-    timeout_rows = sum(1 for r in in_win if r.get("command_timeout"))
+    # with --flood the controller is stopped before the sim's final counts: not a timeout
+    t_ctl_stop = meta.get("t_ctl_stop") or float("inf")
+    timeout_rows = sum(1 for r in in_win if r.get("command_timeout") and r["rx"] <= t_ctl_stop)
     timeout_log = meta["timeout_log_lines"]
 
     # -- the bag: late states, latency, lost state messages ---------------------------------
@@ -442,10 +518,7 @@ def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # no
     if b is not None:
         lost = gaps(b["st_sim"], PERIOD)
         lost_fr = gaps(b["fr_sim"], PERIOD)
-    ctl_cmds = None
-    if b is not None and flood:
-        t_cmd = b["ctl_rx"]
-        ctl_cmds = int(((t_cmd > first["rx"]) & (t_cmd <= last["rx"])).sum())
+    recorder_ctl = recorder_commands(b) if b is not None else None
 
     result: dict[str, Any] = {
         "window_s": wall,
@@ -507,18 +580,21 @@ def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # no
             "late_pct_quiet_before_kill": a.quiet_late_pct,
             "late_pct_quiet_after_kill": c.quiet_late_pct,
         })
+    if recorder_ctl is not None:
+        result["recorder_controller_commands"] = recorder_ctl
+    acct = None
     if flood:
         sent = {f["kind"]: f["sent"] for f in flood_sent}
-        accounted = sum(v for k, v in counters.items() if k in (
-            "commands_accepted", "commands_rejected", "commands_dropped"))
+        acct = accounting(sent, meta.get("controller_published"), tmp / "sim.log")
         result.update({
             "flood_sent": sent,
             "flood_publish_refused": {f["kind"]: f.get("failed", 0) for f in flood_sent},
             "flood_rate_hz": {f["kind"]: f["sent"] / (f["end"] - f["start"])
                                                   for f in flood_sent},
-            "controller_commands_in_bag": ctl_cmds,
-            "commands_sent_total": sum(sent.values()) + (ctl_cmds or 0),
-            "commands_accounted": accounted,
+            "controller_published": meta.get("controller_published"),
+            "sim_intake_final": acct.get("intake"),
+            "commands_sent_total": acct.get("sent"),
+            "commands_accounted": acct.get("counted"),
         })
     if meta.get("sim_probe") and Path(meta["sim_probe"]).exists():
         result.update(sim_probe_report(meta["sim_probe"], timelines, t_start,
@@ -547,11 +623,9 @@ def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # no
           f"{TARGET_LOOP_P99_MS} ms: <= {bound} ms (largest 10k-period p99)")
     print(f"  {verdict(100 * total <= TARGET_TOTAL_CPU_PCT)} total CPU <= "
           f"{TARGET_TOTAL_CPU_PCT:g} % of one core: {100 * total:.1f} %")
-    if flood:
-        diff = result["commands_sent_total"] - result["commands_accounted"]
-        print(f"  {verdict(abs(diff) <= 0)} every command accepted, rejected or dropped: "
-              f"sent {result['commands_sent_total']}, counted {result['commands_accounted']} "
-              f"({diff:+d}; the controller's share is counted from the bag)")
+    if acct is not None:
+        print(f"  {verdict(acct['ok'])} every command accepted, rejected or dropped and "
+              f"counted: {acct['text']}")
     if halves is not None:
         a, c = halves
         in_quiet = a.quiet_periods > 0 and c.quiet_periods > 0

@@ -55,9 +55,14 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 
+from .rcl_take import GID, PUBLICATION_SEQUENCE, TAKE_FAILED, DirectTake
 from .transport import configurable, participant_rtps, transport_descriptors
 
-__all__ = ["READER_HISTORY_BOUND", "CommandIntake", "bound_sample_memory"]
+__all__ = ["MAX_PUBLISHERS", "READER_HISTORY_BOUND", "CommandIntake", "bound_sample_memory"]
+
+#: the most publishers per subscription whose last sequence number the intake keeps
+MAX_PUBLISHERS = 1024
+_SEQUENCE_UNKNOWN = 2**64 - 1  # rmw's RMW_MESSAGE_INFO_SEQUENCE_NUMBER_UNSUPPORTED, unsigned
 
 _WAIT_NS = 100_000_000  # 0.1 s: how often the thread re-checks that it should keep running
 
@@ -68,7 +73,8 @@ class CommandIntake:
     def __init__(self, context: Context, subscriptions: Sequence[Subscription[Any]],
                  name: str = "command-intake",
                  admit: Callable[[int, bytes | None], bool] | None = None,
-                 decoders: Sequence[Callable[[bytes], Any] | None] | None = None) -> None:
+                 decoders: Sequence[Callable[[bytes], Any] | None] | None = None,
+                 lost: Callable[[int], None] | None = None, direct: bool = True) -> None:
         handle = context.handle
         if handle is None:
             raise RuntimeError("the context is not initialised")
@@ -85,6 +91,25 @@ class CommandIntake:
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.taken = 0
         self.peak = 0  #: the most messages taken in one pass (what was waiting at a wake-up)
+        #: commands the middleware lost between two taken from one publisher (its publication
+        #: sequence numbers skip: a KEEP_LAST writer overwrote them unacknowledged); also
+        #: reported to ``lost``
+        self.gaps = 0
+        #: commands published before the first one taken from their publisher (its first
+        #: sequence number - 1: sent before this reader matched it, or before the process began)
+        self.unseen = 0
+        self._lost = lost
+        # per subscription: each publisher's last publication sequence number (bounded)
+        self._last_seq: list[dict[bytes, int]] = [{} for _ in self._subs]
+        self.direct: DirectTake | None = None
+        self.take_error: str | None = None  #: why the intake takes through rclpy, if it does
+        if admit is not None and direct:
+            try:
+                self.direct = DirectTake()
+            except (OSError, AttributeError) as exc:  # no rcl library / symbol found
+                self.take_error = str(exc)
+        elif admit is not None:
+            self.take_error = "direct take off"
 
     def start(self) -> None:
         self._thread.start()
@@ -111,24 +136,80 @@ class CommandIntake:
                     n += 1
                     sub.callback(taken[0], taken[1])  # type: ignore[call-arg]
                 continue
-            batch = []
-            with sub.handle:  # held for the whole batch: one lock round per subscription
-                take, msg_type = sub.handle.take_message, sub.msg_type
-                while (taken := take(msg_type, True)) is not None:
-                    batch.append(taken)
+            batch = (self._take_direct(index, sub) if self.direct is not None
+                     else self._take_rclpy(index, sub))
             n += len(batch)
-            keep = [admit(index, _gid(info)) for _raw, info in reversed(batch)]
+            keep = [admit(index, gid) for _raw, gid in reversed(batch)]
             decode = self._decoders[index]
-            for (raw, info), kept in zip(batch, reversed(keep), strict=True):
+            for (raw, gid), kept in zip(batch, reversed(keep), strict=True):
                 if kept:
                     if sub.raw:
                         msg = raw
                     elif decode is None or (msg := decode(raw)) is None:
                         msg = deserialize_message(raw, sub.msg_type)
-                    sub.callback(msg, info)
+                    info: Any = {"publisher_gid": {"data": gid}} if gid else {}
+                    sub.callback(msg, info)  # type: ignore[call-arg]
         self.taken += n
         self.peak = max(self.peak, n)
         return n
+
+    def _take_direct(self, index: int, sub: Subscription[Any]) -> list[tuple[bytes, bytes]]:
+        """Every waiting message of ``sub`` as (CDR bytes, publisher GID), one
+        ``rcl_take_serialized_message`` each (:class:`~.rcl_take.DirectTake`: ~1 us, no
+        message-info dict); the publication sequence numbers counted (:meth:`_sequence`)."""
+        direct = self.direct
+        assert direct is not None
+        take, message, info = direct.take, direct.message, direct.info
+        message_ref, info_ref, string_at = direct.message_ref, direct.info_ref, direct.string_at
+        info_bytes, sequence = direct.info_bytes, self._sequence
+        last = self._last_seq[index]
+        batch: list[tuple[bytes, bytes]] = []
+        append = batch.append
+        with sub.handle:  # held for the whole batch: one lock round per subscription
+            pointer = direct.pointer(sub.handle.pointer)  # the rcl_subscription_t
+            while True:
+                rc = take(pointer, message_ref, info_ref, None)
+                if rc:
+                    if rc == TAKE_FAILED:
+                        break
+                    direct.reset_error()
+                    raise RuntimeError(f"taking a command of {sub.topic_name} failed (rcl {rc})")
+                gid = bytes(info_bytes[GID])
+                sequence(last, gid, info[PUBLICATION_SEQUENCE])
+                append((string_at(message.buffer, message.buffer_length), gid))
+        return batch
+
+    def _take_rclpy(self, index: int, sub: Subscription[Any]) -> list[tuple[bytes, bytes | None]]:
+        """:meth:`_take_direct` through rclpy's ``take_message`` (~2 us and a dict a message)."""
+        last = self._last_seq[index]
+        batch: list[tuple[bytes, bytes | None]] = []
+        with sub.handle:
+            take, msg_type = sub.handle.take_message, sub.msg_type
+            while (taken := take(msg_type, True)) is not None:
+                raw, info = taken
+                gid = _gid(info)
+                if gid is not None:
+                    seq = info["publication_sequence_number"]
+                    self._sequence(last, gid, -1 if seq is None else int(seq))
+                batch.append((raw, gid))
+        return batch
+
+    def _sequence(self, last: dict[bytes, int], gid: bytes, seq: int) -> None:
+        """Count what the middleware never delivered from publisher ``gid``: before its first
+        taken message (``unseen``) and between two (``gaps``, reported to ``lost``). RTPS numbers
+        a writer's samples 1, 2, ... ; rmw gives UINT64_MAX (-1 here) where it does not know."""
+        if seq < 0 or seq == _SEQUENCE_UNKNOWN:
+            return
+        before = last.get(gid)
+        if before is None:
+            if len(last) >= MAX_PUBLISHERS:  # bounded: forget the publisher seen first
+                del last[next(iter(last))]
+            self.unseen += seq - 1
+        elif seq > before + 1:
+            self.gaps += seq - before - 1
+            if self._lost is not None:
+                self._lost(seq - before - 1)
+        last[gid] = seq
 
     @staticmethod
     def _take(sub: Subscription[Any], raw: bool) -> tuple[Any, Any] | None:
@@ -201,7 +282,7 @@ READER_HISTORY_BOUND = 4096
 _M_MMAP_THRESHOLD = -3  # glibc mallopt parameter
 
 
-def _gid(info: dict[str, Any]) -> bytes | None:
+def _gid(info: Any) -> bytes | None:
     gid = info.get("publisher_gid")
     return bytes(gid["data"]) if gid else None
 

@@ -246,9 +246,11 @@ class ShiftControllerNode(Node):
         t = stamp.sec + stamp.nanosec * 1e-9 + self._lookahead
         cmd = self._law.commands(t, self._angle, self._omega)
         # serialized bytes: rclpy's publish sends them as they are
+        # counted one by one: a publish that raises (the context shut down) sent nothing
         self._pub_p.publish(self._enc_c1.encode(ns, cmd.c1_pressure))
+        self._commands += 1
         self._pub_p.publish(self._enc_b1.encode(ns, cmd.b1_pressure))
-        self._commands += 2
+        self._commands += 1
         if cmd.turbine_torque is not None:
             self._pub_t.publish(self._enc_t.encode(ns, cmd.turbine_torque))
             self._commands += 1
@@ -286,6 +288,8 @@ class ShiftControllerNode(Node):
         self._stop.set()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout=2.0)
+        # the final count, once the command thread is done (the rig bench's accounting reads it)
+        print(f"[{PROG}] published {self._commands} commands", file=sys.stderr, flush=True)
 
 
 def _unused(_msg: object) -> None:  # the command thread takes these subscriptions itself

@@ -359,9 +359,14 @@ class SimNode(Node):
         for sub in self._command_subs:
             self._events.adopt(sub)
         self._periods = 0  # loop periods so far: the ingress budget's clock
-        self._budget = IngressBudget(v["command_budget"], lambda: self._periods)
+        self._budget = IngressBudget(v["command_budget"], lambda: self._periods,
+                                     topics=len(self._command_subs))
         self._intake = CommandIntake(self.context, self._command_subs, admit=self._admit,
-                                     decoders=(decode_pressure, decode_torque))
+                                     decoders=(decode_pressure, decode_torque),
+                                     lost=self._budget.lost)
+        if self._intake.take_error is not None:
+            self.get_logger().warning(
+                f"commands taken through rclpy's take_message ({self._intake.take_error})")
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(Trigger, "~/start_shift", self._on_start)
         self.create_service(Trigger, "~/release_control", self._on_release)
@@ -516,7 +521,7 @@ class SimNode(Node):
     def _admit(self, index: int, gid: Source) -> bool:
         """Intake: within the period's budget? (owner of the topic, or anyone else)."""
         channel = "pressure" if index == 0 else "torque"
-        return self._budget.admit(gid is not None and self._arbiter.owner(channel) == gid)
+        return self._budget.admit(gid is not None and self._arbiter.owner(channel) == gid, index)
 
     def poll_events(self) -> None:
         self._events.poll()
@@ -759,6 +764,15 @@ class SimNode(Node):
         d.commands_waiting_peak = self._intake.peak
         self._pub_diag.publish(d)
 
+    def _log_intake(self) -> None:
+        """The intake's final counts, one line on stderr (the bench's exact accounting reads
+        it: every command a publisher sent is taken and counted, or never reached the sim)."""
+        i, b, g = self._intake, self._budget, self._gate
+        print(f"[{PROG}] command intake: {i.taken} taken, {g.accepted} accepted, {g.rejected} "
+              f"rejected, {b.dropped} dropped (of them {b.lost_in_middleware} lost in the "
+              f"middleware), {i.unseen} published before their publisher's first taken",
+              file=sys.stderr, flush=True)
+
     def _report_health(self) -> None:
         """/diagnostics: the level and key/values from :func:`clutch_rig.rig.health.sim_health`
         over the counters of the last report period."""
@@ -781,6 +795,7 @@ class SimNode(Node):
         self._intake.stop()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout=2.0)
+        self._log_intake()
         if self._wakeup is not None:
             self._wakeup.release()
 
