@@ -2,12 +2,15 @@
 
 The kernel appends one row per sample to a float buffer (:func:`clutch_rig.physics.kernel.record`):
 ``[t, X (2n), u (m), u_mid (m), modes (ne), F (ne), tst (ne), tint (ne)]``. :func:`build_result`
-turns them into the result's arrays: one compiled pass over the rows (:func:`_fill`) for the
-copied columns, shaft torques, slips, element torques and mu (the element-wise formulas' values,
-bit for bit), one BLAS product per lock configuration for the exact accelerations (the
-configurations found once, from the runs of equal modes, not by grouping every sample; a scalar
-loop costs ~10 x more for the 13-DOF shift and rounds differently in its stiff rows), and
-whole-array numpy over the steps for the energy bookkeeping (:func:`energy_terms`).
+turns them into the result's arrays: one compiled pass over the rows (:func:`_fill`) copies the
+columns (the state X = [q, omega] as one contiguous array, ``q`` and ``omega`` its halves), codes
+each sample's lock configuration, and computes shaft torques, slips, element torques and mu (the
+element-wise formulas' values, bit for bit); then one BLAS product per lock configuration for
+the exact accelerations (the configurations found once, from the runs of equal codes, not by
+grouping every sample; a scalar loop costs ~10 x more for the 13-DOF shift and rounds
+differently in its stiff rows), written in place; and whole-array numpy over the steps for the
+energy bookkeeping (:func:`energy_terms`).  The rows (~9 MB for a 2.5 s shift) are read once:
+the accelerations read the contiguous copy, not the strided columns of the rows.
 """
 
 from __future__ import annotations
@@ -50,48 +53,63 @@ def mode_runs(modes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     code of each run's row (one integer per lock configuration)."""
     if len(modes) == 0:
         return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.int64)
-    code = np.rint(modes).astype(np.int64) @ (4 ** np.arange(modes.shape[1], dtype=np.int64))
-    starts = np.flatnonzero(np.concatenate([[True], code[1:] != code[:-1]]))
+    return _runs(np.rint(modes).astype(np.int64) @ (4 ** np.arange(modes.shape[1],
+                                                                    dtype=np.int64)))
+
+
+def _runs(code: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`mode_runs` of the per-sample configuration codes ``code``."""
+    if len(code) == 0:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.int64)
+    change = np.empty(len(code), dtype=bool)
+    change[0] = True
+    np.not_equal(code[1:], code[:-1], out=change[1:])
+    starts = np.flatnonzero(change)
     return starts, code[starts]
 
 
 @jit(refcount=False)
 def _fill(rows: np.ndarray, n: int, m: int, ne: int, sh_a: np.ndarray, sh_b: np.ndarray,
           sh_k: np.ndarray, sh_c: np.ndarray, el_a: np.ndarray, el_b: np.ndarray, ns: int,
-          el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, t: np.ndarray, q: np.ndarray,
-          w: np.ndarray, U: np.ndarray, UM: np.ndarray, modes: np.ndarray, F: np.ndarray,
+          el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, t: np.ndarray, X: np.ndarray,
+          U: np.ndarray, UM: np.ndarray, modes: np.ndarray, code: np.ndarray, F: np.ndarray,
           tst: np.ndarray, tint: np.ndarray, shaft: np.ndarray, slip: np.ndarray,
           torque: np.ndarray, mu: np.ndarray) -> None:
     """The per-sample arrays of the result but the accelerations, in one pass over the rows:
-    shaft torque ``k (qa - qb) + c (wa - wb)``, slip ``wa - wb`` (no b side where its index is
-    -1), element torque Tint while stuck, u while slipping, 0 open; mu at |slip|."""
+    the state X = [q, omega], the inputs, the modes and their configuration code
+    sum_j mode_j 4^j; shaft torque ``k (qa - qb) + c (wa - wb)``, slip ``wa - wb`` (no b side
+    where its index is -1), element torque Tint while stuck, u while slipping, 0 open; mu at
+    |slip|."""
     n2 = 2 * n
     o = 1 + n2 + 2 * m
     for i in range(rows.shape[0]):
         r = rows[i]
         t[i] = r[0]
-        for k in range(n):
-            q[i, k] = r[1 + k]
-            w[i, k] = r[1 + n + k]
+        for k in range(n2):
+            X[i, k] = r[1 + k]
         for k in range(m):
             U[i, k] = r[1 + n2 + k]
             UM[i, k] = r[1 + n2 + m + k]
         for s in range(sh_a.shape[0]):
             a = sh_a[s]
             b = sh_b[s]
-            dq = q[i, a] - q[i, b] if b >= 0 else q[i, a]
-            dw = w[i, a] - w[i, b] if b >= 0 else w[i, a]
+            dq = X[i, a] - X[i, b] if b >= 0 else X[i, a]
+            dw = X[i, n + a] - X[i, n + b] if b >= 0 else X[i, n + a]
             shaft[i, s] = sh_k[s] * dq + sh_c[s] * dw
+        c = 0
+        p = 1
         for j in range(ne):
             md = np.int8(round(r[o + j]))
             modes[i, j] = md
+            c += int(md) * p
+            p *= 4
             F[i, j] = r[o + ne + j]
             tst[i, j] = r[o + 2 * ne + j]
             ti = r[o + 3 * ne + j]
             tint[i, j] = ti
             a = el_a[j]
             b = el_b[j]
-            sl = w[i, a] - w[i, b] if b >= 0 else w[i, a]
+            sl = X[i, n + a] - X[i, n + b] if b >= 0 else X[i, n + a]
             slip[i, j] = sl
             mu[i, j] = kn.friction_mu(el_i, el_f, tab, j, abs(sl))
             if md == _STUCK:
@@ -100,15 +118,17 @@ def _fill(rows: np.ndarray, n: int, m: int, ne: int, sh_a: np.ndarray, sh_b: np.
                 torque[i, j] = U[i, ns + j]
             else:
                 torque[i, j] = 0.0
+        code[i] = c
 
 
 def _accelerations(asm: Assembly, names: Sequence[str], X: np.ndarray, U: np.ndarray,
-                   modes: np.ndarray) -> np.ndarray:
-    """Exact accelerations ``acc_x X + acc_u u`` per sample in the sample's lock configuration:
-    one BLAS product per configuration, over its samples (a slice when they are one run)."""
+                   code: np.ndarray) -> np.ndarray:
+    """Exact accelerations ``acc_x X + acc_u u`` per sample in the sample's lock configuration
+    (``code``: :func:`_fill`'s): one BLAS product per configuration, over its samples (a slice
+    when they are one run)."""
     N = len(X)
     A = np.empty((N, asm.n))
-    starts, codes = mode_runs(modes)
+    starts, codes = _runs(code)
     ends = np.append(starts[1:], N)
     for key in np.unique(codes).tolist():
         runs = np.flatnonzero(codes == key)
@@ -116,10 +136,14 @@ def _accelerations(asm: Assembly, names: Sequence[str], X: np.ndarray, U: np.nda
         cfg = asm.configuration(frozenset(nm for nm, md in zip(names, row, strict=True)
                                           if md == _STUCK))
         if len(runs) == 1:
-            sel: slice | np.ndarray = slice(int(starts[runs[0]]), int(ends[runs[0]]))
+            # written in place: A = X acc_x^T, then A += u acc_u^T (the same two products and
+            # one addition as A = X acc_x^T + u acc_u^T, without its three temporaries)
+            s = slice(int(starts[runs[0]]), int(ends[runs[0]]))
+            np.matmul(X[s], cfg.acc_x.T, out=A[s])
+            A[s] += U[s] @ cfg.acc_u.T
         else:
             sel = np.concatenate([np.arange(starts[r], ends[r]) for r in runs])
-        A[sel] = X[sel] @ cfg.acc_x.T + U[sel] @ cfg.acc_u.T
+            A[sel] = X[sel] @ cfg.acc_x.T + U[sel] @ cfg.acc_u.T
     return A
 
 
@@ -132,25 +156,27 @@ def _pairs(index: Any, pairs: Sequence[tuple[str, str | None]]) -> tuple[np.ndar
 def build_result(asm: Assembly, plan: InputPlan, rows: np.ndarray,
                  events: Sequence[TransitionEvent], meta: dict[str, Any],
                  with_energy: bool = True) -> SimulationResult:
-    """The result of the recorded ``rows`` (the kernel's layout, see the module docstring)."""
+    """The result of the recorded ``rows`` (the kernel's layout, see the module docstring).
+    ``q`` and ``omega`` are the two halves of one (N, 2n) state array, ``source_torque`` the
+    source columns of the inputs (views: the values copied once, from the rows)."""
     net = asm.network
     n, m, ns = asm.n, asm.m, asm.n_sources
     names = tuple(e.name for e in net.frictions)
     ne, N, nsh = len(names), len(rows), len(net.shafts)
-    o = 1 + 2 * n + 2 * m
-    A = _accelerations(asm, names, rows[:, 1:o - 2 * m], rows[:, o - 2 * m:o - m],
-                       rows[:, o:o + ne])
     sh_a, sh_b = _pairs(net.index, [(s.a, s.b) for s in net.shafts])
     el_a, el_b = _pairs(net.index, [(e.a, e.b) for e in net.frictions])
-    t, q, w = np.empty(N), np.empty((N, n)), np.empty((N, n))
+    t, X = np.empty(N), np.empty((N, 2 * n))
     U, UM = np.empty((N, m)), np.empty((N, m))
     modes = np.empty((N, ne), dtype=np.int8)
+    code = np.empty(N, dtype=np.int64)
     F, tst, tint, slip, torque, mu = (np.empty((N, ne)) for _ in range(6))
     shaft = np.empty((N, nsh))
     _fill(np.ascontiguousarray(rows), n, m, ne, sh_a, sh_b,
           np.array([s.k for s in net.shafts], dtype=float),
           np.array([s.c for s in net.shafts], dtype=float), el_a, el_b, ns, plan.el_i,
-          plan.el_f, plan.tab, t, q, w, U, UM, modes, F, tst, tint, shaft, slip, torque, mu)
+          plan.el_f, plan.tab, t, X, U, UM, modes, code, F, tst, tint, shaft, slip, torque, mu)
+    A = _accelerations(asm, names, X, U, code)
+    q, w = X[:, :n], X[:, n:]
     rec = Recording(t, q, w, U, UM, modes, F, tst, tint)
     energy = energy_terms(asm, rec, A) if with_energy else \
         EnergyTerms(*(np.full(N, np.nan) for _ in range(6)))
@@ -158,7 +184,7 @@ def build_result(asm: Assembly, plan: InputPlan, rows: np.ndarray,
         network_name=net.name, coordinate_names=asm.names,
         shaft_names=tuple(s.name for s in net.shafts), element_names=names,
         source_names=tuple(s.name for s in net.sources), t=t, q=q, omega=w, alpha=A,
-        shaft_torque=shaft, source_torque=U[:, :ns].copy(), element_state=modes,
+        shaft_torque=shaft, source_torque=U[:, :ns], element_state=modes,
         slip=slip, element_torque=torque, tst=tst, tint=tint, normal_force=F, mu=mu,
         energy=energy, events=tuple(events), meta=meta)
 
