@@ -34,7 +34,7 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from clutch_rig.atlas.backends import Backend, DaskBackend, PoolBackend
+from clutch_rig.atlas.backends import WORKER_ENV, Backend, DaskBackend, PoolBackend
 from clutch_rig.atlas.runner import run_point
 from clutch_rig.atlas.spec import AtlasSpec, parse_spec
 from clutch_rig.atlas.sweep import run_sweep
@@ -120,7 +120,7 @@ def point_profile(spec: AtlasSpec, n: int) -> dict[str, list[float]]:
 
     parts: dict[str, list[float]] = {k: [] for k in (
         "build_shift", "Simulator()", "advance", "result", "trace", "metrics", "events",
-        "run_point (whole)", "journal line", "row pickle")}
+        "run_point (whole)", "journal line", "row pickle", "run_point CPU")}
     points = spec.points()
     with tempfile.TemporaryDirectory(prefix="atlas_profile_") as tmp:
         table = AtlasTable(tmp, spec)
@@ -145,17 +145,33 @@ def point_profile(spec: AtlasSpec, n: int) -> dict[str, list[float]]:
             t.append(time.perf_counter())
             _events(res)
             t.append(time.perf_counter())
+            c0 = time.process_time()
             row = run_point(p.config)
             t.append(time.perf_counter())
+            cpu = time.process_time() - c0
             table.append(p, row)
             t.append(time.perf_counter())
             pickle.loads(pickle.dumps(row))
             t.append(time.perf_counter())
             if i:  # the first is a warm-up
-                for k, name in enumerate(parts):
+                for k, name in enumerate(list(parts)[:len(t) - 1]):
                     parts[name].append(t[k + 1] - t[k])
+                parts["run_point CPU"].append(cpu)
         table.close()
     return parts
+
+
+def print_profile(spec: AtlasSpec, n: int) -> None:
+    """:func:`point_profile` of ``n`` warm points, printed (median [min-max] per part)."""
+    import statistics
+
+    run_point(spec.points()[0].config)  # this process' own warm-up (JIT cache load)
+    prof = point_profile(spec, n)
+    print(f"one warm point, part by part (a process with the pool workers' environment; "
+          f"median [min-max] of {n}):")
+    for name, v in prof.items():
+        print(f"  {name:18s} {1e3 * statistics.median(v):6.1f} ms  "
+              f"[{1e3 * min(v):.1f}-{1e3 * max(v):.1f}]")
 
 
 def scaling_verdict(ratio: float, refs: list[float]) -> str:
@@ -182,8 +198,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", type=int, default=12,
                     help="warm points timed part by part in this process (0: none)")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--profile-only", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     spec = bench_spec(a.shifts, a.t_end, a.dt, a.event_tol)
+    if a.profile_only:
+        print_profile(spec, a.profile)
+        return 0
     # warm caches (YAML, JIT) once in this process so no worker pays a compile the others don't
     t0 = time.perf_counter()
     row = run_point(spec.points()[0].config)
@@ -192,13 +212,16 @@ def main(argv: list[str] | None = None) -> int:
     row = run_point(spec.points()[0].config)
     print(f"one shift in-process (warm): {row['wall_time']:.3f} s")
     if a.profile > 0:
-        import statistics
+        # in a child process started with the pool workers' environment (backends.WORKER_ENV:
+        # glibc's malloc keeps the heap, single-threaded BLAS): the malloc settings are read at
+        # process start, and without them every result array is a fresh mmap, page-faulted in
+        # (~3 ms more per point in `result` alone) -- not what a worker pays
+        import subprocess
 
-        prof = point_profile(spec, a.profile)
-        print(f"one warm point, part by part (this process; median [min-max] of {a.profile}):")
-        for name, v in prof.items():
-            print(f"  {name:18s} {1e3 * statistics.median(v):6.1f} ms  "
-                  f"[{1e3 * min(v):.1f}-{1e3 * max(v):.1f}]")
+        env = {**os.environ, **WORKER_ENV}
+        subprocess.run([sys.executable, __file__, "--profile-only", "--profile", str(a.profile),
+                        "--shifts", str(a.shifts), "--t-end", str(a.t_end), "--dt", str(a.dt),
+                        "--event-tol", str(a.event_tol)], env=env, check=True)
     print(f"sweep: {a.shifts} shifts of {a.t_end} s, dt {a.dt:g} s, events to {a.event_tol:g} s, "
           f"recorded + all metrics + one journal line each; cores: {os.cpu_count()}")
     with tempfile.TemporaryDirectory(prefix="atlas_bench_") as tmp:

@@ -9,6 +9,7 @@ floats (NaN when a metric is undefined, e.g. no lock-up).  The formulas are in `
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -175,10 +176,21 @@ def trace_from_result(result: SimulationResult, roles: Roles | None = None,
     veh = None
     wheels = [w for w in r.wheels if w in result.coordinate_names]
     if r.wheel_radius is not None and wheels:
-        veh = r.wheel_radius * np.mean([result.alpha[:, result.coord(w)] for w in wheels], axis=0)
+        veh = r.wheel_radius * _mean_columns(result.alpha, [result.coord(w) for w in wheels])
     return Trace(result.t, out, veh, hub, els, _events_from_result(result), r.oncoming,
                  r.offgoing if r.offgoing in els else None,
                  area if area is not None else r.friction_area)
+
+
+def _mean_columns(a: np.ndarray, cols: Sequence[int]) -> np.ndarray:
+    """``np.mean([a[:, c] for c in cols], axis=0)`` without stacking the columns first: for
+    one or two columns the same operations numpy's mean does over the stack (the row sum
+    a + b, then the division by the count), so the same values bit for bit."""
+    if len(cols) == 1:
+        return a[:, cols[0]] / 1
+    if len(cols) == 2:
+        return (a[:, cols[0]] + a[:, cols[1]]) / 2
+    return np.mean([a[:, c] for c in cols], axis=0)
 
 
 def trace_from_bag(path: str | os.PathLike[str], roles: Roles = AT13_ROLES,
@@ -384,19 +396,29 @@ def jerk_metrics(t: np.ndarray, accel: np.ndarray, t0: float, t1: float) -> dict
     return {"jerk_peak": float(np.max(np.abs(j))), "jerk_rms": float(np.sqrt(np.mean(j**2)))}
 
 
+@functools.lru_cache(maxsize=8)
+def _hann(n: int) -> np.ndarray:
+    """``np.hanning(n)``, kept per length (read-only: shared between calls)."""
+    w = np.hanning(n)
+    w.flags.writeable = False
+    return w
+
+
 def dominant_frequency(y: np.ndarray, h: float, fmin: float = 1.0) -> float:
     """Frequency of the largest peak above ``fmin`` of the Hann-windowed, zero-padded spectrum,
     refined by a parabola through the log magnitudes of the peak bin and its neighbours."""
     if y.size < 8 or not h > 0:
         return NAN
-    w = np.hanning(y.size)
+    w = _hann(y.size)
     nfft = int(2 ** math.ceil(math.log2(max(16 * y.size, 4096))))
     spec = np.abs(np.fft.rfft((y - np.mean(y)) * w, nfft))
     f = np.fft.rfftfreq(nfft, h)
-    ok = np.nonzero(f >= fmin)[0]
-    if ok.size < 3:
+    # f increases (k / (nfft h)): the bins >= fmin are the tail from k0, and the first largest
+    # of that tail is the first largest of those bins
+    k0 = int(np.searchsorted(f, fmin, "left"))
+    if f.size - k0 < 3:
         return NAN
-    k = int(ok[np.argmax(spec[ok])])
+    k = k0 + int(np.argmax(spec[k0:]))
     if 0 < k < spec.size - 1 and spec[k] > 0:
         a, b, c = (math.log(max(spec[i], 1e-300)) for i in (k - 1, k, k + 1))
         den = a - 2 * b + c

@@ -45,7 +45,7 @@ def _run_shift(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
         ramp_at=opts["ramp_at"], turbine_oscillation=opts["turbine_oscillation"],
         t_end=float(opts["t_end"]), dt=float(opts["dt"]), event_tol=float(opts["event_tol"]),
         tint_method=opts["tint"], record=True, overrides=sets)
-    sim, _setup, _wall = simulate_shift(so)
+    sim, _setup, _wall = simulate_shift(so, cache=True)  # the model of equal points shared
     result = sim.result(energy=False)  # no metric reads the energy terms
     net = sim.network
     roles = Roles(**{**AT13_ROLES.__dict__,

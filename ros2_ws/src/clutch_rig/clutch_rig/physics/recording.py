@@ -77,11 +77,13 @@ def _fill(rows: np.ndarray, n: int, m: int, ne: int, sh_a: np.ndarray, sh_b: np.
           torque: np.ndarray, mu: np.ndarray) -> None:
     """The per-sample arrays of the result but the accelerations, in one pass over the rows:
     the state X = [q, omega], the inputs, the modes and their configuration code
-    sum_j mode_j 4^j; shaft torque ``k (qa - qb) + c (wa - wb)``, slip ``wa - wb`` (no b side
+    sum_j mode_j 4^j (the mid-step inputs ``UM`` only where ``UM`` has rows: the energy terms
+    alone read them); shaft torque ``k (qa - qb) + c (wa - wb)``, slip ``wa - wb`` (no b side
     where its index is -1), element torque Tint while stuck, u while slipping, 0 open; mu at
     |slip|."""
     n2 = 2 * n
     o = 1 + n2 + 2 * m
+    um = UM.shape[0] > 0
     for i in range(rows.shape[0]):
         r = rows[i]
         t[i] = r[0]
@@ -89,7 +91,9 @@ def _fill(rows: np.ndarray, n: int, m: int, ne: int, sh_a: np.ndarray, sh_b: np.
             X[i, k] = r[1 + k]
         for k in range(m):
             U[i, k] = r[1 + n2 + k]
-            UM[i, k] = r[1 + n2 + m + k]
+        if um:
+            for k in range(m):
+                UM[i, k] = r[1 + n2 + m + k]
         for s in range(sh_a.shape[0]):
             a = sh_a[s]
             b = sh_b[s]
@@ -166,7 +170,7 @@ def build_result(asm: Assembly, plan: InputPlan, rows: np.ndarray,
     sh_a, sh_b = _pairs(net.index, [(s.a, s.b) for s in net.shafts])
     el_a, el_b = _pairs(net.index, [(e.a, e.b) for e in net.frictions])
     t, X = np.empty(N), np.empty((N, 2 * n))
-    U, UM = np.empty((N, m)), np.empty((N, m))
+    U, UM = np.empty((N, m)), np.empty((N if with_energy else 0, m))
     modes = np.empty((N, ne), dtype=np.int8)
     code = np.empty(N, dtype=np.int64)
     F, tst, tint, slip, torque, mu = (np.empty((N, ne)) for _ in range(6))
@@ -177,9 +181,8 @@ def build_result(asm: Assembly, plan: InputPlan, rows: np.ndarray,
           plan.el_f, plan.tab, t, X, U, UM, modes, code, F, tst, tint, shaft, slip, torque, mu)
     A = _accelerations(asm, names, X, U, code)
     q, w = X[:, :n], X[:, n:]
-    rec = Recording(t, q, w, U, UM, modes, F, tst, tint)
-    energy = energy_terms(asm, rec, A) if with_energy else \
-        EnergyTerms(*(np.full(N, np.nan) for _ in range(6)))
+    energy = energy_terms(asm, Recording(t, q, w, U, UM, modes, F, tst, tint), A) \
+        if with_energy else EnergyTerms(*(np.full(N, np.nan) for _ in range(6)))
     return SimulationResult(
         network_name=net.name, coordinate_names=asm.names,
         shaft_names=tuple(s.name for s in net.shafts), element_names=names,

@@ -25,9 +25,11 @@ from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from enum import IntEnum
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -37,7 +39,7 @@ from ..network import Network, replace_friction
 from ..profiles import Burst, Fluctuation, Profile, Sum
 from ..result import SimulationResult, TransitionEvent
 from ..state import ClutchState, EventKind
-from .config import At13Model, load_at13
+from .config import At13Model, FrictionCurve, at13_path, load_at13
 
 __all__ = [
     "B1_INPUT",
@@ -147,13 +149,19 @@ class ShiftSetup:
     options: ShiftOptions
 
 
-def build_shift(options: ShiftOptions | None = None) -> ShiftSetup:
-    """Network, input profiles and solver options of a 2-3 shift (see module docstring)."""
+def build_shift(options: ShiftOptions | None = None, *, cache: bool = False) -> ShiftSetup:
+    """Network, input profiles and solver options of a 2-3 shift (see module docstring).
+
+    ``cache``: take the loaded model (``load_at13`` of the file, curve, damping and overrides)
+    from this process' cache of recent ones (:func:`_cached_model`) -- for a sweep whose points
+    differ only in what is applied after it (pressure oscillation or burst, solver options,
+    ``t_end``); the setup is the same either way."""
     o = options or ShiftOptions()
     ov = dict(o.overrides)
     if o.ramp_at is not None:
         ov["C1_t_ramp"] = float(o.ramp_at)
-    model = load_at13(o.config, friction=o.friction, damping=o.damping, overrides=ov)
+    model = (_cached_model(o.config, o.friction, o.damping, ov) if cache else
+             load_at13(o.config, friction=o.friction, damping=o.damping, overrides=ov))
     net = model.network
     c1 = net.friction(C1_INPUT)
     prof: Profile = c1.normal_force
@@ -175,6 +183,36 @@ def build_shift(options: ShiftOptions | None = None) -> ShiftSetup:
     inputs = {C1_INPUT: net.friction(C1_INPUT).normal_force,
               B1_INPUT: net.friction(B1_INPUT).normal_force}
     return ShiftSetup(net, model, solver, o.t_end, inputs, cmd, o)
+
+
+_MODELS: OrderedDict[tuple[Any, ...], At13Model] = OrderedDict()
+_MODELS_MAX = 8
+
+
+def _cached_model(config: str | None, friction: FrictionCurve, damping: bool,
+                  overrides: Mapping[str, float]) -> At13Model:
+    """``load_at13(config, friction=..., damping=..., overrides=...)``, kept per process for the
+    last :data:`_MODELS_MAX` keys: the file's resolved path, size and modification time (the
+    key of the parse cache of :mod:`.config`), the curve, the damping flag and the overrides
+    (each value by type and ``repr``, so -0.0 and 0.0 or 1 and 1.0 are different keys).  The
+    model is a pure function of those; it is shared, and nothing of a setup changes it
+    (``build_shift`` makes new networks for the pressure profiles)."""
+    p = Path(config) if config is not None else at13_path()
+    try:
+        st = p.stat()
+    except OSError:  # load_at13 refuses it with its own error
+        return load_at13(config, friction=friction, damping=damping, overrides=overrides)
+    key = (str(p.resolve()), st.st_size, st.st_mtime_ns, friction, bool(damping),
+           tuple(sorted((k, type(v).__name__, repr(v)) for k, v in overrides.items())))
+    hit = _MODELS.get(key)
+    if hit is not None:
+        _MODELS.move_to_end(key)
+        return hit
+    model = load_at13(config, friction=friction, damping=damping, overrides=overrides)
+    _MODELS[key] = model
+    while len(_MODELS) > _MODELS_MAX:
+        _MODELS.popitem(last=False)
+    return model
 
 
 def _turbine_oscillation(model: At13Model, pct: float) -> Callable[[SimState], float]:
@@ -267,13 +305,14 @@ def shift_report(events: tuple[TransitionEvent, ...] | list[TransitionEvent],
 
 
 def simulate_shift(options: ShiftOptions | None = None,
-                   progress: Callable[[float], None] | None = None
+                   progress: Callable[[float], None] | None = None, *, cache: bool = False
                    ) -> tuple[Simulator, ShiftSetup, float]:
     """Build and run one shift: the simulator at ``t_end`` (its events, its recording), the
     setup it ran, and the wall time of the run (s).  :func:`run_shift` adds the result and the
     report; the atlas worker takes the result itself (``Simulator.result(energy=False)``) and
-    computes its metrics instead of the report."""
-    setup = build_shift(options)
+    computes its metrics instead of the report (and builds with ``cache``: see
+    :func:`build_shift`)."""
+    setup = build_shift(options, cache=cache)
     sim = Simulator(setup.network, setup.solver)
     t0 = time.perf_counter()
     if setup.turbine_command is None:
