@@ -181,8 +181,12 @@ def build_result(asm: Assembly, plan: InputPlan, rows: np.ndarray,
           plan.el_f, plan.tab, t, X, U, UM, modes, code, F, tst, tint, shaft, slip, torque, mu)
     A = _accelerations(asm, names, X, U, code)
     q, w = X[:, :n], X[:, n:]
-    energy = energy_terms(asm, Recording(t, q, w, U, UM, modes, F, tst, tint), A) \
-        if with_energy else EnergyTerms(*(np.full(N, np.nan) for _ in range(6)))
+    if with_energy:
+        energy = energy_terms(asm, Recording(t, q, w, U, UM, modes, F, tst, tint), A)
+    else:  # not computed: NaN, one read-only array for the six terms
+        nan = np.full(N, np.nan)
+        nan.flags.writeable = False
+        energy = EnergyTerms(nan, nan, nan, nan, nan, nan)
     return SimulationResult(
         network_name=net.name, coordinate_names=asm.names,
         shaft_names=tuple(s.name for s in net.shafts), element_names=names,
