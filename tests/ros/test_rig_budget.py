@@ -61,6 +61,112 @@ def test_flood_beyond_the_budget_is_dropped_and_counted(spawn, python, tmp_path:
     sim.terminate()
     _o, err = finish(sim)
     assert "Traceback" not in err, err[-2000:]
+    # the intake's final counts (nodes/sim.py, at exit): taken through the ctypes take, every
+    # command taken (or lost in the middleware) counted once, and with the floods' KEEP_ALL
+    # writers waiting for their match nothing was lost or sent unseen
+    assert "taken through rclpy" not in err, err[-2000:]
+    m = re.search(r"command intake: (\d+) taken, (\d+) accepted, (\d+) rejected, (\d+) dropped "
+                  r"\(of them (\d+) lost in the middleware\), (\d+) published before", err)
+    assert m, err[-2000:]
+    taken, accepted, rejected, dropped, lost, unseen = map(int, m.groups())
+    assert taken == sent and lost == 0 and unseen == 0, m.group(0)
+    assert accepted + rejected + dropped == taken + lost == counted, m.group(0)
+
+
+#: one process, one reliable KEEP_ALL publisher and one subscription: the first two messages
+#: taken by rclpy's take_message (its message-info dict), the next two by the sim's intake take
+#: (nodes/rcl_take.py, read at the offsets of rmw_message_info_t); prints what each saw
+_TAKE_PROBE = """
+import json, time
+import rclpy
+from rclpy.serialization import deserialize_message
+from clutch_msgs.msg import ApplyPressureCommand
+from clutch_rig.nodes.qos import COMMANDS
+from clutch_rig.nodes.rcl_take import GID, PUBLICATION_SEQUENCE, TAKE_FAILED, DirectTake
+rclpy.init()
+node = rclpy.create_node("take_probe")
+pub = node.create_publisher(ApplyPressureCommand, "/probe_cmd", COMMANDS)
+sub = node.create_subscription(ApplyPressureCommand, "/probe_cmd", lambda m: None, COMMANDS)
+end = time.monotonic() + 60
+while pub.get_subscription_count() < 1 and time.monotonic() < end:
+    time.sleep(0.01)
+msgs = [ApplyPressureCommand(element="C1", pressure=float(i)) for i in range(4)]
+for m in msgs:
+    pub.publish(m)
+seen, end = [], time.monotonic() + 60
+d = DirectTake()
+while len(seen) < 4 and time.monotonic() < end:
+    with sub.handle:
+        if len(seen) < 2:
+            taken = sub.handle.take_message(sub.msg_type, True)
+            if taken is not None:
+                raw, info = taken
+                seen.append(("rclpy", deserialize_message(raw, ApplyPressureCommand).pressure,
+                             bytes(info["publisher_gid"]["data"]).hex(),
+                             info["publication_sequence_number"]))
+        else:
+            rc = d.take(d.pointer(sub.handle.pointer), d.message_ref, d.info_ref, None)
+            if rc == 0:
+                raw = d.string_at(d.message.buffer, d.message.buffer_length)
+                seen.append(("direct", deserialize_message(raw, ApplyPressureCommand).pressure,
+                             bytes(d.info_bytes[GID]).hex(),
+                             d.info[PUBLICATION_SEQUENCE]))
+            elif rc != TAKE_FAILED:
+                raise SystemExit(f"take failed: rcl {rc}")
+    time.sleep(0.001)
+print(json.dumps({"seen": seen, "sent": [m.pressure for m in msgs]}))
+d.close()
+"""
+
+
+def test_intake_take_reads_the_publisher_and_sequence_number(python, ros_domain_env) -> None:
+    """The sim's ctypes take reads the publisher's GID and the publication sequence number
+    from rmw_message_info_t at fixed offsets (nodes/rcl_take.py): they agree with what rclpy's
+    own take reports for the same publisher, the sequence goes on 1, 2, 3, 4 (RTPS numbers a
+    writer's samples from 1), and the bytes read back as the published messages."""
+    proc = subprocess.run([python, "-c", _TAKE_PROBE], env=ros_domain_env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    seen = out["seen"]
+    assert [s[0] for s in seen] == ["rclpy", "rclpy", "direct", "direct"], seen
+    assert [s[1] for s in seen] == out["sent"]
+    gids = {s[2] for s in seen}
+    assert len(gids) == 1 and gids != {"00" * 16}, gids
+    assert [s[3] for s in seen] == [1, 2, 3, 4], seen
+
+
+def test_publisher_sequences_count_gaps_and_unseen() -> None:
+    """rig/ingress.PublisherSequences: a publisher's first message at sequence 5 means 4 were
+    sent before (unseen); 7 after 5 is one gap; numbers from another publisher are its own;
+    rmw's "unsupported" (-1) counts nothing; beyond the bound the oldest publisher is forgotten."""
+    from clutch_rig.rig.ingress import PublisherSequences
+
+    s = PublisherSequences(max_publishers=2)
+    assert s.see(b"a", 5) == 0 and s.unseen == 4
+    assert s.see(b"a", 6) == 0 and s.see(b"a", 7) == 0 and s.gaps == 0
+    assert s.see(b"a", 9) == 1 and s.gaps == 1
+    assert s.see(b"b", 1) == 0 and s.unseen == 4
+    assert s.see(b"b", -1) == 0 and s.gaps == 1
+    assert s.see(b"c", 3) == 0 and s.unseen == 6  # "a" is forgotten now
+    assert s.see(b"a", 10) == 0 and s.unseen == 15 and s.gaps == 1
+
+
+def test_budget_grant_is_per_topic_and_kind_and_counts_losses() -> None:
+    """rig/ingress.IngressBudget.grant: per topic, up to the budget of each kind this period, the
+    rest dropped; lost() adds the middleware's losses to dropped; a new period starts afresh."""
+    from clutch_rig.rig.ingress import IngressBudget
+
+    period = [0]
+    b = IngressBudget(3, lambda: period[0], topics=2)
+    assert b.grant(0, 5, 2) == (3, 2) and b.dropped == 2
+    assert b.grant(0, 1, 4) == (0, 1) and b.dropped == 2 + 1 + 3
+    assert b.grant(1, 4, 4) == (3, 3) and b.dropped == 6 + 2  # the other topic: its own budget
+    assert b.peak == 6
+    b.lost(5)
+    assert b.dropped == 13 and b.lost_in_middleware == 5
+    period[0] = 1
+    assert b.grant(0, 3, 3) == (3, 3) and b.dropped == 13
 
 
 def test_killed_subscriber_fakes_no_command_timeout(spawn, python, tmp_path: Path) -> None:

@@ -17,13 +17,23 @@ costs one take, ~2 us, per message, instead of an executor round per message), a
 polling the subscriptions from the physics thread before each physics step (20 takes per 1 ms
 loop period, ~35 us, even when nothing is sent) it costs nothing while no command arrives.
 
-With an ``admit(index, publisher_gid)`` hook, each message is first taken raw (serialized bytes
-and message info, no decoding) and only decoded and delivered when ``admit`` says so; the
-others are dropped (the hook counts them). This bounds what a flood costs: a raw take, ~2 us.
+With a ``budget`` (:class:`~clutch_rig.rig.ingress.IngressBudget`) and ``owner(index)`` (the
+publisher in control of subscription ``index``), each message is first taken raw through rcl's
+serialized take by ctypes (:class:`~.rcl_take.DirectTake`: the CDR bytes, the publisher's GID
+and the publication sequence number, no message-info dict: a dropped command costs the drain
+5.1-5.8 us of CPU against 5.6-6.2 us through rclpy's ``take_message``, of which the C take
+itself is 2.1-2.8 us; 20 commands a drain, interleaved in one process on this 2-vCPU VM), the
+batch is admitted by the budget per kind at once, the
+newest of each kind first, and only the admitted ones are decoded and delivered; the others are
+dropped (the budget counts them). Publication sequence numbers that skip within one publisher
+are commands the middleware lost (a KEEP_LAST writer overwrote them unacknowledged): counted
+through ``lost`` as dropped (:class:`~clutch_rig.rig.ingress.PublisherSequences`; what a
+publisher sent before its first taken message is counted apart, :attr:`CommandIntake.unseen`).
 A subscription's ``decode(raw)`` (from ``decoders``) reads an admitted message from its bytes
 (the sim's read the two fields it uses, :func:`clutch_rig.rig.commands.decode_pressure`: ~2 us
 against ~18 us for rclpy's ``deserialize_message``, which builds three Python message objects);
-where it returns None the message is deserialized by rclpy as without one.
+where it returns None the message is deserialized by rclpy as without one. Without librcl
+loaded the intake takes through rclpy (``take_error`` says why).
 
 The callbacks run in the draining thread: with a thread of its own they must be thread-safe (the
 sim's validate a command and queue it in :class:`~clutch_rig.rig.runtime.RigRuntime`, which
@@ -55,14 +65,14 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 
+from ..rig.ingress import IngressBudget, PublisherSequences
 from .rcl_take import GID, PUBLICATION_SEQUENCE, TAKE_FAILED, DirectTake
 from .transport import configurable, participant_rtps, transport_descriptors
 
-__all__ = ["MAX_PUBLISHERS", "READER_HISTORY_BOUND", "CommandIntake", "bound_sample_memory"]
+__all__ = ["READER_HISTORY_BOUND", "CommandIntake", "bound_sample_memory"]
 
-#: the most publishers per subscription whose last sequence number the intake keeps
-MAX_PUBLISHERS = 1024
-_SEQUENCE_UNKNOWN = 2**64 - 1  # rmw's RMW_MESSAGE_INFO_SEQUENCE_NUMBER_UNSUPPORTED, unsigned
+#: the largest message buffer the direct take keeps between drains [bytes] (commands are ~50)
+_KEEP_BUFFER = 64 * 1024
 
 _WAIT_NS = 100_000_000  # 0.1 s: how often the thread re-checks that it should keep running
 
@@ -72,7 +82,8 @@ class CommandIntake:
 
     def __init__(self, context: Context, subscriptions: Sequence[Subscription[Any]],
                  name: str = "command-intake",
-                 admit: Callable[[int, bytes | None], bool] | None = None,
+                 owner: Callable[[int], bytes | None] | None = None,
+                 budget: IngressBudget | None = None,
                  decoders: Sequence[Callable[[bytes], Any] | None] | None = None,
                  lost: Callable[[int], None] | None = None, direct: bool = True) -> None:
         handle = context.handle
@@ -81,7 +92,10 @@ class CommandIntake:
         self._context = context
         self._handle = handle
         self._subs = list(subscriptions)
-        self._admit = admit
+        if (owner is None) != (budget is None):
+            raise ValueError("a command budget needs the topics' owners, and the other way round")
+        self._owner = owner
+        self._budget = budget
         self._decoders = list(decoders) if decoders is not None else [None] * len(self._subs)
         if len(self._decoders) != len(self._subs):
             raise ValueError(f"{len(self._decoders)} decoders for {len(self._subs)} subscriptions")
@@ -91,24 +105,17 @@ class CommandIntake:
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.taken = 0
         self.peak = 0  #: the most messages taken in one pass (what was waiting at a wake-up)
-        #: commands the middleware lost between two taken from one publisher (its publication
-        #: sequence numbers skip: a KEEP_LAST writer overwrote them unacknowledged); also
-        #: reported to ``lost``
-        self.gaps = 0
-        #: commands published before the first one taken from their publisher (its first
-        #: sequence number - 1: sent before this reader matched it, or before the process began)
-        self.unseen = 0
         self._lost = lost
-        # per subscription: each publisher's last publication sequence number (bounded)
-        self._last_seq: list[dict[bytes, int]] = [{} for _ in self._subs]
+        # per subscription: each publisher's sequence numbers (bounded, rig/ingress.py)
+        self._seqs = [PublisherSequences() for _ in self._subs]
         self.direct: DirectTake | None = None
         self.take_error: str | None = None  #: why the intake takes through rclpy, if it does
-        if admit is not None and direct:
+        if budget is not None and direct:
             try:
                 self.direct = DirectTake()
             except (OSError, AttributeError) as exc:  # no rcl library / symbol found
                 self.take_error = str(exc)
-        elif admit is not None:
+        elif budget is not None:
             self.take_error = "direct take off"
 
     def start(self) -> None:
@@ -125,44 +132,50 @@ class CommandIntake:
     def drain(self) -> int:
         """Take every waiting message now and deliver (or drop) it; returns how many were taken.
 
-        With ``admit``, a subscription's waiting messages are taken raw first, and admitted
+        With a budget, a subscription's waiting messages are taken raw first, and admitted
         newest first: what a budget drops after a stall are the oldest commands (the sim keeps
         only the latest value per input anyway); the admitted ones are delivered in order."""
         n = 0
-        admit = self._admit
+        owner_of, budget = self._owner, self._budget
         for index, sub in enumerate(self._subs):
-            if admit is None:
+            if owner_of is None or budget is None:
                 while (taken := self._take(sub, sub.raw)) is not None:
                     n += 1
                     sub.callback(taken[0], taken[1])  # type: ignore[call-arg]
                 continue
             batch = (self._take_direct(index, sub) if self.direct is not None
                      else self._take_rclpy(index, sub))
+            if not batch:
+                continue
             n += len(batch)
-            keep = [admit(index, gid) for _raw, gid in reversed(batch)]
+            # the owner cannot change while the batch is admitted (only a delivery changes it)
+            owner = owner_of(index)
+            mine = [owner is not None and gid == owner for _raw, gid in batch]
+            n_in = sum(mine)
+            g_in, g_out = budget.grant(index, n_in, len(batch) - n_in)
+            if g_in + g_out < len(batch):  # the newest of each kind, in their order
+                batch = _newest(batch, mine, n_in, g_in, g_out)
             decode = self._decoders[index]
-            for (raw, gid), kept in zip(batch, reversed(keep), strict=True):
-                if kept:
-                    if sub.raw:
-                        msg = raw
-                    elif decode is None or (msg := decode(raw)) is None:
-                        msg = deserialize_message(raw, sub.msg_type)
-                    info: Any = {"publisher_gid": {"data": gid}} if gid else {}
-                    sub.callback(msg, info)  # type: ignore[call-arg]
+            for raw, gid in batch:
+                if sub.raw:
+                    msg = raw
+                elif decode is None or (msg := decode(raw)) is None:
+                    msg = deserialize_message(raw, sub.msg_type)
+                info: Any = {"publisher_gid": {"data": gid}} if gid else {}
+                sub.callback(msg, info)  # type: ignore[call-arg]
         self.taken += n
         self.peak = max(self.peak, n)
         return n
 
     def _take_direct(self, index: int, sub: Subscription[Any]) -> list[tuple[bytes, bytes]]:
         """Every waiting message of ``sub`` as (CDR bytes, publisher GID), one
-        ``rcl_take_serialized_message`` each (:class:`~.rcl_take.DirectTake`: ~1 us, no
-        message-info dict); the publication sequence numbers counted (:meth:`_sequence`)."""
+        ``rcl_take_serialized_message`` each (:class:`~.rcl_take.DirectTake`), no message-info
+        dict; each publisher's sequence numbers counted (``lost`` told of the gaps)."""
         direct = self.direct
         assert direct is not None
         take, message, info = direct.take, direct.message, direct.info
         message_ref, info_ref, string_at = direct.message_ref, direct.info_ref, direct.string_at
-        info_bytes, sequence = direct.info_bytes, self._sequence
-        last = self._last_seq[index]
+        info_bytes, see, lost = direct.info_bytes, self._seqs[index].see, self._lost
         batch: list[tuple[bytes, bytes]] = []
         append = batch.append
         with sub.handle:  # held for the whole batch: one lock round per subscription
@@ -175,13 +188,15 @@ class CommandIntake:
                     direct.reset_error()
                     raise RuntimeError(f"taking a command of {sub.topic_name} failed (rcl {rc})")
                 gid = bytes(info_bytes[GID])
-                sequence(last, gid, info[PUBLICATION_SEQUENCE])
+                if (gap := see(gid, info[PUBLICATION_SEQUENCE])) and lost is not None:
+                    lost(gap)
                 append((string_at(message.buffer, message.buffer_length), gid))
+        if message.buffer_capacity > _KEEP_BUFFER:  # an oversized command grew it: give it back
+            direct.shrink()
         return batch
 
     def _take_rclpy(self, index: int, sub: Subscription[Any]) -> list[tuple[bytes, bytes | None]]:
         """:meth:`_take_direct` through rclpy's ``take_message`` (~2 us and a dict a message)."""
-        last = self._last_seq[index]
         batch: list[tuple[bytes, bytes | None]] = []
         with sub.handle:
             take, msg_type = sub.handle.take_message, sub.msg_type
@@ -190,26 +205,29 @@ class CommandIntake:
                 gid = _gid(info)
                 if gid is not None:
                     seq = info["publication_sequence_number"]
-                    self._sequence(last, gid, -1 if seq is None else int(seq))
+                    self._sequence(index, gid, -1 if seq is None or seq >= 2**63 else int(seq))
                 batch.append((raw, gid))
         return batch
 
-    def _sequence(self, last: dict[bytes, int], gid: bytes, seq: int) -> None:
-        """Count what the middleware never delivered from publisher ``gid``: before its first
-        taken message (``unseen``) and between two (``gaps``, reported to ``lost``). RTPS numbers
-        a writer's samples 1, 2, ... ; rmw gives UINT64_MAX (-1 here) where it does not know."""
-        if seq < 0 or seq == _SEQUENCE_UNKNOWN:
-            return
-        before = last.get(gid)
-        if before is None:
-            if len(last) >= MAX_PUBLISHERS:  # bounded: forget the publisher seen first
-                del last[next(iter(last))]
-            self.unseen += seq - 1
-        elif seq > before + 1:
-            self.gaps += seq - before - 1
-            if self._lost is not None:
-                self._lost(seq - before - 1)
-        last[gid] = seq
+    def _sequence(self, index: int, gid: bytes, seq: int) -> None:
+        """Count what the middleware never delivered from publisher ``gid`` (sequence gaps are
+        reported to ``lost``)."""
+        seqs = self._seqs[index]
+        gap = seqs.see(gid, seq)
+        if gap and self._lost is not None:
+            self._lost(gap)
+
+    @property
+    def gaps(self) -> int:
+        """Commands the middleware lost between two taken from one publisher (its publication
+        sequence numbers skip: a KEEP_LAST writer overwrote them unacknowledged)."""
+        return sum(s.gaps for s in self._seqs)
+
+    @property
+    def unseen(self) -> int:
+        """Commands published before the first one taken from their publisher (its first
+        sequence number - 1: sent before this reader matched it, or before the sim began)."""
+        return sum(s.unseen for s in self._seqs)
 
     @staticmethod
     def _take(sub: Subscription[Any], raw: bool) -> tuple[Any, Any] | None:
@@ -280,6 +298,21 @@ _READER = """  <data_reader profile_name="{topic}">
 #: publisher is held back (its publish blocks, then fails) instead of the sim queueing them
 READER_HISTORY_BOUND = 4096
 _M_MMAP_THRESHOLD = -3  # glibc mallopt parameter
+
+
+def _newest(batch: list[Any], mine: list[bool], n_in: int, g_in: int, g_out: int) -> list[Any]:
+    """The last ``g_in`` items of ``batch`` whose ``mine`` is true and the last ``g_out`` of
+    the others (``n_in`` items are mine), in batch order."""
+    n = len(batch)
+    if n_in == 0:
+        return batch[n - g_out:] if g_out else []
+    if n_in == n:
+        return batch[n - g_in:] if g_in else []
+    ours = [i for i in range(n) if mine[i]]
+    theirs = [i for i in range(n) if not mine[i]]
+    keep = sorted((ours[len(ours) - g_in:] if g_in else [])
+                  + (theirs[len(theirs) - g_out:] if g_out else []))
+    return [batch[i] for i in keep]
 
 
 def _gid(info: Any) -> bytes | None:

@@ -21,6 +21,8 @@ __all__ = ["GID", "PUBLICATION_SEQUENCE", "TAKE_FAILED", "DirectTake", "loaded"]
 #: sequence number among the info's int64 words, and the byte range of the GID's data
 PUBLICATION_SEQUENCE = 2
 GID = slice(40, 56)
+#: the message buffer's size at start [bytes]; rcl grows it for larger messages
+INITIAL_CAPACITY = 4096
 
 #: rcl's return code when a subscription has nothing to take (rcl/types.h
 #: RCL_RET_SUBSCRIPTION_TAKE_FAILED)
@@ -89,6 +91,8 @@ class DirectTake:
         init.argtypes, init.restype = [c_void_p, c_size_t, c_void_p], c_int
         self._fini = rcutils.rcutils_uint8_array_fini
         self._fini.argtypes, self._fini.restype = [c_void_p], c_int
+        self._resize = rcutils.rcutils_uint8_array_resize
+        self._resize.argtypes, self._resize.restype = [c_void_p, c_size_t], c_int
         #: clears rcl's thread-local error state after a failed take (rcutils/error_handling.h)
         self.reset_error = rcutils.rcutils_reset_error
         self.reset_error.argtypes, self.reset_error.restype = [], None
@@ -99,7 +103,7 @@ class DirectTake:
         self.pointer = c_void_p
         self._allocator = get_allocator()
         self.message = _Array()
-        if init(ctypes.byref(self.message), 4096, ctypes.byref(self._allocator)) != 0:
+        if init(ctypes.byref(self.message), INITIAL_CAPACITY, ctypes.byref(self._allocator)) != 0:
             raise OSError("rcutils_uint8_array_init failed")
         self.message_ref = ctypes.byref(self.message)
         self.info = (ctypes.c_int64 * 32)()  # [0] source, [1] received timestamp
@@ -107,6 +111,14 @@ class DirectTake:
         #: the info's bytes: :data:`GID` slices the publisher's GID out of them
         self.info_bytes = memoryview(self.info).cast("B")
         self.string_at = ctypes.string_at
+
+    def shrink(self, capacity: int = INITIAL_CAPACITY) -> None:
+        """Give the message buffer back down to ``capacity`` bytes when a large message grew it
+        (rcl only ever grows it): one 10 MB message would otherwise keep 10 MB for good."""
+        if self.message.buffer_capacity > capacity and self._resize(self.message_ref,
+                                                                    capacity) != 0:
+            self.reset_error()
+            raise OSError("rcutils_uint8_array_resize failed")
 
     def close(self) -> None:
         self._fini(self.message_ref)

@@ -361,7 +361,8 @@ class SimNode(Node):
         self._periods = 0  # loop periods so far: the ingress budget's clock
         self._budget = IngressBudget(v["command_budget"], lambda: self._periods,
                                      topics=len(self._command_subs))
-        self._intake = CommandIntake(self.context, self._command_subs, admit=self._admit,
+        self._intake = CommandIntake(self.context, self._command_subs, owner=self._owner,
+                                     budget=self._budget,
                                      decoders=(decode_pressure, decode_torque),
                                      lost=self._budget.lost)
         if self._intake.take_error is not None:
@@ -518,10 +519,9 @@ class SimNode(Node):
         self.get_logger().info(
             f"{topic}: control {claim.why} by publisher {self._controller(claim.channel)}")
 
-    def _admit(self, index: int, gid: Source) -> bool:
-        """Intake: within the period's budget? (owner of the topic, or anyone else)."""
-        channel = "pressure" if index == 0 else "torque"
-        return self._budget.admit(gid is not None and self._arbiter.owner(channel) == gid, index)
+    def _owner(self, index: int) -> Source:
+        """Intake: the publisher in control of command topic ``index`` (its budget's kinds)."""
+        return self._arbiter.owner("pressure" if index == 0 else "torque")
 
     def poll_events(self) -> None:
         self._events.poll()

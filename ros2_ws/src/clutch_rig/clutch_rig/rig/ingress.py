@@ -22,7 +22,10 @@ from collections.abc import Callable
 
 from ..errors import ConfigError
 
-__all__ = ["IngressBudget"]
+__all__ = ["MAX_PUBLISHERS", "IngressBudget", "PublisherSequences"]
+
+#: the most publishers whose last sequence number :class:`PublisherSequences` keeps
+MAX_PUBLISHERS = 1024
 
 
 class IngressBudget:
@@ -58,7 +61,59 @@ class IngressBudget:
         self.peak = max(self.peak, self._in_control[topic] + self._others[topic])
         return True
 
+    def grant(self, topic: int, in_control: int, others: int) -> tuple[int, int]:
+        """:meth:`admit` for a batch of ``in_control`` + ``others`` commands of ``topic`` at once:
+        how many of each kind are admitted (the rest are counted as dropped)."""
+        k = self._period_index()
+        if k != self._k:
+            self._k = k
+            for i in range(len(self._in_control)):
+                self._in_control[i] = self._others[i] = 0
+        g_in = min(in_control, self.per_period - self._in_control[topic])
+        g_out = min(others, self.per_period - self._others[topic])
+        self._in_control[topic] += g_in
+        self._others[topic] += g_out
+        self.dropped += in_control - g_in + others - g_out
+        self.peak = max(self.peak, self._in_control[topic] + self._others[topic])
+        return g_in, g_out
+
     def lost(self, n: int) -> None:
         """``n`` commands the middleware dropped before the intake could take them."""
         self.dropped += n
         self.lost_in_middleware += n
+
+
+class PublisherSequences:
+    """What the middleware never delivered from each publisher of one topic, from the publication
+    sequence numbers of the messages taken (RTPS numbers a writer's samples 1, 2, ...):
+    :attr:`unseen` before a publisher's first taken message (``first - 1``: sent before this
+    reader matched it), :attr:`gaps` between two (a KEEP_LAST writer overwrote samples not yet
+    acknowledged). Memory is bounded: beyond ``max_publishers`` the publisher seen first is
+    forgotten (its next message then counts as a first one)."""
+
+    def __init__(self, max_publishers: int = MAX_PUBLISHERS) -> None:
+        if max_publishers < 1:
+            raise ConfigError(f"max_publishers must be at least 1, got {max_publishers}")
+        self._max = max_publishers
+        self._last: dict[bytes, int] = {}
+        self.unseen = 0
+        self.gaps = 0
+
+    def see(self, publisher: bytes, seq: int) -> int:
+        """Message ``seq`` of ``publisher`` taken; returns how many of its messages were skipped
+        since its previous one (0 for the first and for an unknown number, ``seq`` < 1)."""
+        if seq < 1:  # rmw's "unsupported" (UINT64_MAX, -1 as int64) or no number
+            return 0
+        last = self._last
+        before = last.get(publisher)
+        last[publisher] = seq
+        if before is None:
+            if len(last) > self._max:
+                del last[next(iter(last))]
+            self.unseen += seq - 1
+            return 0
+        gap = seq - before - 1
+        if gap > 0:
+            self.gaps += gap
+            return gap
+        return 0
