@@ -162,7 +162,8 @@ def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path)
             Lines(ctl.stderr).wait_for("2-3 shift controller", TIMEOUT, ctl)
             cpu0, t0 = _cpu_seconds(live.pid), time.monotonic()
             starter = spawn(python, PEERS / "sim_service.py", NS, "start_shift", str(TIMEOUT), "1")
-            assert starter.wait(timeout=TIMEOUT + 30) == 0, starter.stderr.read()
+            assert starter.wait(timeout=TIMEOUT + 30) == 0, (
+                starter.stderr.read() + "\nlive said:\n" + live_log.text()[-3000:])
             try:
                 sim_code = sim.wait(timeout=TIMEOUT)
             except subprocess.TimeoutExpired:

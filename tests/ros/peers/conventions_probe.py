@@ -165,8 +165,9 @@ def run(p: Probe, timeout: float, seconds: float) -> dict[str, Any]:
     if not ready:
         raise SystemExit(f"no first message: state {len(states)}, joint_states {len(joints)}, "
                          f"sim /diagnostics {len(p.sim_reports())}")
-    started = p.call(Trigger, "sim/start_shift", Trigger.Request(), timeout).success
+    # counted before the call: a sim that diverges at once reports ERROR while the call waits
     t_start = len(p.sim_reports())
+    started = p.call(Trigger, "sim/start_shift", Trigger.Request(), timeout).success
     p.spin_for(seconds, lambda: any(r["level"] == "ERROR" for r in p.sim_reports()))
     p.spin_for(1.5)  # the last reports (an ERROR report is the sim's last message)
     last = rig[-1] if rig else None
