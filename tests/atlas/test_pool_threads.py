@@ -36,7 +36,7 @@ _PROBE = textwrap.dedent("""
 
     if __name__ == "__main__":
         with PoolBackend(1) as b:
-            started_with, threads = b._pool().submit(probe).result(timeout=300)
+            started_with, threads = b.call(probe, timeout=300)
         print(json.dumps({"worker_env": started_with, "worker_threads": threads,
                           "caller_env": {v: os.environ.get(v) for v in WORKER_ENV}}))
 """)

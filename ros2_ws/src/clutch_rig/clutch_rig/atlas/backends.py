@@ -1,10 +1,10 @@
 """Where the points run: a local process pool or a Dask distributed cluster.
 
 Both receive point configurations (JSON text) and call :func:`clutch_rig.atlas.runner.run_point`
-in the worker; rows stream back as they finish (``as_completed``), in completion order.
-A worker process that dies takes no row with it: the pool is restarted and the points still
-pending are resubmitted (Dask reschedules them itself); a point that keeps killing its worker
-becomes a ``crashed`` row.
+in the worker; rows stream back as they finish, in completion order.  A worker process that
+dies takes no row with it: the pool starts another and sends the dead one's points again (Dask
+reschedules them itself); when workers keep dying (a point that kills its worker) the points
+left become ``crashed`` rows.
 """
 
 from __future__ import annotations
@@ -12,9 +12,8 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from typing import Any
 
@@ -99,7 +98,60 @@ class Backend:
         self.close()
 
 
+def _serve(conn: Any) -> None:
+    """A pool worker: point configurations in, rows out, over its own pipe, until the pipe
+    closes or a ``None`` arrives.  ``(function, args)`` tuples run that function instead (the
+    pool's :meth:`PoolBackend.call`, for tests and probes)."""
+    _init_worker()
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        if job is None:
+            return
+        if isinstance(job, str):
+            conn.send(run_point(job))
+        else:
+            fn, args = job
+            conn.send(fn(*args))
+
+
+class _Worker:
+    """One pool worker process, its end of the pipe and the points sent to it (in order)."""
+
+    def __init__(self, ctx: Any) -> None:
+        parent, child = ctx.Pipe(duplex=True)
+        self.proc = ctx.Process(target=_serve, args=(child,), daemon=True)
+        self.proc.start()
+        child.close()
+        self.conn = parent
+        self.sent: deque[PointConfig] = deque()
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """End the process: asked to (a ``None``) when it is idle, killed when it still runs
+        points (their rows are not wanted) or does not exit within ``timeout`` s."""
+        if not self.sent:
+            try:
+                self.conn.send(None)
+            except OSError:
+                pass
+            self.proc.join(timeout)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join()
+        self.conn.close()
+
+
 class PoolBackend(Backend):
+    """``workers`` processes forked from a fork server that has loaded the engine; each has its
+    own pipe (no executor threads: the sweep process sends configurations and reads rows
+    itself, ~0.5 ms less of its CPU per point than a ``ProcessPoolExecutor``).  At most two
+    points are in flight per worker (one running, one waiting in its pipe), so a worker never
+    waits for the sweep process between points and a dead worker takes at most two points
+    with it: they are sent again to a new worker; after :data:`MAX_POOL_RESTARTS` deaths the
+    points left become ``crashed`` rows."""
+
     def __init__(self, workers: int | None = None,
                  log: Callable[[str], None] | None = None) -> None:
         self.workers = workers or default_workers()
@@ -109,90 +161,113 @@ class PoolBackend(Backend):
             raise ConfigError(f"--workers must be >= 1 (got {self.workers})")
         self.description = f"process pool, {self.workers} worker(s)"
         self._log = log or (lambda s: print(s, file=sys.stderr))
-        self._executor: ProcessPoolExecutor | None = None
+        self._ctx: Any = None
+        self._procs: list[_Worker] = []
 
-    def _pool(self) -> ProcessPoolExecutor:
-        if self._executor is None:
-            ctx = multiprocessing.get_context("forkserver")
-            _start_forkserver(ctx)
-            self._executor = ProcessPoolExecutor(self.workers, mp_context=ctx,
-                                                 initializer=_init_worker)
-        return self._executor
+    def _pool(self) -> list[_Worker]:
+        if self._ctx is None:
+            self._ctx = multiprocessing.get_context("forkserver")
+            _start_forkserver(self._ctx)
+        while len(self._procs) < self.workers:
+            self._procs.append(_Worker(self._ctx))
+        return self._procs
+
+    def call(self, fn: Callable[..., Any], *args: Any, timeout: float = 300.0) -> Any:
+        """``fn(*args)`` in a pool worker (idle: not during :meth:`run`); its return value."""
+        w = self._pool()[0]
+        w.conn.send((fn, args))
+        if not w.conn.poll(timeout):
+            raise TimeoutError(f"pool worker: no answer within {timeout} s")
+        return w.conn.recv()
 
     def worker_cpu(self) -> float:
         """CPU time (user + system, s) the pool's live worker processes have used so far (Linux
         ``/proc``; 0 without a pool), for benchmarks: unlike wall time it does not count the
         time a loaded machine keeps a worker waiting."""
-        procs = getattr(self._executor, "_processes", None) or {}
         tick = os.sysconf("SC_CLK_TCK")
         total = 0.0
-        for pid in list(procs):
+        for w in list(self._procs):
             try:
-                with open(f"/proc/{pid}/stat") as f:
+                with open(f"/proc/{w.proc.pid}/stat") as f:
                     fields = f.read().rsplit(")", 1)[1].split()
             except OSError:  # exited meanwhile
                 continue
             total += (int(fields[11]) + int(fields[12])) / tick  # utime, stime
         return total
 
-    def _drop_pool(self) -> None:
-        if self._executor is not None:
-            self._executor.shutdown(wait=True, cancel_futures=True)
-            self._executor = None
-
     def close(self) -> None:
-        self._drop_pool()
+        procs, self._procs = self._procs, []
+        for w in procs:
+            w.stop()
 
     def run(self, points: Sequence[PointConfig]) -> Iterator[tuple[PointConfig, dict[str, Any]]]:
-        pending = {p.hash: p for p in points}
+        queue = list(points)
+        queue.reverse()  # popped from the end: spec order
         restarts = 0
-        while pending:
-            pool = self._pool()
-            futs: dict[Future[dict[str, Any]], PointConfig] = {}
-            broken = False
-            try:
-                # a bounded queue: points are handed out as workers free up, so a broken pool
-                # only takes the points in flight
-                queue = list(pending.values())
-                queue.reverse()
-                limit = 2 * self.workers
-                while queue or futs:
-                    while queue and len(futs) < limit and not broken:
-                        try:
-                            futs[pool.submit(run_point, queue[-1].config)] = queue[-1]
-                        except BrokenProcessPool:
-                            broken = True
-                            break
-                        queue.pop()
-                    if not futs:
-                        break
-                    done, _ = wait(list(futs), return_when=FIRST_COMPLETED)
-                    for f in done:
-                        p = futs.pop(f)
-                        try:
-                            row = f.result()
-                        except BrokenProcessPool:
-                            broken = True
-                            continue
-                        del pending[p.hash]
-                        yield p, row
-                    if broken:
-                        break
-            finally:
-                for f in futs:  # only if the consumer stopped early or the pool broke
-                    f.cancel()
-                if broken:
-                    self._drop_pool()
-            if broken:
-                restarts += 1
-                self._log(f"atlas: a pool worker died; restarting the pool "
-                          f"({len(pending)} point(s) left)")
+        try:
+            while queue or any(w.sent for w in self._procs):
+                dead: list[_Worker] = []
+                yield from self._rows(self._feed(queue), dead)
+                for w in dead:
+                    self._procs.remove(w)
+                    w.proc.join()
+                    w.conn.close()
+                    queue.extend(reversed(w.sent))  # sent again first, in their order
+                    restarts += 1
+                    self._log(f"atlas: a pool worker died (exit code {w.proc.exitcode}); "
+                              f"starting another ({len(queue)} point(s) not run yet)")
                 if restarts > MAX_POOL_RESTARTS:
-                    for p in list(pending.values()):
-                        yield p, failed_row(p.config, "crashed",
-                                            "worker process died (pool broke "
-                                            f"{restarts} times)")
+                    why = f"worker process died ({restarts} pool workers died in this sweep)"
+                    rest = [*reversed(queue), *(p for w in self._procs for p in w.sent)]
+                    self.close()
+                    for p in rest:
+                        yield p, failed_row(p.config, "crashed", why)
                     return
+        finally:
+            if any(w.sent for w in self._procs):
+                # the consumer stopped early: these workers still owe rows nobody reads
+                self.close()
+
+    def _feed(self, queue: list[PointConfig]) -> list[_Worker]:
+        """Send points from the end of ``queue`` until every worker has two in flight."""
+        workers = self._pool()
+        for w in workers:
+            while queue and len(w.sent) < 2:
+                try:
+                    w.conn.send(queue[-1].config)
+                except OSError:  # it died idle: its sentinel reports it, the point goes again
+                    pass
+                w.sent.append(queue.pop())
+        return workers
+
+    @staticmethod
+    def _rows(workers: list[_Worker], dead: list[_Worker]
+              ) -> Iterator[tuple[PointConfig, dict[str, Any]]]:
+        """The rows that are ready (waits for at least one event); the workers found dead are
+        appended to ``dead`` (the rows a dead worker sent before it died are still read)."""
+        from multiprocessing.connection import wait as wait_ready
+
+        busy = [w for w in workers if w.sent]
+        by_conn: dict[Any, _Worker] = {w.conn: w for w in busy}
+        by_sentinel: dict[Any, _Worker] = {w.proc.sentinel: w for w in busy}
+        ready = wait_ready([*by_conn, *by_sentinel])
+        for w in [by_conn[r] for r in ready if r in by_conn]:
+            try:
+                row = w.conn.recv()
+            except (EOFError, OSError):
+                dead.append(w)
+                continue
+            yield w.sent.popleft(), row
+        for w in [by_sentinel[r] for r in ready if r in by_sentinel]:
+            if w in dead:
+                continue
+            while w.sent and w.conn.poll():
+                try:
+                    row = w.conn.recv()
+                except (EOFError, OSError):
+                    break
+                yield w.sent.popleft(), row
+            dead.append(w)
 
 
 class DaskBackend(Backend):
