@@ -165,11 +165,12 @@ class PoolBackend(Backend):
         self._procs: list[_Worker] = []
 
     def _pool(self) -> list[_Worker]:
-        if self._ctx is None:
-            self._ctx = multiprocessing.get_context("forkserver")
-            _start_forkserver(self._ctx)
-        while len(self._procs) < self.workers:
-            self._procs.append(_Worker(self._ctx))
+        if len(self._procs) < self.workers:
+            if self._ctx is None:
+                self._ctx = multiprocessing.get_context("forkserver")
+            _start_forkserver(self._ctx)  # (again, if the server itself died)
+            while len(self._procs) < self.workers:
+                self._procs.append(_Worker(self._ctx))
         return self._procs
 
     def call(self, fn: Callable[..., Any], *args: Any, timeout: float = 300.0) -> Any:
