@@ -47,6 +47,7 @@ the nearest valid key, and so are two keys of which one would be ignored (``norm
 from __future__ import annotations
 
 import ast
+import functools
 import math
 import operator
 from collections.abc import Callable, Iterable, Mapping
@@ -349,19 +350,27 @@ def _make_resolver(params: Mapping[str, float]) -> Callable[[Any], float]:
         raise ConfigError(f"unsupported expression {text!r}")
 
     def resolve(v: Any) -> float:
+        if type(v) is float:  # the common case first (tables of hundreds of numbers)
+            return v
         if isinstance(v, bool):
             raise ConfigError(f"expected a number, got {v!r}")
         if isinstance(v, int | float):
             return float(v)
         if isinstance(v, str):
-            try:
-                tree = ast.parse(v.strip(), mode="eval")
-            except SyntaxError as exc:
-                raise ConfigError(f"cannot parse {v!r} as a number or expression") from exc
-            return float(ev(tree, v))
+            return float(ev(_parse_expression(v), v))
         raise ConfigError(f"expected a number or parameter expression, got {v!r}")
 
     return resolve
+
+
+@functools.lru_cache(maxsize=4096)
+def _parse_expression(text: str) -> ast.Expression:
+    """The parsed expression of ``text`` (kept: a sweep loads the same file's ~90 expressions for
+    every point; the tree is only read)."""
+    try:
+        return ast.parse(text.strip(), mode="eval")
+    except SyntaxError as exc:
+        raise ConfigError(f"cannot parse {text!r} as a number or expression") from exc
 
 
 def _node(v: Any) -> str | None:

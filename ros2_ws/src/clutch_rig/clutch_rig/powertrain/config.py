@@ -23,6 +23,7 @@ elastic ones are in static balance; no initial oscillation).
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -59,13 +60,29 @@ FrictionCurve = Literal["positive", "negative"]
 _SAFE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
+@functools.lru_cache(maxsize=1)
 def at13_path() -> Path:
+    """The packaged ``configs/at13.yaml`` (fixed for the life of the process)."""
     return Path(str(resources.files("clutch_rig") / "configs" / "at13.yaml"))
 
 
 def load_at13_dict(path: str | Path | None = None) -> dict[str, Any]:
     """The parsed YAML document (a fresh copy the caller may change)."""
-    return copy.deepcopy(_parsed(path))
+    return _copy_tree(_parsed(path))
+
+
+def _copy_tree(node: Any) -> Any:
+    """A deep copy of parsed YAML (mappings, lists and scalars, which are immutable): what
+    ``copy.deepcopy`` gives for such a tree, ~4x faster (it is taken for every point of a sweep);
+    anything else is handed to ``copy.deepcopy``."""
+    t = type(node)
+    if t is dict:
+        return {k: _copy_tree(v) for k, v in node.items()}
+    if t is list:
+        return [_copy_tree(v) for v in node]
+    if t in (str, int, float, bool) or node is None:
+        return node
+    return copy.deepcopy(node)
 
 
 def _parsed(path: str | Path | None) -> dict[str, Any]:
@@ -177,7 +194,7 @@ def load_at13(path: str | Path | None = None, *, friction: FrictionCurve = "posi
     paper's judder runs); ``overrides`` replace named parameters (e.g. ``C1_t_ramp``).
     """
     where = "at13 data" if data is not None else str(path if path is not None else at13_path())
-    raw = copy.deepcopy(dict(data) if data is not None else _parsed(path))
+    raw = _copy_tree(dict(data) if data is not None else _parsed(path))
     try:
         return _load_at13(raw, friction, damping, dict(overrides or {}), initial_gear_state)
     except ConfigError as exc:
