@@ -28,7 +28,7 @@ def _probe(xs: tuple[float, ...]) -> list[float]:
 
 def _kernel(xs: tuple[float, ...], ys: tuple[float, ...], steps: bool):
     b = _Builder()
-    off, ln = b.table(xs, ys, steps=steps)
+    off, ln = b.table(Table(xs, ys, strictly_increasing=not steps))
     tab, _, _ = b.arrays()
     return lambda x: kernel.lookup(tab, off, ln, x)
 

@@ -48,11 +48,9 @@ class _Builder:
         self.tab: list[list[float]] = [[], [], [], []]
         self.depth = 1
 
-    def table(self, xs: tuple[float, ...], ys: tuple[float, ...], steps: bool = False
-              ) -> tuple[int, int]:
-        """Append the :class:`~clutch_rig.model.table.Table` of (xs, ys) (``steps``: equal
-        consecutive xs allowed, as in a piecewise-linear profile); its offset and length."""
-        t = Table(xs, ys, strictly_increasing=not steps)
+    def table(self, t: Table) -> tuple[int, int]:
+        """Append a model object's :class:`~clutch_rig.model.table.Table` (validated, with its
+        differences, when the object was made); its offset and length."""
         off = len(self.tab[0])
         for row, vals in zip(self.tab, (t.xs, t.ys, t.dy, t.dx), strict=True):
             row.extend(vals)
@@ -69,7 +67,7 @@ class _Builder:
         if t is Constant:
             self.ops.append((kn.OP_CONST, 0, (float(p.value),)))
         elif t is PiecewiseLinear:
-            off, ln = self.table(p.times, p.values, steps=True)
+            off, ln = self.table(p.table)
             self.ops.append((kn.OP_TABLE, off, (float(ln),)))
         elif t is Ramp:
             self.ops.append((kn.OP_RAMP, 0, (p.t0, p.t1, p.v0, p.v1)))
@@ -166,7 +164,7 @@ class InputPlan:
                 src_i[j, kn.S_KIND] = kn.SRC_SPEED
                 src_i[j, kn.S_POS] = pos[idx(s.node)]
                 src_i[j, kn.S_POSM] = pos[idx(s.node)] + nrows
-                src_i[j, kn.S_TAB], src_i[j, kn.S_TAB_LEN] = b.table(model.speed, model.torque)
+                src_i[j, kn.S_TAB], src_i[j, kn.S_TAB_LEN] = b.table(model.table)
             elif type(model) is Constant:
                 src_i[j, kn.S_KIND] = kn.SRC_FIXED
                 src_f[j, kn.SF_BASE] = s.gain * model.value
@@ -193,7 +191,7 @@ class InputPlan:
             el_f[j, kn.EF_MU_A], el_f[j, kn.EF_MU_B] = f.mu0, f.slope
         elif t is TabulatedMu:
             el_i[j, kn.E_MU_KIND] = kn.MU_TABLE
-            el_i[j, kn.E_MU_TAB], el_i[j, kn.E_MU_LEN] = b.table(f.slip, f.mu)
+            el_i[j, kn.E_MU_TAB], el_i[j, kn.E_MU_LEN] = b.table(f.table)
         else:
             raise ConfigError(f"{where}: friction model {t.__name__} is not supported by the "
                               "engine (known: ConstantMu, LinearMu, TabulatedMu)")
