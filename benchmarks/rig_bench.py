@@ -30,8 +30,11 @@ measures for ``--seconds``:
 ``--flood`` adds two publishers of 10 kHz each for the whole window: one of bad commands (apply
 pressure for an element the model lacks), one of good ones (a turbine torque on the otherwise
 unused torque topic), and prints the sim's command counters (every ``commands_*`` field its
-``RigDiagnostics`` has) against what was sent (the floods' own counts plus the controller's
-commands as the bag has them).
+``RigDiagnostics`` has). After the window it stops the controller, waits for what is in flight,
+and checks exactly that every command sent was accepted, rejected or dropped and counted
+(:func:`accounting`): the floods' own counts and the controller's exit line (``published N
+commands``) against the sim's intake line at its exit. Every run also prints whether the
+recorder lost controller commands (:func:`recorder_commands`).
 
 ``--kill-recorder`` SIGKILLs the recorder at ``--kill-at`` s (default 30) and prints the late
 share before and after from the sim's counters (the bag ends at the kill; quiet time there are

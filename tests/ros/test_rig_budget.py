@@ -61,10 +61,9 @@ def test_flood_beyond_the_budget_is_dropped_and_counted(spawn, python, tmp_path:
     sim.terminate()
     _o, err = finish(sim)
     assert "Traceback" not in err, err[-2000:]
-    # the intake's final counts (nodes/sim.py, at exit): taken through the ctypes take, every
-    # command taken (or lost in the middleware) counted once, and with the floods' KEEP_ALL
-    # writers waiting for their match nothing was lost or sent unseen
-    assert "taken through rclpy" not in err, err[-2000:]
+    # the intake's final counts (nodes/sim.py, at exit): every command taken (or lost in the
+    # middleware) counted once, and with the floods' KEEP_ALL writers waiting for their match
+    # nothing was lost or sent unseen
     m = re.search(r"command intake: (\d+) taken, (\d+) accepted, (\d+) rejected, (\d+) dropped "
                   r"\(of them (\d+) lost in the middleware\), (\d+) published before", err)
     assert m, err[-2000:]

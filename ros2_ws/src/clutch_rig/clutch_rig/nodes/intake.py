@@ -18,22 +18,28 @@ polling the subscriptions from the physics thread before each physics step (20 t
 loop period, ~35 us, even when nothing is sent) it costs nothing while no command arrives.
 
 With a ``budget`` (:class:`~clutch_rig.rig.ingress.IngressBudget`) and ``owner(index)`` (the
-publisher in control of subscription ``index``), each message is first taken raw through rcl's
-serialized take by ctypes (:class:`~.rcl_take.DirectTake`: the CDR bytes, the publisher's GID
-and the publication sequence number, no message-info dict: a dropped command costs the drain
-5.1-5.8 us of CPU against 5.6-6.2 us through rclpy's ``take_message``, of which the C take
-itself is 2.1-2.8 us; 20 commands a drain, interleaved in one process on this 2-vCPU VM), the
-batch is admitted by the budget per kind at once, the
-newest of each kind first, and only the admitted ones are decoded and delivered; the others are
-dropped (the budget counts them). Publication sequence numbers that skip within one publisher
-are commands the middleware lost (a KEEP_LAST writer overwrote them unacknowledged): counted
-through ``lost`` as dropped (:class:`~clutch_rig.rig.ingress.PublisherSequences`; what a
-publisher sent before its first taken message is counted apart, :attr:`CommandIntake.unseen`).
+publisher in control of subscription ``index``), each subscription's waiting messages are first
+taken raw (the CDR bytes, the publisher's GID, the publication sequence number; no decoding), the
+batch is admitted by the budget per kind at once, the newest of each kind first, and only the
+admitted ones are decoded and delivered; the others are dropped (the budget counts them).
+Publication sequence numbers that skip within one publisher are commands the middleware lost (a
+KEEP_LAST writer overwrote them unacknowledged): counted through ``lost`` as dropped
+(:class:`~clutch_rig.rig.ingress.PublisherSequences`; what a publisher sent before its first
+taken message is counted apart, :attr:`CommandIntake.unseen`).
+
+The raw take is rclpy's ``take_message``. ``direct=True`` takes through rcl's serialized take by
+ctypes instead (:class:`~.rcl_take.DirectTake`, the recorder's), which builds no message-info
+dict: a message costs ~1 us less, but every drain pays ~10 us more, the ctypes calls running on
+cold caches after the loop's sleep. Measured on this 2-vCPU VM with a drain every 1 ms (median
+CPU per drain, interleaved in one process, b6bac8d's intake beside): 2 commands 105-120 us
+direct, 99-110 rclpy, 94-106 before; 22 commands 197 / 209 / 198-205 us. It does not pay at the
+rig's 2 commands a period and only breaks even under a 20 kHz flood, so the sim keeps rclpy's.
+With ``direct=True`` but no librcl loaded it takes through rclpy (``take_error`` says why).
+
 A subscription's ``decode(raw)`` (from ``decoders``) reads an admitted message from its bytes
 (the sim's read the two fields it uses, :func:`clutch_rig.rig.commands.decode_pressure`: ~2 us
 against ~18 us for rclpy's ``deserialize_message``, which builds three Python message objects);
-where it returns None the message is deserialized by rclpy as without one. Without librcl
-loaded the intake takes through rclpy (``take_error`` says why).
+where it returns None the message is deserialized by rclpy as without one.
 
 The callbacks run in the draining thread: with a thread of its own they must be thread-safe (the
 sim's validate a command and queue it in :class:`~clutch_rig.rig.runtime.RigRuntime`, which
@@ -85,7 +91,7 @@ class CommandIntake:
                  owner: Callable[[int], bytes | None] | None = None,
                  budget: IngressBudget | None = None,
                  decoders: Sequence[Callable[[bytes], Any] | None] | None = None,
-                 lost: Callable[[int], None] | None = None, direct: bool = True) -> None:
+                 lost: Callable[[int], None] | None = None, direct: bool = False) -> None:
         handle = context.handle
         if handle is None:
             raise RuntimeError("the context is not initialised")
@@ -108,6 +114,7 @@ class CommandIntake:
         self._lost = lost
         # per subscription: each publisher's sequence numbers (bounded, rig/ingress.py)
         self._seqs = [PublisherSequences() for _ in self._subs]
+        self._pointers: list[Any] = [None] * len(self._subs)
         self.direct: DirectTake | None = None
         self.take_error: str | None = None  #: why the intake takes through rclpy, if it does
         if budget is not None and direct:
@@ -115,8 +122,6 @@ class CommandIntake:
                 self.direct = DirectTake()
             except (OSError, AttributeError) as exc:  # no rcl library / symbol found
                 self.take_error = str(exc)
-        elif budget is not None:
-            self.take_error = "direct take off"
 
     def start(self) -> None:
         self._thread.start()
@@ -179,7 +184,9 @@ class CommandIntake:
         batch: list[tuple[bytes, bytes]] = []
         append = batch.append
         with sub.handle:  # held for the whole batch: one lock round per subscription
-            pointer = direct.pointer(sub.handle.pointer)  # the rcl_subscription_t
+            pointer = self._pointers[index]
+            if pointer is None:  # the rcl_subscription_t, fixed for the subscription's life
+                pointer = self._pointers[index] = direct.pointer(sub.handle.pointer)
             while True:
                 rc = take(pointer, message_ref, info_ref, None)
                 if rc:
@@ -191,13 +198,14 @@ class CommandIntake:
                 if (gap := see(gid, info[PUBLICATION_SEQUENCE])) and lost is not None:
                     lost(gap)
                 append((string_at(message.buffer, message.buffer_length), gid))
-        if message.buffer_capacity > _KEEP_BUFFER:  # an oversized command grew it: give it back
+        if batch and message.buffer_capacity > _KEEP_BUFFER:  # an oversized command grew it
             direct.shrink()
         return batch
 
     def _take_rclpy(self, index: int, sub: Subscription[Any]) -> list[tuple[bytes, bytes | None]]:
         """:meth:`_take_direct` through rclpy's ``take_message`` (~2 us and a dict a message)."""
         batch: list[tuple[bytes, bytes | None]] = []
+        see, lost = self._seqs[index].see, self._lost
         with sub.handle:
             take, msg_type = sub.handle.take_message, sub.msg_type
             while (taken := take(msg_type, True)) is not None:
@@ -205,17 +213,11 @@ class CommandIntake:
                 gid = _gid(info)
                 if gid is not None:
                     seq = info["publication_sequence_number"]
-                    self._sequence(index, gid, -1 if seq is None or seq >= 2**63 else int(seq))
+                    if (gap := see(gid, -1 if seq is None or seq >= 2**63 else int(seq))) \
+                            and lost is not None:
+                        lost(gap)
                 batch.append((raw, gid))
         return batch
-
-    def _sequence(self, index: int, gid: bytes, seq: int) -> None:
-        """Count what the middleware never delivered from publisher ``gid`` (sequence gaps are
-        reported to ``lost``)."""
-        seqs = self._seqs[index]
-        gap = seqs.see(gid, seq)
-        if gap and self._lost is not None:
-            self._lost(gap)
 
     @property
     def gaps(self) -> int:

@@ -200,7 +200,7 @@ def requested_profile(kind: str, depth: int) -> Any:
     latched = kind in ("latched", "rosout")
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
+        depth=max(depth, 5000) if kind == "reliable" else depth,  # commands: 0.4 s of 12 kHz
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
     )
