@@ -99,13 +99,18 @@ def run_benchmark(dt: float = 1e-4, event_tol: float = 1e-6, repeat: int = 3,
     t_eng = _key_times(ev)
     eng_event_err = max(abs(t_eng[k] - t_truth[k]) for k in t_truth)
     eng_speed_err = float(np.max(np.abs(_engine_grid(sim, grid)[:, cols] - w_truth)))
-    walls = [engine_run(dt, event_tol, record=False)[1] for _ in range(repeat)]
+    # the engine and the limit are cheap (~20 and ~10 ms a run): best of many, because this
+    # VM runs the same compiled loop at two speeds from one run to the next (the bare mat-vec
+    # loop 219-418 ns/step within one process, measured): a best of three could compare the
+    # engine's fast runs with the limit's slow ones (an engine / limit ratio of 1.7 instead of ~3)
+    fast_repeat = max(repeat, 10)
+    walls = [engine_run(dt, event_tol, record=False)[1] for _ in range(fast_repeat)]
     eng_wall = min(walls)
     warm_wall = min(engine_run(dt, event_tol, record=False, cold=False)[1]
-                    for _ in range(repeat))
+                    for _ in range(fast_repeat))
     steps = round(T_END / dt)
     size = 2 * sim.asm.configuration(frozenset()).dof
-    limit = compute_limit(size, steps, repeat=max(repeat, 3))
+    limit = compute_limit(size, steps, repeat=max(repeat, 30))
 
     # ---- BDF ladder at matched accuracy ------------------------------------------------------
     chosen = None
