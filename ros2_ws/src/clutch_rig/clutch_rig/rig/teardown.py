@@ -4,8 +4,8 @@ Why it exists: the Fast DDS 3.2.3 of the Kilted wheels can spin for ever while a
 its participant. ``rmw_fastrtps`` calls ``DomainParticipant::set_listener(nullptr)``, whose
 default timeout is ``seconds::max()``; when a discovery callback is in flight at that moment (a
 peer process leaving at the same instant: the rig's processes stopping together) it waits for the
-callback with a deadline computed in overflowing arithmetic, glibc's ``pthread_cond_timedwait``
-returns at once without releasing the mutex the callback needs to finish, and the loop never ends
+callback with a deadline computed in overflowing arithmetic, ``pthread_cond_timedwait`` returns
+at once, and the loop spins re-taking the mutex the callback needs to finish, which it never gets
 (reported upstream as eProsima/Fast-DDS#6513; seen here as a sim and a probe each stuck at 100 %
 of a core inside ``rcl_node_fini``). The spinning thread holds the GIL, so no Python thread,
 signal handler or ``atexit`` hook can run.
