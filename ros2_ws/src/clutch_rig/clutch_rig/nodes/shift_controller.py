@@ -45,7 +45,6 @@ from clutch_msgs.msg import (
 )
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -60,8 +59,8 @@ from ..rig.cdr_write import CommandEncoder
 from ..rig.health import ControllerSample, controller_health
 from ..rig.realtime import DeadlineClock
 from ..rig.shift_law import ShiftLaw
-from ..rig.teardown import exit_deadline
 from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
+from .lifecycle import run_to_exit, spin_until_done
 from .params import (
     DEFAULT_NAMESPACE,
     Param,
@@ -324,36 +323,17 @@ def run(args: list[str] | None = None) -> int:
     except _rclpy.RCLError as exc:
         cleanup()
         return _error(rcl_error_line(exc))
-    code = 0
-    try:
-        code = _serve(argv)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        exit_deadline(code, PROG)  # nothing is left to send: the teardown cannot hang the exit
-        rclpy.try_shutdown()
-        cleanup()
-    return code
+    return run_to_exit(lambda: _serve(argv), PROG, cleanup)
 
 
 def _serve(argv: list[str]) -> int:
-    """Make the node and serve it until the context ends; the exit code."""
+    """Make the node and serve it until the context ends (the executor: parameters and QoS
+    events; the node's thread does the rest); the exit code."""
     try:
         node = ShiftControllerNode(argv)
     except ConfigError as exc:
         return _error(str(exc))
-    executor = SingleThreadedExecutor()  # parameters, QoS events; the thread does the rest
-    executor.add_node(node)
-    try:
-        while node.context.ok():  # in slices: the inputs' QoS events are polled between
-            try:
-                executor.spin_once(timeout_sec=0.2)
-            except _rclpy.RCLError:  # a signal shut the context down under the executor
-                if node.context.ok():
-                    raise
-            node.poll_events()
-    finally:
-        node.stop()
+    spin_until_done(node, 0.2)
     return 0
 
 

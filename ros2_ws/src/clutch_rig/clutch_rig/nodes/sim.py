@@ -79,7 +79,6 @@ from clutch_msgs.msg import (
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -115,10 +114,10 @@ from ..rig.ingress import IngressBudget
 from ..rig.model import build_rig_model
 from ..rig.realtime import DeadlineClock, StepStats, WakeupLatency, sched_fifo
 from ..rig.runtime import RigRuntime, RuntimeOptions, TimeoutBehaviour
-from ..rig.teardown import exit_deadline
 from ..state import ClutchState, EventKind
 from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
 from .intake import CommandIntake, bound_sample_memory
+from .lifecycle import run_to_exit, spin_until_done
 from .params import (
     DEFAULT_NAMESPACE,
     Param,
@@ -821,40 +820,19 @@ def run(args: list[str] | None = None) -> int:
     except _rclpy.RCLError as exc:
         cleanup()
         return _error(rcl_error_line(exc), EXIT_CONFIG)
-    code = 0
-    try:
-        code = _serve(argv)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        exit_deadline(code, PROG)  # nothing is left to send: the teardown cannot hang the exit
-        rclpy.try_shutdown()
-        cleanup()
-    return code
+    return run_to_exit(lambda: _serve(argv), PROG, cleanup)
 
 
 def _serve(argv: list[str]) -> int:
     """Make the node, serve it until a signal or its exit request, stop its threads; the exit
-    code."""
+    code. The executor runs services, timers and QoS events, not the commands."""
     try:
         node = SimNode(argv)
     except ConfigError as exc:
         return _error(str(exc), EXIT_CONFIG)
     except SimConflictError as exc:
         return _error(str(exc), EXIT_CONFLICT)
-    executor = SingleThreadedExecutor()  # services, timers, QoS events; not the commands
-    executor.add_node(node)
-    try:
-        # in slices, so that a shutdown (a signal) or the node's exit request ends it
-        while node.context.ok() and not node.exit_requested.is_set():
-            try:
-                executor.spin_once(timeout_sec=0.1)
-            except _rclpy.RCLError:  # a signal shut the context down under the executor
-                if node.context.ok():
-                    raise
-            node.poll_events()
-    finally:
-        node.stop()
+    spin_until_done(node, 0.1, node.exit_requested.is_set)
     return node._exit_code
 
 
