@@ -17,6 +17,7 @@ from clutch_rig.engine import Simulator, SolverOptions
 from clutch_rig.physics import recording
 from clutch_rig.powertrain import shift as sh
 from clutch_rig.powertrain.config import at13_path
+from clutch_rig.result import Deferred, SimulationResult
 from clutch_rig.state import ClutchState
 from clutch_rig.studies.fourdof import fig4_network
 
@@ -68,6 +69,27 @@ def test_result_assembly_against_the_rows(make: object) -> None:
         assert np.all(np.abs(res.alpha[i] - want) <= 1e-12 * scale + 1e-300), i
     # the energy terms not computed: NaN, and not writable (one array shared by the six)
     assert np.isnan(res.energy.kinetic).all() and not res.energy.kinetic.flags.writeable
+
+
+@pytest.mark.parametrize("make", [_fourdof, _shift], ids=["fourdof", "shift"])
+def test_mu_is_built_when_read(make: object, tmp_path: Path) -> None:
+    """mu is not computed by the assembly (no metric reads it): the result holds a Deferred
+    until mu is first read, then the array, kept.  Its values are each element's own friction
+    law at |slip| (friction.py, the Python model: the kernel evaluates the same law, exactly --
+    tests/physics/test_snapshot_take.py), and an override set after the result (a constant
+    normal force) does not reach them; save / load round-trips it."""
+    sim = make()  # type: ignore[operator]
+    res = sim.result(energy=False)
+    assert isinstance(res.mu_data, Deferred) and not res._built
+    sim.set_override(res.element_names[0], 123.0)
+    mu = res.mu
+    assert res.mu is mu and mu.shape == res.slip.shape  # built once, kept
+    for j, name in enumerate(res.element_names):
+        law = sim.network.friction(name).friction
+        want = np.array([law(abs(float(s))) for s in res.slip[:, j]])
+        assert np.array_equal(mu[:, j], want), name
+    back = SimulationResult.load(res.save(tmp_path / "r"))
+    assert isinstance(back.mu_data, np.ndarray) and np.array_equal(back.mu, mu)
 
 
 def test_build_shift_model_cache(tmp_path: Path) -> None:

@@ -32,7 +32,7 @@ import numpy as np
 from .jsonio import write_json
 from .state import ClutchState, EventKind
 
-__all__ = ["EnergyTerms", "SimulationResult", "TransitionEvent"]
+__all__ = ["Deferred", "EnergyTerms", "SimulationResult", "TransitionEvent"]
 
 
 @dataclass(frozen=True)
@@ -85,6 +85,14 @@ class EnergyTerms:
         return float(np.max(np.abs(self.residual)) / scale)
 
 
+class Deferred:
+    """An array of a result computed when it is first read, from data the deferred object
+    holds itself (arrays of the result and copied parameters: nothing that changes later)."""
+
+    def full(self) -> np.ndarray:
+        raise NotImplementedError
+
+
 _ARRAYS = ("t", "q", "omega", "alpha", "shaft_torque", "source_torque", "element_state", "slip",
            "element_torque", "tst", "tint", "normal_force", "mu")
 _ENERGY = ("kinetic", "potential", "input_work", "viscous_dissipation", "friction_dissipation",
@@ -93,6 +101,9 @@ _ENERGY = ("kinetic", "potential", "input_work", "viscous_dissipation", "frictio
 
 @dataclass(frozen=True)
 class SimulationResult:
+    """A recorded run.  ``mu`` may be built lazily: the constructor takes an array or a
+    :class:`Deferred` (``mu_data``); the property computes it on first read and keeps it."""
+
     network_name: str
     coordinate_names: tuple[str, ...]
     shaft_names: tuple[str, ...]
@@ -110,10 +121,26 @@ class SimulationResult:
     tst: np.ndarray
     tint: np.ndarray
     normal_force: np.ndarray
-    mu: np.ndarray
+    mu_data: np.ndarray | Deferred = field(repr=False)
     energy: EnergyTerms
     events: tuple[TransitionEvent, ...] = ()
     meta: dict[str, Any] = field(default_factory=dict)
+    _built: dict[str, np.ndarray] = field(default_factory=dict, init=False, repr=False,
+                                          compare=False)
+
+    # -- lazily built arrays ------------------------------------------------------------------
+    def _array(self, name: str, data: np.ndarray | Deferred) -> np.ndarray:
+        if not isinstance(data, Deferred):
+            return data
+        a = self._built.get(name)
+        if a is None:
+            a = self._built[name] = data.full()
+        return a
+
+    @property
+    def mu(self) -> np.ndarray:
+        """(N, n_elements) sliding coefficient at |slip|."""
+        return self._array("mu", self.mu_data)
 
     # -- convenience -------------------------------------------------------------------------
     def coord(self, name: str) -> int:
@@ -200,5 +227,5 @@ class SimulationResult:
             element_names=tuple(str(s) for s in a["element_names"]),
             source_names=tuple(str(s) for s in a["source_names"]),
             energy=EnergyTerms(*(a[k] for k in _ENERGY)), events=events, meta=meta,
-            **{k: a[k] for k in _ARRAYS})
+            mu_data=a["mu"], **{k: a[k] for k in _ARRAYS if k != "mu"})
 

@@ -4,13 +4,17 @@ The kernel appends one row per sample to a float buffer (:func:`clutch_rig.physi
 ``[t, X (2n), u (m), u_mid (m), modes (ne), F (ne), tst (ne), tint (ne)]``. :func:`build_result`
 turns them into the result's arrays: one compiled pass over the rows (:func:`_fill`) copies the
 columns (the state X = [q, omega] as one contiguous array, ``q`` and ``omega`` its halves), codes
-each sample's lock configuration, and computes shaft torques, slips, element torques and mu (the
+each sample's lock configuration, and computes shaft torques, slips and element torques (the
 element-wise formulas' values, bit for bit); then one BLAS product per lock configuration for
 the exact accelerations (the configurations found once, from the runs of equal codes, not by
 grouping every sample; a scalar loop costs ~10 x more for the 13-DOF shift and rounds
 differently in its stiff rows), written in place; and whole-array numpy over the steps for the
 energy bookkeeping (:func:`energy_terms`).  The rows (~9 MB for a 2.5 s shift) are read once:
-the accelerations read the contiguous copy, not the strided columns of the rows.
+the accelerations read the contiguous copy, not the strided columns of the rows.  mu is built
+when first read (:class:`FrictionMu`, from the result's own slips and a copy of the friction
+tables: the same values bit for bit): no metric reads it, and its table look-ups were ~0.25 ms
+of the ~1.2 ms pass for a 2.5 s shift.  (The shaft torques stay in the pass: computed later,
+one column alone costs more than all nine while the state row is in cache.)
 """
 
 from __future__ import annotations
@@ -22,13 +26,13 @@ from typing import Any
 import numpy as np
 
 from ..assembly import Assembly
-from ..result import EnergyTerms, SimulationResult, TransitionEvent
+from ..result import Deferred, EnergyTerms, SimulationResult, TransitionEvent
 from ..state import ClutchState
 from . import kernel as kn
 from .input_plan import InputPlan
 from .jit import jit
 
-__all__ = ["Recording", "build_result", "energy_terms", "mode_runs"]
+__all__ = ["FrictionMu", "Recording", "build_result", "energy_terms", "mode_runs"]
 
 _SLIPPING, _STUCK = int(ClutchState.SLIPPING), int(ClutchState.STUCK)
 
@@ -71,16 +75,15 @@ def _runs(code: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 @jit(refcount=False)
 def _fill(rows: np.ndarray, n: int, m: int, ne: int, sh_a: np.ndarray, sh_b: np.ndarray,
           sh_k: np.ndarray, sh_c: np.ndarray, el_a: np.ndarray, el_b: np.ndarray, ns: int,
-          el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray, t: np.ndarray, X: np.ndarray,
-          U: np.ndarray, UM: np.ndarray, modes: np.ndarray, code: np.ndarray, F: np.ndarray,
-          tst: np.ndarray, tint: np.ndarray, shaft: np.ndarray, slip: np.ndarray,
-          torque: np.ndarray, mu: np.ndarray) -> None:
-    """The per-sample arrays of the result but the accelerations, in one pass over the rows:
-    the state X = [q, omega], the inputs, the modes and their configuration code
-    sum_j mode_j 4^j (the mid-step inputs ``UM`` only where ``UM`` has rows: the energy terms
-    alone read them); shaft torque ``k (qa - qb) + c (wa - wb)``, slip ``wa - wb`` (no b side
-    where its index is -1), element torque Tint while stuck, u while slipping, 0 open; mu at
-    |slip|."""
+          t: np.ndarray, X: np.ndarray, U: np.ndarray, UM: np.ndarray, modes: np.ndarray,
+          code: np.ndarray, F: np.ndarray, tst: np.ndarray, tint: np.ndarray, shaft: np.ndarray,
+          slip: np.ndarray, torque: np.ndarray) -> None:
+    """The per-sample arrays of the result but the accelerations and mu (:class:`FrictionMu`:
+    built when read), in one pass over the rows: the state X = [q, omega], the inputs, the
+    modes and their configuration code sum_j mode_j 4^j (the mid-step inputs ``UM`` only where
+    ``UM`` has rows: the energy terms alone read them); shaft torque ``k (qa - qb) + c (wa -
+    wb)``, slip ``wa - wb`` (no b side where its index is -1), element torque Tint while stuck,
+    u while slipping, 0 open."""
     n2 = 2 * n
     o = 1 + n2 + 2 * m
     um = UM.shape[0] > 0
@@ -115,7 +118,6 @@ def _fill(rows: np.ndarray, n: int, m: int, ne: int, sh_a: np.ndarray, sh_b: np.
             b = el_b[j]
             sl = X[i, n + a] - X[i, n + b] if b >= 0 else X[i, n + a]
             slip[i, j] = sl
-            mu[i, j] = kn.friction_mu(el_i, el_f, tab, j, abs(sl))
             if md == _STUCK:
                 torque[i, j] = ti
             elif md == _SLIPPING:
@@ -123,6 +125,37 @@ def _fill(rows: np.ndarray, n: int, m: int, ne: int, sh_a: np.ndarray, sh_b: np.
             else:
                 torque[i, j] = 0.0
         code[i] = c
+
+
+@jit(refcount=False)
+def _mu(slip: np.ndarray, el_i: np.ndarray, el_f: np.ndarray, tab: np.ndarray,
+        out: np.ndarray) -> None:
+    """mu at |slip| per sample and element (the kernel's :func:`~.kernel.friction_mu`)."""
+    for i in range(slip.shape[0]):
+        for j in range(slip.shape[1]):
+            out[i, j] = kn.friction_mu(el_i, el_f, tab, j, abs(slip[i, j]))
+
+
+class FrictionMu(Deferred):
+    """The result's sliding coefficients mu(|slip|), from copies of its slips and of the input
+    plan's friction tables (nothing changed later reaches them)."""
+
+    def __init__(self, slip: np.ndarray, plan: InputPlan) -> None:
+        self._args = (slip.copy(), plan.el_i.copy(), plan.el_f.copy(), plan.tab.copy())
+
+    def full(self) -> np.ndarray:
+        out = np.empty(self._args[0].shape)
+        _mu(*self._args, out)
+        return out
+
+    def __eq__(self, other: object) -> bool:
+        """Equal inputs (so equal values): what comparing two results compares."""
+        if not isinstance(other, FrictionMu):
+            return NotImplemented
+        return all(np.array_equal(a, b, equal_nan=True)
+                   for a, b in zip(self._args, other._args, strict=True))
+
+    __hash__ = None  # type: ignore[assignment]
 
 
 def _accelerations(asm: Assembly, names: Sequence[str], X: np.ndarray, U: np.ndarray,
@@ -166,19 +199,19 @@ def build_result(asm: Assembly, plan: InputPlan, rows: np.ndarray,
     net = asm.network
     n, m, ns = asm.n, asm.m, asm.n_sources
     names = tuple(e.name for e in net.frictions)
-    ne, N, nsh = len(names), len(rows), len(net.shafts)
+    ne, N = len(names), len(rows)
     sh_a, sh_b = _pairs(net.index, [(s.a, s.b) for s in net.shafts])
     el_a, el_b = _pairs(net.index, [(e.a, e.b) for e in net.frictions])
     t, X = np.empty(N), np.empty((N, 2 * n))
     U, UM = np.empty((N, m)), np.empty((N if with_energy else 0, m))
     modes = np.empty((N, ne), dtype=np.int8)
     code = np.empty(N, dtype=np.int64)
-    F, tst, tint, slip, torque, mu = (np.empty((N, ne)) for _ in range(6))
-    shaft = np.empty((N, nsh))
+    F, tst, tint, slip, torque = (np.empty((N, ne)) for _ in range(5))
+    shaft = np.empty((N, len(net.shafts)))
     _fill(np.ascontiguousarray(rows), n, m, ne, sh_a, sh_b,
           np.array([s.k for s in net.shafts], dtype=float),
-          np.array([s.c for s in net.shafts], dtype=float), el_a, el_b, ns, plan.el_i,
-          plan.el_f, plan.tab, t, X, U, UM, modes, code, F, tst, tint, shaft, slip, torque, mu)
+          np.array([s.c for s in net.shafts], dtype=float), el_a, el_b, ns, t, X, U, UM, modes,
+          code, F, tst, tint, shaft, slip, torque)
     A = _accelerations(asm, names, X, U, code)
     q, w = X[:, :n], X[:, n:]
     if with_energy:
@@ -192,7 +225,8 @@ def build_result(asm: Assembly, plan: InputPlan, rows: np.ndarray,
         shaft_names=tuple(s.name for s in net.shafts), element_names=names,
         source_names=tuple(s.name for s in net.sources), t=t, q=q, omega=w, alpha=A,
         shaft_torque=shaft, source_torque=U[:, :ns], element_state=modes,
-        slip=slip, element_torque=torque, tst=tst, tint=tint, normal_force=F, mu=mu,
+        slip=slip, element_torque=torque, tst=tst, tint=tint, normal_force=F,
+        mu_data=FrictionMu(slip, plan),
         energy=energy, events=tuple(events), meta=meta)
 
 
