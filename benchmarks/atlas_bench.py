@@ -12,9 +12,16 @@ is against that pool.  Each timed sweep also prints the points' own wall time in
 process's CPU per point (table writes, IPC).  Each repeat first measures the machine's own
 2-process reference -- the same pure-Python loop on two processes against one -- and prints the
 pool's 1 -> 2 ratio of that repeat beside it: on a shared machine the pool's ratio cannot exceed
-what the neighbours leave.  First of all a profile of a warm point in this process, part by part
-(build_shift, Simulator(), advance, result, trace, metrics, the row's journal line, the row's
-pickle round trip).  Issue 12 target once the compiled engine has landed: >= 4000 shifts/min on
+what the neighbours leave.  The ratio is then split, exactly, into three factors: the workers'
+CPU per point at 1 over 2 workers and their CPU share while inside a point at 2 over 1 workers
+(the machine: the same code costing more CPU while both cores are busy, other processes
+taking the cores) and the share of the sweep's wall clock the workers spent inside points at 2
+over 1 (the pool: the sweep process, the pipes, the sweep's start and tail); beside them the
+CPU time of a pure-Python loop and of a memory-bound 40 MB copy alone over beside a twin (two
+vCPUs sharing a memory system slow each other's memory-bound work, not a loop in registers).
+First of all a profile of a warm point in this process, part by part (build_shift,
+Simulator(), advance, result, trace, metrics, the row's journal line, the row's pickle round
+trip).  Issue 12 target once the compiled engine has landed: >= 4000 shifts/min on
 the 2-core machine, 1 -> 2 workers >= 1.8x.
 
     python benchmarks/atlas_bench.py [--shifts 24] [--repeat 3] [--t-end 2.5] [--dt 1e-4]
@@ -77,26 +84,47 @@ def timed(spec: AtlasSpec, backend: Backend, root: Path, name: str,
 
 
 def _spin(n: int) -> float:
-    t0 = time.perf_counter()
+    """CPU time (s) of a pure-Python loop of ``n`` iterations."""
+    c0 = time.process_time()
     x = 0
     for i in range(n):
         x += i * i
-    return time.perf_counter() - t0
+    return time.process_time() - c0
 
 
-def machine_scaling(n: int = 3_000_000) -> float:
+def _stream(mb: int) -> float:
+    """CPU time (s) of copying ``mb`` MB between two arrays 40 times (memory-bound: far more than
+    a core's L2, like a point's ~35 MB of recorded rows and result arrays)."""
+    import numpy as np
+
+    a = np.ones(mb << 17)
+    b = np.empty_like(a)
+    c0 = time.process_time()
+    for _ in range(40):
+        np.copyto(b, a)
+        a, b = b, a
+    return time.process_time() - c0
+
+
+def machine_scaling(n: int = 3_000_000) -> tuple[float, float, float]:
     """What the machine gives two processes right now: the same pure-Python loop twice, on one
-    process and on two (the ceiling of the pool's 1 -> 2 ratio on a shared machine)."""
+    process and on two (the ceiling of the pool's 1 -> 2 ratio on a shared machine): the wall
+    ratio; the CPU time of one loop alone over its CPU time beside its twin (1.0 when two busy
+    cores do not slow each other's compute); and the same CPU ratio of a memory-bound copy
+    (below 1 when the two cores share the memory system: a point's CPU grows with it)."""
     import multiprocessing
 
     ctx = multiprocessing.get_context("fork")
-    walls = []
+    walls, cpus, mem = [], [], []
     for procs in (1, 2):
         with ctx.Pool(procs) as p:
             t0 = time.perf_counter()
-            p.map(_spin, [n, n], chunksize=1)
+            c = p.map(_spin, [n, n], chunksize=1)
             walls.append(time.perf_counter() - t0)
-    return walls[0] / walls[1]
+            cpus.append(sum(c) / len(c))
+            m = p.map(_stream, [40] * procs, chunksize=1)
+            mem.append(sum(m) / len(m))
+    return walls[0] / walls[1], cpus[0] / cpus[1], mem[0] / mem[1]
 
 
 def point_profile(spec: AtlasSpec, n: int) -> dict[str, list[float]]:
@@ -236,12 +264,13 @@ def main(argv: list[str] | None = None) -> int:
         def rounds(backends: dict[str, Backend], tag: str) -> None:
             # interleaved repeats, best of each: the machine is shared, its load drifts
             for k in range(a.repeat):
-                ref = machine_scaling() if "pool1" in backends else math.nan
-                walls = {}
+                ref, ref_cpu, ref_mem = (machine_scaling() if "pool1" in backends
+                                         else (math.nan, math.nan, math.nan))
+                walls, wcpus, busys = {}, {}, {}
                 for name, b in backends.items():
                     w, busy, cpu, wcpu = timed(spec, b, root, f"{name}_{tag}{k}",
                                                warm if k == 0 else None)
-                    walls[name] = w
+                    walls[name], wcpus[name], busys[name] = w, wcpu, busy
                     best[name] = min(best.get(name, w), w)
                     per, use = 1e3 * busy / a.shifts, 100 * busy / (workers[name] * w)
                     if math.isfinite(wcpu):
@@ -256,6 +285,22 @@ def main(argv: list[str] | None = None) -> int:
                     ratios.append((r, ref))
                     print(f"  repeat {k + 1}: pool 1 -> 2 workers {r:.2f}x; machine reference "
                           f"just before (pure-Python loop, 2 processes vs 1): {ref:.2f}x")
+                    # the ratio, exactly: 2 x c1/c2 x s2/s1 x b2/b1 with c the workers' CPU per
+                    # point, s their CPU share while inside a point (wall clock) and b the share
+                    # of the sweep's wall clock they spent inside points.  c and s are the
+                    # machine (the same code costing more CPU while both cores are busy; other
+                    # processes taking the cores), b the pool (the sweep process, the pipes, the
+                    # sweep's start and tail)
+                    c1, c2 = wcpus["pool1"], wcpus["pool2"]
+                    p1, p2 = busys["pool1"], busys["pool2"]
+                    s1, s2 = c1 / p1, c2 / p2
+                    b1, b2 = p1 / walls["pool1"], p2 / (2 * walls["pool2"])
+                    print(f"  repeat {k + 1}: = 2 x {c1 / c2:.3f} (worker CPU per point, 1 / 2 "
+                          f"workers) x {s2 / s1:.3f} (their CPU share inside a point, 2 / 1: "
+                          f"{100 * s1:.0f} / {100 * s2:.0f} %) x {b2 / b1:.3f} (their time "
+                          f"inside points, 2 / 1: {100 * b1:.1f} / {100 * b2:.1f} %); CPU "
+                          f"alone / beside its twin just before: pure-Python loop "
+                          f"{ref_cpu:.3f}, 40 MB copy {ref_mem:.3f}")
 
         pools: dict[str, Backend] = {"pool1": PoolBackend(1), "pool2": PoolBackend(2)}
         try:
