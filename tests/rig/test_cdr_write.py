@@ -269,6 +269,39 @@ def test_friction_states_equal_rclpy(names: list[str], frame_id: str) -> None:
         assert enc.encode(stamp, t, tuple(states), [tuple(r) for r in values.tolist()]) == raw
 
 
+def test_friction_states_from_element_snapshots_equal_the_rows() -> None:
+    """``encode_elements`` (the sim's path: snapshots, a code table and the areas) gives the bytes
+    ``encode`` gives for the rows the sim used to build: the pressure force / area, NaN where
+    the area is 0 or None, the state through the code table."""
+    from clutch_rig.engine import ElementSnapshot
+    from clutch_rig.state import ClutchState
+
+    names = ["C1", "B1", "K3"]
+    enc = FrictionElementStatesEncoder(names)
+    codes = {ClutchState.STUCK: 0, ClutchState.SLIPPING: 1, ClutchState.OPEN: 2}
+    areas: list[float | None] = [0.02, 0.0, None]
+    rng = np.random.default_rng(3)
+    for period, states in enumerate([(ClutchState.STUCK, ClutchState.SLIPPING, ClutchState.OPEN),
+                                     (ClutchState.OPEN, ClutchState.STUCK, ClutchState.STUCK)]):
+        v = rng.normal(size=(3, 6)) * 100.0
+        v[0, 3] = math.nan  # tint while not stuck
+        elements = [ElementSnapshot(name=n, state=s, slip=r[0], torque=r[1], tst=r[2], tint=r[3],
+                                    normal_force=r[4], mu=r[5])
+                    for n, s, r in zip(names, states, v.tolist(), strict=True)]
+        rows = [(e.slip, e.torque, e.tst, e.tint, e.normal_force,
+                 e.normal_force / a if a else math.nan, e.mu)
+                for e, a in zip(elements, areas, strict=True)]
+        stamp, t = STAMPS[period], 0.25 * period
+        raw = enc.encode_elements(stamp, t, elements, codes, areas)
+        assert raw == enc.encode(stamp, t, [codes[s] for s in states], rows)
+        _check_friction(raw, _friction_msg(stamp, t, names, [codes[s] for s in states],
+                                           np.array(rows), ""))
+    with pytest.raises(InputValidationError):  # one snapshot short
+        enc.encode_elements(7, 1.0, elements[:2], codes, areas)
+    with pytest.raises(InputValidationError):  # a state the table does not know
+        enc.encode_elements(7, 1.0, elements, {}, areas)
+
+
 @settings(max_examples=60, deadline=None)
 @given(names=st.lists(NAMES, max_size=8), data=st.data())
 def test_friction_states_any_names_and_floats(names: list[str], data: st.DataObject) -> None:

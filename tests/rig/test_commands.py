@@ -67,3 +67,16 @@ def test_shorten_is_repr_when_short_and_bounded_always(value: object) -> None:
     assert len(text) < DETAIL_CHARS + 40
     if len(repr(value)) <= DETAIL_CHARS:
         assert text == repr(value)
+
+
+def test_rejections_counted_at_once() -> None:
+    """``reject(reason, count=n)`` counts n rejections of that reason (the sim refuses a batch
+    of commands from publishers not in control at once); a count below 1 is refused."""
+    gate = CommandGate(frozenset({"C1"}))
+    gate.check_pressure("C1", 1.0)
+    v = gate.reject(Rejection.NOT_IN_CONTROL, count=7)
+    assert not v.accepted and v.reason is Rejection.NOT_IN_CONTROL
+    assert (gate.accepted, gate.rejected, gate.reasons[Rejection.NOT_IN_CONTROL]) == (1, 7, 7)
+    with pytest.raises(ValueError, match="at least 1"):
+        gate.reject(Rejection.NOT_IN_CONTROL, count=0)
+    assert gate.rejected == 7

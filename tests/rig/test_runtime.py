@@ -179,3 +179,56 @@ def test_wakeup_latency_request_writes_the_bound_and_releases(tmp_path: Path) ->
         WakeupLatency.request(-1, device=str(dev))
     with pytest.raises(OSError):
         WakeupLatency.request(0, device=str(tmp_path / "missing"))
+
+
+def test_rig_phase_is_the_shift_phase_of_every_state() -> None:
+    """The at13 rig model's phase (asked once per combination of C1's and B1's states) is
+    ``phase_of`` of each state of the nominal 2-3 shift, through every phase it passes."""
+    from clutch_rig.powertrain.shift import phase_of
+
+    model = build_rig_model("at13", physics_dt=DT)
+    sim = Simulator(model.network, SolverOptions(dt=DT, record=False))
+    seen = set()
+    for _ in range(300):  # 3 s of the shift, a state every 10 ms
+        sim.advance(0.01)
+        state = sim.state
+        assert model.phase(state) == int(phase_of(state))
+        seen.add(model.phase(state))
+    assert len(seen) >= 3, seen  # second gear, the shift's phases, third gear
+
+
+def test_runtime_refuses_a_non_finite_state_in_any_array() -> None:
+    """The runtime's finiteness check covers q, omega, alpha and the element torques, whether or
+    not the arrays share one block."""
+    import dataclasses
+
+    from clutch_rig.engine import SimState
+
+    rt = _runtime()
+    good = rt.sim.state
+    assert good.q.base is not None and good.q.base is good.alpha.base  # one block: the fast path
+    cases: list[SimState] = []
+    for field in ("q", "omega", "alpha"):
+        arr = getattr(good, field).copy()  # a separate array: the other path
+        arr[0] = math.nan
+        cases.append(dataclasses.replace(good, **{field: arr}))
+        shared = rt.sim.state
+        getattr(shared, field)[-1] = math.inf  # inside the shared block
+        cases.append(shared)
+    e = good.elements[0]
+    cases.append(dataclasses.replace(
+        good, elements=(dataclasses.replace(e, torque=math.nan), *good.elements[1:])))
+
+    class Frozen:
+        def __init__(self, state: SimState) -> None:
+            self.state = state
+
+        def advance(self, _duration: float, before_step=None) -> list:
+            return []
+
+    for bad in cases:
+        rt.sim = Frozen(bad)  # type: ignore[assignment]
+        with pytest.raises(SolverDivergence):
+            rt.step()
+    rt.sim = Frozen(good)  # type: ignore[assignment]
+    assert rt.step().state is good

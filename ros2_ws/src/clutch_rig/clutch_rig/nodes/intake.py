@@ -27,6 +27,14 @@ KEEP_LAST writer overwrote them unacknowledged): counted through ``lost`` as dro
 (:class:`~clutch_rig.rig.ingress.PublisherSequences`; what a publisher sent before its first
 taken message is counted apart, :attr:`CommandIntake.unseen`).
 
+With ``refuse(index, raw, gid, n)`` as well, the ``n`` admitted messages of subscription
+``index`` from publishers other than its owner (``raw`` and ``gid``: the CDR bytes and the
+publisher of the first of them) are offered to it at once
+before anything is read: where it returns True it has dealt with them (the sim counts them as
+refused, not in control, when the owner still holds the topic), and only the owner's are decoded
+and delivered; False delivers them one by one as without it (e.g. an owner gone, whose topic the
+first of them takes over).
+
 The raw take is rclpy's ``take_message``. ``direct=True`` takes through rcl's serialized take by
 ctypes instead (:class:`~.rcl_take.DirectTake`, the recorder's), which builds no message-info
 dict: a message costs ~1 us less, but every drain pays ~10 us more, the ctypes calls running on
@@ -91,7 +99,9 @@ class CommandIntake:
                  owner: Callable[[int], bytes | None] | None = None,
                  budget: IngressBudget | None = None,
                  decoders: Sequence[Callable[[bytes], Any] | None] | None = None,
-                 lost: Callable[[int], None] | None = None, direct: bool = False) -> None:
+                 lost: Callable[[int], None] | None = None, direct: bool = False,
+                 refuse: Callable[[int, bytes, bytes | None, int], bool] | None = None,
+                 ) -> None:
         handle = context.handle
         if handle is None:
             raise RuntimeError("the context is not initialised")
@@ -112,6 +122,7 @@ class CommandIntake:
         self.taken = 0
         self.peak = 0  #: the most messages taken in one pass (what was waiting at a wake-up)
         self._lost = lost
+        self._refuse = refuse
         # per subscription: each publisher's sequence numbers (bounded, rig/ingress.py)
         self._seqs = [PublisherSequences() for _ in self._subs]
         self._pointers: list[Any] = [None] * len(self._subs)
@@ -160,6 +171,15 @@ class CommandIntake:
             g_in, g_out = budget.grant(index, n_in, len(batch) - n_in)
             if g_in + g_out < len(batch):  # the newest of each kind, in their order
                 batch = _newest(batch, mine, n_in, g_in, g_out)
+                mine = [owner is not None and gid == owner for _raw, gid in batch]
+                n_in = g_in
+            if owner is not None and n_in < len(batch) and self._refuse is not None \
+                    and self._refuse(index, *next(item for item, m in zip(batch, mine,
+                                                                          strict=True)
+                                                  if not m), len(batch) - n_in):
+                # the others' commands refused at once (the owner holds the topic): only the
+                # owner's are read and delivered
+                batch = [item for item, m in zip(batch, mine, strict=True) if m]
             decode = self._decoders[index]
             for raw, gid in batch:
                 if sub.raw:
@@ -204,19 +224,24 @@ class CommandIntake:
 
     def _take_rclpy(self, index: int, sub: Subscription[Any]) -> list[tuple[bytes, bytes | None]]:
         """:meth:`_take_direct` through rclpy's ``take_message`` (~2 us and a dict a message)."""
-        batch: list[tuple[bytes, bytes | None]] = []
-        see, lost = self._seqs[index].see, self._lost
-        with sub.handle:
-            take, msg_type = sub.handle.take_message, sub.msg_type
-            while (taken := take(msg_type, True)) is not None:
+        handle = sub.handle
+        with handle:
+            take, msg_type = handle.take_message, sub.msg_type
+            if (taken := take(msg_type, True)) is None:  # nothing waiting: most periods
+                return []
+            batch: list[tuple[bytes, bytes | None]] = []
+            see, lost = self._seqs[index].see, self._lost
+            while taken is not None:
                 raw, info = taken
-                gid = _gid(info)
+                g = info.get("publisher_gid")
+                gid = bytes(g["data"]) if g else None
                 if gid is not None:
                     seq = info["publication_sequence_number"]
                     if (gap := see(gid, -1 if seq is None or seq >= 2**63 else int(seq))) \
                             and lost is not None:
                         lost(gap)
                 batch.append((raw, gid))
+                taken = take(msg_type, True)
         return batch
 
     @property

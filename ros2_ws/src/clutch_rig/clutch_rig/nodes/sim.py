@@ -363,7 +363,7 @@ class SimNode(Node):
         self._intake = CommandIntake(self.context, self._command_subs, owner=self._owner,
                                      budget=self._budget,
                                      decoders=(decode_pressure, decode_torque),
-                                     lost=self._budget.lost)
+                                     lost=self._budget.lost, refuse=self._refuse_foreign)
         if self._intake.take_error is not None:
             self.get_logger().warning(
                 f"commands taken through rclpy's take_message ({self._intake.take_error})")
@@ -386,6 +386,9 @@ class SimNode(Node):
         self._enc_joints = JointStateEncoder(sim.state.coordinate_names, effort=False)
         self._enc_friction = FrictionElementStatesEncoder([e.name for e in sim.state.elements])
         self._areas = [e.area for e in model.network.frictions]
+        # the four 1 kHz publishers' rcl handles: _publish sends the encoders' bytes through them
+        self._raw_pubs = (self._pub_clock.handle, self._pub_state.handle,
+                          self._pub_joints.handle, self._pub_friction.handle)
         self.get_logger().info(
             f"model {self._model_name} ({self._friction} C1 curve, damping "
             f"{'on' if self._damping else 'off'}), physics dt {physics_dt:g} s, publishing at "
@@ -521,6 +524,33 @@ class SimNode(Node):
     def _owner(self, index: int) -> Source:
         """Intake: the publisher in control of command topic ``index`` (its budget's kinds)."""
         return self._arbiter.owner("pressure" if index == 0 else "torque")
+
+    def _refuse_foreign(self, index: int, raw: bytes, gid: Source, n: int) -> bool:
+        """Intake: ``n`` commands of command topic ``index`` from publishers other than the one in
+        control (``raw``, ``gid``: the first of them): refused at once, unread, when the owner
+        still holds the topic (what each would be told one by one: not in control); False
+        (deliver them one by one) when ``gid`` takes control over from an owner that is gone, or
+        the model has no such command. The warning (throttled) names the first one's element."""
+        if index == 0:
+            channel = "pressure"
+        elif self._has_torque_cmd:
+            channel = "torque"
+        else:
+            return False
+        if self._arbiter.admit(channel, gid):
+            return False
+        verdict = self._gate.reject(Rejection.NOT_IN_CONTROL, count=n)
+        if channel == "torque":
+            self._warn_rejected(channel, verdict, lambda: "turbine-torque command")
+            return True
+
+        def what() -> str:
+            cmd = decode_pressure(raw)
+            return ("apply-pressure command" if cmd is None
+                    else f"apply-pressure command for {shorten(cmd.element)}")
+
+        self._warn_rejected(channel, verdict, what)
+        return True
 
     def poll_events(self) -> None:
         self._events.poll()
@@ -706,21 +736,26 @@ class SimNode(Node):
         self._request_exit(code)
 
     def _publish(self, state: SimState, events: list[TransitionEvent]) -> None:
-        ns = stamp_ns(state.t)  # sim time: the timebase of /clock
+        t = state.t
+        ns = stamp_ns(t)  # sim time: the timebase of /clock
+        elements = state.elements
+        clock, power, joints, friction = self._raw_pubs
         # /clock first: whatever else this period publishes, stamped the same, comes after it.
-        # publish(bytes) sends serialized CDR as it is (rclpy Publisher.publish -> publish_raw)
-        self._pub_clock.publish(self._enc_clock.encode(ns))
-        self._pub_state.publish(self._enc_state.encode(
-            ns, state.t, self._phase(state), state.q, state.omega, state.alpha,
-            state.shaft_torque))
+        # publish_raw sends serialized CDR as it is (what rclpy's Publisher.publish does with
+        # bytes, without its Python wrapper), under the handle as Publisher.publish holds it
+        with clock:
+            clock.publish_raw(self._enc_clock.encode(ns))
+        with power:
+            power.publish_raw(self._enc_state.encode(
+                ns, t, self._phase(state), state.q, state.omega, state.alpha,
+                state.shaft_torque))
         # at joint_states_rate: every n-th period of sim time (0, n, 2n, ... periods)
-        if round(state.t * self._publish_rate) % self._joints_every == 0:
-            self._pub_joints.publish(self._enc_joints.encode(ns, state.q, state.omega))
-        self._pub_friction.publish(self._enc_friction.encode(
-            ns, state.t, [_STATE_CODE[e.state] for e in state.elements],
-            [(e.slip, e.torque, e.tst, e.tint, e.normal_force,
-              e.normal_force / area if area else math.nan, e.mu)
-             for e, area in zip(state.elements, self._areas, strict=True)]))
+        if round(t * self._publish_rate) % self._joints_every == 0:
+            with joints:
+                joints.publish_raw(self._enc_joints.encode(ns, state.q, state.omega))
+        with friction:
+            friction.publish_raw(self._enc_friction.encode_elements(
+                ns, t, elements, _STATE_CODE, self._areas))
         if events:
             stamp = _time_msg(state.t)
             for ev in events:

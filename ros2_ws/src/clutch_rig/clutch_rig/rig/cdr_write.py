@@ -33,9 +33,11 @@ leaves nothing behind in the next one.
 
 from __future__ import annotations
 
+import math
 import operator
 import struct
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,6 +49,7 @@ __all__ = [
     "FRICTION_FIELDS",
     "ClockEncoder",
     "CommandEncoder",
+    "ElementFields",
     "FrictionElementStatesEncoder",
     "JointStateEncoder",
     "PowertrainStateEncoder",
@@ -70,6 +73,26 @@ _CLOCK = struct.Struct("<4siI")
 
 #: what the float arrays may be given as: one float per slot
 Floats = Sequence[float] | NDArray[np.floating]
+
+
+class ElementFields(Protocol):
+    """What :meth:`FrictionElementStatesEncoder.encode_elements` reads of an element snapshot
+    (:class:`clutch_rig.engine.ElementSnapshot` has these)."""
+
+    @property
+    def state(self) -> Any: ...
+    @property
+    def slip(self) -> float: ...
+    @property
+    def torque(self) -> float: ...
+    @property
+    def tst(self) -> float: ...
+    @property
+    def tint(self) -> float: ...
+    @property
+    def normal_force(self) -> float: ...
+    @property
+    def mu(self) -> float: ...
 
 
 def stamp_ns(t: float) -> int:
@@ -217,10 +240,25 @@ class PowertrainStateEncoder(_Encoder):
                omega: Floats, alpha: Floats, shaft_torque: Floats) -> bytes:
         """The serialized message: header stamp ``stamp`` [ns], ``phase`` a ``PHASE_*`` code,
         the arrays in the order of the names given at construction."""
-        _put(self._angle, angle, "angle")
-        _put(self._omega, omega, "angular_velocity")
-        _put(self._alpha, alpha, "angular_acceleration")
-        _put(self._shaft, shaft_torque, "shaft_torque")
+        a, w, x, s = self._angle, self._omega, self._alpha, self._shaft
+        try:  # the lengths first: numpy would broadcast a single value into a slot
+            fits = (len(angle) == len(a) and len(omega) == len(w) and len(alpha) == len(x)
+                    and len(shaft_torque) == len(s))
+        except TypeError:
+            fits = False
+        if fits:
+            try:
+                a[:] = angle
+                w[:] = omega
+                x[:] = alpha
+                s[:] = shaft_torque
+            except (TypeError, ValueError):
+                fits = False
+        if not fits:  # which one, and why
+            _put(a, angle, "angle")
+            _put(w, omega, "angular_velocity")
+            _put(x, alpha, "angular_acceleration")
+            _put(s, shaft_torque, "shaft_torque")
         buf = self._buf
         try:
             _TIME.pack_into(buf, self._stamp, *_split(stamp))
@@ -268,6 +306,28 @@ class FrictionElementStatesEncoder(_Encoder):
                 f"element states / values do not fit the {len(self._packers)} elements the "
                 f"message was laid out for (a uint8 code and {len(FRICTION_FIELDS)} float64 "
                 f"each): {exc}") from exc
+        _TIME.pack_into(buf, self._stamp, *_split(stamp))
+        _F64.pack_into(buf, self._sim_time, sim_time)
+        return bytes(buf)
+
+    def encode_elements(self, stamp: int, sim_time: float, elements: Sequence[ElementFields],
+                        codes: Mapping[Any, int], areas: Sequence[float | None]) -> bytes:
+        """:meth:`encode` straight from element snapshots (the sim's, one per element in the
+        order of the names): the state code ``codes[e.state]``, then ``slip``, ``torque``,
+        ``tst``, ``tint``, ``normal_force``, the apply pressure ``normal_force / area`` (NaN
+        where the area is 0 or None) and ``mu``; the same bytes as :meth:`encode` of those
+        rows, without building the rows (one ``pack_into`` per element, every loop period)."""
+        buf = self._buf
+        try:
+            for (at, packer), e, area in zip(self._packers, elements, areas, strict=True):
+                force = e.normal_force
+                packer.pack_into(buf, at, codes[e.state], e.slip, e.torque, e.tst, e.tint,
+                                 force, force / area if area else math.nan, e.mu)
+        except (struct.error, TypeError, ValueError, KeyError) as exc:
+            raise InputValidationError(
+                f"element snapshots do not fit the {len(self._packers)} elements the message was "
+                f"laid out for (a known state, a uint8 code and {len(FRICTION_FIELDS)} float64 "
+                f"each): {exc!r}") from exc
         _TIME.pack_into(buf, self._stamp, *_split(stamp))
         _F64.pack_into(buf, self._sim_time, sim_time)
         return bytes(buf)

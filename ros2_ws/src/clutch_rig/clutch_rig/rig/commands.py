@@ -92,9 +92,16 @@ class CommandGate:
                 self.reasons[verdict.reason] += 1
         return verdict
 
-    def reject(self, reason: Rejection, detail: str = "") -> Verdict:
-        """Count a rejection decided outside the value checks (e.g. control ownership)."""
-        return self._count(Verdict(False, reason, detail))
+    def reject(self, reason: Rejection, detail: str = "", count: int = 1) -> Verdict:
+        """Count a rejection decided outside the value checks (e.g. control ownership); ``count``
+        commands refused for the same reason at once (one verdict for all of them)."""
+        if count < 1:
+            raise ValueError(f"count must be at least 1, got {count}")
+        verdict = Verdict(False, reason, detail)
+        with self._lock:
+            self.rejected += count
+            self.reasons[reason] += count
+        return verdict
 
     def check_pressure(self, element: str, pressure: float) -> Verdict:
         """Apply pressure [Pa] for a friction element: finite, >= 0, <= max_pressure, known name."""

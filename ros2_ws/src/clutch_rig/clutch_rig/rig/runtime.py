@@ -37,6 +37,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 
+import numpy as np
+
 from ..engine import SimState, Simulator
 from ..errors import ConfigError, SolverDivergence
 from ..result import TransitionEvent
@@ -213,9 +215,16 @@ class RigRuntime:
             events = self.sim.advance(self.options.period)
         state = self.sim.state
         # one finiteness test for all of them: a sum is finite iff every term is (it overflows
-        # to inf only for terms ~1e308, a diverged model anyway)
-        total = (float(state.omega.sum()) + float(state.q.sum()) + float(state.alpha.sum())
-                 + sum(e.torque for e in state.elements))
+        # to inf only for terms ~1e308, a diverged model anyway). A snapshot's q, omega and alpha
+        # are views of one copied block (with the source torques): one reduction over it
+        q, omega, alpha = state.q, state.omega, state.alpha
+        block = q.base
+        if type(block) is np.ndarray and omega.base is block and alpha.base is block:
+            total = float(block.sum())
+        else:
+            total = float(q.sum()) + float(omega.sum()) + float(alpha.sum())
+        for e in state.elements:
+            total += e.torque
         if not math.isfinite(total):
             raise SolverDivergence(f"non-finite state at t = {state.t:.6f} s")
         return StepOutput(state, events)
