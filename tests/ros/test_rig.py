@@ -255,3 +255,48 @@ print(json.dumps(out)); rclpy.shutdown()
     assert st["before"]["t"] == 0.0  # waiting for start_shift: frozen at the initial state
     assert st["start_ok"] and st["running"]["t"] > 0.2
     assert st["reset_ok"] and st["after_reset"]["t"] == 0.0 and st["after_reset"]["phase"] == 0
+
+
+def test_a_topic_subscribed_late_is_published_from_then_on(spawn, python,
+                                                           tmp_path: Path) -> None:
+    """The sim writes its 1 kHz topics only while a subscription matches them
+    (docs/realtime.md): a friction and /clock subscriber that arrives while the sim already
+    runs with only a state subscriber receives them from then on, /clock (reliable) without a
+    gap."""
+    import pickle
+
+    from clutch_msgs.msg import FrictionElementStates
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+
+    listener = PEERS / "raw_listener.py"
+    first = spawn(python, listener, tmp_path / "state.pkl",
+                  "/clutch_rig/state=clutch_msgs/msg/PowertrainState", "--max", "300")
+    assert first.stdout is not None and first.stdout.readline().strip() == "READY"
+    sim = spawn(SIM, *ros_args(duration=300.0))
+    assert sim.stderr is not None
+    for line in sim.stderr:  # the sim's start-up line: its loop starts right after it
+        if "publishing at" in line:
+            break
+    else:
+        pytest.fail(f"the sim ended before it started (exit code {sim.wait()})")
+    # listens for 20 s from its READY on
+    late = spawn(python, listener, tmp_path / "late.pkl",
+                 "/clutch_rig/friction=clutch_msgs/msg/FrictionElementStates",
+                 "/clock=rosgraph_msgs/msg/Clock:reliable", "--idle", "30", "--max", "20")
+    _o, err = finish(late, 120)
+    assert late.returncode == 0, err[-2000:]
+    got = pickle.loads((tmp_path / "late.pkl").read_bytes())
+    fric = [deserialize_message(raw, FrictionElementStates).sim_time
+            for topic, _r, _s, raw in got if topic == "/clutch_rig/friction"]
+    clock = [c.clock.sec + 1e-9 * c.clock.nanosec
+             for c in (deserialize_message(raw, Clock)
+                       for topic, _r, _s, raw in got if topic == "/clock")]
+    assert len(fric) > 100 and len(clock) > 100, (len(fric), len(clock))
+    assert clock[0] > 0.0  # the sim ran (unsubscribed) before this subscriber came
+    assert np.all(np.diff(fric) > 0)  # best effort: in order
+    steps = np.diff(np.round(np.asarray(clock) * 1e3))  # one /clock per 1 ms period
+    assert np.all(steps == 1), np.unique(steps, return_counts=True)
+    for proc in (first, sim):
+        proc.terminate()
+        finish(proc)

@@ -145,7 +145,6 @@ import json, os, sys, threading, time
 import numpy as np
 out = sys.argv.pop(1)
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.publisher import Publisher
 from clutch_rig.nodes import sim as S
 from clutch_rig.nodes.intake import CommandIntake
 from clutch_rig.rig.realtime import DeadlineClock
@@ -208,17 +207,28 @@ def drain(self):
 CommandIntake.drain = drain
 RigRuntime.step = timed("step", RigRuntime.step)
 S.SimNode._publish = timed("pub", S.SimNode._publish)
-_publish = Publisher.publish
-def publish(self, msg):
-    if threading.get_ident() != st["ident"] or self.topic_name != "/clock":
-        return _publish(self, msg)
-    t, c = mono(), tt()
-    try:
-        return _publish(self, msg)
-    finally:
-        row[C["clock_wall"]] += mono() - t
-        row[C["clock_cpu"]] += tt() - c
-Publisher.publish = publish
+class TimedClock:  # the sim publishes /clock through the publisher's rcl handle
+    def __init__(self, handle):
+        self._h = handle
+    def __enter__(self):
+        return self._h.__enter__()
+    def __exit__(self, *exc):
+        return self._h.__exit__(*exc)
+    def publish_raw(self, data):
+        t, c = mono(), tt()
+        try:
+            return self._h.publish_raw(data)
+        finally:
+            row[C["clock_wall"]] += mono() - t
+            row[C["clock_cpu"]] += tt() - c
+    def __getattr__(self, name):
+        return getattr(self._h, name)
+_init = S.SimNode.__init__
+def init(self, *a, **k):
+    _init(self, *a, **k)
+    pubs = self._raw_pubs  # the loop reads them every period: timed from the next one on
+    self._raw_pubs = (TimedClock(pubs[0]), *pubs[1:])
+S.SimNode.__init__ = init
 spins = {"calls": 0, "early": 0}
 _spin = SingleThreadedExecutor.spin_once
 def spin_once(self, timeout_sec=None):

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import threading
 from collections import Counter
+from collections.abc import Callable
 from contextlib import ExitStack
 from typing import Any, Protocol
 
@@ -38,6 +39,7 @@ from rclpy.event_handler import (
     IncompatibleTypeInfo,
     PublisherEventCallbacks,
     QoSOfferedIncompatibleQoSInfo,
+    QoSPublisherMatchedInfo,
     QoSRequestedIncompatibleQoSInfo,
     SubscriptionEventCallbacks,
     qos_policy_name_from_kind,
@@ -76,8 +78,10 @@ class QosEventLog:
             total = self._counts[topic]
         self._logger.warning(f"{text} ({total} on {topic} so far)")
 
-    def publisher(self, topic: str) -> PublisherEventCallbacks:
-        """Callbacks for a publisher of ``topic``."""
+    def publisher(self, topic: str,
+                  matched: Callable[[int], None] | None = None) -> PublisherEventCallbacks:
+        """Callbacks for a publisher of ``topic``; ``matched(n)`` (if given) is told the number
+        of subscriptions it reaches whenever one matches or goes."""
 
         def qos(info: QoSOfferedIncompatibleQoSInfo) -> None:
             policy = qos_policy_name_from_kind(info.last_policy_kind)
@@ -89,7 +93,12 @@ class QosEventLog:
             self._record(topic, info.total_count_change,
                          f"type mismatch on {topic}: a subscription expects another message type")
 
-        return PublisherEventCallbacks(incompatible_qos=qos, incompatible_type=type_)
+        def match(info: QoSPublisherMatchedInfo) -> None:
+            assert matched is not None
+            matched(info.current_count)
+
+        return PublisherEventCallbacks(incompatible_qos=qos, incompatible_type=type_,
+                                       matched=None if matched is None else match)
 
     def subscription(self, topic: str) -> SubscriptionEventCallbacks:
         """Callbacks for a subscription of ``topic``."""

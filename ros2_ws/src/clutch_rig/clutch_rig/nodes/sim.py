@@ -24,6 +24,11 @@ Topics (names relative to the node namespace; defaults under ``/clutch_rig``):
 * subscribed: ``cmd/apply_pressure`` (clutch_msgs/ApplyPressureCommand, reliable) and
   ``cmd/turbine_torque`` (clutch_msgs/TurbineTorqueCommand, reliable).
 
+``/clock``, ``state``, ``joint_states`` and ``friction`` are written only while some subscription
+matches them (the publishers' matched events, checked again with every ``diagnostics``): their
+writers are volatile, so a subscription never receives what was written before it matched, and
+one that matches gets them from the period after the sim has seen it (docs/realtime.md).
+
 One timebase: every header stamp the sim writes is the simulation time of the loop period it
 belongs to, the same value ``/clock`` carries for that period (docs/realtime.md says why).
 
@@ -321,21 +326,27 @@ class SimNode(Node):
 
         self._qos_log = QosEventLog(self.get_logger())
         q = self._qos_log
-        self._pub_state = self.create_publisher(PowertrainState, "state", qos_profile_sensor_data,
-                                                event_callbacks=q.publisher("state"))
-        self._pub_joints = self.create_publisher(JointState, "joint_states",
-                                                 qos_profile_sensor_data,
-                                                 event_callbacks=q.publisher("joint_states"))
+        # the subscriptions each 1 kHz topic reaches (/clock, state, joint_states, friction), kept
+        # by the publishers' matched events and looked at again with every RigDiagnostics: a
+        # topic nobody subscribes is not encoded nor written (docs/realtime.md)
+        self._readers = [0, 0, 0, 0]
+        self._pub_state = self.create_publisher(
+            PowertrainState, "state", qos_profile_sensor_data,
+            event_callbacks=q.publisher("state", self._matched(1)))
+        self._pub_joints = self.create_publisher(
+            JointState, "joint_states", qos_profile_sensor_data,
+            event_callbacks=q.publisher("joint_states", self._matched(2)))
         self._pub_friction = self.create_publisher(
             FrictionElementStates, "friction", qos_profile_sensor_data,
-            event_callbacks=q.publisher("friction"))
+            event_callbacks=q.publisher("friction", self._matched(3)))
         self._pub_events = self.create_publisher(StickSlipEvent, "events", LATCHED,
                                                  event_callbacks=q.publisher("events"))
         self._pub_diag = self.create_publisher(RigDiagnostics, "diagnostics", LATCHED,
                                                event_callbacks=q.publisher("diagnostics"))
         # reliable and 1 s deep: a reader the machine stalls gets every period's /clock resent
         self._pub_clock = self.create_publisher(Clock, "/clock", RELIABLE,
-                                                event_callbacks=q.publisher("/clock"))
+                                                event_callbacks=q.publisher("/clock",
+                                                                            self._matched(0)))
         self._health = Diagnostics(self, "physics loop")  # /diagnostics, at 1 Hz
         self._health_before: SimSample | None = None
         self._health_lock = threading.Lock()
@@ -389,6 +400,7 @@ class SimNode(Node):
         # the four 1 kHz publishers' rcl handles: _publish sends the encoders' bytes through them
         self._raw_pubs = (self._pub_clock.handle, self._pub_state.handle,
                           self._pub_joints.handle, self._pub_friction.handle)
+        self._count_readers()
         self.get_logger().info(
             f"model {self._model_name} ({self._friction} C1 curve, damping "
             f"{'on' if self._damping else 'off'}), physics dt {physics_dt:g} s, publishing at "
@@ -551,6 +563,22 @@ class SimNode(Node):
 
         self._warn_rejected(channel, verdict, what)
         return True
+
+    def _matched(self, index: int) -> Callable[[int], None]:
+        """A publisher's matched event: the subscriptions it reaches now."""
+
+        def matched(count: int) -> None:
+            self._readers[index] = count
+
+        return matched
+
+    def _count_readers(self) -> None:
+        """The subscriptions of the four 1 kHz topics, asked of the middleware (besides the
+        matched events: what a missed or late event would leave wrong lasts one diagnostics
+        period at most)."""
+        for i, handle in enumerate(self._raw_pubs):
+            with handle:
+                self._readers[i] = handle.get_subscription_count()
 
     def poll_events(self) -> None:
         self._events.poll()
@@ -740,22 +768,28 @@ class SimNode(Node):
         ns = stamp_ns(t)  # sim time: the timebase of /clock
         elements = state.elements
         clock, power, joints, friction = self._raw_pubs
+        to_clock, to_state, to_joints, to_friction = self._readers
         # /clock first: whatever else this period publishes, stamped the same, comes after it.
         # publish_raw sends serialized CDR as it is (what rclpy's Publisher.publish does with
-        # bytes, without its Python wrapper), under the handle as Publisher.publish holds it
-        with clock:
-            clock.publish_raw(self._enc_clock.encode(ns))
-        with power:
-            power.publish_raw(self._enc_state.encode(
-                ns, t, self._phase(state), state.q, state.omega, state.alpha,
-                state.shaft_torque))
+        # bytes, without its Python wrapper), under the handle as Publisher.publish holds it.
+        # A topic without subscriptions is skipped (its volatile writer would deliver it to
+        # nobody: a reader that matches later never gets what was written before)
+        if to_clock:
+            with clock:
+                clock.publish_raw(self._enc_clock.encode(ns))
+        if to_state:
+            with power:
+                power.publish_raw(self._enc_state.encode(
+                    ns, t, self._phase(state), state.q, state.omega, state.alpha,
+                    state.shaft_torque))
         # at joint_states_rate: every n-th period of sim time (0, n, 2n, ... periods)
-        if round(t * self._publish_rate) % self._joints_every == 0:
+        if to_joints and round(t * self._publish_rate) % self._joints_every == 0:
             with joints:
                 joints.publish_raw(self._enc_joints.encode(ns, state.q, state.omega))
-        with friction:
-            friction.publish_raw(self._enc_friction.encode_elements(
-                ns, t, elements, _STATE_CODE, self._areas))
+        if to_friction:
+            with friction:
+                friction.publish_raw(self._enc_friction.encode_elements(
+                    ns, t, elements, _STATE_CODE, self._areas))
         if events:
             stamp = _time_msg(state.t)
             for ev in events:
@@ -773,6 +807,7 @@ class SimNode(Node):
 
 
     def _publish_diagnostics(self, sim_time: float) -> None:
+        self._count_readers()
         p50, p99 = self._stats.percentiles()
         d = RigDiagnostics()
         d.header.stamp = _time_msg(self._last_t)
@@ -786,7 +821,7 @@ class SimNode(Node):
         d.commands_rejected = self._gate.rejected
         d.command_timeout = self._runtime.timed_out
         d.status = self._status
-        d.state_subscribers = self._pub_state.get_subscription_count()
+        d.state_subscribers = self._readers[1]
         d.event_subscribers = self._pub_events.get_subscription_count()
         d.diagnostics_subscribers = self._pub_diag.get_subscription_count()
         d.commands_not_in_control = self._gate.reasons[Rejection.NOT_IN_CONTROL]
