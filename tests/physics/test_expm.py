@@ -34,7 +34,7 @@ def test_engine_van_loan_matrices_match_scipy(locked: bool, h: float) -> None:
     net = fig4_network(35.6)
     asm = assemble(net)
     stuck = frozenset({net.frictions[0].name}) if locked else frozenset()
-    Zs, Zi, _ = _expm_parts(asm, asm.configuration(stuck))
+    Zs, Zi = _expm_parts(asm, asm.configuration(stuck))
     A = Zs * h + Zi
     assert _rel(expm(A), sla.expm(A)) < TOL
 
@@ -44,7 +44,7 @@ def test_stiff_shift_van_loan_matrices_match_scipy(h: float) -> None:
     net = build_shift(ShiftOptions()).network
     asm = assemble(net)
     for stuck in (frozenset(), frozenset(net.initial.stuck)):
-        Zs, Zi, _ = _expm_parts(asm, asm.configuration(stuck))
+        Zs, Zi = _expm_parts(asm, asm.configuration(stuck))
         A = Zs * h + Zi
         assert _rel(expm(A), sla.expm(A)) < STIFF_TOL
 

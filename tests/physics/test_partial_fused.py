@@ -32,8 +32,8 @@ def test_partial_fused_is_fused_of_the_uncached_propagator(quad, paper):
         rows = np.array([asm.n + r for r in InputPlan(asm).rows], dtype=np.intp)
         for h in (*rng.uniform(1e-7, 2e-3, 5), 0.0):
             a = partial_fused(asm, cfg, float(h), quad, paper, rows, asm.m)
-            b = fused(propagator(asm, cfg, float(h), cache=False), cfg, quad, paper, rows, asm.m,
-                      None)
+            b = fused(asm, propagator(asm, cfg, float(h), cache=False), cfg, quad, paper, rows,
+                      asm.m, None)
             for x, y in zip(a, b, strict=True):
                 assert x.shape == y.shape and x.flags.c_contiguous, name
                 assert np.array_equal(x, y), (name, h)

@@ -37,6 +37,7 @@ import hashlib
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -58,15 +59,63 @@ PROPAGATOR_CACHE_SIZE = 256
 
 @dataclass(frozen=True)
 class Propagator:
+    """The exponential step of a configuration over ``h``.
+
+    ``vanloan`` holds the first 2r rows [Phi, G0, G1, G2] of the reduced Van Loan exponential
+    (None for r = 0 or h = 0): the engine's kernel steps from them in reduced coordinates
+    (:mod:`clutch_rig.physics.stepmats`). The full-coordinate matrices P, Q1, Q2, Q3, Rc
+    (X1 = P X0 + Q1 u0 + ... ) are formed from them when first read (tests, references)."""
+
     h: float
-    P: np.ndarray  # (2n, 2n)
-    Q1: np.ndarray  # (2n, m)
-    Q2: np.ndarray  # (2n, m) linear-in-time input term
-    Q3: np.ndarray  # (2n, m) quadratic-in-time input term
-    # corrector of the quadratic hold through (u0, u_mid, u1): X1 = Xp + Rc @ [u0; um; u1]
-    Rc: np.ndarray  # (2n, 3m)
+    vanloan: np.ndarray | None
+    T: np.ndarray = field(repr=False)  # (n, r) of the configuration
+    K: np.ndarray = field(repr=False)
+    S: np.ndarray = field(repr=False)
     # derived data of users of the propagator (the engine's fused step matrices), built once
     aux: dict[object, object] = field(default_factory=dict, repr=False, compare=False)
+
+    @cached_property
+    def _full(self) -> tuple[np.ndarray, ...]:
+        T, K, S = self.T, self.K, self.S
+        n, r = T.shape
+        m = S.shape[1]
+        if self.vanloan is None:
+            P = np.eye(2 * n)
+            P[n:, n:] = T @ T.T  # h = 0: the speeds projected; r = 0: nothing moves
+            z = np.zeros((2 * n, m))
+            return P, z, z, z, np.zeros((2 * n, 3 * m))
+        E = self.vanloan
+        T2 = np.zeros((2 * n, 2 * r))
+        T2[:n, :r] = T
+        T2[n:, r:] = T
+        G0, G1, G2 = (T2 @ E[:, 2 * r + k * n:2 * r + (k + 1) * n] for k in (0, 1, 2))
+        P = np.hstack([-(G0 @ K), T2 @ E[:, r:2 * r] @ T.T])
+        P[:n, :n] += np.eye(n)
+        Q1, Q2, Q3 = G0 @ S, G1 @ S, G2 @ S
+        # u(s) = u0 + b s + c s^2 with b = 4 um - 3 u0 - u1, c = 2 (u0 + u1) - 4 um
+        Rc = np.hstack([-3.0 * Q2 + 2.0 * Q3, 4.0 * Q2 - 4.0 * Q3, -Q2 + 2.0 * Q3])
+        return P, Q1, Q2, Q3, Rc
+
+    @property
+    def P(self) -> np.ndarray:  # noqa: N802 (2n, 2n)
+        return self._full[0]
+
+    @property
+    def Q1(self) -> np.ndarray:  # noqa: N802 (2n, m)
+        return self._full[1]
+
+    @property
+    def Q2(self) -> np.ndarray:  # noqa: N802 (2n, m) linear-in-time term
+        return self._full[2]
+
+    @property
+    def Q3(self) -> np.ndarray:  # noqa: N802 (2n, m) quadratic-in-time term
+        return self._full[3]
+
+    @property
+    def Rc(self) -> np.ndarray:  # noqa: N802
+        """(2n, 3m) corrector of the quadratic hold: X1 = P X0 + Q1 u0 + Rc @ [u0; um; u1]."""
+        return self._full[4]
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,8 +133,7 @@ class Configuration:
     proj: np.ndarray  # (n, n) M-orthogonal projector onto range(T) (momentum-conserving lock)
     #: content key: the assembly digest and the stuck elements (the propagator cache's key)
     key: tuple[bytes, tuple[int, ...]] = (b"", ())
-    _parts: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict,
-                                                                           repr=False)
+    _parts: dict[str, tuple[np.ndarray, ...]] = field(default_factory=dict, repr=False)
 
     @property
     def dof(self) -> int:
@@ -277,13 +325,14 @@ def _build_configuration(asm: Assembly, stuck: frozenset[str]) -> Configuration:
                          (asm.digest, order))
 
 
-def _expm_parts(asm: Assembly, cfg: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cached per configuration: Van Loan template (Zs, Zi) and blockdiag(T, T)."""
+def _expm_parts(asm: Assembly, cfg: Configuration) -> tuple[np.ndarray, np.ndarray]:
+    """Cached per configuration: the Van Loan template (Zs, Zi) of the reduced system with the
+    input n-vector p = S u - K q0."""
     parts = cfg._parts.get("vanloan")
     if parts is not None:
-        return parts
+        return parts[0], parts[1]
     n, T = asm.n, cfg.T
-    r = T.shape[1]
+    r = cfg.dof
     Mr_inv = np.linalg.inv(cfg.Mr)
     N = 2 * r + 3 * n
     Zs = np.zeros((N, N))
@@ -294,10 +343,7 @@ def _expm_parts(asm: Assembly, cfg: Configuration) -> tuple[np.ndarray, np.ndarr
     Zi = np.zeros((N, N))
     Zi[2 * r:2 * r + n, 2 * r + n:2 * r + 2 * n] = np.eye(n)
     Zi[2 * r + n:2 * r + 2 * n, 2 * r + 2 * n:] = 2.0 * np.eye(n)
-    T2 = np.zeros((2 * n, 2 * r))
-    T2[:n, :r] = T
-    T2[n:, r:] = T
-    parts = (Zs, Zi, T2)
+    parts = (Zs, Zi)
     cfg._parts["vanloan"] = parts
     return parts
 
@@ -310,35 +356,18 @@ def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) 
     reduced state and input matrices of the input n-vector p = S u - K q0) the first block row
     is [Phi, G0, G1, G2] with Phi = e^{A h} and Gk = int_0^h e^{A (h - tau)} B (tau / h)^k dtau,
     so that ``y(h) = Phi y0 + G0 p0 + G1 b + G2 c`` for p(tau) = p0 + b s + c s^2, s = tau / h
-    (Van Loan); mapped to full coordinates (q = q0 + T z, omega = T v, z0 = 0, v0 = T^T omega0).
+    (Van Loan); in full coordinates q = q0 + T z, omega = T v, z0 = 0, v0 = T^T omega0.
     """
     key = (cfg.key, h)
     p: Propagator | None = _PROPAGATORS.get(key) if cache else None
     if p is not None:
         return p
-    n = asm.n
-    T = cfg.T
-    r = T.shape[1]
+    r = cfg.dof
     if r == 0 or h == 0.0:
-        P = np.eye(2 * n)
-        if r and h == 0.0:
-            P[n:, n:] = T @ T.T
-        elif r == 0:
-            P[n:, n:] = 0.0
-        z = np.zeros((2 * n, asm.m))
-        z3 = np.zeros((2 * n, 3 * asm.m))
-        p = Propagator(h, P, z, z, z, z3)
+        p = Propagator(h, None, cfg.T, asm.K, asm.S)
     else:
-        Zs, Zi, T2 = _expm_parts(asm, cfg)
-        E = expm(Zs * h + Zi)
-        M1 = T2 @ np.hstack([E[:2 * r, r:2 * r] @ T.T, E[:2 * r, 2 * r:]])  # (2n, 4n)
-        G0 = M1[:, n:2 * n]
-        P = np.hstack([-(G0 @ asm.K), M1[:, :n]])
-        P[:n, :n] += np.eye(n)
-        Q1, Q2, Q3 = G0 @ asm.S, M1[:, 2 * n:3 * n] @ asm.S, M1[:, 3 * n:] @ asm.S
-        # u(s) = u0 + b s + c s^2 with b = 4 um - 3 u0 - u1, c = 2 (u0 + u1) - 4 um
-        Rc = np.hstack([-3.0 * Q2 + 2.0 * Q3, 4.0 * Q2 - 4.0 * Q3, -Q2 + 2.0 * Q3])
-        p = Propagator(h, P, Q1, Q2, Q3, Rc)
+        Zs, Zi = _expm_parts(asm, cfg)
+        p = Propagator(h, expm(Zs * h + Zi)[:2 * r].copy(), cfg.T, asm.K, asm.S)
     if cache:
         _PROPAGATORS.put(key, p)
     return p

@@ -244,8 +244,7 @@ class Simulator:
         prop = self._prop if h == self._dt else propagator(self.asm, self._cfg, h)
         Fz, Fp = self._fused(prop)
         self._k.ensure_room()
-        so, tx, tu = self._cfg_arr
-        status = kn.step_once(h, t_end, Fz, Fp, so, tx, tu, *self._k.kargs(self._model))
+        status = kn.step_once(h, t_end, Fz, Fp, *self._cfg_arr, *self._k.kargs(self._model))
         self._after_step(status, h, t_end, prop)
 
     def _after_step(self, status: int, h: float, t1: float, prop: Propagator) -> None:
@@ -284,7 +283,10 @@ class Simulator:
         self._state_free = not dep
         k.ctl[kn.C_DEP] = int(dep)
         k.ctl[kn.C_K] = len(cfg.stuck_order)
+        k.ctl[kn.C_R] = cfg.dof
+        k.state_written()  # another configuration's reduced coordinates (and X projected below)
         self._cfg_arr = self._ev.cfg_arrays(cfg)
+        k.tt = self._cfg_arr[3]
         self._prop: Propagator = propagator(self.asm, cfg, self.options.dt)
         self._step_args = (*self._fused(self._prop), *self._cfg_arr)
         if project:
@@ -305,7 +307,7 @@ class Simulator:
 
     def _fused(self, prop: Propagator) -> tuple[np.ndarray, np.ndarray]:
         """The kernel's step matrices of a propagator of the current configuration."""
-        return fused(prop, self._cfg, self._quad, self._paper, self._rows_x, self._m,
+        return fused(self.asm, prop, self._cfg, self._quad, self._paper, self._rows_x, self._m,
                      self._fused_key)
 
     def _accept(self, t: float, X: np.ndarray, u: np.ndarray, Fs: np.ndarray, tst: np.ndarray,

@@ -36,14 +36,18 @@ class Evaluator:
                  m: int, ne: int, paper: bool, side: Sequence[tuple[int, int]]) -> None:
         self._plan, self._model, self._rows_x = plan, model, rows_x
         self._m, self._ne, self._paper, self._side = m, ne, paper, side
-        self._arrays: dict[frozenset[str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._arrays: dict[frozenset[str], tuple[np.ndarray, ...]] = {}
 
-    def cfg_arrays(self, cfg: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The kernel's arrays of a configuration: stuck order, tint_x, tint_u (kept)."""
+    def cfg_arrays(self, cfg: Configuration) -> tuple[np.ndarray, ...]:
+        """The kernel's arrays of a configuration (kept): stuck order, tint_x on the reduced
+        speeds and the accelerations ([tint_x's speed part @ T, its acceleration part]),
+        tint_u, and T.T (the kernel's reduced coordinates, see physics.kernel)."""
         arr = self._arrays.get(cfg.stuck)
         if arr is None:
-            arr = (np.array(cfg.stuck_order, dtype=np.int64), np.ascontiguousarray(cfg.tint_x),
-                   np.ascontiguousarray(cfg.tint_u))
+            n = cfg.T.shape[0]
+            txr = np.hstack([cfg.tint_x[:, :n] @ cfg.T, cfg.tint_x[:, n:]])
+            arr = (np.array(cfg.stuck_order, dtype=np.int64), np.ascontiguousarray(txr),
+                   np.ascontiguousarray(cfg.tint_u), np.ascontiguousarray(cfg.T.T))
             self._arrays[cfg.stuck] = arr
         return arr
 

@@ -42,11 +42,12 @@ CAND_LOCK, CAND_BREAK, CAND_OPEN, CAND_CLOSE = range(4)
 
 # ---- ctl slots (int64)
 (C_OPEN, C_SLIP, C_STUCK, C_QUAD, C_PAPER, C_RECORD, C_DEP, C_N, C_M, C_NE, C_NS, C_NROWS,
- C_K, C_NY, C_REC_W,
+ C_K, C_NY, C_REC_W, C_R,
  O_T, O_X, O_U, O_A, O_AP, O_F, O_TST, O_TV, O_TE, O_DIR, O_GM, O_FST_END,
- O_NSTEP, O_NREC, O_MODE, O_ARM, O_GMH, O_LAZY, O_IST_END,
- O_Z, O_Y, O_WV, O_U1, O_UM, O_F1, O_TST1, O_TI1, O_STK, O_CAND, O_WK_END,
- C_STACK, C_SIZE) = range(47)
+ O_NSTEP, O_NREC, O_MODE, O_ARM, O_GMH, O_LAZY, O_RV, O_IST_END,
+ O_Z, O_Y, O_WV, O_U1, O_UM, O_F1, O_TST1, O_TI1, O_STK, O_CAND, O_XR, O_QB, O_C, O_CP, O_SL,
+ O_XF, O_WK_END,
+ C_STACK, C_SIZE) = range(55)
 # ---- the lazy accelerations of one kernel call (ist[O_LAZY + ...], see _settle)
 L_AOK, L_APOK, L_ZC, L_ZP, L_YA, L_USE, L_SIZE = range(7)
 NZBUF = 3  # z buffers: the trial's, the current state's, the previous state's
@@ -87,14 +88,16 @@ def layout(n: int, m: int, ne: int, ns: int, nrows: int, stack: int) -> np.ndarr
     ctl[O_FST_END] = o
     o = 0
     for slot, size in ((O_NSTEP, 1), (O_NREC, 1), (O_MODE, ne), (O_ARM, ne), (O_GMH, ne),
-                       (O_LAZY, L_SIZE)):
+                       (O_LAZY, L_SIZE), (O_RV, 1)):
         ctl[slot] = o
         o += size
     ctl[O_IST_END] = o
     o = 0
-    for slot, size in ((O_Z, NZBUF * (n2 + 3 * m)), (O_Y, 3 * n + ne), (O_WV, 2 * nrows), (O_U1, m),
+    ny = 3 * n + 2 * ne  # the most rows of Fz: [qr; v] (2r <= 2n), alpha, Tint, slips
+    for slot, size in ((O_Z, NZBUF * (n2 + 3 * m)), (O_Y, ny), (O_WV, 2 * nrows), (O_U1, m),
                        (O_UM, m), (O_F1, ne), (O_TST1, ne), (O_TI1, ne), (O_STK, stack),
-                       (O_CAND, 2 * ne + 2)):
+                       (O_CAND, 2 * ne + 2), (O_XR, n2), (O_QB, n), (O_C, ny),
+                       (O_CP, 2 * nrows), (O_SL, ne), (O_XF, n2)):
         ctl[slot] = o
         o += size
     ctl[O_WK_END] = o
@@ -397,29 +400,35 @@ def _copy(src: np.ndarray, so: int, dst: np.ndarray, do: int, n: int) -> None:
 
 
 @jit(refcount=False)
-def _mv(AT: np.ndarray, x: np.ndarray, y: np.ndarray, r0: int, r1: int, r2: int,
-        r3: int) -> None:
-    """y[i] = (A @ x)[i] for the rows i in [r0, r1) and [r2, r3), with A given transposed
-    (``AT`` = A.T, C-contiguous; x may be longer than A has columns).
+def _mv(AT: np.ndarray, c0: int, c1: int, x: np.ndarray, y: np.ndarray, y0: np.ndarray,
+        init: bool, r0: int, r1: int, r2: int, r3: int) -> None:
+    """y[i] = y0[i] (``init``, else 0) + sum over the columns c in [c0, c1) of A[i, c] x[c - c0],
+    for the rows i in [r0, r1) and [r2, r3), with A given transposed (``AT`` = A.T,
+    C-contiguous).
 
     Column by column, four columns per pass over y, so the inner loops run over independent
     outputs (vectorised) while every y[i] is still summed over the columns strictly in order,
-    ``(((y + a_c x_c) + a_c+1 x_c+1) + ...)`` -- the same rounding as the row-wise dot product,
-    whatever the vector width. Four columns a pass: a pass has a fixed cost (loop set-up,
-    alias checks, y loaded and stored) that dominated these short loops (12 rows of the
-    predictor: ~3 ns per pass). Out of line: inlined into the step, the loops over a slice of
-    the work array were no longer vectorised (the step's product ~2x slower)."""
-    for i in range(r0, r1):
-        y[i] = 0.0
-    for i in range(r2, r3):
-        y[i] = 0.0
-    nc = AT.shape[0]
-    c = 0
-    while c + 4 <= nc:
-        xa = x[c]
-        xb = x[c + 1]
-        xc = x[c + 2]
-        xd = x[c + 3]
+    ``(((y0 + a_c x_c) + a_c+1 x_c+1) + ...)`` -- the same rounding whatever the vector width.
+    Four columns a pass: a pass has a fixed cost (loop set-up, alias checks, y loaded and
+    stored) that dominated these short loops (12 rows of the predictor: ~3 ns per pass). Out
+    of line: inlined into the step, the loops over a slice of the work array were no longer
+    vectorised (the step's product ~2x slower)."""
+    if init:
+        for i in range(r0, r1):
+            y[i] = y0[i]
+        for i in range(r2, r3):
+            y[i] = y0[i]
+    else:
+        for i in range(r0, r1):
+            y[i] = 0.0
+        for i in range(r2, r3):
+            y[i] = 0.0
+    c = c0
+    while c + 4 <= c1:
+        xa = x[c - c0]
+        xb = x[c + 1 - c0]
+        xc = x[c + 2 - c0]
+        xd = x[c + 3 - c0]
         for i in range(r0, r1):
             y[i] = (((y[i] + AT[c, i] * xa) + AT[c + 1, i] * xb) + AT[c + 2, i] * xc) \
                 + AT[c + 3, i] * xd
@@ -427,8 +436,8 @@ def _mv(AT: np.ndarray, x: np.ndarray, y: np.ndarray, r0: int, r1: int, r2: int,
             y[i] = (((y[i] + AT[c, i] * xa) + AT[c + 1, i] * xb) + AT[c + 2, i] * xc) \
                 + AT[c + 3, i] * xd
         c += 4
-    while c < nc:
-        xa = x[c]
+    while c < c1:
+        xa = x[c - c0]
         for i in range(r0, r1):
             y[i] += AT[c, i] * xa
         for i in range(r2, r3):
@@ -438,9 +447,65 @@ def _mv(AT: np.ndarray, x: np.ndarray, y: np.ndarray, r0: int, r1: int, r2: int,
 
 @jit(refcount=False)
 def matvec_t(AT: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
-    """y = A @ x with A given transposed (``AT`` = A.T, C-contiguous; x may be longer than A
-    has columns): the kernel's mat-vec (:func:`_mv`) over all rows."""
-    _mv(AT, x, y, 0, AT.shape[1], 0, 0)
+    """y = A @ x with A given transposed (``AT`` = A.T, C-contiguous): the kernel's mat-vec
+    (:func:`_mv`) over all rows and columns."""
+    _mv(AT, 0, AT.shape[0], x, y, y, False, 0, AT.shape[1], 0, 0)
+
+
+# ------------------------------------------------------------- reduced coordinates -------------
+# Inside a kernel call the state is [qr; v] (wk O_XR, 2r numbers of the configuration's r = ctl
+# C_R admissible motions): q = qb + T qr, omega = T v, qb (wk O_QB) the angles at the call's
+# start. ``TT`` = T.T (r, n). The step matrices (physics.stepmats) act on z = [qr; v; u0; um;
+# u1]; their last n columns map qb to a constant of the call (wk O_C for Fz, O_CP for Fp). The
+# full state in fst O_X is written when something reads it: a recorded sample, the divergence
+# guard, a trial Python reads, and the end of a call that accepted a step.
+
+@jit(inline=True, refcount=False)
+def _to_full(src: np.ndarray, so: int, r: int, TT: np.ndarray, qb: np.ndarray,
+             dst: np.ndarray, do: int) -> None:
+    """dst[do:do + 2n] = [qb + T qr; T v] of the reduced state [qr; v] at src[so:so + 2r]."""
+    n = qb.shape[0]
+    _mv(TT, 0, r, src[so:so + r], dst[do:do + n], qb, True, 0, n, 0, 0)
+    _mv(TT, 0, r, src[so + r:so + 2 * r], dst[do + n:do + 2 * n], qb, False, 0, n, 0, 0)
+
+
+@jit(inline=True, refcount=False)
+def _to_reduced(X: np.ndarray, Fz: np.ndarray, Fp: np.ndarray, TT: np.ndarray, ctl: np.ndarray,
+                el_i: np.ndarray, wk: np.ndarray) -> None:
+    """The reduced state of the full state ``X`` (qb = its angles, qr = 0, v = T.T omega), the
+    elements' slip speeds (wk O_SL) and the constants of ``Fz`` / ``Fp``."""
+    n = ctl[C_N]
+    r = ctl[C_R]
+    oq = ctl[O_QB]
+    _copy(X, 0, wk, oq, n)
+    ox = ctl[O_XR]
+    for c in range(r):
+        wk[ox + c] = 0.0
+        acc = 0.0
+        for i in range(n):
+            acc += TT[c, i] * X[n + i]
+        wk[ox + r + c] = acc
+    osl = ctl[O_SL]
+    for j in range(ctl[C_NE]):
+        xb = el_i[j, E_XB]
+        wk[osl + j] = X[el_i[j, E_XA]] - (X[xb] if xb >= 0 else 0.0)
+    _constants(Fz, Fp, ctl, wk)
+
+
+@jit(inline=True, refcount=False)
+def _constants(Fz: np.ndarray, Fp: np.ndarray, ctl: np.ndarray, wk: np.ndarray) -> None:
+    """The constants of ``Fz`` / ``Fp`` for the angles qb (wk O_C, O_CP)."""
+    n = ctl[C_N]
+    r = ctl[C_R]
+    m = ctl[C_M]
+    oq = ctl[O_QB]
+    qb = wk[oq:oq + n]
+    cz = 2 * r + 3 * m
+    oc = ctl[O_C]
+    _mv(Fz, cz, cz + n, qb, wk[oc:oc + Fz.shape[1]], qb, False, 0, Fz.shape[1], 0, 0)
+    cp = 2 * r + m
+    op = ctl[O_CP]
+    _mv(Fp, cp, cp + n, qb, wk[op:op + Fp.shape[1]], qb, False, 0, Fp.shape[1], 0, 0)
 
 
 @jit(inline=True, refcount=False)
@@ -449,18 +514,19 @@ def _trial_z(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray
              el_i: np.ndarray, el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray,
              tab: np.ndarray, prog_i: np.ndarray, prog_f: np.ndarray, wk: np.ndarray, zo: int,
              full: bool) -> None:
-    """:func:`trial` with z = [X0; u0; u_mid; u1] at ``wk[zo:]``; ``full`` False: the rows of
-    alpha1 in y are left out (see :func:`_need_a1`)."""
-    n = ctl[C_N]
-    n2 = 2 * n
+    """:func:`trial` from the reduced state ``X0`` (2r) with z = [X0; u0; u_mid; u1] at
+    ``wk[zo:]``; ``full`` False: the rows of alpha1 in y are left out (see :func:`_need_a1`)."""
+    r2 = 2 * ctl[C_R]
     m = ctl[C_M]
-    _copy(X0, 0, wk, zo, n2)
-    _copy(u0, 0, wk, zo + n2, m)
+    _copy(X0, 0, wk, zo, r2)
+    _copy(u0, 0, wk, zo + r2, m)
     ow = ctl[O_WV]
     wv = wk[ow:ow + 2 * ctl[C_NROWS]]
     dep = ctl[C_DEP] != 0
     if dep:
-        _mv(Fp, wk[zo:zo + Fp.shape[0]], wv, 0, Fp.shape[1], 0, 0)
+        op = ctl[O_CP]
+        _mv(Fp, 0, r2 + m, wk[zo:zo + r2 + m], wv, wk[op:op + Fp.shape[1]], True, 0,
+            Fp.shape[1], 0, 0)
     u1 = wk[ctl[O_U1]:ctl[O_U1] + m]
     um = wk[ctl[O_UM]:ctl[O_UM] + m]
     Fs = wk[ctl[O_F1]:ctl[O_F1] + ctl[C_NE]]
@@ -470,32 +536,39 @@ def _trial_z(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray
     eval_inputs(t0 + h, t0 + 0.5 * h, wv, dep, quad, mode, dirs, ctl, el_i, el_f, src_i, src_f,
                 tab, prog_i, prog_f, stack, u1, um, Fs, tst)
     if quad:
-        _copy(um, 0, wk, zo + n2 + m, m)
+        _copy(um, 0, wk, zo + r2 + m, m)
     else:
         for c in range(m):
-            wk[zo + n2 + m + c] = 0.0
+            wk[zo + r2 + m + c] = 0.0
             um[c] = 0.5 * (u0[c] + u1[c])
-    _copy(u1, 0, wk, zo + n2 + 2 * m, m)
+    _copy(u1, 0, wk, zo + r2 + 2 * m, m)
     ny = Fz.shape[1]
-    z = wk[zo:zo + Fz.shape[0]]
+    nz = r2 + 3 * m
+    z = wk[zo:zo + nz]
     y = wk[ctl[O_Y]:ctl[O_Y] + ny]
+    cz = wk[ctl[O_C]:ctl[O_C] + ny]
     if full:
-        _mv(Fz, z, y, 0, ny, 0, 0)
+        _mv(Fz, 0, nz, z, y, cz, True, 0, ny, 0, 0)
     else:
-        _mv(Fz, z, y, 0, n2, n2 + n, ny)
+        _mv(Fz, 0, nz, z, y, cz, True, 0, r2, r2 + ctl[C_N], ny)
 
 
 @jit(inline=True, refcount=False)
 def trial(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray, Fp: np.ndarray,
-          mode: np.ndarray, dirs: np.ndarray, ctl: np.ndarray, el_i: np.ndarray,
+          TT: np.ndarray, mode: np.ndarray, dirs: np.ndarray, ctl: np.ndarray, el_i: np.ndarray,
           el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray,
           prog_i: np.ndarray, prog_f: np.ndarray, wk: np.ndarray) -> None:
-    """One step without acceptance: predictor with u frozen, inputs at the end (and midpoint),
-    corrector with the quadratic (or linear) hold, fused with the step-end accelerations and
-    exact constraint torques. Results in ``wk``: y = [X1; alpha1; Tint1] at O_Y, u1, u_mid, F,
-    tst (stuck: -1)."""
-    _trial_z(t0, h, X0, u0, Fz, Fp, mode, dirs, ctl, el_i, el_f, src_i, src_f, tab, prog_i,
-             prog_f, wk, ctl[O_Z], True)
+    """One step from the full state ``X0`` without acceptance: predictor with u frozen, inputs
+    at the end (and midpoint), corrector with the quadratic (or linear) hold, fused with the
+    step-end accelerations and exact constraint torques. Results in ``wk``: the full X1 at
+    O_XF, y = [Xr1; alpha1; Tint1; slip1] at O_Y, u1, u_mid, F, tst (stuck: -1). It overwrites
+    the kept reduced state: the caller marks it stale (ist O_RV = 0)."""
+    _to_reduced(X0, Fz, Fp, TT, ctl, el_i, wk)
+    ox = ctl[O_XR]
+    _trial_z(t0, h, wk[ox:ox + 2 * ctl[C_R]], u0, Fz, Fp, mode, dirs, ctl, el_i, el_f, src_i,
+             src_f, tab, prog_i, prog_f, wk, ctl[O_Z], True)
+    oq = ctl[O_QB]
+    _to_full(wk, ctl[O_Y], ctl[C_R], TT, wk[oq:oq + ctl[C_N]], wk, ctl[O_XF])
 
 
 # The accelerations inside one kernel call (run / step_once) are lazy: a step computes the rows
@@ -507,15 +580,28 @@ def trial(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray, F
 # (_settle): the same sums in the same order as the full product, so the same numbers.
 
 @jit(inline=True, refcount=False)
+def _zbuf(ctl: np.ndarray, b: int) -> int:
+    """Offset of z buffer ``b`` (each 2n + 3m long: the most a configuration's z needs)."""
+    return ctl[O_Z] + b * (2 * ctl[C_N] + 3 * ctl[C_M])
+
+
+@jit(inline=True, refcount=False)
+def _alpha_of(Fz: np.ndarray, ctl: np.ndarray, wk: np.ndarray, zo: int, y: np.ndarray) -> None:
+    """y[2r:2r + n] = the alpha rows of Fz @ [z; qb] (z at ``wk[zo:]``)."""
+    r2 = 2 * ctl[C_R]
+    nz = r2 + 3 * ctl[C_M]
+    oc = ctl[O_C]
+    _mv(Fz, 0, nz, wk[zo:zo + nz], y, wk[oc:oc + Fz.shape[1]], True, r2, r2 + ctl[C_N], 0, 0)
+
+
+@jit(inline=True, refcount=False)
 def _need_a0(Fz: np.ndarray, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray,
              wk: np.ndarray) -> None:
     """fst O_A = the current state's alpha."""
     lz = ctl[O_LAZY]
     ist[lz + L_USE] = 1
     if ist[lz + L_AOK] == 0:
-        n2 = 2 * ctl[C_N]
-        zo = ctl[O_Z] + ist[lz + L_ZC] * Fz.shape[0]
-        _mv(Fz, wk[zo:zo + Fz.shape[0]], fst[ctl[O_A] - n2:], n2, n2 + ctl[C_N], 0, 0)
+        _alpha_of(Fz, ctl, wk, _zbuf(ctl, ist[lz + L_ZC]), fst[ctl[O_A] - 2 * ctl[C_R]:])
         ist[lz + L_AOK] = 1
 
 
@@ -526,23 +612,23 @@ def _need_a1(Fz: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.ndarray,
     lz = ctl[O_LAZY]
     ist[lz + L_USE] = 1
     if ist[lz + L_YA] == 0:
-        n2 = 2 * ctl[C_N]
-        _mv(Fz, wk[zo:zo + Fz.shape[0]], wk[ctl[O_Y]:], n2, n2 + ctl[C_N], 0, 0)
+        _alpha_of(Fz, ctl, wk, zo, wk[ctl[O_Y]:])
         ist[lz + L_YA] = 1
 
 
 @jit(inline=True, refcount=False)
 def _settle(Fz: np.ndarray, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray,
-            wk: np.ndarray) -> None:
+            wk: np.ndarray, TT: np.ndarray, moved: bool) -> None:
     """Before a kernel call returns: fst O_AP and O_A hold the accelerations (the engine's
-    state is never lazy between calls)."""
+    state is never lazy between calls), and fst O_X the full state if a step was accepted."""
     lz = ctl[O_LAZY]
     if ist[lz + L_APOK] == 0:
-        n2 = 2 * ctl[C_N]
-        zo = ctl[O_Z] + ist[lz + L_ZP] * Fz.shape[0]
-        _mv(Fz, wk[zo:zo + Fz.shape[0]], fst[ctl[O_AP] - n2:], n2, n2 + ctl[C_N], 0, 0)
+        _alpha_of(Fz, ctl, wk, _zbuf(ctl, ist[lz + L_ZP]), fst[ctl[O_AP] - 2 * ctl[C_R]:])
         ist[lz + L_APOK] = 1
     _need_a0(Fz, fst, ist, ctl, wk)
+    if moved:
+        oq = ctl[O_QB]
+        _to_full(wk, ctl[O_XR], ctl[C_R], TT, wk[oq:oq + ctl[C_N]], fst, ctl[O_X])
 
 
 @jit(inline=True, refcount=False)
@@ -585,11 +671,14 @@ def _guards(h: float, X0: np.ndarray, a0: np.ndarray, u0: np.ndarray, X1: np.nda
             a1: np.ndarray, u1: np.ndarray, Fs1: np.ndarray, tst1: np.ndarray,
             tint1: np.ndarray, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray,
             fpar: np.ndarray, el_i: np.ndarray, so: np.ndarray, tx: np.ndarray,
-            tu: np.ndarray, cand: np.ndarray, Fz: np.ndarray, wk: np.ndarray, zo: int) -> int:
+            tu: np.ndarray, cand: np.ndarray, Fz: np.ndarray, wk: np.ndarray, zo: int,
+            sl0: np.ndarray, sl1: np.ndarray) -> int:
     """Event candidates of a trial step (kind, element pairs in ``cand``, as floats); their
-    number. ``a0`` / ``a1`` are read only after :func:`_need_a0` / :func:`_need_a1` (the trial's
-    z at ``wk[zo:]``)."""
+    number. ``X0`` / ``X1`` are reduced states, ``sl0`` / ``sl1`` the raw slips at the step's
+    start and end; ``a0`` / ``a1`` are read only after :func:`_need_a0` / :func:`_need_a1` (the
+    trial's z at ``wk[zo:]``)."""
     n = ctl[C_N]
+    r = ctl[C_R]
     ne = ctl[C_NE]
     open_c, slip_c, stuck_c = ctl[C_OPEN], ctl[C_SLIP], ctl[C_STUCK]
     mode = ist[ctl[O_MODE]:ctl[O_MODE] + ne]
@@ -610,10 +699,9 @@ def _guards(h: float, X0: np.ndarray, a0: np.ndarray, u0: np.ndarray, X1: np.nda
             continue
         if md != slip_c:
             continue
-        xa, xb = el_i[j, E_XA], el_i[j, E_XB]
         ia, ib = el_i[j, E_IA], el_i[j, E_IB]
         d = dirs[j]
-        s1 = d * (X1[xa] - (X1[xb] if xb >= 0 else 0.0))
+        s1 = d * sl1[j]
         if armed[j] == 0:
             # just broken away / reversed: the slip starts at ~0 (within the event tolerance,
             # possibly a hair on the old side); re-lock only if it moves the wrong way beyond
@@ -621,7 +709,7 @@ def _guards(h: float, X0: np.ndarray, a0: np.ndarray, u0: np.ndarray, X1: np.nda
             if s1 > arm_slip:
                 armed[j] = 1
             elif s1 < -arm_slip:
-                s0 = d * (X0[xa] - (X0[xb] if xb >= 0 else 0.0))
+                s0 = d * sl0[j]
                 if s1 < s0:
                     cand[2 * nc], cand[2 * nc + 1] = CAND_LOCK, j
                     nc += 1
@@ -630,7 +718,7 @@ def _guards(h: float, X0: np.ndarray, a0: np.ndarray, u0: np.ndarray, X1: np.nda
             cand[2 * nc], cand[2 * nc + 1] = CAND_LOCK, j
             nc += 1
             continue
-        s0 = d * (X0[xa] - (X0[xb] if xb >= 0 else 0.0))
+        s0 = d * sl0[j]
         if s1 >= s0 and s0 > 4.0 * abs(s1 - s0):
             continue  # rising slip far from zero: no dip possible within the step
         _need_a0(Fz, fst, ist, ctl, wk)
@@ -671,12 +759,13 @@ def _guards(h: float, X0: np.ndarray, a0: np.ndarray, u0: np.ndarray, X1: np.nda
             sg = 1.0 if tint1[q] >= 0 else -1.0
             dT1 = 0.0
             dT0 = 0.0
+            # tx: [tint_x's speed part @ T, its acceleration part] (the reduced speeds v)
+            for c in range(r):
+                dT1 += tx[q, c] * X1[r + c]
+                dT0 += tx[q, c] * X0[r + c]
             for c in range(n):
-                dT1 += tx[q, c] * X1[n + c]
-                dT0 += tx[q, c] * X0[n + c]
-            for c in range(n):
-                dT1 += tx[q, n + c] * a1[c]
-                dT0 += tx[q, n + c] * a0[c]
+                dT1 += tx[q, r + c] * a1[c]
+                dT0 += tx[q, r + c] * a0[c]
             for c in range(m):
                 du = (u1[c] - u0[c]) / h
                 dT1 += tu[q, c] * du
@@ -752,20 +841,21 @@ def record(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, um: np.ndarray,
 @jit(inline=True, refcount=False)
 def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.ndarray,
            tint1: np.ndarray, so: np.ndarray, J: np.ndarray, K: np.ndarray, fpar: np.ndarray,
-           rec: np.ndarray, zt: int) -> int:
-    """Accept the trial in ``wk`` (X1, u1, u_mid, F, tst, alpha1 if computed, else its z in
-    buffer ``zt``; Tint ``tint1``) at ``t1``: ACCEPTED, or NONFINITE (nothing changed), or
-    DIVERGED (accepted; the 128-step guard tripped)."""
+           rec: np.ndarray, zt: int, ny: int, TT: np.ndarray) -> int:
+    """Accept the trial in ``wk`` (Xr1, slips, u1, u_mid, F, tst, alpha1 if computed, else its
+    z in buffer ``zt``; Tint ``tint1``; ``ny`` rows of y) at ``t1``: ACCEPTED, or NONFINITE
+    (nothing changed), or DIVERGED (accepted; the 128-step guard tripped)."""
     n = ctl[C_N]
-    n2 = 2 * n
+    r2 = 2 * ctl[C_R]
     m = ctl[C_M]
     ne = ctl[C_NE]
     oy = ctl[O_Y]
-    for c in range(n2):
+    for c in range(r2):
         if not math.isfinite(wk[oy + c]):
             return NONFINITE
     fst[ctl[O_T]] = t1
-    _copy(wk, oy, fst, ctl[O_X], n2)
+    _copy(wk, oy, wk, ctl[O_XR], r2)
+    _copy(wk, oy + ny - ne, wk, ctl[O_SL], ne)
     _copy(wk, ctl[O_U1], fst, ctl[O_U], m)
     _copy(wk, ctl[O_F1], fst, ctl[O_F], ne)
     _copy(wk, ctl[O_TST1], fst, ctl[O_TST], ne)
@@ -778,7 +868,7 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
         ist[lz + L_APOK] = 0
         ist[lz + L_ZP] = ist[lz + L_ZC]
     if ist[lz + L_YA]:
-        _copy(wk, oy + n2, fst, ctl[O_A], n)
+        _copy(wk, oy + r2, fst, ctl[O_A], n)
         ist[lz + L_AOK] = 1
     else:
         ist[lz + L_AOK] = 0
@@ -791,43 +881,59 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
     for q in range(k):
         fst[otv + q] = tint1[q]
         fst[ote + so[q]] = tint1[q]
+    nstep = ist[ctl[O_NSTEP]] + 1
+    ist[ctl[O_NSTEP]] = nstep
+    check = nstep & 127 == 0
+    if ctl[C_RECORD] or check:
+        oq = ctl[O_QB]
+        _to_full(wk, ctl[O_XR], ctl[C_R], TT, wk[oq:oq + n], fst, ctl[O_X])
     if ctl[C_RECORD]:
         record(fst, ist, ctl, wk[ctl[O_UM]:ctl[O_UM] + m], rec)
-    ist[ctl[O_NSTEP]] += 1
-    if ist[ctl[O_NSTEP]] & 127 == 0 and diverged(fst[ctl[O_X]:ctl[O_X] + n2], J, K, fpar):
+    if check and diverged(fst[ctl[O_X]:ctl[O_X] + 2 * n], J, K, fpar):
         return DIVERGED
     return ACCEPTED
 
 
 @jit(inline=True, refcount=False)
-def _begin(ist: np.ndarray, ctl: np.ndarray) -> None:
-    """At a kernel call's start: the engine's accelerations are current (nothing lazy)."""
+def _begin(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, Fz: np.ndarray, Fp: np.ndarray,
+           TT: np.ndarray, el_i: np.ndarray, wk: np.ndarray) -> None:
+    """At a kernel call's start: the engine's accelerations are current (nothing lazy); the
+    reduced state kept from the last call, or (after Python wrote the state: ist O_RV 0) taken
+    from the full state; the call's constants of its step matrices. Keeping it makes a run the
+    same bit for bit however it is cut into calls."""
     lz = ctl[O_LAZY]
     ist[lz + L_AOK] = 1
     ist[lz + L_APOK] = 1
     ist[lz + L_YA] = 0
+    if ist[ctl[O_RV]]:
+        _constants(Fz, Fp, ctl, wk)
+    else:
+        ox = ctl[O_X]
+        _to_reduced(fst[ox:ox + 2 * ctl[C_N]], Fz, Fp, TT, ctl, el_i, wk)
+        ist[ctl[O_RV]] = 1
 
 
 @jit(inline=True, refcount=False)
 def _step(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray,
-          tx: np.ndarray, tu: np.ndarray, fst: np.ndarray, ist: np.ndarray,
+          tx: np.ndarray, tu: np.ndarray, TT: np.ndarray, fst: np.ndarray, ist: np.ndarray,
           ctl: np.ndarray, fpar: np.ndarray, el_i: np.ndarray, el_f: np.ndarray,
           src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray, prog_i: np.ndarray,
           prog_f: np.ndarray, pk: np.ndarray, S: np.ndarray, J: np.ndarray,
           K: np.ndarray, wk: np.ndarray, rec: np.ndarray) -> int:
     """:func:`step_once` inside a kernel call (the accelerations lazy, see :func:`_settle`)."""
     n = ctl[C_N]
-    n2 = 2 * n
+    r = ctl[C_R]
+    r2 = 2 * r
     m = ctl[C_M]
     ne = ctl[C_NE]
     t0 = fst[ctl[O_T]]
-    X0 = fst[ctl[O_X]:ctl[O_X] + n2]
+    X0 = wk[ctl[O_XR]:ctl[O_XR] + r2]
     u0 = fst[ctl[O_U]:ctl[O_U] + m]
     a0 = fst[ctl[O_A]:ctl[O_A] + n]
     mode = ist[ctl[O_MODE]:ctl[O_MODE] + ne]
     dirs = fst[ctl[O_DIR]:ctl[O_DIR] + ne]
     zt = _zfree(ist, ctl)
-    zo = ctl[O_Z] + zt * Fz.shape[0]
+    zo = _zbuf(ctl, zt)
     # the whole product when the last step used the accelerations (a falling slip near a lock,
     # a stuck element near a break-away: the next one will too), else without alpha1's rows
     lz = ctl[O_LAZY]
@@ -836,60 +942,69 @@ def _step(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray,
     _trial_z(t0, h, X0, u0, Fz, Fp, mode, dirs, ctl, el_i, el_f, src_i, src_f, tab, prog_i,
              prog_f, wk, zo, full)
     ist[lz + L_YA] = 1 if full else 0
-    y = wk[ctl[O_Y]:ctl[O_Y] + Fz.shape[1]]
-    X1 = y[:n2]
-    a1 = y[n2:n2 + n]
+    ny = Fz.shape[1]
+    y = wk[ctl[O_Y]:ctl[O_Y] + ny]
+    X1 = y[:r2]
+    a1 = y[r2:r2 + n]
+    sl1 = y[ny - ne:ny]
+    sl0 = wk[ctl[O_SL]:ctl[O_SL] + ne]
     u1 = wk[ctl[O_U1]:ctl[O_U1] + m]
     Fs1 = wk[ctl[O_F1]:ctl[O_F1] + ne]
     tst1 = wk[ctl[O_TST1]:ctl[O_TST1] + ne]
     tint1 = wk[ctl[O_TI1]:ctl[O_TI1] + ne]
+    oq = ctl[O_QB]
+    qb = wk[oq:oq + n]
     k = ctl[C_K]
     if k:
         if ctl[C_PAPER]:
             _need_a0(Fz, fst, ist, ctl, wk)
-            paper_tint(X1, u1, a0, k, so, pk, S, J, el_i, tint1)
+            ox = ctl[O_XF]
+            _to_full(y, 0, r, TT, qb, wk, ox)
+            paper_tint(wk[ox:ox + 2 * n], u1, a0, k, so, pk, S, J, el_i, tint1)
         else:
-            _copy(y, n2 + n, tint1, 0, k)
+            _copy(y, r2 + n, tint1, 0, k)
         holding(tint1, k, Fs1, tst1, so, el_i, el_f)
     cand = wk[ctl[O_CAND]:ctl[O_CAND] + 2 * ne + 2]
     nc = _guards(h, X0, a0, u0, X1, a1, u1, Fs1, tst1, tint1, fst, ist, ctl, fpar, el_i, so, tx,
-                 tu, cand[1:], Fz, wk, zo)
+                 tu, cand[1:], Fz, wk, zo, sl0, sl1)
     if nc:
         cand[0] = nc
-        _need_a1(Fz, ist, ctl, wk, zo)  # the engine reads the whole trial
+        _need_a1(Fz, ist, ctl, wk, zo)  # the engine reads the whole trial (X1 in full at O_XF)
+        _to_full(y, 0, r, TT, qb, wk, ctl[O_XF])
         return EVENT
-    return accept(t1, fst, ist, ctl, wk, tint1, so, J, K, fpar, rec, zt)
+    return accept(t1, fst, ist, ctl, wk, tint1, so, J, K, fpar, rec, zt, ny, TT)
 
 
 @jit(inline=True, refcount=False)
 def step_once(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray,
-              tx: np.ndarray, tu: np.ndarray, fst: np.ndarray, ist: np.ndarray,
+              tx: np.ndarray, tu: np.ndarray, TT: np.ndarray, fst: np.ndarray, ist: np.ndarray,
               ctl: np.ndarray, fpar: np.ndarray, el_i: np.ndarray, el_f: np.ndarray,
               src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray, prog_i: np.ndarray,
               prog_f: np.ndarray, pk: np.ndarray, S: np.ndarray, J: np.ndarray,
               K: np.ndarray, wk: np.ndarray, rec: np.ndarray) -> int:
     """One step of size ``h`` ending at ``t1`` from the current state: ACCEPTED (or DIVERGED /
     NONFINITE), or EVENT with the candidates at ``wk[O_CAND:]`` (count first) and the trial
-    left in ``wk`` (nothing accepted)."""
-    _begin(ist, ctl)
-    s = _step(h, t1, Fz, Fp, so, tx, tu, fst, ist, ctl, fpar, el_i, el_f, src_i, src_f, tab,
+    left in ``wk`` (nothing accepted; its full X1 at O_XF)."""
+    _begin(fst, ist, ctl, Fz, Fp, TT, el_i, wk)
+    s = _step(h, t1, Fz, Fp, so, tx, tu, TT, fst, ist, ctl, fpar, el_i, el_f, src_i, src_f, tab,
               prog_i, prog_f, pk, S, J, K, wk, rec)
-    _settle(Fz, fst, ist, ctl, wk)
+    _settle(Fz, fst, ist, ctl, wk, TT, s == ACCEPTED or s == DIVERGED)
     return s
 
 
 @jit(nogil=True, refcount=False)
 def run(t_stop: float, t_target: float, dt: float, eps: float, max_steps: int,
         Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray, tx: np.ndarray, tu: np.ndarray,
-        fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, fpar: np.ndarray, el_i: np.ndarray,
-        el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray,
-        prog_i: np.ndarray, prog_f: np.ndarray, pk: np.ndarray, S: np.ndarray, J: np.ndarray,
-        K: np.ndarray, wk: np.ndarray, rec: np.ndarray, out: np.ndarray) -> int:
+        TT: np.ndarray, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, fpar: np.ndarray,
+        el_i: np.ndarray, el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray,
+        tab: np.ndarray, prog_i: np.ndarray, prog_f: np.ndarray, pk: np.ndarray, S: np.ndarray,
+        J: np.ndarray, K: np.ndarray, wk: np.ndarray, rec: np.ndarray, out: np.ndarray) -> int:
     """Full grid steps (t = i dt, anchored at 0) of the matrices ``Fz``/``Fp`` (step dt) until
     ``t_stop``; returns the status, with ``out`` = [steps taken, h, t_next] (h, t_next of the
     step that is not a full one for PARTIAL). The GIL is released."""
-    _begin(ist, ctl)
+    _begin(fst, ist, ctl, Fz, Fp, TT, el_i, wk)
     k = 0
+    moved = False
     status = DONE
     while True:
         t = fst[ctl[O_T]]
@@ -912,14 +1027,15 @@ def run(t_stop: float, t_target: float, dt: float, eps: float, max_steps: int,
         if ctl[C_RECORD] and ist[ctl[O_NREC]] >= rec.shape[0]:
             status = FULL
             break
-        s = _step(h, t_next, Fz, Fp, so, tx, tu, fst, ist, ctl, fpar, el_i, el_f, src_i, src_f,
-                  tab, prog_i, prog_f, pk, S, J, K, wk, rec)
+        s = _step(h, t_next, Fz, Fp, so, tx, tu, TT, fst, ist, ctl, fpar, el_i, el_f, src_i,
+                  src_f, tab, prog_i, prog_f, pk, S, J, K, wk, rec)
         k += 1
+        if s == ACCEPTED or s == DIVERGED:
+            moved = True
         if s != ACCEPTED:
             out[1], out[2] = h, t_next
             status = s
             break
     out[0] = k
-    _settle(Fz, fst, ist, ctl, wk)
+    _settle(Fz, fst, ist, ctl, wk, TT, moved)
     return status
-

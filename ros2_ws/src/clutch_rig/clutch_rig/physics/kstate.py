@@ -56,6 +56,13 @@ class KernelState:
         self._plan = plan
         self.rec = np.empty((256, int(ctl[kn.C_REC_W])))
         self._kargs: tuple[np.ndarray, ...] = (np.empty(0),)
+        #: T.T of the current configuration (set by the engine with ctl C_R)
+        self.tt = np.zeros((0, n))
+
+    def state_written(self) -> None:
+        """Python wrote X (or used the kernel's work area for a trial): the kernel's next call
+        takes its reduced state from X again (see physics.kernel)."""
+        self.ist[self.ctl[kn.O_RV]] = 0
 
     def _fview(self, slot: int, size: int) -> np.ndarray:
         o = int(self.ctl[slot])
@@ -148,6 +155,7 @@ class KernelState:
         step count."""
         self.fst[0] = t
         self.X[:] = X
+        self.state_written()
         self.u[:] = u
         self.F[:] = Fs
         self.tst[:] = tst
@@ -161,8 +169,9 @@ class KernelState:
         """Copies of the kernel's last trial: X1, u1, F, tst, u_mid, alpha1."""
         n2, m, ne = 2 * self.n, self.m, self.ne
         w = self._wview
-        return (w(kn.O_Y, n2).copy(), w(kn.O_U1, m).copy(), w(kn.O_F1, ne).copy(),
-                w(kn.O_TST1, ne).copy(), w(kn.O_UM, m).copy(), w(kn.O_Y, self.n, n2).copy())
+        r2 = 2 * int(self.ctl[kn.C_R])
+        return (w(kn.O_XF, n2).copy(), w(kn.O_U1, m).copy(), w(kn.O_F1, ne).copy(),
+                w(kn.O_TST1, ne).copy(), w(kn.O_UM, m).copy(), w(kn.O_Y, self.n, r2).copy())
 
     def tint1(self, k: int) -> np.ndarray:
         """Copy of the kernel's step-end constraint torques (k stuck elements)."""
@@ -173,8 +182,9 @@ class KernelState:
         """The kernel's step from (t0, X0, u0) by h on the step matrices Fz, Fp, without
         acceptance, in the current modes: copies of X1, u1, F, tst, u_mid."""
         p = self._plan
-        kn.trial(t0, h, X0, u0, Fz, Fp, self.mode, self.dir, self.ctl, p.el_i, p.el_f, p.src_i,
-                 p.src_f, p.tab, p.prog_i, p.prog_f, self.wk)
+        kn.trial(t0, h, X0, u0, Fz, Fp, self.tt, self.mode, self.dir, self.ctl, p.el_i, p.el_f,
+                 p.src_i, p.src_f, p.tab, p.prog_i, p.prog_f, self.wk)
+        self.state_written()
         X1, u1, Fs, tst, um, _ = self.work()
         return X1, u1, Fs, tst, um
 

@@ -1,41 +1,43 @@
-"""The kernel's fused step matrices of a propagator (built once per propagator and kept with it)."""
+"""The kernel's fused step matrices of a propagator (built once per propagator and kept with it).
+
+The kernel steps in the configuration's reduced coordinates: between events the state moves
+only along the admissible speeds ``omega = T v`` (T orthonormal, r columns), so a kernel call
+keeps ``Xr = [qr; v]`` (2r numbers) with ``q = qb + T qr`` from the angles ``qb`` at the call's
+start, and the full state is formed only for what reads it (a recorded sample, the divergence
+guard, the call's end). The step matrices below act on the reduced state and give every output
+the step needs in one product; the angles ``qb`` enter through a constant the kernel computes
+once per call from the last ``n`` rows of each (transposed) matrix.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..assembly import Assembly, Configuration, Propagator, _expm_parts, propagator
+from ..assembly import Assembly, Configuration, Propagator, _expm_parts
 from .expm import expm
 
 __all__ = ["fused", "partial_fused"]
 
 
-def fused(prop: Propagator, cfg: Configuration, quad: bool, paper: bool, rows: np.ndarray,
-          m: int, key: object | None) -> tuple[np.ndarray, np.ndarray]:
-    """Step matrices of a propagator of configuration ``cfg``, acting on z = [X0; u0; u_mid; u1]
-    (cached in ``prop.aux[key]`` unless ``key`` is None; ``key`` names the hold, the Tint
-    method and ``rows``):
+def fused(asm: Assembly, prop: Propagator, cfg: Configuration, quad: bool, paper: bool,
+          rows: np.ndarray, m: int, key: object | None) -> tuple[np.ndarray, np.ndarray]:
+    """Step matrices of a propagator of configuration ``cfg`` (cached in ``prop.aux[key]``
+    unless ``key`` is None; ``key`` names the hold, the Tint method and ``rows``), acting on
+    ``z = [qr0; v0; u0; u_mid; u1]`` and, through their last ``n`` columns, on ``qb``:
 
-    * ``Fz``: [X1; alpha1; Tint1] = Fz @ z -- the predictor ``P X0 + Q1 u0`` and the corrector
-      of the hold (``Rc [u0; um; u1]`` if ``quad``, else ``Q2 (u1 - u0)``) in one product, with
-      the exact accelerations ``acc_x X1 + acc_u u1`` and (exact Tint, not ``paper``) constraint
-      torques ``tint_x X1 + tint_u u1`` at the step end;
-    * ``Fp``: [predicted speeds; mid-step speeds] = Fp @ [X0; u0] at the input-relevant state
-      ``rows`` (the predictor state ``Xp`` and the midpoint ``(X0 + Xp) / 2`` of the hold).
+    * ``Fz``: ``[qr1; v1; alpha1; Tint1; slip1] = Fz @ [z; qb]`` -- the exponential step with
+      the quadratic (or linear) hold, the exact step-end accelerations (full coordinates),
+      constraint torques (exact Tint, not ``paper``) and the raw slip speed of every element
+      (side a minus side b);
+    * ``Fp``: ``[predicted speeds; mid-step speeds] = Fp @ [qr0; v0; u0; qb]`` at the
+      input-relevant full-state ``rows`` (the predictor with u frozen, and the midpoint of it
+      and the start).
 
-    The same linear maps as the step written out, evaluated in one mat-vec each (they differ
-    from it by floating-point reassociation only). Both are stored transposed: the kernel's
-    mat-vec runs column by column (``kernel.matvec_t``)."""
+    Both are stored transposed: the kernel's mat-vec runs column by column."""
     f = prop.aux.get(key) if key is not None else None
     if f is not None:
         return f  # type: ignore[return-value]
-    n2 = prop.P.shape[0]
-    if quad:
-        R = prop.Rc
-        Fx = np.hstack([prop.P, prop.Q1 + R[:, :m], R[:, m:]])
-    else:
-        Fx = np.hstack([prop.P, prop.Q1 - prop.Q2, np.zeros_like(prop.Q2), prop.Q2])
-    out = _assemble(Fx, prop.P, prop.Q1, cfg, paper, rows, m, n2)
+    out = _reduced(asm, cfg, prop.vanloan, quad, paper, rows, m)
     if key is not None:
         prop.aux[key] = out
     return out
@@ -44,46 +46,97 @@ def fused(prop: Propagator, cfg: Configuration, quad: bool, paper: bool, rows: n
 def partial_fused(asm: Assembly, cfg: Configuration, h: float, quad: bool, paper: bool,
                   rows: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
     """:func:`fused` of ``propagator(asm, cfg, h, cache=False)`` without building the
-    :class:`Propagator` (a partial step of event location, used once): the same products and
-    element-wise operations on the same arrays, written into place instead of stacked, so the
-    matrices are the same bit for bit (``tests/physics/test_partial_fused.py``)."""
-    n, r = asm.n, cfg.dof
+    :class:`Propagator` (a partial step of event location, used once): the same exponential,
+    the same products, so the matrices are the same bit for bit
+    (``tests/physics/test_partial_fused.py``)."""
+    r = cfg.dof
     if r == 0 or h == 0.0:
-        return fused(propagator(asm, cfg, h, cache=False), cfg, quad, paper, rows, m, None)
-    T = cfg.T
-    Zs, Zi, T2 = _expm_parts(asm, cfg)
-    E = expm(Zs * h + Zi)
-    M1 = T2 @ np.hstack([E[:2 * r, r:2 * r] @ T.T, E[:2 * r, 2 * r:]])  # (2n, 4n)
-    G0 = M1[:, n:2 * n]
-    n2 = 2 * n
-    Fx = np.empty((n2, n2 + 3 * m))
-    Fx[:, :n] = -(G0 @ asm.K)
-    Fx[:, n:n2] = M1[:, :n]
-    Fx[:n, :n] += np.eye(n)
-    Q1, Q2, Q3 = G0 @ asm.S, M1[:, 2 * n:3 * n] @ asm.S, M1[:, 3 * n:] @ asm.S
-    if quad:  # Q1 + Rc[:, :m], Rc[:, m:] of the propagator's quadratic-hold corrector
-        Fx[:, n2:n2 + m] = Q1 + (-3.0 * Q2 + 2.0 * Q3)
-        Fx[:, n2 + m:n2 + 2 * m] = 4.0 * Q2 - 4.0 * Q3
-        Fx[:, n2 + 2 * m:] = -Q2 + 2.0 * Q3
-    else:
-        Fx[:, n2:n2 + m] = Q1 - Q2
-        Fx[:, n2 + m:n2 + 2 * m] = 0.0
-        Fx[:, n2 + 2 * m:] = Q2
-    return _assemble(Fx, Fx[:, :n2], Q1, cfg, paper, rows, m, n2)
+        return _reduced(asm, cfg, None, quad, paper, rows, m)
+    Zs, Zi = _expm_parts(asm, cfg)
+    return _reduced(asm, cfg, expm(Zs * h + Zi)[:2 * r], quad, paper, rows, m)
 
 
-def _assemble(Fx: np.ndarray, P: np.ndarray, Q1: np.ndarray, cfg: Configuration, paper: bool,
-              rows: np.ndarray, m: int, n2: int) -> tuple[np.ndarray, np.ndarray]:
-    """Fz (transposed) from the step map Fx, and Fp (transposed) from P, Q1."""
-    blocks = [Fx, cfg.acc_x @ Fx]
-    blocks[1][:, n2 + 2 * m:] += cfg.acc_u
+def _maps(asm: Assembly, cfg: Configuration, paper: bool) -> tuple[np.ndarray, ...]:
+    """Per configuration (cached): the output map ``L`` from the reduced step-end state to the
+    accelerations, constraint torques and slips, with its ``qb`` part ``Lq`` and input part
+    ``Lu`` (the u1 columns), and the lift ``T2`` = blockdiag(T, T) of the reduced state."""
+    name = "kernel-maps-paper" if paper else "kernel-maps"
+    got = cfg._parts.get(name)
+    if got is not None:
+        return got
+    n, T = asm.n, cfg.T
+    r = T.shape[1]
+    T2 = np.zeros((2 * n, 2 * r))
+    T2[:n, :r] = T
+    T2[n:, r:] = T
+    xs = [cfg.acc_x]
+    us = [cfg.acc_u]
     if cfg.stuck_order and not paper:
-        Ft = cfg.tint_x @ Fx
-        Ft[:, n2 + 2 * m:] += cfg.tint_u
-        blocks.append(Ft)
+        xs.append(cfg.tint_x)
+        us.append(cfg.tint_u)
+    Xm = np.vstack(xs)  # full-state maps of alpha (and Tint)
+    ne = asm.D.shape[1]
+    # raw slip omega_a - omega_b = -D[:, j] . omega (D: e_b - e_a per element)
+    slip = np.zeros((ne, 2 * r))
+    slip[:, r:] = -(asm.D.T @ T)
+    L = np.vstack([Xm @ T2, slip])
+    Lq = np.vstack([Xm[:, :n], np.zeros((ne, n))])
+    Lu = np.vstack([*us, np.zeros((ne, asm.m))])
+    out = (L, Lq, Lu, T2)
+    cfg._parts[name] = out
+    return out
+
+
+def _reduced(asm: Assembly, cfg: Configuration, V: np.ndarray | None, quad: bool, paper: bool,
+             rows: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fz, Fp (transposed) from the Van Loan rows ``V`` = E[:2r] (None: the identity step of
+    h = 0, or no free coordinate).
+
+    Written out block by block, not as one product of precomputed maps: that form (two
+    products a matrix) moved the golden Fig 13 case's speeds by 1.7e-9 of their scale, beyond
+    the regression's 1e-9 (the case amplifies rounding), while this one reproduces it."""
+    n, r = asm.n, cfg.dof
+    r2 = 2 * r
+    if V is None:
+        Phi_v = np.eye(r2)[:, r:]
+        G0 = G1 = G2 = np.zeros((r2, n))
+    else:
+        Phi_v = V[:, r:r2]
+        G0, G1, G2 = V[:, r2:r2 + n], V[:, r2 + n:r2 + 2 * n], V[:, r2 + 2 * n:]
+    # y = Phi [0; v0] + G0 (S u0 - K q0) + G1 S b + G2 S c, q0 = qb + T qr0; qr1 = qr0 + y_z
+    GK = G0 @ asm.K
+    Q1, Q2, Q3 = G0 @ asm.S, G1 @ asm.S, G2 @ asm.S
+    ncol = r2 + 3 * m + n
+    Fx = np.empty((r2, ncol))
+    Fx[:, :r] = -(GK @ cfg.T)
+    Fx[:r, :r] += np.eye(r)
+    Fx[:, r:r2] = Phi_v
+    c = r2
+    if quad:  # u(s) = u0 + b s + c s^2, b = 4 um - 3 u0 - u1, c = 2 (u0 + u1) - 4 um
+        Fx[:, c:c + m] = Q1 + (-3.0 * Q2 + 2.0 * Q3)
+        Fx[:, c + m:c + 2 * m] = 4.0 * Q2 - 4.0 * Q3
+        Fx[:, c + 2 * m:c + 3 * m] = -Q2 + 2.0 * Q3
+    else:
+        Fx[:, c:c + m] = Q1 - Q2
+        Fx[:, c + m:c + 2 * m] = 0.0
+        Fx[:, c + 2 * m:c + 3 * m] = Q2
+    Fx[:, c + 3 * m:] = -GK  # the angles at the call's start (constant over the call)
+    L, Lq, Lu, T2 = _maps(asm, cfg, paper)
+    Fo = L @ Fx
+    Fo[:, c + 2 * m:c + 3 * m] += Lu
+    Fo[:, c + 3 * m:] += Lq
+    # the predictor (u frozen at u0) on [qr0; v0; u0; qb], and its midpoint with the start
+    Pp = np.hstack([Fx[:, :r2], Q1, Fx[:, c + 3 * m:]])
     nr = len(rows)
-    Fp = np.zeros((2 * nr, n2 + m))
-    Fp[:nr] = np.hstack([P, Q1])[rows]
+    Sel = T2[rows]
+    Selq = np.zeros((nr, n))
+    qrows = np.flatnonzero(rows < n)
+    Selq[qrows, rows[qrows]] = 1.0
+    Fp = np.empty((2 * nr, r2 + m + n))
+    Fp[:nr] = Sel @ Pp
+    Fp[:nr, r2 + m:] += Selq
     Fp[nr:] = 0.5 * Fp[:nr]
-    Fp[nr + np.arange(nr), rows] += 0.5
-    return np.ascontiguousarray(np.vstack(blocks).T), np.ascontiguousarray(Fp.T)
+    Fp[nr:, :r2] += 0.5 * Sel
+    Fp[nr:, r2 + m:] += 0.5 * Selq
+    Fz = np.vstack([Fx, Fo])
+    return np.ascontiguousarray(Fz.T), np.ascontiguousarray(Fp.T)
