@@ -179,3 +179,43 @@ def test_lazy_accelerations_are_those_of_the_full_product():
     err = np.max(np.abs(one._k.alpha - want))
     assert err <= 1e-7 * np.max(np.abs(want))
     assert np.max(np.abs(one._k.alpha_prev - one._k.alpha)) > 100.0 * err
+
+
+# the 13-DOF shift through all four of its events (C1 closes at 0.45 s, B1 breaks away, B1
+# opens at 0.8 s, C1 locks at ~1.22 s), recording: every path of the reduced-coordinate kernel
+# (the kept reduced state, the full state formed for samples, the trial steps of location)
+SCRIPT13 = """
+import json
+from clutch_rig.engine import Simulator
+from clutch_rig.physics import jit
+from clutch_rig.powertrain.shift import ShiftOptions, build_shift
+s = build_shift(ShiftOptions(t_end=1.3, record=True))
+sim = Simulator(s.network, s.solver)
+sim.advance(1.3)
+res = sim.result(energy=False)
+print(json.dumps({"jit": jit.jit_enabled(), "events": [[e.time, e.element, e.kind.value]
+                  for e in res.events], "w": res.omega[::997].tolist(), "n": int(res.t.size)}))
+"""
+
+
+def test_interpreted_kernel_matches_compiled_through_the_shift(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR",)}
+    env.update({"PYTHONPATH": str(PKG), "NUMBA_DISABLE_JIT": "1"})
+    out = subprocess.run([sys.executable, "-c", SCRIPT13], env=env, cwd=tmp_path, check=True,
+                         capture_output=True, text=True, timeout=900)
+    interp = json.loads(out.stdout.strip().splitlines()[-1])
+    assert interp["jit"] is False
+    from clutch_rig.powertrain.shift import ShiftOptions, build_shift
+
+    s = build_shift(ShiftOptions(t_end=1.3, record=True))
+    sim = Simulator(s.network, s.solver)
+    sim.advance(1.3)
+    res = sim.result(energy=False)
+    assert [e[1:] for e in interp["events"]] == [[e.element, e.kind.value] for e in res.events]
+    assert [e[1:] for e in interp["events"]] == [["C1", "CLOSE"], ["B1", "BREAK_AWAY"],
+                                                 ["B1", "OPEN"], ["C1", "LOCK"]]
+    for ea, eb in zip(interp["events"], res.events, strict=True):
+        assert abs(ea[0] - eb.time) <= 1e-12
+    assert interp["n"] == res.t.size
+    wa, wb = np.array(interp["w"]), res.omega[::997]
+    assert np.max(np.abs(wa - wb)) <= 1e-12 * np.max(np.abs(wb))

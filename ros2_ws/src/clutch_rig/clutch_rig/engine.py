@@ -284,6 +284,8 @@ class Simulator:
         k.ctl[kn.C_DEP] = int(dep)
         k.ctl[kn.C_K] = len(cfg.stuck_order)
         k.ctl[kn.C_R] = cfg.dof
+        k.ctl[kn.C_YS], k.ctl[kn.C_YA], _ = kn.y_layout(self._n, cfg.dof, len(cfg.stuck_order),
+                                                      self._paper, self._ne)
         k.state_written()  # another configuration's reduced coordinates (and X projected below)
         self._cfg_arr = self._ev.cfg_arrays(cfg)
         k.tt = self._cfg_arr[3]

@@ -41,13 +41,15 @@ class Evaluator:
     def cfg_arrays(self, cfg: Configuration) -> tuple[np.ndarray, ...]:
         """The kernel's arrays of a configuration (kept): stuck order, tint_x on the reduced
         speeds and the accelerations ([tint_x's speed part @ T, its acceleration part]),
-        tint_u, and T.T (the kernel's reduced coordinates, see physics.kernel)."""
+        tint_u, and T.T padded (the kernel's reduced coordinates, see physics.kernel)."""
         arr = self._arrays.get(cfg.stuck)
         if arr is None:
             n = cfg.T.shape[0]
             txr = np.hstack([cfg.tint_x[:, :n] @ cfg.T, cfg.tint_x[:, n:]])
+            TT = np.zeros((cfg.dof, -(-n // 8) * 8))  # zero columns: see kernel._to_full
+            TT[:, :n] = cfg.T.T
             arr = (np.array(cfg.stuck_order, dtype=np.int64), np.ascontiguousarray(txr),
-                   np.ascontiguousarray(cfg.tint_u), np.ascontiguousarray(cfg.T.T))
+                   np.ascontiguousarray(cfg.tint_u), TT)
             self._arrays[cfg.stuck] = arr
         return arr
 

@@ -42,12 +42,12 @@ CAND_LOCK, CAND_BREAK, CAND_OPEN, CAND_CLOSE = range(4)
 
 # ---- ctl slots (int64)
 (C_OPEN, C_SLIP, C_STUCK, C_QUAD, C_PAPER, C_RECORD, C_DEP, C_N, C_M, C_NE, C_NS, C_NROWS,
- C_K, C_NY, C_REC_W, C_R,
+ C_K, C_NY, C_REC_W, C_R, C_YS, C_YA,
  O_T, O_X, O_U, O_A, O_AP, O_F, O_TST, O_TV, O_TE, O_DIR, O_GM, O_FST_END,
- O_NSTEP, O_NREC, O_MODE, O_ARM, O_GMH, O_LAZY, O_RV, O_IST_END,
+ O_NSTEP, O_NREC, O_MODE, O_ARM, O_GMH, O_LAZY, O_RV, O_CK, O_IST_END,
  O_Z, O_Y, O_WV, O_U1, O_UM, O_F1, O_TST1, O_TI1, O_STK, O_CAND, O_XR, O_QB, O_C, O_CP, O_SL,
- O_XF, O_WK_END,
- C_STACK, C_SIZE) = range(55)
+ O_XF, O_AS, O_XP, O_WK_END,
+ C_STACK, C_SIZE) = range(60)
 # ---- the lazy accelerations of one kernel call (ist[O_LAZY + ...], see _settle)
 L_AOK, L_APOK, L_ZC, L_ZP, L_YA, L_USE, L_SIZE = range(7)
 NZBUF = 3  # z buffers: the trial's, the current state's, the previous state's
@@ -73,6 +73,22 @@ PROG_NF = 5
 TWO_PI = 2.0 * math.pi
 
 
+def _pad8(k: int) -> int:
+    return (k + 7) // 8 * 8
+
+
+def y_layout(n: int, r: int, k: int, paper: bool, ne: int) -> tuple[int, int, int]:
+    """Rows of the step product y = Fz @ [z; qb] (physics.stepmats builds Fz in this order):
+    [q_r; v] (2r), Tint (k, none with the paper's estimate), the element slips (ne), zeros to a
+    multiple of 8, alpha (n), zeros to a multiple of 8. Returns (slips' offset, alpha's offset,
+    rows). The padding: a step's product (the rows before alpha) and the predictor's are loops
+    over whole 8-wide vectors; a row count 8k + 7 ran its last 7 rows scalar (measured: 23 rows
+    x 35 columns 166 ns, 24 rows 129 ns; 12 x 27 81 ns, 16 x 27 68 ns)."""
+    ys = 2 * r + (0 if paper else k)
+    ya = _pad8(ys + ne)
+    return ys, ya, ya + _pad8(n)
+
+
 def layout(n: int, m: int, ne: int, ns: int, nrows: int, stack: int) -> np.ndarray:
     """The ``ctl`` array of a network's sizes (the element-state codes and flags are filled in
     by the engine)."""
@@ -88,16 +104,17 @@ def layout(n: int, m: int, ne: int, ns: int, nrows: int, stack: int) -> np.ndarr
     ctl[O_FST_END] = o
     o = 0
     for slot, size in ((O_NSTEP, 1), (O_NREC, 1), (O_MODE, ne), (O_ARM, ne), (O_GMH, ne),
-                       (O_LAZY, L_SIZE), (O_RV, 1)):
+                       (O_LAZY, L_SIZE), (O_RV, 1), (O_CK, 1)):
         ctl[slot] = o
         o += size
     ctl[O_IST_END] = o
     o = 0
-    ny = 3 * n + 2 * ne  # the most rows of Fz: [qr; v] (2r <= 2n), alpha, Tint, slips
-    for slot, size in ((O_Z, NZBUF * (n2 + 3 * m)), (O_Y, ny), (O_WV, 2 * nrows), (O_U1, m),
+    ny = y_layout(n, n, ne, False, ne)[2]  # the most rows of Fz (r <= n, k <= ne)
+    nw = _pad8(2 * nrows)  # predicted and mid-step speeds, padded (see y_layout)
+    for slot, size in ((O_Z, NZBUF * (n2 + 3 * m)), (O_Y, ny), (O_WV, nw), (O_U1, m),
                        (O_UM, m), (O_F1, ne), (O_TST1, ne), (O_TI1, ne), (O_STK, stack),
-                       (O_CAND, 2 * ne + 2), (O_XR, n2), (O_QB, n), (O_C, ny),
-                       (O_CP, 2 * nrows), (O_SL, ne), (O_XF, n2)):
+                       (O_CAND, 2 * ne + 2), (O_XR, n2), (O_QB, _pad8(n)), (O_C, ny),
+                       (O_CP, nw), (O_SL, ne), (O_XF, n2), (O_AS, ny), (O_XP, 2 * _pad8(n))):
         ctl[slot] = o
         o += size
     ctl[O_WK_END] = o
@@ -455,18 +472,27 @@ def matvec_t(AT: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
 # ------------------------------------------------------------- reduced coordinates -------------
 # Inside a kernel call the state is [qr; v] (wk O_XR, 2r numbers of the configuration's r = ctl
 # C_R admissible motions): q = qb + T qr, omega = T v, qb (wk O_QB) the angles at the call's
-# start. ``TT`` = T.T (r, n). The step matrices (physics.stepmats) act on z = [qr; v; u0; um;
-# u1]; their last n columns map qb to a constant of the call (wk O_C for Fz, O_CP for Fp). The
-# full state in fst O_X is written when something reads it: a recorded sample, the divergence
-# guard, a trial Python reads, and the end of a call that accepted a step.
+# start. ``TT`` = T.T (r, n) with zero columns to a multiple of 8. The step matrices
+# (physics.stepmats) act on z = [qr; v; u0; um; u1]; their last n columns map qb to a constant
+# of the call (wk O_C for Fz, O_CP for Fp). The full state in fst O_X is written when something
+# reads it: a recorded sample, the divergence guard, a trial Python reads, and the end of a call
+# that accepted a step. The reduced state is kept between calls (ist O_RV, see _begin).
 
 @jit(inline=True, refcount=False)
-def _to_full(src: np.ndarray, so: int, r: int, TT: np.ndarray, qb: np.ndarray,
+def _to_full(src: np.ndarray, so: int, ctl: np.ndarray, TT: np.ndarray, wk: np.ndarray,
              dst: np.ndarray, do: int) -> None:
-    """dst[do:do + 2n] = [qb + T qr; T v] of the reduced state [qr; v] at src[so:so + 2r]."""
-    n = qb.shape[0]
-    _mv(TT, 0, r, src[so:so + r], dst[do:do + n], qb, True, 0, n, 0, 0)
-    _mv(TT, 0, r, src[so + r:so + 2 * r], dst[do + n:do + 2 * n], qb, False, 0, n, 0, 0)
+    """dst[do:do + 2n] = [qb + T qr; T v] of the reduced state [qr; v] at src[so:so + 2r]: two
+    products of n rows padded to a multiple of 8 (``TT`` has zero columns to that width, qb zero
+    entries), into the scratch rows wk O_XP, then copied (a 14-row product ran 6 rows scalar)."""
+    n = ctl[C_N]
+    r = ctl[C_R]
+    n8 = TT.shape[1]
+    oq = ctl[O_QB]
+    ox = ctl[O_XP]
+    _mv(TT, 0, r, src[so:so + r], wk[ox:ox + n8], wk[oq:oq + n8], True, 0, n8, 0, 0)
+    _mv(TT, 0, r, src[so + r:so + 2 * r], wk[ox + n8:ox + 2 * n8], wk, False, 0, n8, 0, 0)
+    _copy(wk, ox, dst, do, n)
+    _copy(wk, ox + n8, dst, do + n, n)
 
 
 @jit(inline=True, refcount=False)
@@ -515,13 +541,14 @@ def _trial_z(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray
              tab: np.ndarray, prog_i: np.ndarray, prog_f: np.ndarray, wk: np.ndarray, zo: int,
              full: bool) -> None:
     """:func:`trial` from the reduced state ``X0`` (2r) with z = [X0; u0; u_mid; u1] at
-    ``wk[zo:]``; ``full`` False: the rows of alpha1 in y are left out (see :func:`_need_a1`)."""
+    ``wk[zo:]``; ``full`` False: the rows of alpha1 in y (the last ones, see :func:`y_layout`)
+    are left out (see :func:`_need_a1`)."""
     r2 = 2 * ctl[C_R]
     m = ctl[C_M]
     _copy(X0, 0, wk, zo, r2)
     _copy(u0, 0, wk, zo + r2, m)
     ow = ctl[O_WV]
-    wv = wk[ow:ow + 2 * ctl[C_NROWS]]
+    wv = wk[ow:ow + Fp.shape[1]]  # predicted and mid-step speeds (and Fp's zero rows)
     dep = ctl[C_DEP] != 0
     if dep:
         op = ctl[O_CP]
@@ -547,10 +574,7 @@ def _trial_z(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray
     z = wk[zo:zo + nz]
     y = wk[ctl[O_Y]:ctl[O_Y] + ny]
     cz = wk[ctl[O_C]:ctl[O_C] + ny]
-    if full:
-        _mv(Fz, 0, nz, z, y, cz, True, 0, ny, 0, 0)
-    else:
-        _mv(Fz, 0, nz, z, y, cz, True, 0, r2, r2 + ctl[C_N], ny)
+    _mv(Fz, 0, nz, z, y, cz, True, 0, ny if full else ctl[C_YA], 0, 0)
 
 
 @jit(inline=True, refcount=False)
@@ -567,8 +591,7 @@ def trial(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray, F
     ox = ctl[O_XR]
     _trial_z(t0, h, wk[ox:ox + 2 * ctl[C_R]], u0, Fz, Fp, mode, dirs, ctl, el_i, el_f, src_i,
              src_f, tab, prog_i, prog_f, wk, ctl[O_Z], True)
-    oq = ctl[O_QB]
-    _to_full(wk, ctl[O_Y], ctl[C_R], TT, wk[oq:oq + ctl[C_N]], wk, ctl[O_XF])
+    _to_full(wk, ctl[O_Y], ctl, TT, wk, wk, ctl[O_XF])
 
 
 # The accelerations inside one kernel call (run / step_once) are lazy: a step computes the rows
@@ -586,12 +609,21 @@ def _zbuf(ctl: np.ndarray, b: int) -> int:
 
 
 @jit(inline=True, refcount=False)
-def _alpha_of(Fz: np.ndarray, ctl: np.ndarray, wk: np.ndarray, zo: int, y: np.ndarray) -> None:
-    """y[2r:2r + n] = the alpha rows of Fz @ [z; qb] (z at ``wk[zo:]``)."""
-    r2 = 2 * ctl[C_R]
-    nz = r2 + 3 * ctl[C_M]
+def _alpha_of(Fz: np.ndarray, ctl: np.ndarray, wk: np.ndarray, zo: int, y: np.ndarray,
+              r1: int) -> None:
+    """y[ya:r1] = the alpha rows of Fz @ [z; qb] (z at ``wk[zo:]``; ya = ctl C_YA)."""
+    nz = 2 * ctl[C_R] + 3 * ctl[C_M]
     oc = ctl[O_C]
-    _mv(Fz, 0, nz, wk[zo:zo + nz], y, wk[oc:oc + Fz.shape[1]], True, r2, r2 + ctl[C_N], 0, 0)
+    _mv(Fz, 0, nz, wk[zo:zo + nz], y, wk[oc:oc + Fz.shape[1]], True, ctl[C_YA], r1, 0, 0)
+
+
+@jit(inline=True, refcount=False)
+def _alpha_into(Fz: np.ndarray, ctl: np.ndarray, wk: np.ndarray, zo: int, dst: np.ndarray,
+                do: int) -> None:
+    """dst[do:do + n] = the alpha rows of Fz @ [z; qb] (through the scratch rows wk O_AS)."""
+    oa = ctl[O_AS]
+    _alpha_of(Fz, ctl, wk, zo, wk[oa:oa + Fz.shape[1]], Fz.shape[1])
+    _copy(wk, oa + ctl[C_YA], dst, do, ctl[C_N])
 
 
 @jit(inline=True, refcount=False)
@@ -601,7 +633,7 @@ def _need_a0(Fz: np.ndarray, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray,
     lz = ctl[O_LAZY]
     ist[lz + L_USE] = 1
     if ist[lz + L_AOK] == 0:
-        _alpha_of(Fz, ctl, wk, _zbuf(ctl, ist[lz + L_ZC]), fst[ctl[O_A] - 2 * ctl[C_R]:])
+        _alpha_into(Fz, ctl, wk, _zbuf(ctl, ist[lz + L_ZC]), fst, ctl[O_A])
         ist[lz + L_AOK] = 1
 
 
@@ -612,7 +644,7 @@ def _need_a1(Fz: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.ndarray,
     lz = ctl[O_LAZY]
     ist[lz + L_USE] = 1
     if ist[lz + L_YA] == 0:
-        _alpha_of(Fz, ctl, wk, zo, wk[ctl[O_Y]:])
+        _alpha_of(Fz, ctl, wk, zo, wk[ctl[O_Y]:], Fz.shape[1])
         ist[lz + L_YA] = 1
 
 
@@ -623,12 +655,11 @@ def _settle(Fz: np.ndarray, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray,
     state is never lazy between calls), and fst O_X the full state if a step was accepted."""
     lz = ctl[O_LAZY]
     if ist[lz + L_APOK] == 0:
-        _alpha_of(Fz, ctl, wk, _zbuf(ctl, ist[lz + L_ZP]), fst[ctl[O_AP] - 2 * ctl[C_R]:])
+        _alpha_into(Fz, ctl, wk, _zbuf(ctl, ist[lz + L_ZP]), fst, ctl[O_AP])
         ist[lz + L_APOK] = 1
     _need_a0(Fz, fst, ist, ctl, wk)
     if moved:
-        oq = ctl[O_QB]
-        _to_full(wk, ctl[O_XR], ctl[C_R], TT, wk[oq:oq + ctl[C_N]], fst, ctl[O_X])
+        _to_full(wk, ctl[O_XR], ctl, TT, wk, fst, ctl[O_X])
 
 
 @jit(inline=True, refcount=False)
@@ -855,7 +886,7 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
             return NONFINITE
     fst[ctl[O_T]] = t1
     _copy(wk, oy, wk, ctl[O_XR], r2)
-    _copy(wk, oy + ny - ne, wk, ctl[O_SL], ne)
+    _copy(wk, oy + ctl[C_YS], wk, ctl[O_SL], ne)
     _copy(wk, ctl[O_U1], fst, ctl[O_U], m)
     _copy(wk, ctl[O_F1], fst, ctl[O_F], ne)
     _copy(wk, ctl[O_TST1], fst, ctl[O_TST], ne)
@@ -868,7 +899,7 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
         ist[lz + L_APOK] = 0
         ist[lz + L_ZP] = ist[lz + L_ZC]
     if ist[lz + L_YA]:
-        _copy(wk, oy + r2, fst, ctl[O_A], n)
+        _copy(wk, oy + ctl[C_YA], fst, ctl[O_A], n)
         ist[lz + L_AOK] = 1
     else:
         ist[lz + L_AOK] = 0
@@ -885,8 +916,7 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
     ist[ctl[O_NSTEP]] = nstep
     check = nstep & 127 == 0
     if ctl[C_RECORD] or check:
-        oq = ctl[O_QB]
-        _to_full(wk, ctl[O_XR], ctl[C_R], TT, wk[oq:oq + n], fst, ctl[O_X])
+        _to_full(wk, ctl[O_XR], ctl, TT, wk, fst, ctl[O_X])
     if ctl[C_RECORD]:
         record(fst, ist, ctl, wk[ctl[O_UM]:ctl[O_UM] + m], rec)
     if check and diverged(fst[ctl[O_X]:ctl[O_X] + 2 * n], J, K, fpar):
@@ -896,21 +926,24 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
 
 @jit(inline=True, refcount=False)
 def _begin(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, Fz: np.ndarray, Fp: np.ndarray,
-           TT: np.ndarray, el_i: np.ndarray, wk: np.ndarray) -> None:
+           TT: np.ndarray, el_i: np.ndarray, wk: np.ndarray, grid: bool) -> None:
     """At a kernel call's start: the engine's accelerations are current (nothing lazy); the
     reduced state kept from the last call, or (after Python wrote the state: ist O_RV 0) taken
-    from the full state; the call's constants of its step matrices. Keeping it makes a run the
+    from the full state; the constants of the call's step matrices, kept too while they are
+    the configuration's grid-step ones (``grid``: a call of :func:`run`; ist O_CK), so that the
+    real-time node's one-step calls do not form them again. Keeping the state makes a run the
     same bit for bit however it is cut into calls."""
     lz = ctl[O_LAZY]
     ist[lz + L_AOK] = 1
     ist[lz + L_APOK] = 1
     ist[lz + L_YA] = 0
-    if ist[ctl[O_RV]]:
-        _constants(Fz, Fp, ctl, wk)
-    else:
+    if ist[ctl[O_RV]] == 0:
         ox = ctl[O_X]
         _to_reduced(fst[ox:ox + 2 * ctl[C_N]], Fz, Fp, TT, ctl, el_i, wk)
         ist[ctl[O_RV]] = 1
+    elif not (grid and ist[ctl[O_CK]]):
+        _constants(Fz, Fp, ctl, wk)
+    ist[ctl[O_CK]] = 1 if grid else 0
 
 
 @jit(inline=True, refcount=False)
@@ -945,24 +978,22 @@ def _step(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray,
     ny = Fz.shape[1]
     y = wk[ctl[O_Y]:ctl[O_Y] + ny]
     X1 = y[:r2]
-    a1 = y[r2:r2 + n]
-    sl1 = y[ny - ne:ny]
+    a1 = y[ctl[C_YA]:ctl[C_YA] + n]
+    sl1 = y[ctl[C_YS]:ctl[C_YS] + ne]
     sl0 = wk[ctl[O_SL]:ctl[O_SL] + ne]
     u1 = wk[ctl[O_U1]:ctl[O_U1] + m]
     Fs1 = wk[ctl[O_F1]:ctl[O_F1] + ne]
     tst1 = wk[ctl[O_TST1]:ctl[O_TST1] + ne]
     tint1 = wk[ctl[O_TI1]:ctl[O_TI1] + ne]
-    oq = ctl[O_QB]
-    qb = wk[oq:oq + n]
     k = ctl[C_K]
     if k:
         if ctl[C_PAPER]:
             _need_a0(Fz, fst, ist, ctl, wk)
             ox = ctl[O_XF]
-            _to_full(y, 0, r, TT, qb, wk, ox)
+            _to_full(y, 0, ctl, TT, wk, wk, ox)
             paper_tint(wk[ox:ox + 2 * n], u1, a0, k, so, pk, S, J, el_i, tint1)
         else:
-            _copy(y, r2 + n, tint1, 0, k)
+            _copy(y, r2, tint1, 0, k)
         holding(tint1, k, Fs1, tst1, so, el_i, el_f)
     cand = wk[ctl[O_CAND]:ctl[O_CAND] + 2 * ne + 2]
     nc = _guards(h, X0, a0, u0, X1, a1, u1, Fs1, tst1, tint1, fst, ist, ctl, fpar, el_i, so, tx,
@@ -970,7 +1001,7 @@ def _step(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray,
     if nc:
         cand[0] = nc
         _need_a1(Fz, ist, ctl, wk, zo)  # the engine reads the whole trial (X1 in full at O_XF)
-        _to_full(y, 0, r, TT, qb, wk, ctl[O_XF])
+        _to_full(y, 0, ctl, TT, wk, wk, ctl[O_XF])
         return EVENT
     return accept(t1, fst, ist, ctl, wk, tint1, so, J, K, fpar, rec, zt, ny, TT)
 
@@ -985,7 +1016,7 @@ def step_once(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarra
     """One step of size ``h`` ending at ``t1`` from the current state: ACCEPTED (or DIVERGED /
     NONFINITE), or EVENT with the candidates at ``wk[O_CAND:]`` (count first) and the trial
     left in ``wk`` (nothing accepted; its full X1 at O_XF)."""
-    _begin(fst, ist, ctl, Fz, Fp, TT, el_i, wk)
+    _begin(fst, ist, ctl, Fz, Fp, TT, el_i, wk, False)
     s = _step(h, t1, Fz, Fp, so, tx, tu, TT, fst, ist, ctl, fpar, el_i, el_f, src_i, src_f, tab,
               prog_i, prog_f, pk, S, J, K, wk, rec)
     _settle(Fz, fst, ist, ctl, wk, TT, s == ACCEPTED or s == DIVERGED)
@@ -1002,7 +1033,7 @@ def run(t_stop: float, t_target: float, dt: float, eps: float, max_steps: int,
     """Full grid steps (t = i dt, anchored at 0) of the matrices ``Fz``/``Fp`` (step dt) until
     ``t_stop``; returns the status, with ``out`` = [steps taken, h, t_next] (h, t_next of the
     step that is not a full one for PARTIAL). The GIL is released."""
-    _begin(fst, ist, ctl, Fz, Fp, TT, el_i, wk)
+    _begin(fst, ist, ctl, Fz, Fp, TT, el_i, wk, True)
     k = 0
     moved = False
     status = DONE

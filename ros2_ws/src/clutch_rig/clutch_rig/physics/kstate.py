@@ -57,7 +57,7 @@ class KernelState:
         self.rec = np.empty((256, int(ctl[kn.C_REC_W])))
         self._kargs: tuple[np.ndarray, ...] = (np.empty(0),)
         #: T.T of the current configuration (set by the engine with ctl C_R)
-        self.tt = np.zeros((0, n))
+        self.tt = np.zeros((0, -(-n // 8) * 8))
 
     def state_written(self) -> None:
         """Python wrote X (or used the kernel's work area for a trial): the kernel's next call
@@ -169,9 +169,9 @@ class KernelState:
         """Copies of the kernel's last trial: X1, u1, F, tst, u_mid, alpha1."""
         n2, m, ne = 2 * self.n, self.m, self.ne
         w = self._wview
-        r2 = 2 * int(self.ctl[kn.C_R])
+        ya = int(self.ctl[kn.C_YA])
         return (w(kn.O_XF, n2).copy(), w(kn.O_U1, m).copy(), w(kn.O_F1, ne).copy(),
-                w(kn.O_TST1, ne).copy(), w(kn.O_UM, m).copy(), w(kn.O_Y, self.n, r2).copy())
+                w(kn.O_TST1, ne).copy(), w(kn.O_UM, m).copy(), w(kn.O_Y, self.n, ya).copy())
 
     def tint1(self, k: int) -> np.ndarray:
         """Copy of the kernel's step-end constraint torques (k stuck elements)."""

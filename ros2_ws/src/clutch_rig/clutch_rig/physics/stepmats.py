@@ -15,6 +15,7 @@ import numpy as np
 
 from ..assembly import Assembly, Configuration, Propagator, _expm_parts
 from .expm import expm
+from .kernel import y_layout
 
 __all__ = ["fused", "partial_fused"]
 
@@ -25,13 +26,14 @@ def fused(asm: Assembly, prop: Propagator, cfg: Configuration, quad: bool, paper
     unless ``key`` is None; ``key`` names the hold, the Tint method and ``rows``), acting on
     ``z = [qr0; v0; u0; u_mid; u1]`` and, through their last ``n`` columns, on ``qb``:
 
-    * ``Fz``: ``[qr1; v1; alpha1; Tint1; slip1] = Fz @ [z; qb]`` -- the exponential step with
-      the quadratic (or linear) hold, the exact step-end accelerations (full coordinates),
-      constraint torques (exact Tint, not ``paper``) and the raw slip speed of every element
-      (side a minus side b);
-    * ``Fp``: ``[predicted speeds; mid-step speeds] = Fp @ [qr0; v0; u0; qb]`` at the
+    * ``Fz``: ``[qr1; v1; Tint1; slip1; 0; alpha1; 0] = Fz @ [z; qb]`` (the rows of
+      :func:`clutch_rig.physics.kernel.y_layout`) -- the exponential step with the quadratic (or
+      linear) hold, the exact constraint torques (exact Tint, not ``paper``), the raw slip speed
+      of every element (side a minus side b) and the exact step-end accelerations (full
+      coordinates);
+    * ``Fp``: ``[predicted speeds; mid-step speeds; 0] = Fp @ [qr0; v0; u0; qb]`` at the
       input-relevant full-state ``rows`` (the predictor with u frozen, and the midpoint of it
-      and the start).
+      and the start), zero rows to a multiple of 8.
 
     Both are stored transposed: the kernel's mat-vec runs column by column."""
     f = prop.aux.get(key) if key is not None else None
@@ -58,8 +60,9 @@ def partial_fused(asm: Assembly, cfg: Configuration, h: float, quad: bool, paper
 
 def _maps(asm: Assembly, cfg: Configuration, paper: bool) -> tuple[np.ndarray, ...]:
     """Per configuration (cached): the output map ``L`` from the reduced step-end state to the
-    accelerations, constraint torques and slips, with its ``qb`` part ``Lq`` and input part
-    ``Lu`` (the u1 columns), and the lift ``T2`` = blockdiag(T, T) of the reduced state."""
+    constraint torques, slips and accelerations (in the kernel's row order, zero rows where it
+    pads), with its ``qb`` part ``Lq`` and input part ``Lu`` (the u1 columns), and the lift
+    ``T2`` = blockdiag(T, T) of the reduced state."""
     name = "kernel-maps-paper" if paper else "kernel-maps"
     got = cfg._parts.get(name)
     if got is not None:
@@ -69,19 +72,20 @@ def _maps(asm: Assembly, cfg: Configuration, paper: bool) -> tuple[np.ndarray, .
     T2 = np.zeros((2 * n, 2 * r))
     T2[:n, :r] = T
     T2[n:, r:] = T
-    xs = [cfg.acc_x]
-    us = [cfg.acc_u]
-    if cfg.stuck_order and not paper:
-        xs.append(cfg.tint_x)
-        us.append(cfg.tint_u)
-    Xm = np.vstack(xs)  # full-state maps of alpha (and Tint)
     ne = asm.D.shape[1]
+    k = len(cfg.stuck_order)
+    ys, ya, ny = y_layout(n, r, k, paper, ne)
+    r2 = 2 * r
+    # the rows after [q_r; v]: Tint (if exact), slips, alpha, at their offsets less 2r
+    Xm = np.zeros((ny - r2, 2 * n))  # full-state maps
+    Lu = np.zeros((ny - r2, asm.m))
+    if ys > r2:
+        Xm[:ys - r2], Lu[:ys - r2] = cfg.tint_x, cfg.tint_u
+    Xm[ya - r2:ya - r2 + n], Lu[ya - r2:ya - r2 + n] = cfg.acc_x, cfg.acc_u
+    L = Xm @ T2
     # raw slip omega_a - omega_b = -D[:, j] . omega (D: e_b - e_a per element)
-    slip = np.zeros((ne, 2 * r))
-    slip[:, r:] = -(asm.D.T @ T)
-    L = np.vstack([Xm @ T2, slip])
-    Lq = np.vstack([Xm[:, :n], np.zeros((ne, n))])
-    Lu = np.vstack([*us, np.zeros((ne, asm.m))])
+    L[ys - r2:ys - r2 + ne, r:] = -(asm.D.T @ T)
+    Lq = np.ascontiguousarray(Xm[:, :n])
     out = (L, Lq, Lu, T2)
     cfg._parts[name] = out
     return out
@@ -132,11 +136,11 @@ def _reduced(asm: Assembly, cfg: Configuration, V: np.ndarray | None, quad: bool
     Selq = np.zeros((nr, n))
     qrows = np.flatnonzero(rows < n)
     Selq[qrows, rows[qrows]] = 1.0
-    Fp = np.empty((2 * nr, r2 + m + n))
+    Fp = np.zeros((-(-2 * nr // 8) * 8, r2 + m + n))  # rows padded to a multiple of 8
     Fp[:nr] = Sel @ Pp
     Fp[:nr, r2 + m:] += Selq
-    Fp[nr:] = 0.5 * Fp[:nr]
-    Fp[nr:, :r2] += 0.5 * Sel
-    Fp[nr:, r2 + m:] += 0.5 * Selq
+    Fp[nr:2 * nr] = 0.5 * Fp[:nr]
+    Fp[nr:2 * nr, :r2] += 0.5 * Sel
+    Fp[nr:2 * nr, r2 + m:] += 0.5 * Selq
     Fz = np.vstack([Fx, Fo])
     return np.ascontiguousarray(Fz.T), np.ascontiguousarray(Fp.T)
