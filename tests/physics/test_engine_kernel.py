@@ -214,8 +214,16 @@ def test_interpreted_kernel_matches_compiled_through_the_shift(tmp_path):
     assert [e[1:] for e in interp["events"]] == [[e.element, e.kind.value] for e in res.events]
     assert [e[1:] for e in interp["events"]] == [["C1", "CLOSE"], ["B1", "BREAK_AWAY"],
                                                  ["B1", "OPEN"], ["C1", "LOCK"]]
-    for ea, eb in zip(interp["events"], res.events, strict=True):
-        assert abs(ea[0] - eb.time) <= 1e-12
+    # the matrix exponentials of the stiff shift differ between the two (BLAS products in the
+    # compiled expm, numpy's interpreted) by up to ~3e-12 relative (tests/physics/test_expm.py,
+    # STIFF_TOL), which the stiff shift amplifies: measured here 5e-11 s and 6e-11 relative;
+    # bounds those of the golden regression (1e-9 s, 1e-9 relative). A path of the kernel that
+    # differs between the two (an index out of its slice, a branch) moves them far more.
+    err_t = max(abs(ea[0] - eb.time) for ea, eb in zip(interp["events"], res.events,
+                                                        strict=True))
+    assert err_t <= 1e-9
     assert interp["n"] == res.t.size
     wa, wb = np.array(interp["w"]), res.omega[::997]
-    assert np.max(np.abs(wa - wb)) <= 1e-12 * np.max(np.abs(wb))
+    err_w = np.max(np.abs(wa - wb)) / np.max(np.abs(wb))
+    assert err_w <= 1e-9, (err_t, err_w)
+    print(f"interpreted vs compiled: events {err_t:.2e} s, speeds {err_w:.2e} relative")
