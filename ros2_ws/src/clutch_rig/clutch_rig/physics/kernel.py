@@ -9,9 +9,10 @@ step that is not a full grid step, a full recording buffer, the divergence guard
 ``max_steps`` (progress / ``before_step`` callbacks).
 
 One step (``step_once``) is the engine's exponential-integrator step: the predicted speeds the
-inputs depend on (``Fp @ [X0; u0]``), the inputs at the step end and midpoint (``eval_inputs``:
-time programs, tables, friction laws and capacities of :mod:`.input_plan`), the fused product
-``[X1; alpha1; Tint1] = Fz @ [X0; u0; u_mid; u1]``, the holding torques, and the event guards
+inputs depend on (``Fp @ [Xr0; u0; qb]``), the inputs at the step end and midpoint
+(``eval_inputs``: time programs, tables, friction laws and capacities of :mod:`.input_plan`), the
+fused product ``[Xr1; Tint1; slips1; alpha1] = Fz @ [Xr0; u0; u_mid; u1; qb]`` (reduced
+coordinates, rows in the order of :func:`y_layout`), the holding torques, and the event guards
 (slip sign change or Hermite dip, |Tint| - Tst sign change or Hermite peak, normal force sign);
 without a candidate the step is accepted (state, sample, divergence check every 128 steps).
 
@@ -19,7 +20,11 @@ Layouts (offsets in ``ctl``, built by :func:`layout`):
 
 * ``fst`` float state: t, X = [q; omega], u, alpha, alpha_prev, F, tst, tint_vec (stuck order),
   tint_el (per element, NaN unless stuck), dirs, gmem (previous |Tint| - Tst of stuck elements);
-* ``ist`` int state: steps taken, recorded rows, modes, armed flags, gmem-valid flags;
+  X is the full state as Python reads it between calls;
+* ``ist`` int state: steps taken, recorded rows, modes, armed flags, gmem-valid flags, the
+  lazy accelerations' flags, whether the kept reduced state (O_RV) and constants (O_CK) hold;
+* ``wk`` work: the reduced state [qr; v] (O_XR), its angles qb (O_QB), the call's constants,
+  the slips, the trial's products and inputs, scratch rows;
 * ``rec`` one row per sample: t, X, u, u_mid, modes, F, tst, tint_el.
 
 The codes in this module (status, candidate kinds, layout slots, program opcodes) are the
@@ -42,12 +47,12 @@ CAND_LOCK, CAND_BREAK, CAND_OPEN, CAND_CLOSE = range(4)
 
 # ---- ctl slots (int64)
 (C_OPEN, C_SLIP, C_STUCK, C_QUAD, C_PAPER, C_RECORD, C_DEP, C_N, C_M, C_NE, C_NS, C_NROWS,
- C_K, C_NY, C_REC_W, C_R, C_YS, C_YA,
+ C_K, C_REC_W, C_R, C_YS, C_YA,
  O_T, O_X, O_U, O_A, O_AP, O_F, O_TST, O_TV, O_TE, O_DIR, O_GM, O_FST_END,
  O_NSTEP, O_NREC, O_MODE, O_ARM, O_GMH, O_LAZY, O_RV, O_CK, O_IST_END,
  O_Z, O_Y, O_WV, O_U1, O_UM, O_F1, O_TST1, O_TI1, O_STK, O_CAND, O_XR, O_QB, O_C, O_CP, O_SL,
  O_XF, O_AS, O_XP, O_WK_END,
- C_STACK, C_SIZE) = range(60)
+ C_STACK, C_SIZE) = range(59)
 # ---- the lazy accelerations of one kernel call (ist[O_LAZY + ...], see _settle)
 L_AOK, L_APOK, L_ZC, L_ZP, L_YA, L_USE, L_SIZE = range(7)
 NZBUF = 3  # z buffers: the trial's, the current state's, the previous state's
@@ -872,9 +877,9 @@ def record(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, um: np.ndarray,
 @jit(inline=True, refcount=False)
 def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.ndarray,
            tint1: np.ndarray, so: np.ndarray, J: np.ndarray, K: np.ndarray, fpar: np.ndarray,
-           rec: np.ndarray, zt: int, ny: int, TT: np.ndarray) -> int:
+           rec: np.ndarray, zt: int, TT: np.ndarray) -> int:
     """Accept the trial in ``wk`` (Xr1, slips, u1, u_mid, F, tst, alpha1 if computed, else its
-    z in buffer ``zt``; Tint ``tint1``; ``ny`` rows of y) at ``t1``: ACCEPTED, or NONFINITE
+    z in buffer ``zt``; Tint ``tint1``) at ``t1``: ACCEPTED, or NONFINITE
     (nothing changed), or DIVERGED (accepted; the 128-step guard tripped)."""
     n = ctl[C_N]
     r2 = 2 * ctl[C_R]
@@ -1003,7 +1008,7 @@ def _step(h: float, t1: float, Fz: np.ndarray, Fp: np.ndarray, so: np.ndarray,
         _need_a1(Fz, ist, ctl, wk, zo)  # the engine reads the whole trial (X1 in full at O_XF)
         _to_full(y, 0, ctl, TT, wk, wk, ctl[O_XF])
         return EVENT
-    return accept(t1, fst, ist, ctl, wk, tint1, so, J, K, fpar, rec, zt, ny, TT)
+    return accept(t1, fst, ist, ctl, wk, tint1, so, J, K, fpar, rec, zt, TT)
 
 
 @jit(inline=True, refcount=False)
