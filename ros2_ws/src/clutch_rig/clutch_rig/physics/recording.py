@@ -19,6 +19,7 @@ one column alone costs more than all nine while the state row is in cache.)
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -230,7 +231,10 @@ def build_result(asm: Assembly, plan: InputPlan, rows: np.ndarray,
         energy=energy, events=tuple(events), meta=meta)
 
 
+@functools.cache
 def _gauss4() -> tuple[np.ndarray, np.ndarray]:
+    """The 4-point Gauss-Legendre nodes and weights on [0, 1] (computed once: ``leggauss``
+    solves an eigenproblem: ~0.1 ms, measured, a sixth of the Fig 4 run's result)."""
     x, wts = np.polynomial.legendre.leggauss(4)
     return 0.5 * (x + 1.0), 0.5 * wts
 

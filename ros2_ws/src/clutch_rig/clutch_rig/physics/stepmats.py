@@ -15,6 +15,7 @@ import numpy as np
 
 from ..assembly import Assembly, Configuration, Propagator, _expm_parts
 from .expm import expm
+from .jit import jit
 from .kernel import y_layout
 
 __all__ = ["fused", "partial_fused"]
@@ -98,7 +99,13 @@ def _reduced(asm: Assembly, cfg: Configuration, V: np.ndarray | None, quad: bool
 
     Written out block by block, not as one product of precomputed maps: that form (two
     products a matrix) moved the golden Fig 13 case's speeds by 1.7e-9 of their scale, beyond
-    the regression's 1e-9 (the case amplifies rounding), while this one reproduces it."""
+    the regression's 1e-9 (the case amplifies rounding), while this one reproduces it. The
+    matrix products are numpy's (the same BLAS calls on the same operands as ever); everything
+    between them is elementwise and runs in two compiled passes (:func:`_assemble_fx`,
+    :func:`_assemble_out`), which give the same numbers as the numpy expressions they replace
+    (each element is the same correctly rounded operations in the same order) for ~1/3 of the
+    time: the ~25 small numpy operations they replace were most of an event-location partial
+    step of the 4-DOF network (~50 us of ~80, measured)."""
     n, r = asm.n, cfg.dof
     r2 = 2 * r
     if V is None:
@@ -109,38 +116,103 @@ def _reduced(asm: Assembly, cfg: Configuration, V: np.ndarray | None, quad: bool
         G0, G1, G2 = V[:, r2:r2 + n], V[:, r2 + n:r2 + 2 * n], V[:, r2 + 2 * n:]
     # y = Phi [0; v0] + G0 (S u0 - K q0) + G1 S b + G2 S c, q0 = qb + T qr0; qr1 = qr0 + y_z
     GK = G0 @ asm.K
-    Q1, Q2, Q3 = G0 @ asm.S, G1 @ asm.S, G2 @ asm.S
-    ncol = r2 + 3 * m + n
-    Fx = np.empty((r2, ncol))
-    Fx[:, :r] = -(GK @ cfg.T)
-    Fx[:r, :r] += np.eye(r)
-    Fx[:, r:r2] = Phi_v
-    c = r2
-    if quad:  # u(s) = u0 + b s + c s^2, b = 4 um - 3 u0 - u1, c = 2 (u0 + u1) - 4 um
-        Fx[:, c:c + m] = Q1 + (-3.0 * Q2 + 2.0 * Q3)
-        Fx[:, c + m:c + 2 * m] = 4.0 * Q2 - 4.0 * Q3
-        Fx[:, c + 2 * m:c + 3 * m] = -Q2 + 2.0 * Q3
-    else:
-        Fx[:, c:c + m] = Q1 - Q2
-        Fx[:, c + m:c + 2 * m] = 0.0
-        Fx[:, c + 2 * m:c + 3 * m] = Q2
-    Fx[:, c + 3 * m:] = -GK  # the angles at the call's start (constant over the call)
+    Fx, Pp = _assemble_fx(GK, GK @ cfg.T, Phi_v, G0 @ asm.S, G1 @ asm.S, G2 @ asm.S, quad)
     L, Lq, Lu, T2 = _maps(asm, cfg, paper)
-    Fo = L @ Fx
-    Fo[:, c + 2 * m:c + 3 * m] += Lu
-    Fo[:, c + 3 * m:] += Lq
-    # the predictor (u frozen at u0) on [qr0; v0; u0; qb], and its midpoint with the start
-    Pp = np.hstack([Fx[:, :r2], Q1, Fx[:, c + 3 * m:]])
-    nr = len(rows)
+    Sel, Selq = _selection(asm, cfg, T2, rows)
+    return _assemble_out(Fx, L @ Fx, Lq, Lu, Sel @ Pp, Sel, Selq, m)
+
+
+def _selection(asm: Assembly, cfg: Configuration, T2: np.ndarray, rows: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Per configuration and input-relevant rows (cached): the rows of the lift ``T2`` and of
+    the angles' identity that the predictor reads."""
+    name = "kernel-sel-" + rows.tobytes().hex()
+    got = cfg._parts.get(name)
+    if got is not None:
+        return got[0], got[1]
+    n = asm.n
     Sel = T2[rows]
-    Selq = np.zeros((nr, n))
+    Selq = np.zeros((len(rows), n))
     qrows = np.flatnonzero(rows < n)
     Selq[qrows, rows[qrows]] = 1.0
-    Fp = np.zeros((-(-2 * nr // 8) * 8, r2 + m + n))  # rows padded to a multiple of 8
-    Fp[:nr] = Sel @ Pp
-    Fp[:nr, r2 + m:] += Selq
-    Fp[nr:2 * nr] = 0.5 * Fp[:nr]
-    Fp[nr:2 * nr, :r2] += 0.5 * Sel
-    Fp[nr:2 * nr, r2 + m:] += 0.5 * Selq
-    Fz = np.vstack([Fx, Fo])
-    return np.ascontiguousarray(Fz.T), np.ascontiguousarray(Fp.T)
+    cfg._parts[name] = (Sel, Selq)
+    return Sel, Selq
+
+
+@jit()
+def _assemble_fx(GK: np.ndarray, GKT: np.ndarray, Phi_v: np.ndarray, Q1: np.ndarray,
+                 Q2: np.ndarray, Q3: np.ndarray, quad: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Fx = [-(GK T) + [I 0; 0 0], Phi_v, hold columns of Q1..Q3, -GK] (the step of [qr; v] on
+    [qr0; v0; u0; u_mid; u1; qb]) and the predictor's Pp = [Fx[:, :2r], Q1, -GK]. The hold:
+    quadratic, u(s) = u0 + b s + c s^2 with b = 4 um - 3 u0 - u1, c = 2 (u0 + u1) - 4 um:
+    [Q1 + (-3 Q2 + 2 Q3), 4 Q2 - 4 Q3, -Q2 + 2 Q3]; linear: [Q1 - Q2, 0, Q2]."""
+    r2, n = GK.shape
+    r = r2 // 2
+    m = Q1.shape[1]
+    c = r2
+    Fx = np.empty((r2, r2 + 3 * m + n))
+    Pp = np.empty((r2, r2 + m + n))
+    for i in range(r2):
+        for j in range(r):
+            # + 1.0 on the diagonal of the angles' block, + 0.0 off it (as np.eye added it:
+            # the same signed zeros)
+            Fx[i, j] = -GKT[i, j] + (1.0 if (i == j) else 0.0) if i < r else -GKT[i, j]
+        for j in range(r):
+            Fx[i, r + j] = Phi_v[i, j]
+        for j in range(m):
+            q1, q2, q3 = Q1[i, j], Q2[i, j], Q3[i, j]
+            if quad:
+                Fx[i, c + j] = q1 + (-3.0 * q2 + 2.0 * q3)
+                Fx[i, c + m + j] = 4.0 * q2 - 4.0 * q3
+                Fx[i, c + 2 * m + j] = -q2 + 2.0 * q3
+            else:
+                Fx[i, c + j] = q1 - q2
+                Fx[i, c + m + j] = 0.0
+                Fx[i, c + 2 * m + j] = q2
+            Pp[i, r2 + j] = q1
+        for j in range(n):
+            Fx[i, c + 3 * m + j] = -GK[i, j]
+            Pp[i, r2 + m + j] = -GK[i, j]
+        for j in range(r2):
+            Pp[i, j] = Fx[i, j]
+    return Fx, Pp
+
+
+@jit()
+def _assemble_out(Fx: np.ndarray, Fo: np.ndarray, Lq: np.ndarray, Lu: np.ndarray,
+                  SP: np.ndarray, Sel: np.ndarray, Selq: np.ndarray, m: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Fz.T and Fp.T from Fx, Fo = L Fx (its u1 columns + Lu, its qb columns + Lq), and the
+    predictor rows SP = Sel Pp (+ Selq on the qb columns; then the midpoint rows: half of
+    them + half of Sel on the reduced state's columns + half of Selq)."""
+    r2, ncol = Fx.shape
+    no = Fo.shape[0]
+    c = r2
+    FzT = np.empty((ncol, r2 + no))
+    for i in range(r2):
+        for j in range(ncol):
+            FzT[j, i] = Fx[i, j]
+    for i in range(no):
+        for j in range(ncol):
+            v = Fo[i, j]
+            if c + 2 * m <= j < c + 3 * m:
+                v = v + Lu[i, j - c - 2 * m]
+            elif j >= c + 3 * m:
+                v = v + Lq[i, j - c - 3 * m]
+            FzT[j, r2 + i] = v
+    nr = SP.shape[0]
+    npc = SP.shape[1]
+    FpT = np.zeros((npc, -(-2 * nr // 8) * 8))
+    for i in range(nr):
+        for j in range(npc):
+            v = SP[i, j]
+            if j >= r2 + m:
+                v = v + Selq[i, j - r2 - m]
+            FpT[j, i] = v
+            h = 0.5 * v
+            if j < r2:
+                h = h + 0.5 * Sel[i, j]
+            elif j >= r2 + m:
+                h = h + 0.5 * Selq[i, j - r2 - m]
+            FpT[j, nr + i] = h
+    return FzT, FpT
