@@ -80,25 +80,28 @@ def _combine(P: np.ndarray, c: np.ndarray, k0: int, eye: float) -> np.ndarray:
 
 
 @jit()
-def _uv(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """U (odd part) and V (even part) of the [m/m] approximant, m = len(b) - 1."""
+def _uv(A: np.ndarray, b: np.ndarray, A2: np.ndarray, A4: np.ndarray, A6: np.ndarray
+        ) -> tuple[np.ndarray, np.ndarray]:
+    """U (odd part) and V (even part) of the [m/m] approximant, m = len(b) - 1, from the powers
+    A^2, A^4 and A^6 the degree selection has formed (``A2 @ A2``, ``A2 @ A4``): reused, not
+    formed again (three 64 x 64 products of the 13-DOF shift's ~15; the same products, so the
+    same numbers). The lower degrees' A^6 and beyond are ``A^4 @ A^2`` (another rounding than
+    ``A2 @ A4``), formed here as they always were."""
     n = A.shape[0]
     m = b.shape[0] - 1
-    A2 = A @ A
     if m < 13:
         # A^2, A^4, ..., A^(m - 1)
         P = np.empty((m // 2, n, n))
         P[0] = A2
         for k in range(1, m // 2):
-            P[k] = P[k - 1] @ A2
+            P[k] = A4 if k == 1 else P[k - 1] @ A2
         U = A @ _combine(P, b, 3, b[1])
         V = _combine(P, b, 2, b[0])
         return U, V
     P = np.empty((3, n, n))
     P[0] = A2
-    P[1] = A2 @ A2
-    P[2] = A2 @ P[1]
-    A6 = np.ascontiguousarray(P[2])
+    P[1] = A4
+    P[2] = A6
     W = A6 @ _combine(P, b, 9, 0.0) + _combine(P, b, 3, b[1])
     U = A @ W
     V = A6 @ _combine(P, b, 8, 0.0) + _combine(P, b, 2, b[0])
@@ -138,17 +141,17 @@ def expm(A: np.ndarray) -> np.ndarray:
     eta1 = max(d4, d6)
     s = 0
     if eta1 <= _THETA[0] and _ell(A, 3, _C[0], nrm) == 0:
-        U, V = _uv(A, _B3)
+        U, V = _uv(A, _B3, A2, A4, A6)
     elif eta1 <= _THETA[1] and _ell(A, 5, _C[1], nrm) == 0:
-        U, V = _uv(A, _B5)
+        U, V = _uv(A, _B5, A2, A4, A6)
     else:
         A8 = A4 @ A4
         d8 = _norm1(A8) ** 0.125
         eta3 = max(d6, d8)
         if eta3 <= _THETA[2] and _ell(A, 7, _C[2], nrm) == 0:
-            U, V = _uv(A, _B7)
+            U, V = _uv(A, _B7, A2, A4, A6)
         elif eta3 <= _THETA[3] and _ell(A, 9, _C[3], nrm) == 0:
-            U, V = _uv(A, _B9)
+            U, V = _uv(A, _B9, A2, A4, A6)
         else:
             d10 = _norm1(A4 @ A6) ** 0.1
             eta5 = min(eta3, max(d8, d10))
@@ -156,7 +159,10 @@ def expm(A: np.ndarray) -> np.ndarray:
                 s = math.ceil(math.log2(eta5 / _THETA13))
             As = A * (0.5 ** s)
             s += _ell(As, 13, _C[4], _norm1(As))
-            U, V = _uv(A * (0.5 ** s), _B13)
+            # the powers of A 2^-s are those of A times 2^-2s, 2^-4s, 2^-6s: scaling by a power
+            # of two is exact (short of subnormal entries), in the products' every term and sum
+            c = 0.5 ** s
+            U, V = _uv(A * c, _B13, A2 * (c * c), A4 * (c * c) ** 2, A6 * (c * c) ** 3)
     R = np.ascontiguousarray(np.linalg.solve(V - U, V + U))
     for _ in range(s):
         R = R @ R
