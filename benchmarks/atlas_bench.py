@@ -20,9 +20,9 @@ over 1 (the pool: the sweep process, the pipes, the sweep's start and tail); bes
 CPU time of a pure-Python loop and of a memory-bound 40 MB copy alone over beside a twin (two
 vCPUs sharing a memory system slow each other's memory-bound work, not a loop in registers).
 First of all a profile of a warm point in this process, part by part (build_shift,
-Simulator(), advance, result, trace, metrics, the row's journal line, the row's pickle round
-trip).  Issue 12 target once the compiled engine has landed: >= 4000 shifts/min on
-the 2-core machine, 1 -> 2 workers >= 1.8x.
+Simulator(), advance, the metric trace from the recorded rows, metrics, the row's journal line,
+the row's pickle round trip).  Issue 12 target once the compiled engine has landed: >= 4000
+shifts/min on the 2-core machine, 1 -> 2 workers >= 1.8x.
 
     python benchmarks/atlas_bench.py [--shifts 24] [--repeat 3] [--t-end 2.5] [--dt 1e-4]
                                      [--event-tol 1e-6] [--profile 12] [--no-dask]
@@ -136,18 +136,18 @@ def point_profile(spec: AtlasSpec, n: int) -> dict[str, list[float]]:
 
     from clutch_rig.atlas.runner import _events
     from clutch_rig.atlas.table import AtlasTable
+    from clutch_rig.atlas.trace import recorded_trace
     from clutch_rig.engine import Simulator
     from clutch_rig.metrics import (
         AT13_ROLES,
         MetricOptions,
         friction_area,
         shift_metrics,
-        trace_from_result,
     )
     from clutch_rig.powertrain.shift import ShiftOptions, build_shift
 
     parts: dict[str, list[float]] = {k: [] for k in (
-        "build_shift", "Simulator()", "advance", "result", "trace", "metrics", "events",
+        "build_shift", "Simulator()", "advance", "trace (rows)", "metrics", "events",
         "run_point (whole)", "journal line", "row pickle", "run_point CPU")}
     points = spec.points()
     with tempfile.TemporaryDirectory(prefix="atlas_profile_") as tmp:
@@ -164,14 +164,13 @@ def point_profile(spec: AtlasSpec, n: int) -> dict[str, list[float]]:
             t.append(time.perf_counter())
             sim.advance(setup.t_end)
             t.append(time.perf_counter())
-            res = sim.result(energy=False)
-            t.append(time.perf_counter())
-            tr = trace_from_result(res, AT13_ROLES,
-                                   friction_area(sim.network.friction("C1").geometry), True)
+            tr = recorded_trace(sim, AT13_ROLES,
+                                friction_area(sim.network.friction("C1").geometry))
+            assert tr is not None, "the recorded rows are not in the layout atlas.trace reads"
             t.append(time.perf_counter())
             shift_metrics(tr, MetricOptions())
             t.append(time.perf_counter())
-            _events(res)
+            _events(sim.events)
             t.append(time.perf_counter())
             c0 = time.process_time()
             row = run_point(p.config)

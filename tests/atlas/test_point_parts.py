@@ -163,3 +163,123 @@ def test_dominant_frequency_tail_is_the_masked_bins() -> None:
                                                                                       fmin)
         assert got == want or (math.isnan(got) and math.isnan(want)), (fmin, got, want)
     assert math.isnan(mt.dominant_frequency(rng.normal(size=t.size), 1e-4, 6000.0))
+
+
+def _same_bits(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    return (a.dtype == b.dtype and a.shape == b.shape
+            and np.ascontiguousarray(a).tobytes() == np.ascontiguousarray(b).tobytes())
+
+
+def _stick_slip_shift() -> Simulator:
+    # the negative C1 curve with a 2.5 % / 80 Hz pressure oscillation and the paper's Tint
+    # (configs/at13.yaml; docs/atlas.md map 2): C1 locks and breaks away repeatedly, so the lock
+    # configurations recur and the element arrays switch between their three formulas
+    setup = sh.build_shift(sh.ShiftOptions(friction="negative", pressure_oscillation=(2.5, 80.0),
+                                           tint_method="paper", t_end=1.6, dt=5e-4,
+                                           event_tol=1e-6))
+    sim = Simulator(setup.network, setup.solver)
+    sim.advance(setup.t_end)
+    return sim
+
+
+@pytest.mark.parametrize("make, roles", [(_fourdof, mt.FOURDOF_ROLES), (_shift, mt.AT13_ROLES),
+                                         (_stick_slip_shift, mt.AT13_ROLES)],
+                         ids=["fourdof", "shift", "stick-slip shift"])
+def test_recorded_trace_is_the_results_trace(make: object, roles: mt.Roles) -> None:
+    """The atlas worker's trace from the recorded rows (atlas/trace.py) is taken for the
+    engine's rows (not None: the layout it reads is the recording's) and is, array by array and
+    bit for bit, the trace of the result the CLI builds (trace_from_result of
+    Simulator.result(), the reference), with the same events, roles and area; the metrics of
+    the two are then the same too."""
+    from clutch_rig.atlas.trace import recorded_trace
+
+    sim = make()  # type: ignore[operator]
+    want = mt.trace_from_result(sim.result(), roles, 0.0123, only_roles=True)
+    got = recorded_trace(sim, roles, 0.0123)
+    assert got is not None, "the recorded rows are not in the layout atlas/trace.py reads"
+    for k in ("t", "output_torque", "vehicle_accel", "hub_accel"):
+        assert _same_bits(getattr(got, k), getattr(want, k)), k
+    assert got.elements.keys() == want.elements.keys()
+    for name, el in want.elements.items():
+        for k in ("t", "state", "slip", "torque", "tst", "tint"):
+            assert _same_bits(getattr(got.elements[name], k), getattr(el, k)), (name, k)
+    assert (got.events, got.oncoming, got.offgoing, got.friction_area) == (
+        want.events, want.oncoming, want.offgoing, want.friction_area)
+    assert len(got.events) >= 2 and (make is _shift or (want.elements[roles.oncoming].state
+                                                         == ClutchState.STUCK).any())
+    o = mt.MetricOptions(forcing_hz=80.0)
+    assert repr(mt.shift_metrics(got, o)) == repr(mt.shift_metrics(want, o))
+
+
+def test_recorded_trace_of_other_rows_is_none_and_the_worker_falls_back() -> None:
+    """Rows not in the layout the atlas trace reads (another width) give None; the worker's
+    trace (runner._trace) is then the result's, the same values."""
+    from clutch_rig.atlas.runner import _trace
+    from clutch_rig.atlas.trace import recorded_trace
+
+    sim = _fourdof()
+
+    class OtherRows:
+        """A simulator whose rows have one column more than the recording's layout."""
+
+        asm = sim.asm
+        events = sim.events
+        result = sim.result
+
+        class _k:  # noqa: N801 -- the engine's attribute name
+            @staticmethod
+            def rows() -> np.ndarray:
+                r = sim._k.rows()
+                return np.hstack([r, np.zeros((len(r), 1))])
+
+    assert recorded_trace(OtherRows(), mt.FOURDOF_ROLES, None) is None
+    fb = _trace(OtherRows(), mt.FOURDOF_ROLES, None)
+    ref = mt.trace_from_result(sim.result(energy=False), mt.FOURDOF_ROLES, None, True)
+    assert _same_bits(fb.output_torque, ref.output_torque) and fb.events == ref.events
+    assert repr(mt.shift_metrics(fb)) == repr(mt.shift_metrics(ref))
+
+
+def test_points_leave_the_base_unchanged() -> None:
+    """point_config copies only the top level of the base (atlas/point.py): an axis over a
+    block's key gives each point its own block, and the spec's base is never changed."""
+    import copy
+    import json
+
+    from clutch_rig.atlas.spec import parse_spec
+
+    spec = parse_spec({"model": "shift", "base": {
+        "pressure_burst": {"kpa": 200, "frequency_hz": 80, "t0": 0.95, "duration": 0.25},
+        "set": {"neg_slope": -1e-4}}, "axes": [
+        {"param": "pressure_burst.kpa", "values": [100.0, 300.0]},
+        {"param": "set.C1_slope", "values": [2.4e5, 2.6e5]}]})
+    before = copy.deepcopy(spec.base)
+    pts = spec.points()
+    assert spec.base == before
+    cfgs = [json.loads(p.config) for p in pts]
+    assert [c["options"]["pressure_burst"]["kpa"] for c in cfgs] == [100.0, 100.0, 300.0, 300.0]
+    assert [c["set"] for c in cfgs] == [{"neg_slope": -1e-4, "C1_slope": v}
+                                        for v in (2.4e5, 2.6e5, 2.4e5, 2.6e5)]
+    assert all(c["options"]["pressure_burst"]["t0"] == 0.95 for c in cfgs)
+    assert spec.points() == pts  # the same configurations and hashes again
+
+
+def test_journal_line_is_in_the_file_at_once(tmp_path: Path) -> None:
+    """Every appended row is flushed to the journal before append returns (another reader sees
+    it: a killed sweep keeps it), fsynced or not (atlas/table.py, FSYNC_INTERVAL)."""
+    from clutch_rig.atlas.spec import parse_spec
+    from clutch_rig.atlas.table import PARTS, AtlasTable, part_rows
+    from clutch_rig.metrics import METRIC_NAMES
+
+    spec = parse_spec({"model": "fourdof", "base": {"t_end": 0.2, "dt": 1e-3},
+                       "axes": [{"param": "set.mu_static", "values": [0.13, 0.14, 0.15]}]})
+    pts = spec.points()
+    table = AtlasTable(tmp_path, spec)
+    for k, p in enumerate(pts):
+        table.append(p, {"metrics": dict.fromkeys(METRIC_NAMES, 0.5), "status": "ok",
+                         "error": None, "wall_time": 1.0, "config": p.config, "events": []})
+        assert part_rows(tmp_path) == k + 1  # within one FSYNC_INTERVAL: not all fsynced
+    assert set(AtlasTable(tmp_path, spec).existing()) == {p.hash for p in pts}
+    table.close()
+    assert len(next((tmp_path / PARTS).glob("rows-*.jsonl")).read_text().splitlines()) == 3

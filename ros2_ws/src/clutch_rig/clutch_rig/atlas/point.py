@@ -6,7 +6,6 @@ row in the table, so a rerun recognises the points it already has.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import json
 from collections.abc import Mapping
@@ -36,8 +35,9 @@ class PointConfig:
 def point_config(index: int, model: str, base: Mapping[str, Any], metrics: Mapping[str, float],
                  assign: Mapping[str, Any]) -> PointConfig:
     """Base options with the axis values ``assign`` (paths ``opt``, ``block.key``, ``set.NAME``)
-    applied."""
-    opts = copy.deepcopy(dict(base))
+    applied.  Nothing of ``base`` is changed: a block an axis sets a key of is a new dict, the
+    rest is only read (serialised), so a shallow copy is enough."""
+    opts = dict(base)
     sets = dict(opts.pop("set", {}))
     for path, v in assign.items():
         if path.startswith("set."):

@@ -12,7 +12,7 @@ import math
 import time
 from typing import Any
 
-__all__ = ["STATUSES", "failed_row", "run_point", "warm_up"]
+__all__ = ["STATUSES", "failed_row", "run_point", "run_points", "warm_up"]
 
 #: ok | diverged (SolverDivergence) | invalid (bad parameter value) | error (anything else) |
 #: crashed (the worker process died while running the point)
@@ -26,13 +26,26 @@ def failed_row(config: str, status: str, error: str, wall: float = math.nan) -> 
             "error": error, "wall_time": wall, "config": config}
 
 
-def _events(result: Any) -> list[dict[str, Any]]:
+def _events(events: Any) -> list[dict[str, Any]]:
     return [{"time": float(e.time), "element": str(e.element), "kind": str(e.kind.value),
-             "tint": float(e.tint), "tst": float(e.tst)} for e in result.events]
+             "tint": float(e.tint), "tst": float(e.tst)} for e in events]
+
+
+def _trace(sim: Any, roles: Any, area: float | None) -> Any:
+    """The metric trace of a recorded run: from the recorded rows (:mod:`.trace`: the values
+    of the result's trace, built without the result), else from ``result(energy=False)`` (no
+    metric reads the energy terms)."""
+    from ..metrics import trace_from_result
+    from .trace import recorded_trace
+
+    tr = recorded_trace(sim, roles, area)
+    if tr is None:
+        tr = trace_from_result(sim.result(energy=False), roles, area, only_roles=True)
+    return tr
 
 
 def _run_shift(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
-    from ..metrics import AT13_ROLES, Roles, friction_area, trace_from_result
+    from ..metrics import AT13_ROLES, Roles, friction_area
     from ..powertrain.shift import ShiftOptions, simulate_shift
 
     po = opts.get("pressure_oscillation")
@@ -46,17 +59,16 @@ def _run_shift(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
         t_end=float(opts["t_end"]), dt=float(opts["dt"]), event_tol=float(opts["event_tol"]),
         tint_method=opts["tint"], record=True, overrides=sets)
     sim, _setup, _wall = simulate_shift(so, cache=True)  # the model of equal points shared
-    result = sim.result(energy=False)  # no metric reads the energy terms
     net = sim.network
     roles = Roles(**{**AT13_ROLES.__dict__,
                      "wheel_radius": float(sets.get("r_w", AT13_ROLES.wheel_radius or 0.31))})
     area = friction_area(net.friction(roles.oncoming).geometry)
-    return result, trace_from_result(result, roles, area, only_roles=True)
+    return sim.events, _trace(sim, roles, area)
 
 
 def _run_fourdof(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any]:
     from ..engine import Simulator, SolverOptions
-    from ..metrics import FOURDOF_ROLES, friction_area, trace_from_result
+    from ..metrics import FOURDOF_ROLES, friction_area
     from ..studies.fourdof import fig4_network
 
     po = opts.get("pressure_oscillation")
@@ -68,9 +80,8 @@ def _run_fourdof(opts: dict[str, Any], sets: dict[str, float]) -> tuple[Any, Any
                        tint_method=opts["tint"])
     sim = Simulator(net, so)
     sim.advance(float(opts["t_end"]))
-    result = sim.result(energy=False)
     area = friction_area(net.friction(FOURDOF_ROLES.oncoming).geometry)
-    return result, trace_from_result(result, FOURDOF_ROLES, area, only_roles=True)
+    return sim.events, _trace(sim, FOURDOF_ROLES, area)
 
 
 def run_point(config: str) -> dict[str, Any]:
@@ -87,9 +98,9 @@ def run_point(config: str) -> dict[str, Any]:
         mopts = MetricOptions(**cfg["metrics"],
                               forcing_hz=None if po is None else float(po["frequency_hz"]))
         run = _run_shift if cfg["model"] == "shift" else _run_fourdof
-        result, trace = run(opts, sets)
+        events, trace = run(opts, sets)
         metrics = shift_metrics(trace, mopts)
-        return {"metrics": metrics, "events": _events(result), "status": "ok", "error": None,
+        return {"metrics": metrics, "events": _events(events), "status": "ok", "error": None,
                 "wall_time": time.perf_counter() - t0, "config": config}
     except SolverDivergence as exc:
         return failed_row(config, "diverged", _one_line(exc), time.perf_counter() - t0)
@@ -97,6 +108,11 @@ def run_point(config: str) -> dict[str, Any]:
         return failed_row(config, "invalid", _one_line(exc), time.perf_counter() - t0)
     except Exception as exc:  # a point's failure is a row, never the sweep's crash
         return failed_row(config, "error", _one_line(exc), time.perf_counter() - t0)
+
+
+def run_points(configs: list[str]) -> list[dict[str, Any]]:
+    """:func:`run_point` of each configuration, in order (one Dask task of several points)."""
+    return [run_point(c) for c in configs]
 
 
 def _one_line(exc: BaseException) -> str:

@@ -3,10 +3,11 @@
 Layout of ``DIR``:
 
 * ``parts/rows-<ns>-<pid>.jsonl`` -- the journal of one sweep run: one line per finished point
-  (its record as JSON: floats by ``repr``, exact; NaN as ``NaN``), each line flushed and fsynced
-  before the next point is taken, so a killed sweep loses only the runs in flight (a last line
-  without its newline, torn by the kill, is ignored).  ~0.1 ms of CPU per row, against ~4 ms
-  for a one-row Parquet file.  (``parts/<hash>.parquet`` one-row files of older versions are
+  (its record as JSON: floats by ``repr``, exact; NaN as ``NaN``), each line flushed before the
+  next point is taken, so a killed sweep loses only the runs in flight (a last line without its
+  newline, torn by the kill, is ignored); fsynced at most every :data:`FSYNC_INTERVAL` s and
+  when the journal is closed.  ~0.1 ms of CPU per row, against ~4 ms for a one-row Parquet
+  file.  (``parts/<hash>.parquet`` one-row files of older versions are
   still read.);
 * ``atlas.parquet`` -- the whole table sorted by point index, written to a temporary name,
   fsynced and renamed when the sweep ends; the parts it contains are then removed.
@@ -34,8 +35,8 @@ from ..errors import ConfigError
 from .point import PointConfig
 from .spec import AtlasSpec
 
-__all__ = ["PARTS", "TABLE", "AtlasTable", "comparable", "part_rows", "row_record",
-           "table_schema"]
+__all__ = ["FSYNC_INTERVAL", "PARTS", "TABLE", "AtlasTable", "comparable", "part_rows",
+           "row_record", "table_schema"]
 
 TABLE = "atlas.parquet"
 PARTS = "parts"
@@ -43,6 +44,10 @@ JOURNAL_GLOB = "rows-*.jsonl"
 EVENT_TYPE = pa.struct([("time", pa.float64()), ("element", pa.string()),
                         ("kind", pa.string()), ("tint", pa.float64()), ("tst", pa.float64())])
 MACHINE_COLUMNS = ("wall_time",)
+#: s between two fsyncs of the journal (each line is flushed at once: only a crash of the
+#: machine itself, not of the sweep, can lose the lines of the last interval -- a rerun runs
+#: those points again); one fsync per line cost the sweep process ~0.1-0.3 ms of CPU per point
+FSYNC_INTERVAL = 0.1
 
 
 def _param_type(values: Iterable[Any]) -> pa.DataType:
@@ -68,13 +73,20 @@ def table_schema(spec: AtlasSpec) -> pa.Schema:
     return pa.schema(fields)
 
 
-def row_record(schema: pa.Schema, point: PointConfig, row: Mapping[str, Any]) -> dict[str, Any]:
+def _param_fields(schema: pa.Schema) -> tuple[tuple[str, str, bool], ...]:
+    """(column, axis path, string column?) of every ``p.<path>`` column, in schema order."""
+    return tuple((f.name, f.name[2:], f.type == pa.string()) for f in schema
+                 if f.name.startswith("p."))
+
+
+def row_record(schema: pa.Schema, point: PointConfig, row: Mapping[str, Any],
+               params: tuple[tuple[str, str, bool], ...] | None = None) -> dict[str, Any]:
+    """The table record of a finished point (``params``: :func:`_param_fields` of ``schema``,
+    when the caller keeps it)."""
     rec: dict[str, Any] = {"point": point.index, "hash": point.hash}
-    for f in schema:
-        if f.name.startswith("p."):
-            v = point.params[f.name[2:]]
-            rec[f.name] = (v if f.type != pa.string() or v is None or isinstance(v, str)
-                           else str(v))
+    for name, path, is_str in _param_fields(schema) if params is None else params:
+        v = point.params[path]
+        rec[name] = v if not is_str or v is None or isinstance(v, str) else str(v)
     for k, v in row["metrics"].items():
         rec[f"m.{k}"] = float(v)
     rec["events"] = list(row["events"])
@@ -109,10 +121,12 @@ class AtlasTable:
         self.out = Path(out)
         self.spec = spec
         self.schema = table_schema(spec)
+        self._params = _param_fields(self.schema)
         self.parts = self.out / PARTS
         self._jf: IO[str] | None = None
         self._jpath: Path | None = None
         self._written: dict[str, dict[str, Any]] = {}  # this run's journal lines, by hash
+        self._synced = -math.inf  # time.monotonic() of the journal's last fsync
 
     # -- reading -------------------------------------------------------------------------------
     def _read(self, path: Path) -> pa.Table:
@@ -172,23 +186,30 @@ class AtlasTable:
 
     # -- writing -------------------------------------------------------------------------------
     def append(self, point: PointConfig, row: Mapping[str, Any]) -> None:
-        """Write one finished point durably: a line of this run's journal, flushed and fsynced."""
+        """Write one finished point: a line of this run's journal, flushed (a killed sweep
+        keeps it), fsynced when :data:`FSYNC_INTERVAL` has passed since the last fsync (and on
+        :meth:`close`)."""
         if self._jf is None:
             self.parts.mkdir(parents=True, exist_ok=True)
             path = self.parts / f"rows-{time.time_ns()}-{os.getpid()}.jsonl"
             self._jf = open(path, "x", encoding="utf-8")  # closed by close() / compact()
             self._jpath = path
             _fsync_dir(self.parts)
-        rec = row_record(self.schema, point, row)
+        rec = row_record(self.schema, point, row, self._params)
         self._jf.write(json.dumps(rec, allow_nan=True, separators=(",", ":")) + "\n")
-        self._jf.flush()
-        os.fsync(self._jf.fileno())
+        self._jf.flush()  # in the kernel's page cache: a killed sweep keeps the line
+        now = time.monotonic()
+        if now - self._synced >= FSYNC_INTERVAL:
+            os.fsync(self._jf.fileno())
+            self._synced = now
         # kept for compact(): json's exact round trip (floats by repr) reads back these values
         self._written[point.hash] = rec
 
     def close(self) -> None:
         """Close this run's journal (if any); its rows stay on disk."""
         if self._jf is not None:
+            self._jf.flush()
+            os.fsync(self._jf.fileno())
             self._jf.close()
             self._jf = None
 
