@@ -34,11 +34,13 @@ from clutch_rig.errors import ConfigError, InputValidationError
 from clutch_rig.rig.cdr_write import (
     ENCAPSULATION,
     FRICTION_FIELDS,
+    RIG_DIAGNOSTICS_FIELDS,
     ClockEncoder,
     CommandEncoder,
     FrictionElementStatesEncoder,
     JointStateEncoder,
     PowertrainStateEncoder,
+    RigDiagnosticsEncoder,
     stamp_ns,
 )
 
@@ -51,6 +53,7 @@ try:
         FrictionElementState,
         FrictionElementStates,
         PowertrainState,
+        RigDiagnostics,
         TurbineTorqueCommand,
     )
     from rclpy.serialization import deserialize_message, serialize_message
@@ -440,6 +443,73 @@ def test_command_refuses_bad_input() -> None:
     bad_name: Any = 1
     with pytest.raises(ConfigError, match="must be a string"):
         CommandEncoder(bad_name)
+
+
+# -- RigDiagnostics (the sim's, at diagnostics_rate) -------------------------------------------
+_DIAG_TYPES = {"d": "double", "Q": "uint64", "I": "uint32", "?": "boolean", "s": "string"}
+
+
+def test_rig_diagnostics_field_order_is_the_message_definition() -> None:
+    # clutch_msgs/msg/RigDiagnostics.msg: header, then these fields in this order
+    fields = list(RigDiagnostics.get_fields_and_field_types().items())
+    assert fields[0] == ("header", "std_msgs/Header")
+    assert fields[1:] == [(n, _DIAG_TYPES[c]) for n, c in RIG_DIAGNOSTICS_FIELDS]
+
+
+def _diag_values(k: int, texts: tuple[str, str, str]) -> dict[str, Any]:
+    """Every field of RigDiagnostics: floats from SPECIAL, integers at their type's limits or
+    around them, the three strings (each length moves the alignment of what follows)."""
+    ints = {"Q": (0, 1, 2**64 - 1, 2**32, 12345)[k % 5], "I": (0, 1, 2**32 - 1, 7, 65536)[k % 5]}
+    out: dict[str, Any] = {}
+    strings = iter(texts)
+    for i, (name, code) in enumerate(RIG_DIAGNOSTICS_FIELDS):
+        out[name] = (SPECIAL[(k + i) % len(SPECIAL)] if code == "d" else
+                     bool((k + i) % 2) if code == "?" else
+                     next(strings) if code == "s" else ints[code] - (i % 2 if ints[code] else 0))
+    return out
+
+
+@pytest.mark.parametrize("texts", [
+    ("", "", ""), ("running", "", ""), ("r", "ab", "abc"), ("é" * 5, LONG, "x" * 7),
+    ("diverged: SolverDivergence: non-finite state at t = 1.000000 s",
+     "/clutch_rig/shift_controller 01.0f.aa.bb.cc.dd.ee.ff.00.11.22.33.00.00.01.03", ""),
+])
+@pytest.mark.parametrize("frame_id", ["", "odd"])
+def test_rig_diagnostics_equals_rclpy(texts: tuple[str, str, str], frame_id: str) -> None:
+    enc = RigDiagnosticsEncoder(frame_id)
+    for k, stamp in enumerate(STAMPS):
+        values = _diag_values(k, texts)
+        raw = enc.encode(stamp, **values)
+        msg = RigDiagnostics(**{n: v for n, v in values.items()})
+        msg.header.stamp, msg.header.frame_id = _time(stamp), frame_id
+        _assert_wire(raw, enc, msg, empty_float_seq=False)
+        got = deserialize_message(raw, RigDiagnostics)
+        assert (got.header.stamp.sec, got.header.stamp.nanosec) == divmod(stamp, NS), k
+        for name, code in RIG_DIAGNOSTICS_FIELDS:
+            if code == "d":
+                assert _bits([getattr(got, name)]) == _bits([values[name]]), name
+            else:
+                assert getattr(got, name) == values[name], name
+
+
+def test_rig_diagnostics_refuses_bad_input() -> None:
+    enc = RigDiagnosticsEncoder()
+    good = _diag_values(0, ("running", "", ""))
+    with pytest.raises(InputValidationError, match=r"missing or unknown.*steps"):
+        enc.encode(0, **{n: v for n, v in good.items() if n != "steps"})
+    with pytest.raises(InputValidationError, match=r"missing or unknown.*stepz"):
+        enc.encode(0, **{**{n: v for n, v in good.items() if n != "steps"}, "stepz": 1})
+    with pytest.raises(InputValidationError, match="steps -1"):
+        enc.encode(0, **{**good, "steps": -1})
+    with pytest.raises(InputValidationError, match="state_subscribers 4294967296"):
+        enc.encode(0, **{**good, "state_subscribers": 2**32})
+    with pytest.raises(InputValidationError, match="status must be a string"):
+        enc.encode(0, **{**good, "status": 3})
+    with pytest.raises(InputValidationError, match="NUL"):
+        enc.encode(0, **{**good, "torque_controller": "a\x00b"})
+    with pytest.raises(InputValidationError, match="int32"):
+        enc.encode(2**31 * NS, **good)
+    assert deserialize_message(enc.encode(0, **good), RigDiagnostics).status == "running"
 
 
 def test_stamp_ns_rounds_like_the_sim() -> None:

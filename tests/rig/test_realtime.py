@@ -98,3 +98,40 @@ def test_stats_empty_and_bad_window() -> None:
     assert math.isnan(p50) and math.isnan(p99)
     with pytest.raises(ValueError, match="window"):
         StepStats(window=0)
+
+
+def test_overdue_says_what_wait_would_return_without_ending_the_period() -> None:
+    """The sim records a period before its diagnostics, in the slack: ``overdue()`` is the
+    miss ``wait()`` would report at that instant, and it does not advance the schedule."""
+    fc = FakeClock()
+    clock = DeadlineClock(1e-3, 1.0, now=fc.now, sleep=fc.sleep)
+    fc.t += 0.4e-3
+    assert clock.overdue() is False and clock.overdue() is False
+    fc.t += 0.7e-3  # 1.1 ms: the first deadline (1 ms) has passed
+    assert clock.overdue() is True
+    assert clock.wait() is True
+    assert clock.overdue() is False  # the second deadline, 2 ms, is still ahead
+    assert clock.wait() is False and fc.t == pytest.approx(100.002, abs=1e-9)
+    assert DeadlineClock(1e-3, 0.0, now=fc.now, sleep=fc.sleep).overdue() is False  # unpaced
+
+
+@pytest.mark.parametrize("window", [1, 7, 100, 10_000])
+def test_stats_percentiles_kept_between_calls_are_numpys(window: int) -> None:
+    """Asked between any number of recorded periods (the sim asks every 100, the main thread
+    every 1000; here 0 to 3 windows apart), with repeated values and values leaving the window:
+    ``np.percentile`` of the last ``window`` times, every time."""
+    rng = np.random.default_rng(window)
+    s = StepStats(window=window)
+    times: list[float] = []
+    for _ in range(60):
+        n = int(rng.choice([0, 1, 2, 3, 99, 100, max(1, window // 4), window, 3 * window + 1]))
+        # ties: a handful of distinct values half of the time
+        new = (rng.integers(0, 4, size=n) * 1e-4 if rng.random() < 0.5
+               else rng.exponential(1e-4, size=n))
+        for t in new:
+            s.record(float(t), missed=False)
+        times.extend(float(t) for t in new)
+        if not times:
+            continue
+        expect = np.percentile(np.asarray(times[-window:]), [50.0, 99.0])
+        assert s.percentiles() == (float(expect[0]), float(expect[1])), len(times)

@@ -135,7 +135,9 @@ rclpy.try_shutdown()
 #: taken back), the work's wall and CPU time, the run-queue delay of the thread over the work and
 #: over the wait (``/proc/self/task/TID/schedstat``: time runnable but not running, i.e.
 #: preempted), and the wall and CPU of its parts (command drain, ``RigRuntime.step``,
-#: ``_publish``, of it the ``/clock`` publish). Off-CPU time in the work that is not run-queue
+#: ``_publish``, of it the ``/clock`` publish, the RigDiagnostics at ``diagnostics_rate`` with the
+#: percentiles and the subscription counts: in the probe's work of the period they follow, whether
+#: the sim runs them before or after its sleep). Off-CPU time in the work that is not run-queue
 #: delay is time the thread slept: the GIL held by another thread, or a lock in the middleware.
 #: The main thread: its executor rounds that returned before their 0.1 s timeout (wake-ups with
 #: work) and every thread's CPU time at the end. Costs the loop ~10 us a period (the probe's own
@@ -151,7 +153,7 @@ from clutch_rig.rig.realtime import DeadlineClock
 from clutch_rig.rig.runtime import RigRuntime
 COLS = ("deadline", "wake_late", "wait_rundelay", "work_wall", "work_cpu", "work_rundelay",
         "drain_wall", "drain_cpu", "step_wall", "step_cpu", "pub_wall", "pub_cpu",
-        "clock_wall", "clock_cpu", "taken")
+        "clock_wall", "clock_cpu", "taken", "diag_wall", "diag_cpu")
 C = {c: i for i, c in enumerate(COLS)}
 N = 400_000
 rec = np.full((N, len(COLS)), np.nan)
@@ -207,6 +209,7 @@ def drain(self):
 CommandIntake.drain = drain
 RigRuntime.step = timed("step", RigRuntime.step)
 S.SimNode._publish = timed("pub", S.SimNode._publish)
+S.SimNode._publish_diagnostics = timed("diag", S.SimNode._publish_diagnostics)
 class TimedClock:  # the sim publishes /clock through the publisher's rcl handle
     def __init__(self, handle):
         self._h = handle
@@ -455,6 +458,12 @@ def _pct(x: np.ndarray, q: float) -> float:
     return round(1e3 * float(np.percentile(x, q)), 3) if x.size else float("nan")
 
 
+def _when(x: np.ndarray) -> np.ndarray:
+    """The periods in which a part ran (its time > 0), the others NaN (left out of the
+    percentiles): the diagnostics run in one period of ``diagnostics_rate``."""
+    return np.where(x > 0, x, np.nan)
+
+
 def sim_probe_report(path: str, peers: Sequence[PeerTimeline], t0: float, t1: float,
                      threshold: float = 0.3e-3) -> dict[str, object]:
     """What :data:`SIM_PROBE` recorded over the periods due in [t0, t1] (monotonic): ms
@@ -482,7 +491,11 @@ def sim_probe_report(path: str, peers: Sequence[PeerTimeline], t0: float, t1: fl
                     ("step_wall", col["step_wall"]), ("step_cpu", col["step_cpu"]),
                     ("publish_wall", col["pub_wall"]), ("publish_cpu", col["pub_cpu"]),
                     ("clock_publish_wall", col["clock_wall"]),
-                    ("clock_publish_cpu", col["clock_cpu"])):
+                    ("clock_publish_cpu", col["clock_cpu"]),
+                    ("work_wall_without_diagnostics", wall - np.nan_to_num(col.get(
+                        "diag_wall", np.zeros(n)))),
+                    ("diagnostics_wall", _when(col.get("diag_wall", np.zeros(n)))),
+                    ("diagnostics_cpu", _when(col.get("diag_cpu", np.zeros(n))))):
         out[f"probe_{name}_p50_p99_ms"] = (_pct(x, 50), _pct(x, 99))
     quiet_ = quiet(col["deadline"], peers, threshold=threshold, guard=2e-3) if peers else (
         np.ones(n, dtype=bool))

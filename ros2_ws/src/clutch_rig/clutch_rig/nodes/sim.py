@@ -100,6 +100,7 @@ from ..rig.cdr_write import (
     FrictionElementStatesEncoder,
     JointStateEncoder,
     PowertrainStateEncoder,
+    RigDiagnosticsEncoder,
     stamp_ns,
 )
 from ..rig.commands import (
@@ -396,6 +397,7 @@ class SimNode(Node):
                                                  sim.state.shaft_names)
         self._enc_joints = JointStateEncoder(sim.state.coordinate_names, effort=False)
         self._enc_friction = FrictionElementStatesEncoder([e.name for e in sim.state.elements])
+        self._enc_diag = RigDiagnosticsEncoder()
         self._areas = [e.area for e in model.network.frictions]
         # the four 1 kHz publishers' rcl handles: _publish sends the encoders' bytes through them
         self._raw_pubs = (self._pub_clock.handle, self._pub_state.handle,
@@ -696,18 +698,27 @@ class SimNode(Node):
         self.get_logger().info(f"physics thread at SCHED_FIFO priority {self._priority}")
 
     def _run_loop(self) -> None:
+        """One loop period per iteration: drain, step, publish, then the period's bookkeeping
+        (its work and whether it overran recorded, the diagnostics when due) *before* the sleep
+        to the deadline, in the period's slack: after the wake-up the next period's drain starts
+        at once (the diagnostics, ~0.1-0.3 ms every ``diagnostics_rate``, used to delay it).
+        Whether the context is still up is asked with the diagnostics, not every period (rclpy's
+        ``Context.ok`` takes two locks, ~3-5 us after a sleep): a publish after a shutdown raises,
+        and :meth:`_loop` leaves quietly then."""
         clock = self._deadline
         clock.restart()
         k = 0
         state = self._runtime.sim.state
-        drain = self._intake.drain
-        while not self._stop.is_set():
-            t0 = time.perf_counter()
+        drain, step, publish = self._intake.drain, self._runtime.step, self._publish
+        record, perf, stopped = self._stats.record, time.perf_counter, self._stop.is_set
+        lock = self._state_lock
+        while not stopped():
+            t0 = perf()
             drain()  # the commands that arrived since the last period: queued for its first step
             just_finished = False
-            with self._state_lock:
+            with lock:
                 if self._running and not self._finished:
-                    out = self._runtime.step()
+                    out = step()
                     state, events = out.state, out.events
                     if self._duration > 0 and state.t >= self._duration - 1e-9:
                         self._finished = True
@@ -716,29 +727,31 @@ class SimNode(Node):
                     idle = False
                 else:
                     state, events, idle = self._runtime.sim.state, [], True
-            if not self.context.ok():
-                return
             self._last_t = state.t
-            self._publish(state, events)
-            work = time.perf_counter() - t0
-            if idle:  # waiting or finished: publish at the nominal rate, nothing to keep up
-                time.sleep(self._period)
-                clock.restart()
-            else:
-                self._stats.record(work, clock.wait())
+            publish(state, events)
+            if not idle:
+                record(perf() - t0, clock.overdue())
+            k += 1
+            self._periods = k
+            last = self._finished and self._exit_on_finish
+            if k % self._diag_every == 0 or last:
+                if not self.context.ok():
+                    return
+                self._publish_diagnostics(state.t)
             if just_finished:  # the counters of the final diagnostics, in the log too
                 p50, p99 = self._stats.percentiles()
                 self.get_logger().info(
                     f"finished at sim time {state.t:.4f} s: {self._stats.misses} of "
                     f"{self._stats.steps} loop periods late, loop work p50 {1e3 * p50:.3f} ms, "
                     f"p99 {1e3 * p99:.3f} ms")
-            k += 1
-            self._periods = k
-            if k % self._diag_every == 0 or (self._finished and self._exit_on_finish):
-                self._publish_diagnostics(state.t)
-            if self._finished and self._exit_on_finish:
+            if last:
                 self._request_exit(0)
                 return
+            if idle:  # waiting or finished: publish at the nominal rate, nothing to keep up
+                time.sleep(self._period)
+                clock.restart()
+            else:
+                clock.wait()
 
     def _request_exit(self, code: int) -> None:
         self._exit_code = code
@@ -755,6 +768,7 @@ class SimNode(Node):
     def _fail(self, why: str, code: int, status: str = "error") -> None:
         """Stop: nothing more is published but a last diagnostics with the reason, one error line,
         then the process exits with ``code``."""
+        why = why.replace("\x00", "\\0")  # a ROS string holds no NUL (RigDiagnostics' status)
         with self._state_lock:
             self._status = f"{status}: {why}"
             self._running = False
@@ -807,31 +821,26 @@ class SimNode(Node):
 
 
     def _publish_diagnostics(self, sim_time: float) -> None:
+        """RigDiagnostics, encoded field by field (:class:`RigDiagnosticsEncoder`, ~10 us
+        against ~0.2 ms for an rclpy message and its serialization on the physics thread) and
+        published as bytes."""
         self._count_readers()
         p50, p99 = self._stats.percentiles()
-        d = RigDiagnostics()
-        d.header.stamp = _time_msg(self._last_t)
-        d.sim_time = sim_time
-        d.real_time_factor = self._rtf
-        d.steps = self._stats.steps
-        d.deadline_misses = self._stats.misses
-        d.step_time_p50 = p50
-        d.step_time_p99 = p99
-        d.commands_accepted = self._gate.accepted
-        d.commands_rejected = self._gate.rejected
-        d.command_timeout = self._runtime.timed_out
-        d.status = self._status
-        d.state_subscribers = self._readers[1]
-        d.event_subscribers = self._pub_events.get_subscription_count()
-        d.diagnostics_subscribers = self._pub_diag.get_subscription_count()
-        d.commands_not_in_control = self._gate.reasons[Rejection.NOT_IN_CONTROL]
-        d.pressure_controller = self._controller("pressure")
-        d.torque_controller = self._controller("torque")
-        d.qos_incompatible = self._qos_log.incompatible
-        d.commands_dropped = self._budget.dropped
-        d.commands_admitted_peak = self._budget.peak
-        d.commands_waiting_peak = self._intake.peak
-        self._pub_diag.publish(d)
+        gate = self._gate
+        raw = self._enc_diag.encode(
+            stamp_ns(self._last_t), sim_time=sim_time, real_time_factor=self._rtf,
+            steps=self._stats.steps, deadline_misses=self._stats.misses, step_time_p50=p50,
+            step_time_p99=p99, commands_accepted=gate.accepted, commands_rejected=gate.rejected,
+            command_timeout=self._runtime.timed_out, status=self._status,
+            state_subscribers=self._readers[1],
+            event_subscribers=self._pub_events.get_subscription_count(),
+            diagnostics_subscribers=self._pub_diag.get_subscription_count(),
+            commands_not_in_control=gate.reasons[Rejection.NOT_IN_CONTROL],
+            pressure_controller=self._controller("pressure"),
+            torque_controller=self._controller("torque"),
+            qos_incompatible=self._qos_log.incompatible, commands_dropped=self._budget.dropped,
+            commands_admitted_peak=self._budget.peak, commands_waiting_peak=self._intake.peak)
+        self._pub_diag.publish(raw)
 
     def _log_intake(self) -> None:
         """The intake's final counts, one line on stderr (the bench's exact accounting reads

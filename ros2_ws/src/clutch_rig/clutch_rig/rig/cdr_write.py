@@ -47,12 +47,14 @@ from ..errors import ConfigError, InputValidationError
 __all__ = [
     "ENCAPSULATION",
     "FRICTION_FIELDS",
+    "RIG_DIAGNOSTICS_FIELDS",
     "ClockEncoder",
     "CommandEncoder",
     "ElementFields",
     "FrictionElementStatesEncoder",
     "JointStateEncoder",
     "PowertrainStateEncoder",
+    "RigDiagnosticsEncoder",
     "stamp_ns",
 ]
 
@@ -391,4 +393,80 @@ class CommandEncoder(_Encoder):
         except struct.error as exc:
             raise InputValidationError(f"command value {value!r} is not a float64: {exc}") from exc
         _TIME.pack_into(buf, self._stamp, *_split(stamp))
+        return bytes(buf)
+
+
+#: the fields of ``clutch_msgs/RigDiagnostics`` after its header, in wire order, with their
+#: struct codes: float64 d, uint64 Q, uint32 I, bool ?, string s
+RIG_DIAGNOSTICS_FIELDS = (
+    ("sim_time", "d"), ("real_time_factor", "d"), ("steps", "Q"), ("deadline_misses", "Q"),
+    ("step_time_p50", "d"), ("step_time_p99", "d"), ("commands_accepted", "Q"),
+    ("commands_rejected", "Q"), ("command_timeout", "?"), ("status", "s"),
+    ("state_subscribers", "I"), ("event_subscribers", "I"), ("diagnostics_subscribers", "I"),
+    ("commands_not_in_control", "Q"), ("pressure_controller", "s"), ("torque_controller", "s"),
+    ("qos_incompatible", "I"), ("commands_dropped", "Q"), ("commands_admitted_peak", "I"),
+    ("commands_waiting_peak", "I"))
+_STRUCTS = {c: struct.Struct("<" + c) for c in "dQI?"}
+_U32 = _STRUCTS["I"]
+
+
+def _refuse_fields(values: Mapping[str, Any]) -> None:
+    wrong = sorted({n for n, _c in RIG_DIAGNOSTICS_FIELDS} ^ set(values))
+    raise InputValidationError(f"RigDiagnostics fields missing or unknown: {wrong}")
+
+
+class RigDiagnosticsEncoder:
+    """``clutch_msgs/RigDiagnostics`` written field by field (its three strings make the layout
+    differ from message to message): what the sim publishes at ``diagnostics_rate``, on its
+    physics thread. Building the rclpy message (22 checked field setters) and having rclpy
+    serialize it cost ~0.2 ms of that thread after a sleep; this ~10 us.
+
+    :attr:`padding` and :attr:`size`: the padding runs and the length of the last message
+    encoded (the wire test's view of it)."""
+
+    def __init__(self, frame_id: str = "") -> None:
+        lay = _Layout()
+        self._stamp = lay.header(frame_id)
+        self._head = bytes(lay.buf)
+        self._head_padding = tuple(lay.padding)
+        self.padding: tuple[tuple[int, int], ...] = ()
+        self.size = 0
+
+    def encode(self, stamp: int, **values: Any) -> bytes:
+        """The serialized message at header stamp ``stamp`` [ns]; ``values``: every field of
+        :data:`RIG_DIAGNOSTICS_FIELDS` by name (a missing or extra one is refused)."""
+        if len(values) != len(RIG_DIAGNOSTICS_FIELDS):
+            _refuse_fields(values)
+        buf = bytearray(self._head)
+        _TIME.pack_into(buf, self._stamp, *_split(stamp))
+        padding = list(self._head_padding)
+        for name, code in RIG_DIAGNOSTICS_FIELDS:
+            try:
+                value = values[name]
+            except KeyError:
+                _refuse_fields(values)
+            if code == "s":
+                if not isinstance(value, str):
+                    raise InputValidationError(f"RigDiagnostics {name} must be a string, got "
+                                               f"{value!r}")
+                raw = value.encode("utf-8")
+                if b"\x00" in raw:
+                    raise InputValidationError(f"RigDiagnostics {name} contains a NUL character")
+                packed = _U32.pack(len(raw) + 1) + raw + b"\x00"
+                align = 4
+            else:
+                st = _STRUCTS[code]
+                try:
+                    packed = st.pack(value)
+                except struct.error as exc:
+                    raise InputValidationError(
+                        f"RigDiagnostics {name} {value!r}: {exc}") from exc
+                align = st.size
+            pad = -(len(buf) - _HEAD) % align
+            if pad:
+                padding.append((len(buf), pad))
+                buf += bytes(pad)
+            buf += packed
+        self.padding = tuple(padding)
+        self.size = len(buf)
         return bytes(buf)

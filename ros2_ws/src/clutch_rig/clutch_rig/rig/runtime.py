@@ -47,6 +47,9 @@ from .control import ControlArbiter, Source
 
 __all__ = ["RigRuntime", "RuntimeOptions", "StepOutput", "TimeoutBehaviour"]
 
+#: np.add.reduce: what ndarray.sum calls, without the Python frame of numpy._core._methods._sum
+_add_reduce = np.add.reduce
+
 
 class TimeoutBehaviour(StrEnum):
     PROFILE = "profile"
@@ -220,7 +223,7 @@ class RigRuntime:
         q, omega, alpha = state.q, state.omega, state.alpha
         block = q.base
         if type(block) is np.ndarray and omega.base is block and alpha.base is block:
-            total = float(block.sum())
+            total = float(_add_reduce(block, None))  # ndarray.sum without its Python wrapper
         else:
             total = float(q.sum()) + float(omega.sum()) + float(alpha.sum())
         for e in state.elements:
