@@ -342,14 +342,21 @@ def dask_cluster(tmp_path: Path) -> Iterator[tuple[str, list[subprocess.Popen[by
 
 def test_dask_cluster_gives_the_pool_table(spec_file: Path, reference: list[dict[str, Any]],
                                            dask_cluster: Any, tmp_path: Path) -> None:
+    """One point per task (the default for 9 points on 2 workers: backends.dask_batch) and
+    tasks of 4 points (4 + 4 + 1) give the pool's table."""
+    from clutch_rig.atlas.backends import dask_batch
+
+    assert dask_batch(9, 2) == 1 and dask_batch(24, 2) == 3 and dask_batch(700, 2) == 8
     address, _workers = dask_cluster
-    backend = DaskBackend(address)
-    try:
-        rep = run_sweep(load_spec(spec_file), tmp_path / "out", backend, progress=False)
-    finally:
-        backend.close()
-    assert (rep.ran, rep.failed) == (9, 0)
-    _same(comparable(pq.read_table(tmp_path / "out" / TABLE)), reference)
+    for batch in (None, 4):
+        backend = DaskBackend(address, batch=batch)
+        try:
+            rep = run_sweep(load_spec(spec_file), tmp_path / f"out{batch}", backend,
+                            progress=False)
+        finally:
+            backend.close()
+        assert (rep.ran, rep.failed) == (9, 0)
+        _same(comparable(pq.read_table(tmp_path / f"out{batch}" / TABLE)), reference)
 
 
 def test_killing_a_dask_worker_mid_sweep(spec_file: Path, reference: list[dict[str, Any]],

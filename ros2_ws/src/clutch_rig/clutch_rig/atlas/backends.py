@@ -17,10 +17,11 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-from .point import PointConfig
-from .runner import failed_row, run_point, warm_up
+from .point import PointConfig, config_hash
+from .runner import failed_row, run_point, run_points, warm_up
 
-__all__ = ["Backend", "DaskBackend", "PoolBackend", "default_workers"]
+__all__ = ["MAX_DASK_BATCH", "Backend", "DaskBackend", "PoolBackend", "dask_batch",
+           "default_workers"]
 
 #: single-threaded BLAS in the workers: the points are the parallelism
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -32,6 +33,16 @@ _MALLOC_VARS = {"MALLOC_MMAP_THRESHOLD_": str(32 << 20), "MALLOC_TRIM_THRESHOLD_
 #: the environment a worker process starts with (a caller's own setting of a variable wins)
 WORKER_ENV = {**dict.fromkeys(_THREAD_VARS, "1"), **_MALLOC_VARS}
 MAX_POOL_RESTARTS = 3
+#: the most points in one Dask task (:func:`dask_batch`)
+MAX_DASK_BATCH = 8
+
+
+def dask_batch(points: int, workers: int) -> int:
+    """Points per Dask task: each task costs the scheduler (in the sweep process for a
+    LocalCluster) several ms of CPU, about a fifth of a shift's, so a sweep's points go in
+    tasks of up to :data:`MAX_DASK_BATCH`, but at least four tasks per worker (the sweep's end:
+    the last tasks are spread over the workers)."""
+    return max(1, min(MAX_DASK_BATCH, points // (4 * max(1, workers))))
 
 
 def default_workers() -> int:
@@ -273,11 +284,21 @@ class PoolBackend(Backend):
 
 class DaskBackend(Backend):
     """``address``: ``tcp://HOST:PORT`` of a running scheduler, or ``local`` (a LocalCluster of
-    ``workers`` single-threaded worker processes)."""
+    ``workers`` single-threaded worker processes).  The points go in tasks of ``batch`` points
+    (None: :func:`dask_batch` of the sweep and the workers connected when it starts); a task's
+    rows come back together when it ends.  A task that fails (a killed worker, twice: the
+    scheduler's retry) is run again one point per task, so only a point that itself kills its
+    worker becomes a ``crashed`` row."""
 
     def __init__(self, address: str, workers: int | None = None,
-                 log: Callable[[str], None] | None = None) -> None:
+                 log: Callable[[str], None] | None = None, batch: int | None = None) -> None:
         from distributed import Client, LocalCluster
+
+        if batch is not None and batch < 1:
+            from ..errors import ConfigError
+
+            raise ConfigError(f"Dask batch must be >= 1 point (got {batch})")
+        self.batch = batch  # points per task; None: dask_batch() of the sweep
 
         self._log = log or (lambda s: print(s, file=sys.stderr))
         self._cluster: Any = None
@@ -311,16 +332,34 @@ class DaskBackend(Backend):
     def run(self, points: Sequence[PointConfig]) -> Iterator[tuple[PointConfig, dict[str, Any]]]:
         from distributed import as_completed
 
-        futs = {self.client.submit(run_point, p.config, key=f"atlas-{p.hash}", pure=False,
-                                   retries=1): p for p in points}
-        for fut in as_completed(list(futs)):
-            p = futs[fut]
+        size = self.batch or dask_batch(len(points), self._workers())
+        futs = {self._submit(list(points[i:i + size])): list(points[i:i + size])
+                for i in range(0, len(points), size)}
+        done = as_completed(list(futs))
+        for fut in done:
+            batch = futs.pop(fut)
             try:
-                row = fut.result()
-            except Exception as exc:  # KilledWorker etc.: the point itself is the suspect
-                row = failed_row(p.config, "crashed", f"{type(exc).__name__}: {exc}")
+                rows = fut.result()
+            except Exception as exc:  # KilledWorker etc.: the points themselves are the suspects
+                fut.release()
+                if len(batch) > 1:  # each alone again: only one that kills its worker crashes
+                    for p in batch:
+                        single = self._submit([p])
+                        futs[single] = [p]
+                        done.add(single)
+                    continue
+                rows = [failed_row(batch[0].config, "crashed", f"{type(exc).__name__}: {exc}")]
             fut.release()
-            yield p, row
+            yield from zip(batch, rows, strict=True)
+
+    def _submit(self, batch: list[PointConfig]) -> Any:
+        """One task of the points ``batch`` (key ``atlas-<hash>`` of a single point)."""
+        key = batch[0].hash if len(batch) == 1 else config_hash("".join(p.hash for p in batch))
+        return self.client.submit(run_points, [p.config for p in batch], key=f"atlas-{key}",
+                                  pure=False, retries=1)
+
+    def _workers(self) -> int:
+        return max(1, len(self.client.scheduler_info().get("workers", {})))
 
     def close(self) -> None:
         self.client.close()
