@@ -282,6 +282,7 @@ class Simulator:
             k.mode[j] == SLIPPING and not self._const_mu[j] for j in range(self._ne))
         self._state_free = not dep
         k.ctl[kn.C_DEP] = int(dep)
+        k.ctl[kn.C_NP] = self._plan.predicted_rows([md == SLIPPING for md in k.mode])
         k.ctl[kn.C_K] = len(cfg.stuck_order)
         k.ctl[kn.C_R] = cfg.dof
         k.ctl[kn.C_YS], k.ctl[kn.C_YA], _ = kn.y_layout(self._n, cfg.dof, len(cfg.stuck_order),

@@ -61,7 +61,7 @@ class Evaluator:
         nr = len(self._rows_x)
         wv = np.zeros(2 * nr)
         if state_dep:
-            wv[:nr] = X[self._rows_x]
+            wv[0::2] = X[self._rows_x]  # the end-of-step entries (see InputPlan.rows)
         u, um = np.zeros(self._m), np.zeros(self._m)
         Fs, tst = np.zeros(self._ne), np.zeros(self._ne)
         kn.eval_inputs(t, t, wv, state_dep, False, modes, dirs, ctl, p.el_i, p.el_f, p.src_i,

@@ -20,6 +20,7 @@ naming it; there is no slower evaluation path beside the kernel. Overrides chang
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -114,20 +115,32 @@ class _Builder:
 class InputPlan:
     """Encoded inputs of an assembled network (see the module docstring).
 
-    ``rows``: the coordinates whose speeds the inputs can depend on (speed-table nodes and the
-    friction elements' sides), in the order of the kernel's predicted-speed vector."""
+    ``rows``: the coordinates whose speeds the inputs can depend on, in the order of the
+    kernel's predicted-speed vector: the speed-table sources' nodes first (every step reads
+    them), then each friction element's sides (read only while it slides), so that the speeds
+    one set of modes needs are a leading part of the vector and the kernel predicts only that
+    part (:meth:`predicted_rows`). In the vector the speed of row i at the step end is entry
+    2i and at the midpoint 2i + 1."""
 
     def __init__(self, asm: Assembly) -> None:
         net = asm.network
         ns, ne = len(net.sources), len(net.frictions)
         idx = net.index
-        speed_nodes = {idx(s.node) for s in net.sources if isinstance(s.model, SpeedTable)}
-        side = {idx(e.a) for e in net.frictions} | {idx(e.b) for e in net.frictions
-                                                     if e.b is not None}
-        self.rows: tuple[int, ...] = tuple(sorted(speed_nodes | side))
-        nrows = len(self.rows)
-        pos = {node: i for i, node in enumerate(self.rows)}
-        self.speed_sources = bool(speed_nodes)
+        order: dict[int, int] = {}  # node -> row (first need first)
+        for s in net.sources:
+            if isinstance(s.model, SpeedTable):
+                order.setdefault(idx(s.node), len(order))
+        self._src_need = len(order)
+        self._el_need: list[int] = []
+        for e in net.frictions:
+            order.setdefault(idx(e.a), len(order))
+            if e.b is not None:
+                order.setdefault(idx(e.b), len(order))
+            self._el_need.append(1 + max(order[idx(e.a)],
+                                         -1 if e.b is None else order[idx(e.b)]))
+        self.rows: tuple[int, ...] = tuple(order)
+        pos = order
+        self.speed_sources = self._src_need > 0
         b = _Builder()
         el_i = np.full((ne, kn.E_NI), -1, dtype=np.int64)
         el_f = np.zeros((ne, kn.EF_NF))
@@ -139,10 +152,10 @@ class InputPlan:
             el_i[j, kn.E_IA], el_i[j, kn.E_IB] = ia, ib
             el_i[j, kn.E_XA], el_i[j, kn.E_XB] = asm.n + ia, (asm.n + ib if ib >= 0 else -1)
             el_i[j, kn.E_COL] = ns + j
-            el_i[j, kn.E_PA] = pos[ia]
-            el_i[j, kn.E_PB] = pos[ib] if ib >= 0 else -1
-            el_i[j, kn.E_QA] = pos[ia] + nrows
-            el_i[j, kn.E_QB] = pos[ib] + nrows if ib >= 0 else -1
+            el_i[j, kn.E_PA] = 2 * pos[ia]
+            el_i[j, kn.E_PB] = 2 * pos[ib] if ib >= 0 else -1
+            el_i[j, kn.E_QA] = 2 * pos[ia] + 1
+            el_i[j, kn.E_QB] = 2 * pos[ib] + 1 if ib >= 0 else -1
             self._friction(b, el_i, el_f, j, e.friction, where)
             mu_s = max(e.static_mu, e.friction(0.0))
             el_f[j, kn.EF_MU_S] = mu_s
@@ -162,8 +175,8 @@ class InputPlan:
             model = s.model
             if type(model) is SpeedTable:
                 src_i[j, kn.S_KIND] = kn.SRC_SPEED
-                src_i[j, kn.S_POS] = pos[idx(s.node)]
-                src_i[j, kn.S_POSM] = pos[idx(s.node)] + nrows
+                src_i[j, kn.S_POS] = 2 * pos[idx(s.node)]
+                src_i[j, kn.S_POSM] = 2 * pos[idx(s.node)] + 1
                 src_i[j, kn.S_TAB], src_i[j, kn.S_TAB_LEN] = b.table(model.table)
             elif type(model) is Constant:
                 src_i[j, kn.S_KIND] = kn.SRC_FIXED
@@ -178,6 +191,19 @@ class InputPlan:
         # the rows as built (the overrides change copies of these in place)
         self._el_base = (el_i.copy(), el_f.copy())
         self._src_base = (src_i.copy(), src_f.copy())
+
+    def predicted_rows(self, sliding: Sequence[bool]) -> int:
+        """How many entries of the predicted-speed vector the kernel computes when the elements
+        slide as in ``sliding`` (per element): the leading rows the speed-table sources and the
+        sliding elements read, end and midpoint, padded to a multiple of 8 (the kernel's
+        vector width, see :func:`~.kernel.y_layout`). Only those are read (``eval_inputs``
+        reads an element's speeds only while it slides), so the others need not be formed:
+        each predicted entry is its own sum, the same with or without the others."""
+        need = self._src_need
+        for j, s in enumerate(sliding):
+            if s:
+                need = max(need, self._el_need[j])
+        return -(-2 * need // 8) * 8
 
     @staticmethod
     def _friction(b: _Builder, el_i: np.ndarray, el_f: np.ndarray, j: int, f: Any,

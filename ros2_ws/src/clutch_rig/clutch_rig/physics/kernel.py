@@ -47,12 +47,12 @@ CAND_LOCK, CAND_BREAK, CAND_OPEN, CAND_CLOSE = range(4)
 
 # ---- ctl slots (int64)
 (C_OPEN, C_SLIP, C_STUCK, C_QUAD, C_PAPER, C_RECORD, C_DEP, C_N, C_M, C_NE, C_NS, C_NROWS,
- C_K, C_REC_W, C_R, C_YS, C_YA,
+ C_K, C_REC_W, C_R, C_YS, C_YA, C_NP,
  O_T, O_X, O_U, O_A, O_AP, O_F, O_TST, O_TV, O_TE, O_DIR, O_GM, O_FST_END,
  O_NSTEP, O_NREC, O_MODE, O_ARM, O_GMH, O_LAZY, O_RV, O_CK, O_IST_END,
  O_Z, O_Y, O_WV, O_U1, O_UM, O_F1, O_TST1, O_TI1, O_STK, O_CAND, O_XR, O_QB, O_C, O_CP, O_SL,
  O_XF, O_AS, O_XP, O_WK_END,
- C_STACK, C_SIZE) = range(59)
+ C_STACK, C_SIZE) = range(60)
 # ---- the lazy accelerations of one kernel call (ist[O_LAZY + ...], see _settle)
 L_AOK, L_APOK, L_ZC, L_ZP, L_YA, L_USE, L_SIZE = range(7)
 NZBUF = 3  # z buffers: the trial's, the current state's, the previous state's
@@ -100,6 +100,7 @@ def layout(n: int, m: int, ne: int, ns: int, nrows: int, stack: int) -> np.ndarr
     ctl = np.zeros(C_SIZE, dtype=np.int64)
     ctl[C_N], ctl[C_M], ctl[C_NE], ctl[C_NS], ctl[C_NROWS] = n, m, ne, ns, nrows
     ctl[C_STACK] = stack
+    ctl[C_NP] = _pad8(2 * nrows)  # the predictor's rows computed (the engine narrows it)
     n2 = 2 * n
     o = 0
     for slot, size in ((O_T, 1), (O_X, n2), (O_U, m), (O_A, n), (O_AP, n), (O_F, ne),
@@ -556,9 +557,11 @@ def _trial_z(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray
     wv = wk[ow:ow + Fp.shape[1]]  # predicted and mid-step speeds (and Fp's zero rows)
     dep = ctl[C_DEP] != 0
     if dep:
+        # only the first C_NP rows: the speeds the current modes' inputs read (the plan orders
+        # its rows so that these come first, see input_plan; the rest are left as they were)
         op = ctl[O_CP]
         _mv(Fp, 0, r2 + m, wk[zo:zo + r2 + m], wv, wk[op:op + Fp.shape[1]], True, 0,
-            Fp.shape[1], 0, 0)
+            ctl[C_NP], 0, 0)
     u1 = wk[ctl[O_U1]:ctl[O_U1] + m]
     um = wk[ctl[O_UM]:ctl[O_UM] + m]
     Fs = wk[ctl[O_F1]:ctl[O_F1] + ctl[C_NE]]

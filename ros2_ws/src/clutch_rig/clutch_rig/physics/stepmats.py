@@ -32,9 +32,10 @@ def fused(asm: Assembly, prop: Propagator, cfg: Configuration, quad: bool, paper
       linear) hold, the exact constraint torques (exact Tint, not ``paper``), the raw slip speed
       of every element (side a minus side b) and the exact step-end accelerations (full
       coordinates);
-    * ``Fp``: ``[predicted speeds; mid-step speeds; 0] = Fp @ [qr0; v0; u0; qb]`` at the
+    * ``Fp``: the predicted and mid-step speeds, ``Fp @ [qr0; v0; u0; qb]``, at the
       input-relevant full-state ``rows`` (the predictor with u frozen, and the midpoint of it
-      and the start), zero rows to a multiple of 8.
+      and the start), each row's end value followed by its midpoint value, zero rows to a
+      multiple of 8.
 
     Both are stored transposed: the kernel's mat-vec runs column by column."""
     f = prop.aux.get(key) if key is not None else None
@@ -183,8 +184,9 @@ def _assemble_out(Fx: np.ndarray, Fo: np.ndarray, Lq: np.ndarray, Lu: np.ndarray
                   SP: np.ndarray, Sel: np.ndarray, Selq: np.ndarray, m: int
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Fz.T and Fp.T from Fx, Fo = L Fx (its u1 columns + Lu, its qb columns + Lq), and the
-    predictor rows SP = Sel Pp (+ Selq on the qb columns; then the midpoint rows: half of
-    them + half of Sel on the reduced state's columns + half of Selq)."""
+    predictor rows SP = Sel Pp (+ Selq on the qb columns; each followed by its midpoint row:
+    half of it + half of Sel on the reduced state's columns + half of Selq -- the order of
+    the plan's predicted-speed vector, see input_plan.InputPlan)."""
     r2, ncol = Fx.shape
     no = Fo.shape[0]
     c = r2
@@ -208,11 +210,11 @@ def _assemble_out(Fx: np.ndarray, Fo: np.ndarray, Lq: np.ndarray, Lu: np.ndarray
             v = SP[i, j]
             if j >= r2 + m:
                 v = v + Selq[i, j - r2 - m]
-            FpT[j, i] = v
+            FpT[j, 2 * i] = v
             h = 0.5 * v
             if j < r2:
                 h = h + 0.5 * Sel[i, j]
             elif j >= r2 + m:
                 h = h + 0.5 * Selq[i, j - r2 - m]
-            FpT[j, nr + i] = h
+            FpT[j, 2 * i + 1] = h
     return FzT, FpT
