@@ -74,6 +74,57 @@ def engine_run(dt: float, event_tol: float, record: bool, cold: bool = True
     return sim, time.perf_counter() - t0
 
 
+def breakdown(dt: float, event_tol: float, repeat: int = 10) -> dict[str, float]:
+    """Where a cold run's ``advance`` goes (the fastest of ``repeat`` runs): the compiled
+    kernel calls (the grid steps and the partial steps after events), the propagators and step
+    matrices formed in Python (matrix exponentials of the configurations' full steps and of the
+    event-location and post-event partial steps, and their fused matrices), and the rest (event
+    location and transitions in Python, configuration changes). Measured by wrapping the
+    engine's references to those functions with a timer (~1 us per call, ~30 calls a run)."""
+    import clutch_rig.engine as eng
+    from clutch_rig.physics import kernel as kn
+
+    acc = {"kernel": 0.0, "exponentials": 0.0}
+    calls = {"kernel": 0, "exponentials": 0}
+    originals = {}
+
+    def timed(obj: Any, name: str, bucket: str) -> None:
+        f = getattr(obj, name)
+        originals[(obj, name)] = f
+
+        def w(*a: Any, **k: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                acc[bucket] += time.perf_counter() - t0
+                calls[bucket] += 1
+        setattr(obj, name, w)
+
+    best: dict[str, float] | None = None
+    timed(kn, "run", "kernel")
+    timed(kn, "step_once", "kernel")
+    timed(eng, "propagator", "exponentials")
+    timed(eng, "partial_fused", "exponentials")
+    try:
+        for _ in range(repeat):
+            for b in acc:
+                acc[b], calls[b] = 0.0, 0
+            sim, wall = engine_run(dt, event_tol, record=False)
+            row = {"wall_s": wall, "kernel_s": acc["kernel"], "kernel_calls": calls["kernel"],
+                   "exponentials_s": acc["exponentials"],
+                   "exponential_calls": calls["exponentials"],
+                   "rest_s": wall - acc["kernel"] - acc["exponentials"],
+                   "events": len(sim.events)}
+            if best is None or wall < best["wall_s"]:
+                best = row
+    finally:
+        for (obj, name), f in originals.items():
+            setattr(obj, name, f)
+    assert best is not None
+    return best
+
+
 def _engine_grid(sim: Simulator, grid: np.ndarray) -> np.ndarray:
     res = sim.result()
     t = res.t
@@ -109,6 +160,7 @@ def run_benchmark(dt: float = 1e-4, event_tol: float = 1e-6, repeat: int = 3,
     warm_wall = min(engine_run(dt, event_tol, record=False, cold=False)[1]
                     for _ in range(fast_repeat))
     steps = round(T_END / dt)
+    parts = breakdown(dt, event_tol, fast_repeat)
     size = 2 * sim.asm.configuration(frozenset()).dof
     limit = compute_limit(size, steps, repeat=max(repeat, 30))
 
@@ -144,7 +196,7 @@ def run_benchmark(dt: float = 1e-4, event_tol: float = 1e-6, repeat: int = 3,
         "engine_ns_per_step": eng_wall / steps * 1e9,
         "compute_limit": limit, "limit_real_time_factor": T_END / limit["wall_s"],
         "ratio_to_limit": eng_wall / limit["wall_s"],
-        "jit": jt, "shift_cli_wall_s": cli,
+        "jit": jt, "shift_cli_wall_s": cli, "breakdown": parts,
         "targets": {"real_time_factor": 200.0, "speed_ratio_vs_bdf": 100.0,
                     "ratio_to_limit": 2.0, "shift_cli_wall_s": 1.5},
     }
@@ -175,6 +227,14 @@ def main(argv: list[str] | None = None) -> int:
           f"inputs, no events): {lim['wall_s']:.4f} s ({lim['ns_per_step']:.0f} ns per step) -> "
           f"{r['limit_real_time_factor']:.0f}x real time; engine / limit = "
           f"{r['ratio_to_limit']:.2f} (target <= 2)")
+    b = r["breakdown"]
+    steps = round(T_END / a.dt)
+    print(f"  where a cold run goes (fastest of its runs, {b['wall_s'] * 1e3:.2f} ms): compiled "
+          f"kernel {b['kernel_s'] * 1e3:.2f} ms ({b['kernel_s'] / steps * 1e9:.0f} ns per step, "
+          f"{b['kernel_calls']} calls); exponentials and step matrices "
+          f"{b['exponentials_s'] * 1e3:.2f} ms ({b['exponential_calls']} propagators); event "
+          f"location, transitions and the rest in Python {b['rest_s'] * 1e3:.2f} ms "
+          f"({b['events']} events)")
     print(f"  engine error vs BDF rtol 1e-8: events {r['engine_event_err_s']:.2e} s, "
           f"speeds {r['engine_speed_err_rad_s']:.2e} rad/s")
     print(f"  BDF at matched accuracy (rtol {r['bdf_rtol']:g}): wall {r['bdf_wall_s']:.3f} s -> "
