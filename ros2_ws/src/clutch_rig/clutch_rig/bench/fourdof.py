@@ -64,6 +64,57 @@ def _on_grid(res: SimulationResult, grid: np.ndarray) -> np.ndarray:
     return res.omega[idx]
 
 
+def _breakdown(run: Callable[[], SimulationResult], repeat: int) -> dict[str, float]:
+    """Where a warm ``simulate`` call goes (its fastest of ``repeat``): the simulator's set-up,
+    the compiled kernel calls, the propagators and step matrices of the partial steps (matrix
+    exponentials and fused matrices, formed in Python), the result's assembly, and the rest
+    (event location and transitions in Python). Timers wrap the engine's references to those
+    functions (~1 us per call)."""
+    from .. import engine as eng
+    from ..physics import kernel as kn
+
+    keys = ("setup", "kernel", "exponentials", "result")
+    acc = dict.fromkeys(keys, 0.0)
+    originals: dict[tuple[Any, str], Any] = {}
+
+    def timed(obj: Any, name: str, bucket: str) -> None:
+        f = getattr(obj, name)
+        originals[(obj, name)] = f
+
+        def w(*a: Any, **k: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                acc[bucket] += time.perf_counter() - t0
+        setattr(obj, name, w)
+
+    timed(eng.Simulator, "__init__", "setup")
+    timed(kn, "run", "kernel")
+    timed(kn, "step_once", "kernel")
+    timed(eng, "propagator", "exponentials")
+    timed(eng, "partial_fused", "exponentials")
+    timed(eng.Simulator, "result", "result")
+    best: dict[str, float] | None = None
+    try:
+        for _ in range(repeat):
+            for k in keys:
+                acc[k] = 0.0
+            w0 = time.perf_counter()
+            res = run()
+            wall = time.perf_counter() - w0
+            if best is None or wall < best["wall_s"]:
+                best = {"wall_s": wall, **{f"{k}_s": acc[k] for k in keys},
+                        "events": float(len(res.events))}
+    finally:
+        for (obj, name), f in originals.items():
+            setattr(obj, name, f)
+    assert best is not None
+    # the kernel and exponentials inside the set-up (its first configuration) count there
+    best["rest_s"] = best["wall_s"] - sum(best[f"{k}_s"] for k in keys)
+    return best
+
+
 def run_benchmark(t_end: float = 1.0, dt: float = 2e-3, repeat: int = 5,
                   frequency: float = 35.6, jit_timing: bool = True) -> dict[str, Any]:
     net = fig4_network(frequency)
@@ -127,9 +178,11 @@ def run_benchmark(t_end: float = 1.0, dt: float = 2e-3, repeat: int = 5,
     adv_cold = min(advance_only(True) for _ in range(repeat))
     simulate(net, t_end, opts)
     adv = min(advance_only(False) for _ in range(repeat))
+    parts = _breakdown(lambda: simulate(net, t_end, opts), max(repeat, 10))
     jt = compile_and_start() if jit_timing else None
     return {
         "advance_wall_s": adv, "advance_cold_cache_wall_s": adv_cold, "jit": jt,
+        "breakdown": parts,
         "case": f"Fig 4, +-10 % apply pressure at {frequency} Hz, mu' = 0, mu_static 0.13",
         "t_end_s": t_end,
         "engine": {"dt": dt, "wall_s": wall, "cpu_s": cpu, "real_time_factor": t_end / wall,
@@ -172,6 +225,13 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"({e['cpu_s'] * 1e3:.2f} ms CPU), real-time factor {e['real_time_factor']:6.1f}x; "
           f"advance {r['advance_wall_s'] * 1e3:.2f} ms (steps + {e['events']} located events; "
           f"set-up and result the rest)")
+    p = r["breakdown"]
+    ev = max(p["events"], 1.0)
+    print(f"  where a warm call goes ({p['wall_s'] * 1e3:.2f} ms): set-up {p['setup_s'] * 1e3:.2f} "
+          f"ms, compiled kernel {p['kernel_s'] * 1e3:.2f} ms, exponentials and step matrices "
+          f"{p['exponentials_s'] * 1e3:.2f} ms, event location and transitions in Python "
+          f"{p['rest_s'] * 1e3:.2f} ms ({p['rest_s'] / ev * 1e6:.0f} us per event), result "
+          f"{p['result_s'] * 1e3:.2f} ms")
     print(f"BDF rtol={b['rtol']:.1e}: {b['wall_s'] * 1e3:7.1f} ms wall ({b['cpu_s'] * 1e3:.1f} ms "
           f"CPU), real-time factor {b['real_time_factor']:6.1f}x, max speed error "
           f"{b['max_speed_error_rad_s']:.3g} rad/s")
