@@ -116,7 +116,7 @@ def test_overdue_says_what_wait_would_return_without_ending_the_period() -> None
 
 
 @pytest.mark.parametrize("window", [1, 7, 100, 10_000])
-def test_stats_percentiles_kept_between_calls_are_numpys(window: int) -> None:
+def test_stats_percentiles_asked_between_any_periods_are_numpys(window: int) -> None:
     """Asked between any number of recorded periods (the sim asks every 100, the main thread
     every 1000; here 0 to 3 windows apart), with repeated values and values leaving the window:
     ``np.percentile`` of the last ``window`` times, every time."""

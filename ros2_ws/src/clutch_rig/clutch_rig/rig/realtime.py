@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 import os
 import struct
-import threading
 import time
 from collections.abc import Callable
 
@@ -34,15 +33,17 @@ __all__ = ["DeadlineClock", "StepStats", "WakeupLatency", "sched_fifo"]
 
 class StepStats:
     """Rolling window of step wall times with p50/p99, plus totals. One thread records (the
-    loop's, no lock: ~0.3 us a period saved); any thread may ask for the percentiles.
+    loop's, no lock: ~0.3 us a period saved); any thread may ask for the percentiles (the window
+    is copied in one numpy call, under the GIL).
 
-    The window is a preallocated ring of float64. The percentiles come from a sorted copy of the
-    window kept up to date between calls: the periods recorded since the last call go in and
-    the ones that left the window go out (``np.searchsorted``, one ``np.delete`` and one
-    ``np.insert``), ~30 us at the sim's 10 Hz of diagnostics, where partially sorting the whole
-    window of 10 000 (``np.partition``) cost ~0.2 ms on the physics thread after a sleep. The
-    values are ``np.percentile``'s default "linear" method over the window, exactly (the sorted
-    copy is the window sorted)."""
+    The window is a preallocated ring of float64, and the percentiles are taken by partial sorting
+    (``np.partition`` at the two order statistics around each quantile, interpolated as
+    ``np.percentile``'s default "linear" method does: the same values): ~0.1 ms for a full window
+    of 10 000 instead of ~0.4 ms for ``np.percentile`` over a deque. They run on the physics thread
+    at the diagnostics rate, between two periods. (A sorted copy of the window kept up to date
+    between calls, the new periods inserted and the old deleted, cost 58 us against ~0.3 ms warm
+    in a microbenchmark, but the same ~0.2 ms as this in the sim after a sleep, where both are
+    the cold window's memory: not kept.)"""
 
     def __init__(self, window: int = 10_000) -> None:
         if window < 1:
@@ -51,10 +52,6 @@ class StepStats:
         self._window = window
         self.steps = 0
         self.misses = 0
-        self._lock = threading.Lock()  # the sorted copy: the loop's thread and the main thread
-        self._sorted = np.zeros(0)
-        self._shadow = np.zeros(window)  # the ring as the sorted copy has it
-        self._synced = 0  # periods in the sorted copy
 
     def record(self, seconds: float, missed: bool) -> None:
         """One period, from the loop's thread."""
@@ -62,48 +59,21 @@ class StepStats:
         self.misses += missed
         self.steps += 1
 
-    def _sync(self) -> np.ndarray:
-        """The window sorted (under the lock)."""
-        steps, w, done = self.steps, self._window, self._synced
-        new = steps - done
-        if new == 0:
-            return self._sorted
-        if new >= w // 4 or done == 0:  # most of the window is new: sort it whole
-            n = min(steps, w)
-            self._shadow[:n] = self._times[:n]
-            self._sorted = np.sort(self._shadow[:n])
-        else:
-            slots = np.arange(done, steps) % w
-            fresh = self._times[slots]
-            # the periods that left: the ones the new periods from number w on overwrote
-            gone = max(0, steps - w) - max(0, done - w)
-            old = np.sort(self._shadow[slots[new - gone:]]) if gone else np.zeros(0)
-            srt = self._sorted
-            if old.size:  # each left value once: equal values take consecutive positions
-                at = np.searchsorted(srt, old, side="left")
-                at += np.arange(old.size) - np.searchsorted(old, old, side="left")
-                srt = np.delete(srt, at)
-            fresh_sorted = np.sort(fresh)
-            srt = np.insert(srt, np.searchsorted(srt, fresh_sorted), fresh_sorted)
-            self._shadow[slots] = fresh
-            self._sorted = srt
-        self._synced = steps
-        return self._sorted
-
     def percentiles(self) -> tuple[float, float]:
-        with self._lock:
-            data = self._sync()
-            n = data.size
-            if n == 0:
-                return (float("nan"), float("nan"))
-            out = []
-            for q in (50.0, 99.0):
-                r = q / 100.0 * (n - 1)
-                lo, hi = data[math.floor(r)], data[math.ceil(r)]
-                frac = r - math.floor(r)
-                # numpy's _lerp: from the nearer end, so that frac 1 gives hi exactly
-                out.append(float(hi - (hi - lo) * (1.0 - frac) if frac >= 0.5
-                                 else lo + (hi - lo) * frac))
+        data = self._times[:min(self.steps, self._window)].copy()
+        n = data.size
+        if n == 0:
+            return (float("nan"), float("nan"))
+        ranks = [q / 100.0 * (n - 1) for q in (50.0, 99.0)]
+        kth = sorted({math.floor(r) for r in ranks} | {math.ceil(r) for r in ranks})
+        part = np.partition(data, kth)
+        out = []
+        for r in ranks:
+            lo, hi = part[math.floor(r)], part[math.ceil(r)]
+            frac = r - math.floor(r)
+            # numpy's _lerp: from the nearer end, so that frac 1 gives hi exactly
+            out.append(float(hi - (hi - lo) * (1.0 - frac) if frac >= 0.5
+                             else lo + (hi - lo) * frac))
         return (out[0], out[1])
 
 
