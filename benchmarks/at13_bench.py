@@ -40,6 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ros2_ws" / "src" /
 import numpy as np  # noqa: E402
 
 from clutch_rig.assembly import clear_caches  # noqa: E402
+from clutch_rig.bench.calltimers import timed_calls  # noqa: E402
 from clutch_rig.bench.jit_timing import compile_and_start, compute_limit, shift_cli_wall  # noqa: E402
 from clutch_rig.engine import Simulator  # noqa: E402
 from clutch_rig.powertrain.reference import solve_bdf  # noqa: E402
@@ -84,43 +85,21 @@ def breakdown(dt: float, event_tol: float, repeat: int = 10) -> dict[str, float]
     import clutch_rig.engine as eng
     from clutch_rig.physics import kernel as kn
 
-    acc = {"kernel": 0.0, "exponentials": 0.0}
-    calls = {"kernel": 0, "exponentials": 0}
-    originals = {}
-
-    def timed(obj: Any, name: str, bucket: str) -> None:
-        f = getattr(obj, name)
-        originals[(obj, name)] = f
-
-        def w(*a: Any, **k: Any) -> Any:
-            t0 = time.perf_counter()
-            try:
-                return f(*a, **k)
-            finally:
-                acc[bucket] += time.perf_counter() - t0
-                calls[bucket] += 1
-        setattr(obj, name, w)
-
     best: dict[str, float] | None = None
-    timed(kn, "run", "kernel")
-    timed(kn, "step_once", "kernel")
-    timed(eng, "propagator", "exponentials")
-    timed(eng, "partial_fused", "exponentials")
-    try:
+    with timed_calls([(kn, "run", "kernel"), (kn, "step_once", "kernel"),
+                      (eng, "propagator", "exponentials"),
+                      (eng, "partial_fused", "exponentials")]) as acc:
         for _ in range(repeat):
-            for b in acc:
-                acc[b], calls[b] = 0.0, 0
+            acc.clear()
             sim, wall = engine_run(dt, event_tol, record=False)
-            row = {"wall_s": wall, "kernel_s": acc["kernel"], "kernel_calls": calls["kernel"],
-                   "exponentials_s": acc["exponentials"],
-                   "exponential_calls": calls["exponentials"],
-                   "rest_s": wall - acc["kernel"] - acc["exponentials"],
+            row = {"wall_s": wall, "kernel_s": acc.seconds["kernel"],
+                   "kernel_calls": acc.calls["kernel"],
+                   "exponentials_s": acc.seconds["exponentials"],
+                   "exponential_calls": acc.calls["exponentials"],
+                   "rest_s": wall - acc.seconds["kernel"] - acc.seconds["exponentials"],
                    "events": len(sim.events)}
             if best is None or wall < best["wall_s"]:
                 best = row
-    finally:
-        for (obj, name), f in originals.items():
-            setattr(obj, name, f)
     assert best is not None
     return best
 

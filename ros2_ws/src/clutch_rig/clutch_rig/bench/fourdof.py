@@ -40,6 +40,7 @@ from ..engine import SolverOptions, initial_state, simulate  # noqa: E402
 from ..result import SimulationResult  # noqa: E402
 from ..studies.fourdof import fig4_network  # noqa: E402
 from .bdf_reference import FourDofParams, run_bdf  # noqa: E402
+from .calltimers import timed_calls  # noqa: E402
 from .jit_timing import compile_and_start  # noqa: E402
 
 __all__ = ["main", "run_benchmark"]
@@ -65,52 +66,29 @@ def _on_grid(res: SimulationResult, grid: np.ndarray) -> np.ndarray:
 
 
 def _breakdown(run: Callable[[], SimulationResult], repeat: int) -> dict[str, float]:
-    """Where a warm ``simulate`` call goes (its fastest of ``repeat``): the simulator's set-up,
-    the compiled kernel calls, the propagators and step matrices of the partial steps (matrix
-    exponentials and fused matrices, formed in Python), the result's assembly, and the rest
-    (event location and transitions in Python). Timers wrap the engine's references to those
-    functions (~1 us per call)."""
+    """Where a warm ``simulate`` call goes (its fastest of ``repeat``): the simulator's set-up
+    (but the kernel calls and propagators in it), the compiled kernel calls, the propagators
+    and step matrices (matrix exponentials and fused matrices, formed in Python), the result's
+    assembly, and the rest (event location and transitions in Python); exclusive buckets of
+    :func:`.calltimers.timed_calls`."""
     from .. import engine as eng
     from ..physics import kernel as kn
 
     keys = ("setup", "kernel", "exponentials", "result")
-    acc = dict.fromkeys(keys, 0.0)
-    originals: dict[tuple[Any, str], Any] = {}
-
-    def timed(obj: Any, name: str, bucket: str) -> None:
-        f = getattr(obj, name)
-        originals[(obj, name)] = f
-
-        def w(*a: Any, **k: Any) -> Any:
-            t0 = time.perf_counter()
-            try:
-                return f(*a, **k)
-            finally:
-                acc[bucket] += time.perf_counter() - t0
-        setattr(obj, name, w)
-
-    timed(eng.Simulator, "__init__", "setup")
-    timed(kn, "run", "kernel")
-    timed(kn, "step_once", "kernel")
-    timed(eng, "propagator", "exponentials")
-    timed(eng, "partial_fused", "exponentials")
-    timed(eng.Simulator, "result", "result")
     best: dict[str, float] | None = None
-    try:
+    with timed_calls([(eng.Simulator, "__init__", "setup"), (kn, "run", "kernel"),
+                      (kn, "step_once", "kernel"), (eng, "propagator", "exponentials"),
+                      (eng, "partial_fused", "exponentials"),
+                      (eng.Simulator, "result", "result")]) as acc:
         for _ in range(repeat):
-            for k in keys:
-                acc[k] = 0.0
+            acc.clear()
             w0 = time.perf_counter()
             res = run()
             wall = time.perf_counter() - w0
             if best is None or wall < best["wall_s"]:
-                best = {"wall_s": wall, **{f"{k}_s": acc[k] for k in keys},
+                best = {"wall_s": wall, **{f"{k}_s": acc.seconds[k] for k in keys},
                         "events": float(len(res.events))}
-    finally:
-        for (obj, name), f in originals.items():
-            setattr(obj, name, f)
     assert best is not None
-    # the kernel and exponentials inside the set-up (its first configuration) count there
     best["rest_s"] = best["wall_s"] - sum(best[f"{k}_s"] for k in keys)
     return best
 
