@@ -11,8 +11,8 @@ accelerations are computed from.  The accelerations are
 state and inputs (the same products on the same operands as the result's), so every array of
 the trace has the values of the result's bit for bit by construction, not by a property of
 the BLAS; each formula of the pass is the result assembly's (``_fill``) with the same operands
-in the same order.  Measured, 17 Dec 2026 (a 2.5 s 13-DOF shift, medians of 40):
-~1 ms less CPU than the result and its trace, and ~3.5 MB less written per point.
+in the same order.  Measured, 17 Dec 2026 (a 2.5 s 13-DOF shift, medians of 200):
+~0.5 ms less CPU than the result and its trace, and ~2.5 MB less written per point.
 
 It reads the recording's row layout ``[t, X (2n), u (m), u_mid (m), modes (ne), F (ne), tst
 (ne), tint (ne)]`` (``physics/recording.py``) through the engine's kernel state (the engine
