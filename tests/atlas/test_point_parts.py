@@ -46,7 +46,7 @@ def test_result_assembly_against_the_rows(make: object) -> None:
     rounding: rel 1e-12 of the row scale); the runs of equal modes are where the modes change."""
     sim = make()  # type: ignore[operator]
     res = sim.result(energy=False)
-    rows = sim._k.rows()
+    rows = sim.recorded_rows()
     asm = sim.asm
     n, m, ne = asm.n, asm.m, len(res.element_names)
     o = 1 + 2 * n + 2 * m
@@ -228,11 +228,10 @@ def test_recorded_trace_of_other_rows_is_none_and_the_worker_falls_back() -> Non
         events = sim.events
         result = sim.result
 
-        class _k:  # noqa: N801 -- the engine's attribute name
-            @staticmethod
-            def rows() -> np.ndarray:
-                r = sim._k.rows()
-                return np.hstack([r, np.zeros((len(r), 1))])
+        @staticmethod
+        def recorded_rows() -> np.ndarray:
+            r = sim.recorded_rows()
+            return np.hstack([r, np.zeros((len(r), 1))])
 
     assert recorded_trace(OtherRows(), mt.FOURDOF_ROLES, None) is None
     fb = _trace(OtherRows(), mt.FOURDOF_ROLES, None)

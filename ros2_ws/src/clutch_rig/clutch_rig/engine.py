@@ -209,6 +209,14 @@ class Simulator:
             progress(self.t)
         return self._events[n_before:]
 
+    def recorded_rows(self) -> np.ndarray:
+        """The samples recorded so far, one row each as the kernel wrote it (the layout of
+        :mod:`clutch_rig.physics.recording`), as a read-only view: for a reader of a few
+        columns of a long run that does not need the whole :meth:`result`."""
+        view = self._k.rows().view()
+        view.flags.writeable = False
+        return view
+
     def result(self, energy: bool = True) -> SimulationResult:
         """The recorded run so far as a :class:`SimulationResult`.
 

@@ -7,7 +7,7 @@ builds only those, in one compiled pass over the rows: the times, every element'
 them: the lock configuration of a sample is coded from every element), the kept elements'
 slip, torque, holding torque and Tint, the output shaft's torque, and the state and inputs the
 accelerations are computed from.  The accelerations are
-:func:`clutch_rig.physics.recording._accelerations` itself on the same contiguous copies of the
+:func:`clutch_rig.physics.recording.accelerations` itself on the same contiguous copies of the
 state and inputs (the same products on the same operands as the result's), so every array of
 the trace has the values of the result's bit for bit by construction, not by a property of
 the BLAS; each formula of the pass is the result assembly's (``_fill``) with the same operands
@@ -88,9 +88,8 @@ def _pass(rows: np.ndarray, n: int, m: int, ne: int, ns: int, keep: np.ndarray,
 
 
 def _rows_of(sim: Any) -> np.ndarray | None:
-    """The simulator's recorded rows, None when this engine does not keep them where read."""
-    k = getattr(sim, "_k", None)
-    rows = getattr(k, "rows", None)
+    """The simulator's recorded rows (``Simulator.recorded_rows``), None when it has none."""
+    rows = getattr(sim, "recorded_rows", None)
     if rows is None:
         return None
     out = rows()
@@ -102,7 +101,7 @@ def recorded_trace(sim: Any, roles: Roles, area: float | None) -> Trace | None:
     recorded :class:`~clutch_rig.engine.Simulator`, built from its rows (module docstring);
     None when the rows are not in the layout read here."""
     try:
-        from ..physics.recording import _accelerations
+        from ..physics.recording import accelerations
     except ImportError:
         return None
     rows = _rows_of(sim)
@@ -137,7 +136,7 @@ def recorded_trace(sim: Any, roles: Roles, area: float | None) -> Trace | None:
           -1 if sh is None else idx(sh.a), -1 if sh is None or sh.b is None else idx(sh.b),
           0.0 if sh is None else float(sh.k), 0.0 if sh is None else float(sh.c),
           t, X, U, code, state, slip, torque, tst, tint, shaft)
-    A = _accelerations(asm, names, X, U, code)
+    A = accelerations(asm, names, X, U, code)
     coords = asm.names
     hub = A[:, coords.index(roles.hub)] if roles.hub in coords else None
     veh = None

@@ -33,7 +33,8 @@ from . import kernel as kn
 from .input_plan import InputPlan
 from .jit import jit
 
-__all__ = ["FrictionMu", "Recording", "build_result", "energy_terms", "mode_runs"]
+__all__ = ["FrictionMu", "Recording", "accelerations", "build_result", "energy_terms",
+           "mode_runs"]
 
 _SLIPPING, _STUCK = int(ClutchState.SLIPPING), int(ClutchState.STUCK)
 
@@ -159,7 +160,7 @@ class FrictionMu(Deferred):
     __hash__ = None  # type: ignore[assignment]
 
 
-def _accelerations(asm: Assembly, names: Sequence[str], X: np.ndarray, U: np.ndarray,
+def accelerations(asm: Assembly, names: Sequence[str], X: np.ndarray, U: np.ndarray,
                    code: np.ndarray) -> np.ndarray:
     """Exact accelerations ``acc_x X + acc_u u`` per sample in the sample's lock configuration
     (``code``: :func:`_fill`'s): one BLAS product per configuration, over its samples (a slice
@@ -213,7 +214,7 @@ def build_result(asm: Assembly, plan: InputPlan, rows: np.ndarray,
           np.array([s.k for s in net.shafts], dtype=float),
           np.array([s.c for s in net.shafts], dtype=float), el_a, el_b, ns, t, X, U, UM, modes,
           code, F, tst, tint, shaft, slip, torque)
-    A = _accelerations(asm, names, X, U, code)
+    A = accelerations(asm, names, X, U, code)
     q, w = X[:, :n], X[:, n:]
     if with_energy:
         energy = energy_terms(asm, Recording(t, q, w, U, UM, modes, F, tst, tint), A)
