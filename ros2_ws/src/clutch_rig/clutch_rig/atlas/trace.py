@@ -30,11 +30,9 @@ import numpy as np
 
 from ..metrics import ElementTrace, Roles, Trace, TraceEvent, _mean_columns
 from ..physics.jit import jit
-from ..state import ClutchState
+from ..physics.recording import accelerations, element_slip, element_torque, row_state
 
 __all__ = ["recorded_trace"]
-
-_SLIPPING, _STUCK = int(ClutchState.SLIPPING), int(ClutchState.STUCK)
 
 
 @jit(refcount=False)
@@ -48,17 +46,15 @@ def _pass(rows: np.ndarray, n: int, m: int, ne: int, ns: int, keep: np.ndarray,
     outputs: element keep[k], with its a / b coordinates ``el_a`` / ``el_b``, -1: no b side) the
     mode, slip wa - wb, torque (Tint stuck, u slipping, 0 open), Tst and Tint; the shaft torque
     k (qa - qb) + c (wa - wb) when ``shaft`` has rows (``sh_b`` -1: no b side).  The result
-    assembly's formulas (``physics.recording._fill``), operand for operand."""
+    assembly's own row and element formulas (``physics.recording``: ``row_state``,
+    ``element_slip``, ``element_torque``), so the same values."""
     n2 = 2 * n
     o = 1 + n2 + 2 * m
     with_shaft = shaft.shape[0] > 0
     for i in range(rows.shape[0]):
         r = rows[i]
         t[i] = r[0]
-        for k in range(n2):
-            X[i, k] = r[1 + k]
-        for k in range(m):
-            U[i, k] = r[1 + n2 + k]
+        row_state(r, n2, m, X, U, i)
         if with_shaft:
             dq = X[i, sh_a] - X[i, sh_b] if sh_b >= 0 else X[i, sh_a]
             dw = X[i, n + sh_a] - X[i, n + sh_b] if sh_b >= 0 else X[i, n + sh_a]
@@ -76,15 +72,8 @@ def _pass(rows: np.ndarray, n: int, m: int, ne: int, ns: int, keep: np.ndarray,
             tst[kk, i] = r[o + 2 * ne + j]
             ti = r[o + 3 * ne + j]
             tint[kk, i] = ti
-            a = el_a[kk]
-            b = el_b[kk]
-            slip[kk, i] = X[i, n + a] - X[i, n + b] if b >= 0 else X[i, n + a]
-            if md == _STUCK:
-                torque[kk, i] = ti
-            elif md == _SLIPPING:
-                torque[kk, i] = U[i, ns + j]
-            else:
-                torque[kk, i] = 0.0
+            slip[kk, i] = element_slip(X, i, n, el_a[kk], el_b[kk])
+            torque[kk, i] = element_torque(md, ti, U[i, ns + j])
 
 
 def _rows_of(sim: Any) -> np.ndarray | None:
@@ -100,10 +89,6 @@ def recorded_trace(sim: Any, roles: Roles, area: float | None) -> Trace | None:
     """``trace_from_result(sim.result(energy=False), roles, area, only_roles=True)`` of a
     recorded :class:`~clutch_rig.engine.Simulator`, built from its rows (module docstring);
     None when the rows are not in the layout read here."""
-    try:
-        from ..physics.recording import accelerations
-    except ImportError:
-        return None
     rows = _rows_of(sim)
     asm = getattr(sim, "asm", None)
     if rows is None or asm is None:

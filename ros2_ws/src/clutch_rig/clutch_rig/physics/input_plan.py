@@ -139,7 +139,7 @@ class InputPlan:
             self._el_need.append(1 + max(order[idx(e.a)],
                                          -1 if e.b is None else order[idx(e.b)]))
         self.rows: tuple[int, ...] = tuple(order)
-        pos = order
+        pos = order  # node -> its row in the predicted-speed vector
         self.speed_sources = self._src_need > 0
         b = _Builder()
         el_i = np.full((ne, kn.E_NI), -1, dtype=np.int64)

@@ -74,6 +74,32 @@ def _runs(code: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return starts, code[starts]
 
 
+@jit(inline=True, refcount=False)
+def row_state(r: np.ndarray, n2: int, m: int, X: np.ndarray, U: np.ndarray, i: int) -> None:
+    """Sample ``i``'s state X = [q, omega] and inputs u from its row ``r`` (the kernel's
+    layout, see the module docstring)."""
+    for k in range(n2):
+        X[i, k] = r[1 + k]
+    for k in range(m):
+        U[i, k] = r[1 + n2 + k]
+
+
+@jit(inline=True, refcount=False)
+def element_slip(X: np.ndarray, i: int, n: int, a: int, b: int) -> float:
+    """Slip wa - wb of sample ``i`` (``b`` -1: no b side)."""
+    return X[i, n + a] - X[i, n + b] if b >= 0 else X[i, n + a]
+
+
+@jit(inline=True, refcount=False)
+def element_torque(md: int, tint: float, u: float) -> float:
+    """Torque an element transmits: Tint while stuck, its input u while slipping, 0 open."""
+    if md == _STUCK:
+        return tint
+    if md == _SLIPPING:
+        return u
+    return 0.0
+
+
 @jit(refcount=False)
 def _fill(rows: np.ndarray, n: int, m: int, ne: int, sh_a: np.ndarray, sh_b: np.ndarray,
           sh_k: np.ndarray, sh_c: np.ndarray, el_a: np.ndarray, el_b: np.ndarray, ns: int,
@@ -92,10 +118,7 @@ def _fill(rows: np.ndarray, n: int, m: int, ne: int, sh_a: np.ndarray, sh_b: np.
     for i in range(rows.shape[0]):
         r = rows[i]
         t[i] = r[0]
-        for k in range(n2):
-            X[i, k] = r[1 + k]
-        for k in range(m):
-            U[i, k] = r[1 + n2 + k]
+        row_state(r, n2, m, X, U, i)
         if um:
             for k in range(m):
                 UM[i, k] = r[1 + n2 + m + k]
@@ -116,16 +139,8 @@ def _fill(rows: np.ndarray, n: int, m: int, ne: int, sh_a: np.ndarray, sh_b: np.
             tst[i, j] = r[o + 2 * ne + j]
             ti = r[o + 3 * ne + j]
             tint[i, j] = ti
-            a = el_a[j]
-            b = el_b[j]
-            sl = X[i, n + a] - X[i, n + b] if b >= 0 else X[i, n + a]
-            slip[i, j] = sl
-            if md == _STUCK:
-                torque[i, j] = ti
-            elif md == _SLIPPING:
-                torque[i, j] = U[i, ns + j]
-            else:
-                torque[i, j] = 0.0
+            slip[i, j] = element_slip(X, i, n, el_a[j], el_b[j])
+            torque[i, j] = element_torque(md, ti, U[i, ns + j])
         code[i] = c
 
 

@@ -117,9 +117,11 @@ class _Layout:
     """A serialized message being laid out: fixed parts written, the offsets of the number slots
     returned; padding bytes stay zero and are remembered (:attr:`padding`)."""
 
-    def __init__(self) -> None:
-        self.buf = bytearray(ENCAPSULATION)
-        self.padding: list[tuple[int, int]] = []  # (offset, length) in the buffer
+    def __init__(self, start: bytes = ENCAPSULATION,
+                 padding: Sequence[tuple[int, int]] = ()) -> None:
+        """A new message, or (``start``, ``padding``) one laid out so far to go on from."""
+        self.buf = bytearray(start)
+        self.padding: list[tuple[int, int]] = list(padding)  # (offset, length) in the buffer
 
     def _align(self, n: int) -> None:
         pad = -(len(self.buf) - _HEAD) % n
@@ -146,14 +148,26 @@ class _Layout:
     def u8(self) -> int:
         return self._slot(1, 1)
 
-    def string(self, text: str, what: str) -> None:
+    def string(self, text: str, what: str, error: type[Exception] = ConfigError) -> None:
+        """A string; ``error``: what a non-string or a NUL character raises (a name given at
+        set-up is a configuration; a value at run time is input)."""
         if not isinstance(text, str):
-            raise ConfigError(f"{what} must be a string, got {text!r}")
+            raise error(f"{what} must be a string, got {text!r}")
         raw = text.encode("utf-8")
         if b"\x00" in raw:
-            raise ConfigError(f"{what} {text!r} contains a NUL character")
+            raise error(f"{what} {text!r} contains a NUL character")
         self.u32(len(raw) + 1)
         self.buf += raw + b"\x00"
+
+    def packed(self, st: struct.Struct, value: Any, what: str) -> None:
+        """A number of struct ``st`` (aligned to its size); a value it cannot hold is refused
+        as input."""
+        try:
+            raw = st.pack(value)
+        except struct.error as exc:
+            raise InputValidationError(f"{what} {value!r}: {exc}") from exc
+        self._align(st.size)
+        self.buf += raw
 
     def header(self, frame_id: str) -> int:
         """std_msgs/Header: the offset of its stamp."""
@@ -407,7 +421,6 @@ RIG_DIAGNOSTICS_FIELDS = (
     ("qos_incompatible", "I"), ("commands_dropped", "Q"), ("commands_admitted_peak", "I"),
     ("commands_waiting_peak", "I"))
 _STRUCTS = {c: struct.Struct("<" + c) for c in "dQI?"}
-_U32 = _STRUCTS["I"]
 
 
 def _refuse_fields(values: Mapping[str, Any]) -> None:
@@ -437,36 +450,17 @@ class RigDiagnosticsEncoder:
         :data:`RIG_DIAGNOSTICS_FIELDS` by name (a missing or extra one is refused)."""
         if len(values) != len(RIG_DIAGNOSTICS_FIELDS):
             _refuse_fields(values)
-        buf = bytearray(self._head)
-        _TIME.pack_into(buf, self._stamp, *_split(stamp))
-        padding = list(self._head_padding)
+        lay = _Layout(self._head, self._head_padding)
+        _TIME.pack_into(lay.buf, self._stamp, *_split(stamp))
         for name, code in RIG_DIAGNOSTICS_FIELDS:
             try:
                 value = values[name]
             except KeyError:
                 _refuse_fields(values)
             if code == "s":
-                if not isinstance(value, str):
-                    raise InputValidationError(f"RigDiagnostics {name} must be a string, got "
-                                               f"{value!r}")
-                raw = value.encode("utf-8")
-                if b"\x00" in raw:
-                    raise InputValidationError(f"RigDiagnostics {name} contains a NUL character")
-                packed = _U32.pack(len(raw) + 1) + raw + b"\x00"
-                align = 4
+                lay.string(value, f"RigDiagnostics {name}", InputValidationError)
             else:
-                st = _STRUCTS[code]
-                try:
-                    packed = st.pack(value)
-                except struct.error as exc:
-                    raise InputValidationError(
-                        f"RigDiagnostics {name} {value!r}: {exc}") from exc
-                align = st.size
-            pad = -(len(buf) - _HEAD) % align
-            if pad:
-                padding.append((len(buf), pad))
-                buf += bytes(pad)
-            buf += packed
-        self.padding = tuple(padding)
-        self.size = len(buf)
-        return bytes(buf)
+                lay.packed(_STRUCTS[code], value, f"RigDiagnostics {name}")
+        self.padding = tuple(lay.padding)
+        self.size = len(lay.buf)
+        return bytes(lay.buf)
