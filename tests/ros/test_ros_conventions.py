@@ -95,11 +95,14 @@ def test_one_node_per_process_named_after_its_executable(spawn, python, tmp_path
     # replay: its node, from the bag just recorded
     _o, err = finish(rec)
     assert rec.returncode == 0, err[-2000:]
-    spawn(REPLAY, bag, "--loop")
+    replay = spawn(REPLAY, bag, "--loop")
     doc = probe(spawn, python, tmp_path / "graph2.json", "graph", 60, "replay")
-    assert doc["found"], doc["nodes"]
-    assert ("clutch_rig/replay: playback", "/clutch_rig/replay") in [
-        tuple(x) for x in doc["diagnostics"]]
+    seen = [tuple(x) for x in doc["diagnostics"]]
+    if not doc["found"] or ("clutch_rig/replay: playback", "/clutch_rig/replay") not in seen:
+        # say what the replay process did (a CI run once saw no report of it in 60 s)
+        _o, err = finish(replay)
+        pytest.fail(f"replay not seen (graph {doc['nodes']}, reports {seen}, waits "
+                    f"{doc['waits']}); replay exit {replay.returncode}: {err[-2000:]}")
 
 
 def test_remapped_namespace_runs_a_shift_end_to_end(spawn, python, tmp_path: Path) -> None:

@@ -105,7 +105,15 @@ def graph(p: Probe, timeout: float, nodes: list[str]) -> dict[str, Any]:
         have = set(n.get_node_names_and_namespaces())
         return all((name, p.ns) in have for name in nodes)
 
-    found = p.spin_for(timeout, present)
+    waits: list[tuple[str, bool, float]] = []  # (what, reached, seconds): for a failure's message
+
+    def wait(what: str, until: Any) -> bool:
+        t0 = time.monotonic()
+        ok = p.spin_for(timeout, until)
+        waits.append((what, ok, round(time.monotonic() - t0, 2)))
+        return ok
+
+    found = wait("nodes", present)
     # the endpoints of a node are known a little after the node itself: wait for each node's
     # /rosout publisher (every node has one) and then for the reports of every node
     def endpoints_known() -> bool:
@@ -114,13 +122,13 @@ def graph(p: Probe, timeout: float, nodes: list[str]) -> dict[str, Any]:
         except _rclpy.NodeNameNonExistentError:  # the graph cache can drop a node for a moment
             return False
 
-    p.spin_for(timeout, endpoints_known)
+    wait("endpoints", endpoints_known)
     names = {f"{p.ns.strip('/')}/{name}: " for name in nodes}
-    p.spin_for(timeout, lambda: all(any(r["name"].startswith(k) for r in p.reports)
-                                    for k in names))
+    wait("reports", lambda: all(any(r["name"].startswith(k) for r in p.reports) for k in names))
     p.spin_for(1.0)  # the sim's command subscriptions are listed by now (created with the node)
     return {
         "found": found,
+        "waits": waits,
         "namespace": p.ns,
         "nodes": sorted(n.get_node_names_and_namespaces()),
         "subscriptions": {name: sorted(t for t, _ty in
