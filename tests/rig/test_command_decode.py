@@ -92,3 +92,22 @@ def test_bytes_it_does_not_know_are_not_read(mutate: str) -> None:
     else:
         raw[24] = 0xFF
     assert decode_pressure(bytes(raw)) is None
+
+
+@pytest.mark.parametrize("value", [0.0, -0.0, 60.0, -1.5e300, math.inf, math.nan])
+def test_an_empty_frame_id_is_read_as_rclpy_reads_it(value: float) -> None:
+    """The rig's publishers send an empty frame_id: the readers' shortcut for that layout (the
+    torque at byte 20, the element's length at byte 20) reads what rclpy reads; any stamp."""
+    for sec in (0, -1, 2**31 - 1):
+        raw = _pressure("", "C1", value, sec)
+        got = decode_pressure(raw)
+        ref = deserialize_message(raw, ApplyPressureCommand)
+        assert got is not None and got.element == ref.element == "C1"
+        assert _same(got.pressure, ref.pressure)
+        m = TurbineTorqueCommand(torque=value)
+        m.header.stamp.sec = sec
+        raw = bytes(serialize_message(m))
+        assert len(raw) == 28  # the layout the shortcut reads (XCDR1, empty frame_id)
+        t = decode_torque(raw)
+        assert t is not None and _same(t.torque, deserialize_message(raw,
+                                                                     TurbineTorqueCommand).torque)

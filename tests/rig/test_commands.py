@@ -8,7 +8,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from clutch_rig.rig.commands import DETAIL_CHARS, CommandGate, CommandLimits, Rejection, shorten
+from clutch_rig.rig.commands import (
+    DETAIL_CHARS,
+    BatchVerdict,
+    CommandGate,
+    CommandLimits,
+    Rejection,
+    shorten,
+)
 
 
 def gate() -> CommandGate:
@@ -80,3 +87,61 @@ def test_rejections_counted_at_once() -> None:
     with pytest.raises(ValueError, match="at least 1"):
         gate.reject(Rejection.NOT_IN_CONTROL, count=0)
     assert gate.rejected == 7
+
+
+# a batch mixes every kind of value the checks tell apart (the reasons' reference is
+# check_pressure / check_torque, one command at a time, on a second gate)
+_values = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                    st.sampled_from([0.0, -0.0, 1.0e6, -1.0, 5.0e5]),
+                    st.integers(-10, 2 * 10**6))
+_elements = st.sampled_from(["C1", "B1", "C2", ""])
+
+
+@given(st.lists(st.tuples(_elements, _values), max_size=30),
+       st.sampled_from([1.0e6, math.inf]))
+def test_a_batch_of_pressures_counts_what_one_by_one_counts(
+        batch: list[tuple[str, float]], top: float) -> None:
+    """``check_pressures`` (the sim's batch of one publisher's commands): the same accepted and
+    rejected counts and reasons as ``check_pressure`` per command, the first rejection's verdict
+    and place, and the newest accepted pressure of each element (what the one-by-one queue ends
+    with); also with an infinite limit, where the chained comparison alone would pass inf."""
+    limits = CommandLimits(max_pressure=top)
+    one, many = (CommandGate(frozenset({"C1", "B1"}), limits) for _ in range(2))
+    verdicts = [one.check_pressure(e, v) for e, v in batch]
+    queued: dict[str, float] = {}
+    for (e, v), verdict in zip(batch, verdicts, strict=True):
+        if verdict.accepted:
+            queued[e] = float(v)
+    newest, bv = many.check_pressures(batch)
+    assert newest == queued
+    assert (many.accepted, many.rejected, many.reasons) == (one.accepted, one.rejected,
+                                                            one.reasons)
+    assert (bv.accepted, bv.rejected) == (one.accepted, one.rejected)
+    bad = [i for i, verdict in enumerate(verdicts) if not verdict.accepted]
+    assert bv.first_index == (bad[0] if bad else -1)
+    assert bv.first_rejection == (verdicts[bad[0]] if bad else None)
+
+
+@given(st.lists(_values, max_size=30),
+       st.sampled_from([(-1000.0, 1000.0), (-math.inf, 1000.0), (0.0, math.inf)]))
+def test_a_batch_of_torques_counts_what_one_by_one_counts(
+        batch: list[float], bounds: tuple[float, float]) -> None:
+    """``check_torques`` against ``check_torque`` per command, as for pressures."""
+    limits = CommandLimits(min_turbine_torque=bounds[0], max_turbine_torque=bounds[1])
+    one, many = (CommandGate(frozenset({"C1"}), limits) for _ in range(2))
+    verdicts = [one.check_torque(v) for v in batch]
+    accepted = [float(v) for v, verdict in zip(batch, verdicts, strict=True) if verdict.accepted]
+    newest, bv = many.check_torques(batch)
+    assert newest == (accepted[-1] if accepted else None)
+    assert (many.accepted, many.rejected, many.reasons) == (one.accepted, one.rejected,
+                                                            one.reasons)
+    bad = [i for i, verdict in enumerate(verdicts) if not verdict.accepted]
+    assert bv.first_index == (bad[0] if bad else -1)
+    assert bv.first_rejection == (verdicts[bad[0]] if bad else None)
+
+
+def test_an_empty_batch_counts_nothing() -> None:
+    g = gate()
+    assert g.check_pressures([]) == ({}, BatchVerdict(0, 0))
+    assert g.check_torques([]) == (None, BatchVerdict(0, 0))
+    assert (g.accepted, g.rejected) == (0, 0)

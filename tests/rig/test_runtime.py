@@ -18,7 +18,8 @@ import yaml
 from clutch_rig.engine import Simulator, SolverOptions
 from clutch_rig.errors import SolverDivergence
 from clutch_rig.network import network_from_dict, packaged_config
-from clutch_rig.rig.commands import CommandGate, CommandLimits
+from clutch_rig.rig.commands import CommandGate, CommandLimits, Rejection
+from clutch_rig.rig.control import ControlArbiter
 from clutch_rig.rig.model import build_rig_model
 from clutch_rig.rig.realtime import WakeupLatency
 from clutch_rig.rig.runtime import RigRuntime, RuntimeOptions, TimeoutBehaviour
@@ -232,3 +233,51 @@ def test_runtime_refuses_a_non_finite_state_in_any_array() -> None:
             rt.step()
     rt.sim = Frozen(good)  # type: ignore[assignment]
     assert rt.step().state is good
+
+
+def test_a_batch_of_commands_runs_as_the_commands_one_by_one() -> None:
+    """``submit_pressures`` / ``submit_turbine_torques`` (the sim's batch of one publisher's
+    commands between periods): the same counts and the same run, bit for bit, as each command
+    submitted alone (the queue keeps the newest per input either way); a publisher not in
+    control has its whole batch refused and counted, as one by one."""
+    model = build_rig_model("at13", physics_dt=DT)
+    inputs = model.element_inputs
+    assert model.torque_input is not None
+
+    def make() -> RigRuntime:
+        arbiter = ControlArbiter(lambda _channel, _source: True)
+        return RigRuntime(Simulator(model.network, SolverOptions(dt=DT, record=False)), inputs,
+                          model.torque_input,
+                          CommandGate(frozenset(inputs), CommandLimits(max_pressure=2e6)),
+                          RuntimeOptions(period=PERIOD, physics_dt=DT, command_timeout=0.0,
+                                         commands_between_steps=False), arbiter=arbiter)
+
+    one, many = make(), make()
+    owner, other = b"owner", b"other"
+    for k in range(300):
+        if k % 50 == 10:  # a burst: two elements, bad values among them, the torque too
+            pressures = [("B1", 1.0e5 + k), ("C1", -1.0), ("B1", 2.0e5 + k), ("X9", 1.0),
+                         ("C1", 3.0e5 + k), ("B1", math.nan), ("C1", 5.0e6)]
+            torques = [40.0 + k, math.inf, 50.0 + k]
+            for e, v in pressures:
+                one.submit_pressure(e, v, owner)
+                one.submit_pressure(e, v, other)
+            for t in torques:
+                one.submit_turbine_torque(t, owner)
+                one.submit_turbine_torque(t, other)
+            assert many.submit_pressures(pressures, owner).accepted == 3
+            assert many.submit_pressures(pressures, other).rejected == len(pressures)
+            assert many.submit_turbine_torques(torques, owner).accepted == 2
+            assert many.submit_turbine_torques(torques, other).rejected == len(torques)
+        one.step()
+        many.step()
+    assert (many.gate.accepted, many.gate.rejected, many.gate.reasons) == (
+        one.gate.accepted, one.gate.rejected, one.gate.reasons)
+    assert many.gate.reasons[Rejection.NOT_IN_CONTROL] == 6 * 10  # six bursts of ten
+    np.testing.assert_array_equal(many.sim.state.omega, one.sim.state.omega)
+    np.testing.assert_array_equal(many.sim.state.q, one.sim.state.q)
+    # and the commands made a difference
+    plain = make()
+    for _ in range(300):
+        plain.step()
+    assert not np.array_equal(plain.sim.state.omega, one.sim.state.omega)

@@ -30,7 +30,7 @@ import numpy as np
 from .peer import PeerTimeline, quiet
 
 __all__ = ["DIAG_LOG", "FLOOD", "SIM_PROBE", "GapCount", "LateSplit", "Latency", "command_latency",
-           "gaps", "late_split", "late_states", "sim_probe_report"]
+           "drain_cost", "gaps", "late_split", "late_states", "sim_probe_report"]
 
 DIAG_LOG = r'''
 import json, sys, threading, time
@@ -464,6 +464,32 @@ def _when(x: np.ndarray) -> np.ndarray:
     return np.where(x > 0, x, np.nan)
 
 
+def drain_cost(drain_cpu: np.ndarray, taken: np.ndarray) -> dict[str, object]:
+    """The command drain's CPU per period against the commands it took: percentiles of the
+    commands taken per period and of the drain's CPU in the periods that took any, the CPU per
+    command taken (all of the drain's CPU in those periods over all their commands), and a
+    least-squares line ``cpu = fixed + per_command * taken`` over them (us)."""
+    cpu, n = np.asarray(drain_cpu, dtype=float), np.asarray(taken, dtype=float)
+    ok = np.isfinite(cpu) & np.isfinite(n)
+    cpu, n = cpu[ok], n[ok]
+    some = n > 0
+    out: dict[str, object] = {
+        "probe_drain_periods_with_commands": f"{int(some.sum())} of {n.size}",
+        "probe_drain_taken_per_period_p50_p99": (
+            (float(np.percentile(n, 50)), float(np.percentile(n, 99))) if n.size else None),
+        "probe_drain_cpu_with_commands_p50_p99_ms": (_pct(cpu[some], 50), _pct(cpu[some], 99)),
+        "probe_drain_cpu_without_commands_p50_p99_ms": (_pct(cpu[~some], 50),
+                                                        _pct(cpu[~some], 99)),
+    }
+    if some.sum() >= 2:
+        out["probe_drain_cpu_per_command_us"] = round(1e6 * cpu[some].sum() / n[some].sum(), 2)
+        if np.ptp(n[some]) > 0:
+            slope, fixed = np.polyfit(n[some], cpu[some], 1)
+            out["probe_drain_fit_fixed_us_per_command_us"] = (round(1e6 * float(fixed), 1),
+                                                              round(1e6 * float(slope), 2))
+    return out
+
+
 def sim_probe_report(path: str, peers: Sequence[PeerTimeline], t0: float, t1: float,
                      threshold: float = 0.3e-3) -> dict[str, object]:
     """What :data:`SIM_PROBE` recorded over the periods due in [t0, t1] (monotonic): ms
@@ -497,6 +523,7 @@ def sim_probe_report(path: str, peers: Sequence[PeerTimeline], t0: float, t1: fl
                     ("diagnostics_wall", _when(col.get("diag_wall", np.zeros(n)))),
                     ("diagnostics_cpu", _when(col.get("diag_cpu", np.zeros(n))))):
         out[f"probe_{name}_p50_p99_ms"] = (_pct(x, 50), _pct(x, 99))
+    out.update(drain_cost(col["drain_cpu"], col["taken"]))
     quiet_ = quiet(col["deadline"], peers, threshold=threshold, guard=2e-3) if peers else (
         np.ones(n, dtype=bool))
     tail = wall > threshold

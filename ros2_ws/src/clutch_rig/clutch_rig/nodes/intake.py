@@ -49,6 +49,13 @@ A subscription's ``decode(raw)`` (from ``decoders``) reads an admitted message f
 against ~18 us for rclpy's ``deserialize_message``, which builds three Python message objects);
 where it returns None the message is deserialized by rclpy as without one.
 
+With ``batches`` (one per subscription, None: its callback per message), the admitted
+messages of a subscription are decoded and handed over as lists instead,
+``batch(messages, gid)``, one call per run of consecutive messages of one publisher (after the
+owner's topic refused the others': one call a drain): the sim validates, counts and queues a
+publisher's batch in one pass (:meth:`clutch_rig.rig.runtime.RigRuntime.submit_pressures`), no
+message-info dict built.
+
 The callbacks run in the draining thread: with a thread of its own they must be thread-safe (the
 sim's validate a command and queue it in :class:`~clutch_rig.rig.runtime.RigRuntime`, which
 applies it before the next physics step).
@@ -101,6 +108,8 @@ class CommandIntake:
                  decoders: Sequence[Callable[[bytes], Any] | None] | None = None,
                  lost: Callable[[int], None] | None = None, direct: bool = False,
                  refuse: Callable[[int, bytes, bytes | None, int], bool] | None = None,
+                 batches: Sequence[Callable[[list[Any], bytes | None], None] | None]
+                 | None = None,
                  ) -> None:
         handle = context.handle
         if handle is None:
@@ -115,6 +124,10 @@ class CommandIntake:
         self._decoders = list(decoders) if decoders is not None else [None] * len(self._subs)
         if len(self._decoders) != len(self._subs):
             raise ValueError(f"{len(self._decoders)} decoders for {len(self._subs)} subscriptions")
+        self._batches = list(batches) if batches is not None else [None] * len(self._subs)
+        if len(self._batches) != len(self._subs):
+            raise ValueError(f"{len(self._batches)} batch callbacks for {len(self._subs)} "
+                             "subscriptions")
         self._stop = threading.Event()
         with handle:
             self._guard = _rclpy.GuardCondition(handle)
@@ -181,6 +194,9 @@ class CommandIntake:
                 # owner's are read and delivered
                 batch = [item for item, m in zip(batch, mine, strict=True) if m]
             decode = self._decoders[index]
+            if (deliver := self._batches[index]) is not None and not sub.raw:
+                _deliver_runs(batch, decode, sub.msg_type, deliver)
+                continue
             for raw, gid in batch:
                 if sub.raw:
                     msg = raw
@@ -340,6 +356,27 @@ def _newest(batch: list[Any], mine: list[bool], n_in: int, g_in: int, g_out: int
     keep = sorted((ours[len(ours) - g_in:] if g_in else [])
                   + (theirs[len(theirs) - g_out:] if g_out else []))
     return [batch[i] for i in keep]
+
+
+def _deliver_runs(batch: Sequence[tuple[bytes, bytes | None]],
+                  decode: Callable[[bytes], Any] | None, msg_type: Any,
+                  deliver: Callable[[list[Any], bytes | None], None]) -> None:
+    """The decoded messages of ``batch`` to ``deliver(messages, gid)``, one call per run of
+    consecutive messages of one publisher (in order: normally the whole batch, the owner's)."""
+    if not batch:
+        return
+    run_gid = batch[0][1]
+    msgs: list[Any] = []
+    append = msgs.append
+    for raw, gid in batch:
+        if gid != run_gid:
+            deliver(msgs, run_gid)
+            msgs, run_gid = [], gid
+            append = msgs.append
+        if decode is None or (msg := decode(raw)) is None:
+            msg = deserialize_message(raw, msg_type)
+        append(msg)
+    deliver(msgs, run_gid)
 
 
 def _gid(info: Any) -> bytes | None:

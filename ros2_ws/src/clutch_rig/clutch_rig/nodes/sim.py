@@ -375,7 +375,8 @@ class SimNode(Node):
         self._intake = CommandIntake(self.context, self._command_subs, owner=self._owner,
                                      budget=self._budget,
                                      decoders=(decode_pressure, decode_torque),
-                                     lost=self._budget.lost, refuse=self._refuse_foreign)
+                                     lost=self._budget.lost, refuse=self._refuse_foreign,
+                                     batches=(self._on_pressures, self._on_torques))
         if self._intake.take_error is not None:
             self.get_logger().warning(
                 f"commands taken through rclpy's take_message ({self._intake.take_error})")
@@ -607,6 +608,31 @@ class SimNode(Node):
         verdict = self._runtime.submit_turbine_torque(msg.torque, self._source(info))
         if not verdict.accepted:
             self._warn_rejected("torque", verdict, lambda: "turbine-torque command")
+
+    def _on_pressures(self, msgs: list[PressureCommand | ApplyPressureCommand],
+                      gid: Source) -> None:
+        """Intake: a batch of one publisher's apply-pressure commands, validated, counted and
+        queued at once (:meth:`RigRuntime.submit_pressures`); the warning as for one command."""
+        cmds = [m if type(m) is PressureCommand else PressureCommand(m.element, m.pressure)
+                for m in msgs]
+        verdict = self._runtime.submit_pressures(cmds, gid)
+        first = verdict.first_rejection
+        if first is not None:
+            element = cmds[verdict.first_index].element
+            self._warn_rejected("pressure", first, lambda: (
+                "apply-pressure command" if first.reason is Rejection.UNKNOWN_ELEMENT
+                else f"apply-pressure command for {shorten(element)}"))
+
+    def _on_torques(self, msgs: list[TorqueCommand | TurbineTorqueCommand], gid: Source) -> None:
+        """Intake: a batch of one publisher's turbine-torque commands, as :meth:`_on_pressures`."""
+        if not self._has_torque_cmd:
+            self._throttled_warning("no torque input",
+                                    lambda: "this model takes no turbine-torque command", 5.0)
+            return
+        verdict = self._runtime.submit_turbine_torques([m.torque for m in msgs], gid)
+        if verdict.first_rejection is not None:
+            self._warn_rejected("torque", verdict.first_rejection,
+                                lambda: "turbine-torque command")
 
     def _warn_rejected(self, key: str, verdict: Verdict, what: Callable[[], str]) -> None:
         reason = verdict.reason

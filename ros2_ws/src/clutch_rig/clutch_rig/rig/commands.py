@@ -15,12 +15,14 @@ import math
 import struct
 import threading
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import NamedTuple
 
 __all__ = [
     "DETAIL_CHARS",
+    "BatchVerdict",
     "CommandGate",
     "CommandLimits",
     "PressureCommand",
@@ -60,6 +62,18 @@ class Verdict:
     accepted: bool
     reason: Rejection | None = None
     detail: str = ""
+
+
+@dataclass(frozen=True)
+class BatchVerdict:
+    """What a batch of commands (one publisher's, in order) came to: how many were accepted and
+    rejected, and the verdict of the first one rejected (None: none was) and its place in the
+    batch (-1: none)."""
+
+    accepted: int
+    rejected: int
+    first_rejection: Verdict | None = None
+    first_index: int = -1
 
 
 @dataclass(frozen=True)
@@ -105,26 +119,113 @@ class CommandGate:
 
     def check_pressure(self, element: str, pressure: float) -> Verdict:
         """Apply pressure [Pa] for a friction element: finite, >= 0, <= max_pressure, known name."""
-        if element not in self.elements:
-            return self._count(Verdict(False, Rejection.UNKNOWN_ELEMENT, shorten(element)))
-        if not isinstance(pressure, float | int) or not math.isfinite(pressure):
-            return self._count(Verdict(False, Rejection.NON_FINITE, shorten(pressure)))
-        if pressure < 0.0:
-            return self._count(Verdict(False, Rejection.NEGATIVE, f"{pressure!r} Pa"))
-        if pressure > self.limits.max_pressure:
-            detail = f"{pressure!r} Pa > {self.limits.max_pressure}"
-            return self._count(Verdict(False, Rejection.ABOVE_LIMIT, detail))
-        return self._count(Verdict(True))
+        return self._count(self._pressure_verdict(element, pressure))
 
     def check_torque(self, torque: float) -> Verdict:
         """Turbine torque [N m]: finite and inside [min_turbine_torque, max_turbine_torque]."""
+        return self._count(self._torque_verdict(torque))
+
+    def check_pressures(self, commands: Iterable[tuple[str, float]]
+                        ) -> tuple[dict[str, float], BatchVerdict]:
+        """:meth:`check_pressure` for a batch of (element, pressure) commands in one pass, counted
+        at once: the newest accepted pressure of each element (the only one that can act when the
+        batch is applied before the next physics step) and the batch's verdict. Each command is
+        judged by the checks of :meth:`check_pressure` (a command inside the limits passes one
+        chained comparison; any other is judged by those checks), so the reasons are the
+        same."""
+        elements, top = self.elements, self.limits.max_pressure
+        finite_top = math.isfinite(top)  # then the comparison refuses inf and NaN as well
+        newest: dict[str, float] = {}
+        n = rejected = 0
+        first: Verdict | None = None
+        first_index = -1
+        reasons: list[Rejection] = []
+        for element, pressure in commands:
+            n += 1
+            try:
+                ok = element in elements and 0.0 <= pressure <= top and (
+                    finite_top or math.isfinite(pressure))
+            except TypeError:  # not a number (or an unhashable name): judged below
+                ok = False
+            if ok:
+                newest[element] = float(pressure)
+                continue
+            verdict = self._pressure_verdict(element, pressure)
+            if verdict.accepted:  # cannot happen for a float; kept exact for other numbers
+                newest[element] = float(pressure)
+                continue
+            assert verdict.reason is not None
+            rejected += 1
+            reasons.append(verdict.reason)
+            if first is None:
+                first, first_index = verdict, n - 1
+        self._count_batch(n - rejected, reasons)
+        return newest, BatchVerdict(n - rejected, rejected, first, first_index)
+
+    def check_torques(self, torques: Iterable[float]) -> tuple[float | None, BatchVerdict]:
+        """:meth:`check_torque` for a batch of torques in one pass, counted at once: the newest
+        accepted torque (None: none accepted) and the batch's verdict, judged as
+        :meth:`check_pressures` judges pressures."""
+        lo, hi = self.limits.min_turbine_torque, self.limits.max_turbine_torque
+        finite = math.isfinite(lo) and math.isfinite(hi)
+        newest: float | None = None
+        n = rejected = 0
+        first: Verdict | None = None
+        first_index = -1
+        reasons: list[Rejection] = []
+        for torque in torques:
+            n += 1
+            try:
+                ok = lo <= torque <= hi and (finite or math.isfinite(torque))
+            except TypeError:
+                ok = False
+            if ok:
+                newest = float(torque)
+                continue
+            verdict = self._torque_verdict(torque)
+            if verdict.accepted:
+                newest = float(torque)
+                continue
+            assert verdict.reason is not None
+            rejected += 1
+            reasons.append(verdict.reason)
+            if first is None:
+                first, first_index = verdict, n - 1
+        self._count_batch(n - rejected, reasons)
+        return newest, BatchVerdict(n - rejected, rejected, first, first_index)
+
+    def _count_batch(self, accepted: int, reasons: list[Rejection]) -> None:
+        with self._lock:
+            self.accepted += accepted
+            if reasons:
+                self.rejected += len(reasons)
+                self.reasons.update(reasons)
+
+    def _pressure_verdict(self, element: str, pressure: float) -> Verdict:
+        """The verdict of :meth:`check_pressure`, not counted."""
+        if element not in self.elements:
+            return Verdict(False, Rejection.UNKNOWN_ELEMENT, shorten(element))
+        if not isinstance(pressure, float | int) or not math.isfinite(pressure):
+            return Verdict(False, Rejection.NON_FINITE, shorten(pressure))
+        if pressure < 0.0:
+            return Verdict(False, Rejection.NEGATIVE, f"{pressure!r} Pa")
+        if pressure > self.limits.max_pressure:
+            return Verdict(False, Rejection.ABOVE_LIMIT,
+                           f"{pressure!r} Pa > {self.limits.max_pressure}")
+        return _ACCEPTED
+
+    def _torque_verdict(self, torque: float) -> Verdict:
+        """The verdict of :meth:`check_torque`, not counted."""
         if not isinstance(torque, float | int) or not math.isfinite(torque):
-            return self._count(Verdict(False, Rejection.NON_FINITE, shorten(torque)))
+            return Verdict(False, Rejection.NON_FINITE, shorten(torque))
         if torque > self.limits.max_turbine_torque:
-            return self._count(Verdict(False, Rejection.ABOVE_LIMIT, f"{torque!r} N m"))
+            return Verdict(False, Rejection.ABOVE_LIMIT, f"{torque!r} N m")
         if torque < self.limits.min_turbine_torque:
-            return self._count(Verdict(False, Rejection.BELOW_LIMIT, f"{torque!r} N m"))
-        return self._count(Verdict(True))
+            return Verdict(False, Rejection.BELOW_LIMIT, f"{torque!r} N m")
+        return _ACCEPTED
+
+
+_ACCEPTED = Verdict(True)
 
 
 # -- commands read straight from their serialized CDR -------------------------------------------
@@ -172,14 +273,25 @@ def _f64_at(raw: bytes, off: int) -> float:
     return float(_F64.unpack_from(raw, off)[0])
 
 
+#: the encapsulation's first two bytes, then the stamp (8 bytes, any), then an empty frame_id
+#: (length 1: the NUL): what the rig's publishers send; the element's length follows at byte 20
+_EMPTY_FRAME_AT = _HEADER_END
+_EMPTY_FRAME = b"\x01\x00\x00\x00\x00"
+_AFTER_EMPTY_FRAME = _HEADER_END + 8  # 4-aligned for the element's length, 8 for a float64
+_TORQUE_SIZE = _AFTER_EMPTY_FRAME + 8  # a TurbineTorqueCommand with an empty frame_id
+
+
 def decode_pressure(raw: bytes) -> PressureCommand | None:
     """An ApplyPressureCommand's element and pressure from its serialized bytes; None when the bytes
     are not what this reader knows (another encapsulation, malformed): decode them fully then."""
     try:
         if raw[:2] != _CDR_LE:
             return None
-        _s, end = _string_end(raw, _HEADER_END)  # frame_id
-        off = 4 + ((end + 1 - 4 + 3) & ~3)
+        if raw[_EMPTY_FRAME_AT:_AFTER_EMPTY_FRAME - 3] == _EMPTY_FRAME:  # the common case
+            off = _AFTER_EMPTY_FRAME
+        else:
+            _s, end = _string_end(raw, _HEADER_END)  # frame_id
+            off = 4 + ((end + 1 - 4 + 3) & ~3)
         start, end = _string_end(raw, off)  # element
         return PressureCommand(raw[start:end].decode(), _f64_at(raw, end + 1))
     except (ValueError, struct.error):  # UnicodeDecodeError is a ValueError
@@ -192,6 +304,9 @@ def decode_torque(raw: bytes) -> TorqueCommand | None:
     try:
         if raw[:2] != _CDR_LE:
             return None
+        if len(raw) == _TORQUE_SIZE and raw[_EMPTY_FRAME_AT:_AFTER_EMPTY_FRAME - 3] \
+                == _EMPTY_FRAME:  # the common case: an empty frame_id
+            return TorqueCommand(_F64.unpack_from(raw, _AFTER_EMPTY_FRAME)[0])
         _s, end = _string_end(raw, _HEADER_END)  # frame_id
         return TorqueCommand(_f64_at(raw, end + 1))
     except (ValueError, struct.error):

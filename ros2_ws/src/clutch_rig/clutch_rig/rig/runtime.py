@@ -1,7 +1,8 @@
 """The rig's real-time runtime without ROS: commands in, physics steps, snapshots out.
 
 :class:`RigRuntime` owns a :class:`~clutch_rig.engine.Simulator`. Commands arrive from any thread
-(``submit_pressure`` / ``submit_turbine_torque``), are validated by a
+(``submit_pressure`` / ``submit_turbine_torque``, or a batch of one publisher's at once:
+``submit_pressures`` / ``submit_turbine_torques``), are validated by a
 :class:`~clutch_rig.rig.commands.CommandGate` and, if accepted, take effect from the next physics
 step on: one loop period is integrated as several physics steps, and pending commands are applied
 before each of them. A rejected command never reaches the integrator.
@@ -33,7 +34,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -42,7 +43,7 @@ import numpy as np
 from ..engine import SimState, Simulator
 from ..errors import ConfigError, SolverDivergence
 from ..result import TransitionEvent
-from .commands import CommandGate, Rejection, Verdict
+from .commands import BatchVerdict, CommandGate, Rejection, Verdict
 from .control import ControlArbiter, Source
 
 __all__ = ["RigRuntime", "RuntimeOptions", "StepOutput", "TimeoutBehaviour"]
@@ -147,12 +148,55 @@ class RigRuntime:
             self._queue(self._torque_input, float(torque))
         return verdict
 
+    def submit_pressures(self, commands: Sequence[tuple[str, float]],
+                         source: Source = None) -> BatchVerdict:
+        """:meth:`submit_pressure` for a batch of ``source``'s (element, pressure) commands, in
+        their order: control asked once, validated and counted in one pass, and only the newest
+        accepted pressure of each element queued. The same counts and the same queue after it as
+        the commands submitted one by one (a later command of an input replaces an earlier one
+        in the queue), with one clock reading for the last command."""
+        if not commands:
+            return BatchVerdict(0, 0)
+        if not self._in_control("pressure", source):
+            n = len(commands)
+            return BatchVerdict(0, n, self.gate.reject(Rejection.NOT_IN_CONTROL, "apply pressure",
+                                                       count=n), 0)
+        newest, verdict = self.gate.check_pressures(commands)
+        if newest:
+            inputs = self._element_inputs
+            self._queue_many([(inputs[element], value) for element, value in newest.items()])
+        return verdict
+
+    def submit_turbine_torques(self, torques: Sequence[float],
+                               source: Source = None) -> BatchVerdict:
+        """:meth:`submit_turbine_torque` for a batch of ``source``'s torques, as
+        :meth:`submit_pressures`: the newest accepted one queued."""
+        if self._torque_input is None:
+            raise ConfigError("this model has no turbine-torque input")
+        if not torques:
+            return BatchVerdict(0, 0)
+        if not self._in_control("torque", source):
+            n = len(torques)
+            return BatchVerdict(0, n, self.gate.reject(Rejection.NOT_IN_CONTROL, "turbine torque",
+                                                       count=n), 0)
+        newest, verdict = self.gate.check_torques(torques)
+        if newest is not None:
+            self._queue_many([(self._torque_input, newest)])
+        return verdict
+
     def _in_control(self, channel: str, source: Source) -> bool:
         return self.arbiter is None or self.arbiter.admit(channel, source)
 
     def _queue(self, name: str, value: float) -> None:
         with self._lock:
             self._pending[name] = value
+            self._last_command = self._clock()
+
+    def _queue_many(self, values: list[tuple[str, float]]) -> None:
+        with self._lock:
+            pending = self._pending
+            for name, value in values:
+                pending[name] = value
             self._last_command = self._clock()
 
     # -- loop thread ----------------------------------------------------------------------------
