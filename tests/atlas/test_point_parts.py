@@ -16,7 +16,7 @@ from clutch_rig import metrics as mt
 from clutch_rig.engine import Simulator, SolverOptions
 from clutch_rig.physics import recording
 from clutch_rig.powertrain import shift as sh
-from clutch_rig.powertrain.config import at13_path
+from clutch_rig.powertrain.config import FrictionCurve, at13_path
 from clutch_rig.result import Deferred, SimulationResult
 from clutch_rig.state import ClutchState
 from clutch_rig.studies.fourdof import fig4_network
@@ -121,6 +121,71 @@ def test_build_shift_model_cache(tmp_path: Path) -> None:
     edited = sh.build_shift(sh.ShiftOptions(config=str(cfg)), cache=True)
     assert edited.model is not first.model and edited.model.params["r_w"] == 0.32
     assert len(sh._MODELS) <= sh._MODELS_MAX
+
+
+@pytest.mark.parametrize(("overrides", "friction", "damping"), [
+    ({"C1_slope": 2.4e5}, "positive", True),             # the bench's axis
+    ({"C1_t_ramp": 1.58}, "negative", True),             # ramp_at (Fig 19)
+    ({"C1_slope": 2.6e5, "C1_t_ramp": 1.4}, "positive", False),
+    ({"C1_p_line": 1.0e6, "B1_t_off": 0.9}, "positive", True),  # both profiles
+    ({"C1_slope": -0.0}, "positive", True),
+])
+def test_model_with_profile_overrides_is_the_load(overrides: dict[str, float],
+                                                  friction: FrictionCurve, damping: bool) -> None:
+    """A model derived from a load with other overrides when only pressure-profile parameters
+    change (configs/at13.yaml: C1_slope, C1_t_ramp, C1_p_line are read only by C1's pressure,
+    B1_t_off only by B1's) is the load of those overrides: equal networks (every element,
+    profile, parameter and the initial state) and parameters in the same order."""
+    from clutch_rig.powertrain.config import load_at13, with_profile_overrides
+
+    near = load_at13(friction=friction, damping=damping, overrides={"C1_slope": 2.5e5})
+    got = with_profile_overrides(near, None, damping, overrides)
+    want = load_at13(friction=friction, damping=damping, overrides=overrides)
+    assert got is not None
+    assert got.network == want.network
+    assert list(got.params.items()) == list(want.params.items())
+    assert got.converter is near.converter and got.friction == friction
+
+
+@pytest.mark.parametrize("overrides", [
+    {"neg_slope": -5e-5},    # the negative friction curve (friction_curves)
+    {"A_C1": 0.01},          # C1's piston area: the element, not its pressure profile
+    {"J12": 100.0},          # read by load_at13 itself (the vehicle)
+    {"r_w": 0.32},           # read by load_at13 itself (the vehicle)
+    {"omega_turbine_0": 200.0},  # read by load_at13 itself (the initial gear speeds)
+    {"no_such_parameter": 1.0},  # refused by the load, with its message
+])
+def test_model_with_other_overrides_is_loaded(overrides: dict[str, float]) -> None:
+    """Any changed parameter read outside the pressure profiles: no derived model (the caller
+    loads), and through build_shift(cache=True) the same network as a load."""
+    from clutch_rig.errors import ConfigError
+    from clutch_rig.powertrain.config import load_at13, with_profile_overrides
+
+    near = load_at13(friction="negative")
+    assert with_profile_overrides(near, None, True, overrides) is None
+    sh._MODELS.clear()
+    sh.build_shift(sh.ShiftOptions(friction="negative"), cache=True)
+    o = sh.ShiftOptions(friction="negative", overrides=overrides)
+    if "no_such_parameter" in overrides:
+        with pytest.raises(ConfigError, match="unknown parameter 'no_such_parameter'"):
+            sh.build_shift(o, cache=True)
+        return
+    assert sh.build_shift(o, cache=True).network == sh.build_shift(o).network
+
+
+def test_build_shift_cache_derives_profile_changes() -> None:
+    """build_shift(cache=True) of a point that changes only C1_slope is derived from the last
+    model of the same file, curve and damping (shares its converter and parsed data) and gives
+    the network build_shift gives."""
+    sh._MODELS.clear()
+    a = sh.build_shift(sh.ShiftOptions(overrides={"C1_slope": 2.4e5}), cache=True)
+    o = sh.ShiftOptions(overrides={"C1_slope": 2.45e5}, pressure_oscillation=(2.5, 80.0))
+    b = sh.build_shift(o, cache=True)
+    assert b.model is not a.model and b.model.data is a.model.data
+    assert b.network == sh.build_shift(o).network
+    other_curve = sh.build_shift(sh.ShiftOptions(friction="negative",
+                                                 overrides={"C1_slope": 2.45e5}), cache=True)
+    assert other_curve.model.data is not a.model.data  # another curve: loaded
 
 
 def test_mean_columns_is_numpys_mean() -> None:

@@ -23,7 +23,10 @@ elastic ones are in static balance; no initial oscillation).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
+import re
+import struct
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -43,6 +46,7 @@ from ..network import (
     network_from_dict,
     yaml_error_text,
 )
+from ..profiles import Profile, profile_from_dict
 from .ravigneaux import RavigneauxSet
 from .torque_converter import StaticTorqueConverter, torque_converter_from_dict
 from .vehicle import Vehicle, vehicle_from_dict
@@ -54,6 +58,7 @@ __all__ = [
     "gear_speeds",
     "load_at13",
     "load_at13_dict",
+    "with_profile_overrides",
 ]
 
 FrictionCurve = Literal["positive", "negative"]
@@ -89,6 +94,11 @@ def _parsed(path: str | Path | None) -> dict[str, Any]:
     """The parsed document, shared: kept per process keyed by the file's resolved path, size and
     modification time (every shift of a sweep loads the same file: the parse is ~2.8 ms, a deep
     copy of its result ~0.5 ms). Callers copy before changing it."""
+    return _parsed_keyed(path)[1]
+
+
+def _parsed_keyed(path: str | Path | None) -> tuple[tuple[str, int, int], dict[str, Any]]:
+    """:func:`_parsed`'s key and document."""
     p = Path(path) if path is not None else at13_path()
     try:
         st = p.stat()
@@ -97,7 +107,7 @@ def _parsed(path: str | Path | None) -> dict[str, Any]:
         raise ConfigError(f"cannot load {p}: {exc}") from exc
     hit = _PARSED.get(key)
     if hit is not None:
-        return hit
+        return key, hit
     try:
         # libyaml's loader where PyYAML has it: the same documents as yaml.safe_load, ~6x
         # faster on at13.yaml (17 -> 2.8 ms)
@@ -111,7 +121,7 @@ def _parsed(path: str | Path | None) -> dict[str, Any]:
     if len(_PARSED) >= 16:
         _PARSED.clear()
     _PARSED[key] = data
-    return data
+    return key, data
 
 
 _PARSED: dict[tuple[str, int, int], dict[str, Any]] = {}
@@ -201,19 +211,33 @@ def load_at13(path: str | Path | None = None, *, friction: FrictionCurve = "posi
         raise ConfigError(f"{where}: {exc}") from exc
 
 
+#: the parameters :func:`_load_at13` reads itself (not through the document's expressions):
+#: the vehicle's inertia and tyre radius, the gear set's ratios, the initial turbine speed
+_PY_PARAMS = ("J12", "r_w", "ZR_over_ZSf", "ZR_over_ZSr", "omega_turbine_0")
+
+
+def _effective_overrides(damping: bool, overrides: Mapping[str, float]) -> dict[str, float]:
+    """The parameter overrides a load applies: ``overrides``, and ``damping = 0`` without
+    damping."""
+    ov = dict(overrides)
+    if not damping:
+        ov["damping"] = 0.0
+    return ov
+
+
 def _load_at13(raw: dict[str, Any], friction: FrictionCurve, damping: bool,
                ov: dict[str, float], initial_gear_state: bool) -> At13Model:
     check_at13_keys(raw)
-    if not damping:
-        ov["damping"] = 0.0
+    ov = _effective_overrides(damping, ov)
     params = _resolved_params(raw, ov)
+    py = {k: params[k] for k in _PY_PARAMS}  # a name read here and not listed: KeyError
     curves = raw.get("friction_curves") or {}
     if friction not in curves:
         raise ConfigError(f"unknown friction curve {friction!r} (have {sorted(curves)})")
     curve = curves[friction]
     res = _make_resolver(params)
     tc = torque_converter_from_dict(raw["torque_converter"])
-    veh = vehicle_from_dict(raw["vehicle"], params["J12"], params["r_w"])
+    veh = vehicle_from_dict(raw["vehicle"], py["J12"], py["r_w"])
     grid = raw["torque_converter"].get("table", {})
     ws = np.arange(0.0, float(grid.get("speed_max", 800.0)) + 1e-9, float(grid.get("step", 4.0)))
     t_speed, t_torque = tc.table([float(x) for x in ws])
@@ -238,11 +262,101 @@ def _load_at13(raw: dict[str, Any], friction: FrictionCurve, damping: bool,
     stuck = list(ini.get("stuck") or [])
     raw["initial"] = {"stuck": stuck}
     net = network_from_dict(raw, ov, extra_keys=AT13_SECTIONS)
-    gearset = RavigneauxSet(params["ZR_over_ZSf"], params["ZR_over_ZSr"])
+    gearset = RavigneauxSet(py["ZR_over_ZSf"], py["ZR_over_ZSr"])
     if initial_gear_state:
-        w = gear_speeds(net, frozenset(stuck), "turbine", params["omega_turbine_0"])
+        w = gear_speeds(net, frozenset(stuck), "turbine", py["omega_turbine_0"])
         net = _with_initial(net, w, stuck)
     return At13Model(net, tc, veh, gearset, raw, friction, params)
+
+
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_PROFILE_KEYS = ("pressure", "normal_force")
+
+
+def _names(node: Any, out: set[str]) -> set[str]:
+    """Every identifier-like word of every string in a parsed YAML tree (keys and values): a
+    superset of the parameter names its expressions read."""
+    if isinstance(node, str):
+        out.update(_NAME.findall(node))
+    elif isinstance(node, Mapping):
+        for k, v in node.items():
+            _names(k, out)
+            _names(v, out)
+    elif isinstance(node, list | tuple):
+        for v in node:
+            _names(v, out)
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _readers(key: tuple[str, int, int]) -> tuple[frozenset[str], tuple[frozenset[str], ...]]:
+    """For the parsed document of ``key`` (:func:`_parsed_keyed`'s key): the names read anywhere but
+    in the friction elements' pressure / normal-force profiles (every other section but
+    ``parameters``, every other key of a friction element, and :data:`_PY_PARAMS`), and per
+    friction element the names its profile reads."""
+    raw = _PARSED[key]
+    other: set[str] = set(_PY_PARAMS)
+    for k, v in raw.items():
+        if k not in ("parameters", "frictions"):
+            _names(k, other)
+            _names(v, other)
+    per: list[frozenset[str]] = []
+    for fr in raw.get("frictions") or []:
+        if not isinstance(fr, Mapping):
+            _names(fr, other)
+            per.append(frozenset())
+            continue
+        prof: set[str] = set()
+        for k, v in fr.items():
+            _names(v, prof if k in _PROFILE_KEYS else other)
+        per.append(frozenset(prof))
+    return frozenset(other), tuple(per)
+
+
+def _bits(x: float) -> bytes:
+    return struct.pack("<d", x)
+
+
+def with_profile_overrides(model: At13Model, path: str | Path | None, damping: bool,
+                           overrides: Mapping[str, float]) -> At13Model | None:
+    """``load_at13(path, friction=model.friction, damping=damping, overrides=overrides)``
+    derived from ``model`` -- a load of the same file with the same curve and damping and other
+    overrides -- when every parameter whose value differs (bit for bit) is read only by
+    friction elements' pressure / normal-force profiles: those profiles built again
+    (``profiles.profile_from_dict`` with the new parameters, what ``network_from_dict`` calls),
+    the network's parameters replaced, everything else shared.  The same model as the load
+    (tested: equal networks).  None when something else reads a changed parameter, or on any
+    error (the caller then loads, and reports the error as a load does)."""
+    try:
+        key, raw = _parsed_keyed(path)
+        ov = _effective_overrides(damping, overrides)
+        params = _resolved_params(raw, ov)
+        old = model.params
+        if params.keys() != old.keys():
+            return None
+        changed = {k for k, v in params.items() if _bits(v) != _bits(old[k])}
+        other, per = _readers(key)
+        if changed & other:
+            return None
+        frs = raw.get("frictions") or []
+        net = model.network
+        if len(frs) != len(net.frictions):
+            return None
+        res = _make_resolver(params)
+        els = list(net.frictions)
+        for i, (fr, reads) in enumerate(zip(frs, per, strict=True)):
+            if not changed & reads:
+                continue
+            pk = "pressure" if "pressure" in fr else "normal_force"
+            if els[i].name != fr.get("name"):
+                return None
+            prof: Profile = profile_from_dict(fr[pk], res, child(item("frictions", i), pk))
+            els[i] = dataclasses.replace(els[i], normal_force=prof)
+        net = dataclasses.replace(net, frictions=tuple(els), parameters=tuple(params.items()))
+    except ConfigError:
+        return None
+    return At13Model(net, model.converter, model.vehicle, model.gearset, model.data,
+                     model.friction, params)
 
 
 def gear_speeds(net: Network, stuck: frozenset[str], ref: str, omega_ref: float
