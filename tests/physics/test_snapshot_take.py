@@ -18,8 +18,11 @@ import numpy as np
 import pytest
 
 from clutch_rig.engine import Simulator, SolverOptions
+from clutch_rig.friction import LinearMu, TabulatedMu
+from clutch_rig.network import replace_friction
 from clutch_rig.powertrain.shift import ShiftOptions, build_shift
 from clutch_rig.state import ClutchState
+from clutch_rig.studies.fourdof import fig4_network
 
 
 @pytest.fixture(scope="module")
@@ -74,3 +77,28 @@ def test_arrays_are_copies(run) -> None:
         x += 1.0  # writing into one snapshot changes neither the next one nor the simulator
         assert not np.array_equal(x, getattr(sim.state, f))
     assert repr(a.elements) == repr(b.elements) and a.t == b.t == sim.t  # (tint NaN != NaN)
+
+
+@pytest.mark.parametrize("law", [
+    LinearMu(0.13, -2e-4),  # falling (clamped at 0 beyond 650 rad/s)
+    LinearMu(0.12, 3e-4),  # rising
+    TabulatedMu((0.0, 5.0, 20.0, 60.0), (0.16, 0.14, 0.13, 0.125)),  # Fig 5's shape
+], ids=["falling", "rising", "table"])
+def test_mu_is_the_friction_law_at_the_slip(law) -> None:
+    """The snapshot's mu (worked out by the compiled snapshot, physics/ksnap.py) is the element's
+    friction model at |slip|, exactly, for each law the kernel knows, through stick-slip (the
+    Fig 4 network: +-10 % apply pressure at 35.6 Hz, Table 1 otherwise)."""
+    net = replace_friction(fig4_network(35.6), "clutch", friction=law)
+    sim = Simulator(net, SolverOptions(dt=1e-3, record=False))
+    e = net.frictions[0]
+    seen = set()
+    for _ in range(600):
+        sim.advance(1e-3)
+        st = sim.state
+        el = st.elements[0]
+        w = dict(zip(sim.asm.names, st.omega.tolist(), strict=True))
+        slip = w[e.a] - (w[e.b] if e.b is not None else 0.0)
+        assert el.slip == slip
+        assert el.mu == law(abs(slip))
+        seen.add(el.state)
+    assert ClutchState.SLIPPING in seen

@@ -121,7 +121,7 @@ class Simulator:
         self._fused_key = ("engine-step", self._quad, o.tint_method, plan.rows)
         self._ev = Evaluator(plan, self._model, self._rows_x, asm.m, self._ne, self._paper,
                              self._side)
-        self._snap = Snapshotter(network, asm.names, self._k)
+        self._snap = Snapshotter(network, asm.names, self._k, plan)
         self._guard = DivergenceGuard(asm, self._model[2], self._model[3], self._k.fpar,
                                       o.speed_limit)
         self._same_t = SameInstant()

@@ -13,10 +13,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UnknownElementError
-from ..friction import ConstantMu, FrictionModel
 from ..network import Network
 from ..state import ClutchState
 from . import kernel as kn
+from . import ksnap as ks
+from .input_plan import InputPlan
 from .kstate import KernelState
 
 __all__ = ["ElementSnapshot", "SimState", "Snapshotter"]
@@ -66,96 +67,63 @@ class SimState:
 
 
 _CLUTCH_STATE = {int(c): c for c in ClutchState}
-_SLIPPING, _STUCK = int(ClutchState.SLIPPING), int(ClutchState.STUCK)
 
 
 class Snapshotter:
     """Builds :class:`SimState` snapshots of one simulator's :class:`KernelState`.
 
     Everything that does not change between snapshots is worked out once here: the names, the
-    offsets of every element's quantities in the kernel's float state ``fst``, the shaft
-    difference matrix and the constant friction coefficients. A snapshot then reads the whole
-    float state with one ``tolist`` and the modes with another, and builds the element
-    snapshots from those lists in one pass (the real-time node takes one every loop period)."""
+    shafts' angle indices and coefficients, the element records' layout. A snapshot then copies
+    X, u and alpha at once, has the compiled :func:`~clutch_rig.physics.ksnap.fill` write t, the
+    shaft torques and every element's numbers into one small array, and builds the element
+    snapshots from one ``tolist`` of it (the real-time node takes one every loop period)."""
 
     def __init__(self, network: Network, coordinate_names: tuple[str, ...],
-                 k: KernelState) -> None:
+                 k: KernelState, plan: InputPlan) -> None:
         n = len(coordinate_names)
         self._k = k
+        self._plan = plan
         self._coords = coordinate_names
         self._n = n
-        ns = len(network.sources)
-        ctl = k.ctl
-
-        def at(slot: int, i: int = 0) -> int:
-            return int(ctl[slot]) + i
-
-        self._t = at(kn.O_T)
+        self._ns = len(network.sources)
         # q, omega, the source torques and alpha: views of one copy of k.x_u_alpha
         self._w, self._u, self._a = n, 2 * n, 2 * n + k.m
-        self._ns = ns
-        # per element: name, fst index of omega_a and of omega_b (-1: ground), of its torque
-        # while slipping, force, holding torque, shearing torque and direction, and its mu: a
-        # float when constant, else the model (called with |slip|)
-        self._el: list[tuple[str, int, int, int, int, int, int, int, float | FrictionModel]] = []
-        for j, e in enumerate(network.frictions):
-            ia = at(kn.O_X, n + network.index(e.a))
-            ib = -1 if e.b is None else at(kn.O_X, n + network.index(e.b))
-            mu: float | FrictionModel = (float(e.friction.mu) if type(e.friction) is ConstantMu
-                                         else e.friction)
-            self._el.append((e.name, ia, ib, at(kn.O_U, ns + j), at(kn.O_F, j), at(kn.O_TST, j),
-                             at(kn.O_TE, j), at(kn.O_DIR, j), mu))
+        self._names = tuple(e.name for e in network.frictions)
         sh = network.shafts
-        nsh = len(sh)
-        # the shafts' stiffness and damping side by side, so that [k * twist; c * twist rate] is
-        # one product with [qa - qb; wa - wb] = Dsh @ X (+-1 entries: each row is the one
-        # rounded difference, all other terms exact zeros)
-        self._shaft_kc = np.array([x.k for x in sh] + [x.c for x in sh], dtype=float)
-        Dsh = np.zeros((2 * nsh, 2 * n))
-        for i, x in enumerate(sh):
-            a = network.index(x.a)
-            Dsh[i, a] = Dsh[nsh + i, n + a] = 1.0
-            if x.b is not None:
-                b = network.index(x.b)
-                Dsh[i, b] = Dsh[nsh + i, n + b] = -1.0
-        self._Dsh = Dsh
-        self._d = np.empty(2 * nsh)
-        self._d_k, self._d_c = self._d[:nsh], self._d[nsh:]
+        ox = int(k.ctl[kn.O_X])
+        self._sh_i = np.array([[ox + network.index(x.a),
+                                -1 if x.b is None else ox + network.index(x.b)] for x in sh],
+                              dtype=np.int64).reshape(len(sh), 2)
+        self._sh_f = np.array([[x.k, x.c] for x in sh], dtype=float).reshape(len(sh), 2)
+        self._nsh = len(sh)
+        self._size = 1 + self._nsh + ks.SE_W * len(self._names)
         self._shaft_names = tuple(x.name for x in sh)
 
     def take(self, stuck: frozenset[str]) -> SimState:
         """The snapshot of the kernel state now; every array in it is a copy."""
-        k = self._k
-        f = k.fst.tolist()
+        k, p = self._k, self._plan
         blk = k.x_u_alpha.copy()
-        # shaft torques k * twist + c * twist rate: the same products and sum as element-wise
-        # k * (Dsh @ X)[:nsh] + c * (Dsh @ X)[nsh:], through preallocated halves
-        d = self._Dsh.dot(k.X, out=self._d)
-        np.multiply(d, self._shaft_kc, out=d)
+        out = np.empty(self._size)
+        ks.fill(k.fst, k.ist, k.ctl, self._sh_i, self._sh_f, p.el_i, p.el_f, p.tab, out)
+        v = out.tolist()
+        nsh = self._nsh
         elems = []
         new, es, cs, setattr_ = object.__new__, ElementSnapshot, _CLUTCH_STATE, object.__setattr__
-        for (name, ia, ib, iu, iF, itst, ite, idir, mu), mode in zip(self._el, k.mode.tolist(),
-                                                                      strict=True):
-            s = f[ia] - (f[ib] if ib >= 0 else 0.0)
-            direction = 0
-            if mode == _STUCK:
-                torque = f[ite]
-            elif mode == _SLIPPING:
-                torque = f[iu]
-                direction = 1 if f[idir] > 0.0 else -1
-            else:
-                torque = 0.0
+        o = 1 + nsh
+        for name in self._names:
             e = new(es)
             setattr_(e, "__dict__", {
-                "name": name, "state": cs[mode], "slip": s, "torque": torque, "tst": f[itst],
-                "tint": f[ite], "normal_force": f[iF],
-                "mu": mu if isinstance(mu, float) else float(mu(abs(s))), "direction": direction})
+                "name": name, "state": cs[int(v[o + ks.SE_MODE])], "slip": v[o + ks.SE_SLIP],
+                "torque": v[o + ks.SE_TORQUE], "tst": v[o + ks.SE_TST],
+                "tint": v[o + ks.SE_TINT], "normal_force": v[o + ks.SE_F],
+                "mu": v[o + ks.SE_MU], "direction": int(v[o + ks.SE_DIR])})
             elems.append(e)
+            o += ks.SE_W
         w, u, a = self._w, self._u, self._a
         sim_state = new(SimState)
         setattr_(sim_state, "__dict__", {
-            "t": f[self._t], "coordinate_names": self._coords, "q": blk[:w], "omega": blk[w:u],
+            "t": v[0], "coordinate_names": self._coords, "q": blk[:w], "omega": blk[w:u],
             "alpha": blk[a:], "shaft_names": self._shaft_names,
-            "shaft_torque": np.add(self._d_k, self._d_c), "source_torque": blk[u:u + self._ns],
+            "shaft_torque": out[1:1 + nsh], "source_torque": blk[u:u + self._ns],
             "elements": tuple(elems), "stuck": stuck})
         return sim_state
