@@ -257,7 +257,8 @@ def test_recorded_trace_is_the_results_trace(make: object, roles: mt.Roles) -> N
     engine's rows (not None: the layout it reads is the recording's) and is, array by array and
     bit for bit, the trace of the result the CLI builds (trace_from_result of
     Simulator.result(), the reference), with the same events, roles and area; the metrics of
-    the two are then the same too."""
+    the two are then the same too.  It holds the oncoming element's samples only (no metric
+    reads the off-going element's: its events, which are there, and its name)."""
     from clutch_rig.atlas.trace import recorded_trace
 
     sim = make()  # type: ignore[operator]
@@ -266,10 +267,10 @@ def test_recorded_trace_is_the_results_trace(make: object, roles: mt.Roles) -> N
     assert got is not None, "the recorded rows are not in the layout atlas/trace.py reads"
     for k in ("t", "output_torque", "vehicle_accel", "hub_accel"):
         assert _same_bits(getattr(got, k), getattr(want, k)), k
-    assert got.elements.keys() == want.elements.keys()
-    for name, el in want.elements.items():
-        for k in ("t", "state", "slip", "torque", "tst", "tint"):
-            assert _same_bits(getattr(got.elements[name], k), getattr(el, k)), (name, k)
+    assert list(got.elements) == [roles.oncoming]
+    el = want.elements[roles.oncoming]
+    for k in ("t", "state", "slip", "torque", "tst", "tint"):
+        assert _same_bits(getattr(got.elements[roles.oncoming], k), getattr(el, k)), k
     assert (got.events, got.oncoming, got.offgoing, got.friction_area) == (
         want.events, want.oncoming, want.offgoing, want.friction_area)
     assert len(got.events) >= 2 and (make is _shift or (want.elements[roles.oncoming].state

@@ -4,21 +4,24 @@
 :class:`~clutch_rig.result.SimulationResult` (every shaft torque, the normal forces, the
 deferred mu's copies) and then takes the few columns the metrics read.  :func:`recorded_trace`
 builds only those, in one compiled pass over the rows: the times, every element's mode (all of
-them: the lock configuration of a sample is coded from every element), the kept elements'
-slip, torque, holding torque and Tint, the output shaft's torque, and the state and inputs the
-accelerations are computed from.  The accelerations are
+them: the lock configuration of a sample is coded from every element), the oncoming element's
+slip, torque, holding torque and Tint (the off-going element's samples are not read by any
+metric: its events are, and the trace names it), the output shaft's torque, and the state and
+inputs the accelerations are computed from.  The accelerations are
 :func:`clutch_rig.physics.recording.accelerations` itself on the same contiguous copies of the
 state and inputs (the same products on the same operands as the result's), so every array of
 the trace has the values of the result's bit for bit by construction, not by a property of
 the BLAS; each formula of the pass is the result assembly's (``_fill``) with the same operands
 in the same order.  Measured, 17 Dec 2026 (a 2.5 s 13-DOF shift, medians of 200):
-~0.5 ms less CPU than the result and its trace, and ~2.5 MB less written per point.
+~0.5 ms less CPU than the result and its trace, and ~2.5 MB less written per point; without
+the off-going element's samples (17 Dec, the pass alone, caches flushed, medians of 40)
+1.81-1.87 -> 1.56-1.60 ms.
 
 It reads the recording's row layout ``[t, X (2n), u (m), u_mid (m), modes (ne), F (ne), tst
-(ne), tint (ne)]`` (``physics/recording.py``) through the engine's kernel state (the engine
-has no public read of its rows); when the rows do not have that width, or the engine or the
-recording module no longer have what it reads, it returns None and the worker takes the
-result's trace instead (the same values, slower).  ``tests/atlas/test_point_parts.py`` checks
+(ne), tint (ne)]`` (``physics/recording.py``) through ``Simulator.recorded_rows()``; when
+the rows do not have that width, or the engine or the recording module no longer have what it
+reads, it returns None and the worker takes the result's trace instead (the same values,
+slower).  ``tests/atlas/test_point_parts.py`` checks
 that it is taken and equal for shifts and 4-DOF runs, so a layout change cannot pass unseen.
 """
 
@@ -87,8 +90,8 @@ def _rows_of(sim: Any) -> np.ndarray | None:
 
 def recorded_trace(sim: Any, roles: Roles, area: float | None) -> Trace | None:
     """``trace_from_result(sim.result(energy=False), roles, area, only_roles=True)`` of a
-    recorded :class:`~clutch_rig.engine.Simulator`, built from its rows (module docstring);
-    None when the rows are not in the layout read here."""
+    recorded :class:`~clutch_rig.engine.Simulator` but the off-going element's samples, built
+    from its rows (module docstring); None when the rows are not in the layout read here."""
     rows = _rows_of(sim)
     asm = getattr(sim, "asm", None)
     if rows is None or asm is None:
@@ -101,9 +104,10 @@ def recorded_trace(sim: Any, roles: Roles, area: float | None) -> Trace | None:
         return None
     from ..errors import ConfigError
 
-    wanted = {roles.oncoming, roles.offgoing}
-    keep = [j for j, nm in enumerate(names) if nm in wanted]
-    if roles.oncoming not in names:
+    # the oncoming element's samples only: the metrics read the off-going element's events
+    # (by its name), never its samples
+    keep = [j for j, nm in enumerate(names) if nm == roles.oncoming]
+    if not keep:
         raise ConfigError(f"oncoming element {roles.oncoming!r} not in the result "
                           f"(elements: {list(names)})")
     idx = net.index
@@ -133,5 +137,5 @@ def recorded_trace(sim: Any, roles: Roles, area: float | None) -> Trace | None:
     events = tuple(TraceEvent(float(e.time), e.element, e.kind, float(e.tint), float(e.tst))
                    for e in sim.events)
     return Trace(t, shaft if sh is not None else None, veh, hub, els, events, roles.oncoming,
-                 roles.offgoing if roles.offgoing in els else None,
+                 roles.offgoing if roles.offgoing in names else None,
                  area if area is not None else roles.friction_area)
