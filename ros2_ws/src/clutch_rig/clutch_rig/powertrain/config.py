@@ -25,6 +25,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
+import os
 import re
 import struct
 from collections.abc import Mapping
@@ -55,6 +56,7 @@ __all__ = [
     "At13Model",
     "FrictionCurve",
     "at13_path",
+    "file_key",
     "gear_speeds",
     "load_at13",
     "load_at13_dict",
@@ -90,19 +92,28 @@ def _copy_tree(node: Any) -> Any:
     return copy.deepcopy(node)
 
 
+#: a file version: device, inode, size and modification time (ns) of what the path names
+FileKey = tuple[int, int, int, int]
+
+
+def file_key(st: os.stat_result) -> FileKey:
+    """The :data:`FileKey` of a file's ``stat()``: the file itself (its device and inode, not
+    the path's spelling: no ``resolve()``, ~0.07 ms a call, per point) and its version."""
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
 def _parsed(path: str | Path | None) -> dict[str, Any]:
-    """The parsed document, shared: kept per process keyed by the file's resolved path, size and
-    modification time (every shift of a sweep loads the same file: the parse is ~2.8 ms, a deep
-    copy of its result ~0.5 ms). Callers copy before changing it."""
+    """The parsed document, shared: kept per process keyed by the file's :func:`file_key`
+    (every shift of a sweep loads the same file: the parse is ~2.8 ms, a deep copy of its
+    result ~0.5 ms). Callers copy before changing it."""
     return _parsed_keyed(path)[1]
 
 
-def _parsed_keyed(path: str | Path | None) -> tuple[tuple[str, int, int], dict[str, Any]]:
+def _parsed_keyed(path: str | Path | None) -> tuple[FileKey, dict[str, Any]]:
     """:func:`_parsed`'s key and document."""
     p = Path(path) if path is not None else at13_path()
     try:
-        st = p.stat()
-        key = (str(p.resolve()), st.st_size, st.st_mtime_ns)
+        key = file_key(p.stat())
     except OSError as exc:
         raise ConfigError(f"cannot load {p}: {exc}") from exc
     hit = _PARSED.get(key)
@@ -124,7 +135,7 @@ def _parsed_keyed(path: str | Path | None) -> tuple[tuple[str, int, int], dict[s
     return key, data
 
 
-_PARSED: dict[tuple[str, int, int], dict[str, Any]] = {}
+_PARSED: dict[FileKey, dict[str, Any]] = {}
 
 
 class At13Model:
@@ -289,7 +300,7 @@ def _names(node: Any, out: set[str]) -> set[str]:
 
 
 @functools.lru_cache(maxsize=16)
-def _readers(key: tuple[str, int, int]) -> tuple[frozenset[str], tuple[frozenset[str], ...]]:
+def _readers(key: FileKey) -> tuple[frozenset[str], tuple[frozenset[str], ...]]:
     """For the parsed document of ``key`` (:func:`_parsed_keyed`'s key): the names read anywhere but
     in the friction elements' pressure / normal-force profiles (every other section but
     ``parameters``, every other key of a friction element, and :data:`_PY_PARAMS`), and per

@@ -39,7 +39,14 @@ from ..network import Network, replace_friction
 from ..profiles import Burst, Fluctuation, Profile, Sum
 from ..result import SimulationResult, TransitionEvent
 from ..state import ClutchState, EventKind
-from .config import At13Model, FrictionCurve, at13_path, load_at13, with_profile_overrides
+from .config import (
+    At13Model,
+    FrictionCurve,
+    at13_path,
+    file_key,
+    load_at13,
+    with_profile_overrides,
+)
 
 __all__ = [
     "B1_INPUT",
@@ -192,11 +199,12 @@ _MODELS_MAX = 8
 def _cached_model(config: str | None, friction: FrictionCurve, damping: bool,
                   overrides: Mapping[str, float]) -> At13Model:
     """``load_at13(config, friction=..., damping=..., overrides=...)``, kept per process for the
-    last :data:`_MODELS_MAX` keys: the file's resolved path, size and modification time (the
-    key of the parse cache of :mod:`.config`), the curve, the damping flag and the overrides
-    (each value by type and ``repr``, so -0.0 and 0.0 or 1 and 1.0 are different keys).  The
-    model is a pure function of those; it is shared, and nothing of a setup changes it
-    (``build_shift`` makes new networks for the pressure profiles).  A key not kept is first
+    last :data:`_MODELS_MAX` keys: the file's :func:`.config.file_key` (device, inode, size,
+    modification time: the key of the parse cache of :mod:`.config`), the curve, the damping
+    flag and the overrides (each value by type and ``repr``, so -0.0 and 0.0 or 1 and 1.0 are
+    different keys).  The model is a pure function of those; it is shared, and nothing of a
+    setup changes it (``build_shift`` makes new networks for the pressure profiles).  A key not
+    kept is first
     derived from the last kept model of the same file, curve and damping
     (:func:`.config.with_profile_overrides`: when the overrides change only parameters that the
     pressure profiles read, e.g. ``C1_slope`` or ``C1_t_ramp``, only those profiles are built
@@ -206,13 +214,13 @@ def _cached_model(config: str | None, friction: FrictionCurve, damping: bool,
         st = p.stat()
     except OSError:  # load_at13 refuses it with its own error
         return load_at13(config, friction=friction, damping=damping, overrides=overrides)
-    base = (str(p.resolve()), st.st_size, st.st_mtime_ns, friction, bool(damping))
+    base = (*file_key(st), friction, bool(damping))
     key = (*base, tuple(sorted((k, type(v).__name__, repr(v)) for k, v in overrides.items())))
     hit = _MODELS.get(key)
     if hit is not None:
         _MODELS.move_to_end(key)
         return hit
-    near = next((m for k, m in reversed(_MODELS.items()) if k[:5] == base), None)
+    near = next((m for k, m in reversed(_MODELS.items()) if k[:len(base)] == base), None)
     model = None if near is None else with_profile_overrides(near, config, damping, overrides)
     if model is None:
         model = load_at13(config, friction=friction, damping=damping, overrides=overrides)
