@@ -129,8 +129,10 @@ def machine_scaling(n: int = 3_000_000) -> tuple[float, float, float]:
 
 def point_profile(spec: AtlasSpec, n: int) -> dict[str, list[float]]:
     """Section times of ``n`` warm points in this process, the parts of ``runner.run_point`` in
-    its order (the same calls) plus the sweep process's share: the row's journal line and the
-    pickle round trip of the row (the pool's IPC payload)."""
+    its order (the same calls: ``build_shift(cache=True)``, so a point's model is derived from
+    the previous one's as in a worker) plus the sweep process's share: the row's journal line
+    and the pickle round trip of the row (the pool's IPC payload); the whole ``run_point`` (wall
+    and CPU) of the point half the sweep away (its model not kept, as in a sweep)."""
     import json
     import pickle
 
@@ -158,7 +160,7 @@ def point_profile(spec: AtlasSpec, n: int) -> dict[str, list[float]]:
             so = ShiftOptions(friction=opts["friction"], t_end=opts["t_end"], dt=opts["dt"],
                               event_tol=opts["event_tol"], overrides=json.loads(p.config)["set"])
             t = [time.perf_counter()]
-            setup = build_shift(so)
+            setup = build_shift(so, cache=True)  # as the worker builds (runner._run_shift)
             t.append(time.perf_counter())
             sim = Simulator(setup.network, setup.solver)
             t.append(time.perf_counter())
@@ -172,11 +174,14 @@ def point_profile(spec: AtlasSpec, n: int) -> dict[str, list[float]]:
             t.append(time.perf_counter())
             _events(sim.events)
             t.append(time.perf_counter())
+            # the whole point: another point's configuration (half the sweep away), whose model
+            # the cache has not kept (as in a sweep: derived or loaded, not a cache hit)
+            other = points[(i + len(points) // 2) % len(points)]
             c0 = time.process_time()
-            row = run_point(p.config)
+            row = run_point(other.config)
             t.append(time.perf_counter())
             cpu = time.process_time() - c0
-            table.append(p, row)
+            table.append(other, row)
             t.append(time.perf_counter())
             pickle.loads(pickle.dumps(row))
             t.append(time.perf_counter())
