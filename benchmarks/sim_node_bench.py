@@ -25,6 +25,7 @@ best-effort history so that a burst published after a stall is counted, not over
 Not a test: the numbers depend on the machine and on what else runs on it.
 
     scripts/bench sim [--duration 60] [--rate 1000] [--spin-margin 0] [--cpu-dma-latency 0]
+                      [--sim-env NAME=VALUE ...]
 """
 
 from __future__ import annotations
@@ -116,10 +117,19 @@ def main(argv: list[str] | None = None) -> int:
                     help="sim parameter spin_margin (s): spin the last part of each wait")
     ap.add_argument("--cpu-dma-latency", type=int, default=0,
                     help="sim parameter cpu_dma_latency (us; -1: no wake-up latency request)")
+    ap.add_argument("--sim-env", action="append", default=[], metavar="NAME=VALUE",
+                    help="environment of the sim only (e.g. PYTHONPATH=<a copy of the package>: "
+                         "an A/B of node code against the same engine)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    sim_env = dict(env)
+    for item in args.sim_env:
+        name, eq, value = item.partition("=")
+        if not eq or not name:
+            ap.error(f"--sim-env takes NAME=VALUE, got {item!r}")
+        sim_env[name] = value
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp, "count.json")
         counter = subprocess.Popen([sys.executable, "-c", COUNTER, str(out), str(args.duration)],
@@ -128,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         sim = subprocess.Popen([str(SIM), "--ros-args", "-p", f"publish_rate:={args.rate}",
                                 "-p", f"duration:={args.duration + 30}",
                                 "-p", f"spin_margin:={args.spin_margin}",
-                                "-p", f"cpu_dma_latency:={args.cpu_dma_latency}"], env=env,
+                                "-p", f"cpu_dma_latency:={args.cpu_dma_latency}"], env=sim_env,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         time.sleep(2.0)  # start-up (imports, model assembly) is not part of the window
         peers = start_peers(Path(tmp), args.duration, 1.0 / args.rate, args.spin_margin,

@@ -232,3 +232,82 @@ def test_demo_bag_diagnostics_carry_the_sims_late_count(spawn, python, tmp_path:
     # one loop period per 1 ms of sim time (publish_rate 1000 Hz, params/sim.yaml): 1000 run
     assert last.steps == periods == 1000, (last.steps, periods)
     assert last.deadline_misses == misses <= last.steps, (last.deadline_misses, misses)
+
+
+_SKIP_PROBE = r"""
+import json, os, sys, time
+import rclpy
+from clutch_msgs.msg import ApplyPressureCommand
+from clutch_rig.nodes.intake import SWEEP_EVERY, CommandIntake
+from clutch_rig.nodes.qos import COMMANDS
+from clutch_rig.rig.commands import decode_pressure
+from clutch_rig.rig.ingress import IngressBudget
+go = sys.argv[1]
+rclpy.init()
+node = rclpy.create_node("skip_probe")
+sub = node.create_subscription(ApplyPressureCommand, "/clutch_rig/cmd/apply_pressure",
+                               lambda m: None, COMMANDS)
+period = {"k": 0}
+budget = IngressBudget(1000, lambda: period["k"], topics=1)
+got = []
+def deliver(msgs, gid):
+    got.append((intake._drains, [m.pressure for m in msgs], gid.hex() if gid else None))
+intake = CommandIntake(node.context, [sub], owner=lambda i: None, budget=budget,
+                       decoders=[decode_pressure], lost=budget.lost, batches=[deliver],
+                       skip_unmatched=True)
+def drain():
+    period["k"] += 1
+    intake.drain()
+    time.sleep(0.001)
+for _ in range(SWEEP_EVERY + SWEEP_EVERY // 2):  # no publisher yet
+    drain()
+print("READY", intake._drains, flush=True)
+end = time.monotonic() + 120
+while not os.path.exists(go) and time.monotonic() < end:
+    time.sleep(0.02)
+while sub.handle.get_publisher_count() and time.monotonic() < end:  # the sender is gone
+    time.sleep(0.02)
+resumed = intake._drains + 1
+while not got and intake._drains < resumed + 2 * SWEEP_EVERY:
+    drain()
+print(json.dumps({"got": got, "resumed": resumed, "sweep": SWEEP_EVERY, "taken": intake.taken,
+                  "dropped": budget.dropped, "unseen": intake.unseen}))
+node.destroy_node()
+rclpy.try_shutdown()
+"""
+
+
+def test_a_topic_without_publishers_is_swept(spawn, python, tmp_path: Path,
+                                             ros_domain_env) -> None:
+    """The sim's intake does not take from a command topic with no matched publisher
+    (``skip_unmatched``), but every ``SWEEP_EVERY`` drains it does: a publisher that matched,
+    sent and went while the intake was not draining (here: it paused until the sender had
+    exited and the subscription counted no publisher) has its commands taken by the sweep,
+    each once, none lost. The drains before the sweep found the topic without a publisher and
+    took nothing (the commands arrive at the sweep's drain, not earlier)."""
+    go = tmp_path / "go"
+    probe = subprocess.Popen([python, "-c", _SKIP_PROBE, str(go)], env=ros_domain_env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert probe.stdout is not None
+        line = probe.stdout.readline()  # the probe drained with no publisher matched
+        assert line.startswith("READY"), (line, probe.stderr.read() if probe.poll() else "")
+        out = tmp_path / "sender.json"
+        sender = spawn(python, PEERS / "command_sender.py", out, "--count", "20", "--rate",
+                       "1000", "--pressure", "123456.0")
+        _o, err = finish(sender, 120)
+        assert sender.returncode == 0, err[-2000:]
+        assert json.loads(out.read_text()) == {"sent": 20, "matched": True}
+        go.touch()
+        rest, err = probe.communicate(timeout=180)
+    finally:
+        if probe.poll() is None:
+            probe.kill()
+            probe.communicate()
+    assert probe.returncode == 0, err[-2000:]
+    r = json.loads(rest.strip().splitlines()[-1])
+    assert len(r["got"]) == 1, r  # one batch, of the one publisher
+    drain_no, pressures, gid = r["got"][0]
+    assert pressures == [123456.0] * 20 and gid, r
+    assert drain_no % r["sweep"] == 0 and drain_no >= r["resumed"], r  # taken by the sweep
+    assert (r["taken"], r["dropped"], r["unseen"]) == (20, 0, 0), r

@@ -35,6 +35,13 @@ refused, not in control, when the owner still holds the topic), and only the own
 and delivered; False delivers them one by one as without it (e.g. an owner gone, whose topic the
 first of them takes over).
 
+With ``skip_unmatched`` an empty take is avoided: a subscription is asked for its matched
+publishers first (``get_publisher_count``, ~4 us against ~7 us for an empty take after the loop's
+sleep, measured) and not taken from while it has none (and had none at the previous drain), but
+every :data:`SWEEP_EVERY` drains regardless. The sim's command topics have no publisher in
+``scripts/bench sim``, and the turbine-torque topic has none in the rig unless a controller
+commands the torque.
+
 The raw take is rclpy's ``take_message``. ``direct=True`` takes through rcl's serialized take by
 ctypes instead (:class:`~.rcl_take.DirectTake`, the recorder's), which builds no message-info
 dict: a message costs ~1 us less, but every drain pays ~10 us more, the ctypes calls running on
@@ -90,7 +97,14 @@ from ..rig.ingress import IngressBudget, PublisherSequences
 from .rcl_take import GID, PUBLICATION_SEQUENCE, TAKE_FAILED, DirectTake
 from .transport import configurable, participant_rtps, transport_descriptors
 
-__all__ = ["READER_HISTORY_BOUND", "CommandIntake", "bound_sample_memory"]
+__all__ = ["READER_HISTORY_BOUND", "SWEEP_EVERY", "CommandIntake", "bound_sample_memory"]
+
+#: with ``skip_unmatched``, every this many drains each subscription is taken from whatever its
+#: matched publisher count says. A reader holds only samples of publishers matched when they
+#: arrived, and the drain after the count falls to 0 still takes (what a publisher sent before it
+#: went), so the sweep is for the one case left: a publisher matched, sent and went between two
+#: drains. Its commands are then taken (and counted) up to this many periods late, not lost.
+SWEEP_EVERY = 100
 
 #: the largest message buffer the direct take keeps between drains [bytes] (commands are ~50)
 _KEEP_BUFFER = 64 * 1024
@@ -109,7 +123,7 @@ class CommandIntake:
                  lost: Callable[[int], None] | None = None, direct: bool = False,
                  refuse: Callable[[int, bytes, bytes | None, int], bool] | None = None,
                  batches: Sequence[Callable[[list[Any], bytes | None], None] | None]
-                 | None = None,
+                 | None = None, skip_unmatched: bool = False,
                  ) -> None:
         handle = context.handle
         if handle is None:
@@ -128,6 +142,10 @@ class CommandIntake:
         if len(self._batches) != len(self._subs):
             raise ValueError(f"{len(self._batches)} batch callbacks for {len(self._subs)} "
                              "subscriptions")
+        self._skip_unmatched = skip_unmatched
+        # per subscription: whether it had a matched publisher at the previous drain
+        self._had_publisher = [True] * len(self._subs)
+        self._drains = 0
         self._stop = threading.Event()
         with handle:
             self._guard = _rclpy.GuardCondition(handle)
@@ -166,6 +184,8 @@ class CommandIntake:
         only the latest value per input anyway); the admitted ones are delivered in order."""
         n = 0
         owner_of, budget = self._owner, self._budget
+        self._drains += 1
+        sweep = self._drains % SWEEP_EVERY == 0
         for index, sub in enumerate(self._subs):
             if owner_of is None or budget is None:
                 while (taken := self._take(sub, sub.raw)) is not None:
@@ -173,7 +193,7 @@ class CommandIntake:
                     sub.callback(taken[0], taken[1])  # type: ignore[call-arg]
                 continue
             batch = (self._take_direct(index, sub) if self.direct is not None
-                     else self._take_rclpy(index, sub))
+                     else self._take_rclpy(index, sub, sweep))
             if not batch:
                 continue
             n += len(batch)
@@ -238,10 +258,19 @@ class CommandIntake:
             direct.shrink()
         return batch
 
-    def _take_rclpy(self, index: int, sub: Subscription[Any]) -> list[tuple[bytes, bytes | None]]:
-        """:meth:`_take_direct` through rclpy's ``take_message`` (~2 us and a dict a message)."""
+    def _take_rclpy(self, index: int, sub: Subscription[Any], sweep: bool = True
+                    ) -> list[tuple[bytes, bytes | None]]:
+        """:meth:`_take_direct` through rclpy's ``take_message`` (~2 us and a dict a message).
+
+        With ``skip_unmatched``, a subscription that has no matched publisher now and had none
+        at the previous drain is not taken from (unless ``sweep``): see :data:`SWEEP_EVERY`."""
         handle = sub.handle
         with handle:
+            if self._skip_unmatched:
+                had = self._had_publisher[index]
+                has = self._had_publisher[index] = handle.get_publisher_count() > 0
+                if not (has or had or sweep):
+                    return []
             take, msg_type = handle.take_message, sub.msg_type
             if (taken := take(msg_type, True)) is None:  # nothing waiting: most periods
                 return []
