@@ -55,6 +55,12 @@ class _Builder:
         off = len(self.tab[0])
         for row, vals in zip(self.tab, (t.xs, t.ys, t.dy, t.dx), strict=True):
             row.extend(vals)
+        # the first dy entry (no interval's: 0) holds the scale of kernel.lookup's uniform-grid
+        # guess, (n - 1) / (x_last - x_first); 0 (a guess of the first interval) where there is
+        # none or it would overflow
+        span = t.xs[-1] - t.xs[0]
+        scale = (len(t.xs) - 1) / span if span > 0.0 else 0.0
+        self.tab[2][off] = scale if math.isfinite(scale) else 0.0
         return off, len(t.xs)
 
     def program(self, profile: Any, where: str) -> tuple[int, int]:

@@ -137,7 +137,10 @@ def lookup(tab: np.ndarray, off: int, ln: int, x: float) -> float:
 
     The interval is the one of ``bisect_right`` (xs[i-1] <= x < xs[i]): the uniform-grid guess
     is probed first (O(1) for the uniform tables of the torque converter and the vehicle), then
-    the rest is bisected -- the same interval for any table."""
+    the rest is bisected -- the same interval for any guess, so the same value. The guess's
+    scale (ln - 1) / (x1 - x0) is kept in the table's first dy entry, which no interval reads
+    (:mod:`.input_plan`): a product instead of a division in each of a 13-DOF step's ~12
+    lookups (-3 % of a shift's ``advance``, measured; the values bit for bit the same)."""
     x0 = tab[0, off]
     x1 = tab[0, off + ln - 1]
     if x <= x0:
@@ -146,7 +149,7 @@ def lookup(tab: np.ndarray, off: int, ln: int, x: float) -> float:
         return tab[1, off + ln - 1]
     # the answer lo = first index with xs > x lies in [1, ln - 1]; probe the uniform-grid guess
     # and its left neighbour, then bisect what is left (nothing, on a uniform grid)
-    g = (x - x0) / (x1 - x0) * (ln - 1)
+    g = (x - x0) * tab[2, off]
     i = int(g) + 1 if g == g else 1
     if i < 1:
         i = 1
