@@ -25,7 +25,7 @@ best-effort history so that a burst published after a stall is counted, not over
 Not a test: the numbers depend on the machine and on what else runs on it.
 
     scripts/bench sim [--duration 60] [--rate 1000] [--spin-margin 0] [--cpu-dma-latency 0]
-                      [--sim-env NAME=VALUE ...]
+                      [--sim-env NAME=VALUE ...] [--sim-probe]
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ import argparse
 import json
 import os
 import random
+import signal
 import subprocess
 import sys
 import tempfile
@@ -43,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from clutch_rig.bench.peer import load_peer, quiet, start_peers, summary
+from clutch_rig.bench.rigprobe import SIM_PROBE, sim_probe_report
 
 REPO = Path(__file__).resolve().parents[1]
 SIM = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig" / "sim"
@@ -120,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sim-env", action="append", default=[], metavar="NAME=VALUE",
                     help="environment of the sim only (e.g. PYTHONPATH=<a copy of the package>: "
                          "an A/B of node code against the same engine)")
+    ap.add_argument("--sim-probe", action="store_true",
+                    help="run the sim under clutch_rig.bench.rigprobe.SIM_PROBE (~10 us a period "
+                         "of its own) and print where its loop period goes")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)),
@@ -135,7 +140,10 @@ def main(argv: list[str] | None = None) -> int:
         counter = subprocess.Popen([sys.executable, "-c", COUNTER, str(out), str(args.duration)],
                                    env=env)
         time.sleep(1.0)
-        sim = subprocess.Popen([str(SIM), "--ros-args", "-p", f"publish_rate:={args.rate}",
+        probe_out = Path(tmp, "sim_probe.npz")
+        sim_exe = ([sys.executable, "-c", SIM_PROBE, str(probe_out)] if args.sim_probe
+                   else [str(SIM)])
+        sim = subprocess.Popen([*sim_exe, "--ros-args", "-p", f"publish_rate:={args.rate}",
                                 "-p", f"duration:={args.duration + 30}",
                                 "-p", f"spin_margin:={args.spin_margin}",
                                 "-p", f"cpu_dma_latency:={args.cpu_dma_latency}"], env=sim_env,
@@ -150,10 +158,15 @@ def main(argv: list[str] | None = None) -> int:
             thread_cpu(sim.pid), machine_busy()
         for proc, _path in peers:
             proc.wait(timeout=30)
-        sim.terminate()
-        _o, err = sim.communicate(timeout=10)
+        if args.sim_probe:  # the probe writes its record when the node stops (SIGINT)
+            sim.send_signal(signal.SIGINT)
+        else:
+            sim.terminate()
+        _o, err = sim.communicate(timeout=30)
         st = json.loads(out.read_text())
         timelines = [load_peer(path) for _proc, path in peers]
+        probe = (sim_probe_report(str(probe_out), timelines, wall0, wall1) if args.sim_probe
+                 else {})
     wall = wall1 - wall0
     d = st["diag"] or {}
     threads = sorted(((thr1[k] - thr0.get(k, 0.0)) / wall, k) for k in thr1)[::-1][:3]
@@ -198,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         **summary(timelines),
         "misses_ratio_node_to_peers": (d["misses"] / max(p.misses for p in timelines))
         if d and max(p.misses for p in timelines) else None,
+        **probe,
     }
     if args.json:
         print(json.dumps(result))

@@ -36,11 +36,11 @@ and delivered; False delivers them one by one as without it (e.g. an owner gone,
 first of them takes over).
 
 With ``skip_unmatched`` an empty take is avoided: a subscription is asked for its matched
-publishers first (``get_publisher_count``, ~4 us against ~7 us for an empty take after the loop's
-sleep, measured) and not taken from while it has none (and had none at the previous drain), but
-every :data:`SWEEP_EVERY` drains regardless. The sim's command topics have no publisher in
-``scripts/bench sim``, and the turbine-torque topic has none in the rig unless a controller
-commands the torque.
+publishers first (``get_publisher_count``, 4-8 us against 7-16 us for an empty take after a
+0.8 ms sleep, measured in one process) and not taken from while it has none (and had none at the
+previous drain), but every :data:`SWEEP_EVERY` drains regardless. The sim's command topics
+have no publisher in ``scripts/bench sim``, and the turbine-torque topic has none in the rig
+unless a controller commands the torque.
 
 The raw take is rclpy's ``take_message``. ``direct=True`` takes through rcl's serialized take by
 ctypes instead (:class:`~.rcl_take.DirectTake`, the recorder's), which builds no message-info
