@@ -44,8 +44,8 @@ def test_libyaml_parse_equals_the_pure_python_one() -> None:
 
 
 def test_parse_kept_per_file_version_and_never_shared_with_callers(tmp_path) -> None:
-    """The parse is kept per (device, inode, size, mtime): a caller's changes to what it got do not reach
-    the next caller, and a rewritten file is parsed again."""
+    """The parse is kept per (device, inode, size, mtime): a caller's changes to what it got do
+    not reach the next caller, and a rewritten file is parsed again."""
     import os
 
     from clutch_rig.powertrain.config import load_at13
