@@ -136,10 +136,8 @@ class CommandGate:
         elements, top = self.elements, self.limits.max_pressure
         finite_top = math.isfinite(top)  # then the comparison refuses inf and NaN as well
         newest: dict[str, float] = {}
-        n = rejected = 0
-        first: Verdict | None = None
-        first_index = -1
-        reasons: list[Rejection] = []
+        n = 0
+        out = _Rejections()
         for element, pressure in commands:
             n += 1
             try:
@@ -154,13 +152,9 @@ class CommandGate:
             if verdict.accepted:  # cannot happen for a float; kept exact for other numbers
                 newest[element] = float(pressure)
                 continue
-            assert verdict.reason is not None
-            rejected += 1
-            reasons.append(verdict.reason)
-            if first is None:
-                first, first_index = verdict, n - 1
-        self._count_batch(n - rejected, reasons)
-        return newest, BatchVerdict(n - rejected, rejected, first, first_index)
+            out.add(verdict, n - 1)
+        self._count_batch(n - len(out.reasons), out.reasons)
+        return newest, out.verdict(n)
 
     def check_torques(self, torques: Iterable[float]) -> tuple[float | None, BatchVerdict]:
         """:meth:`check_torque` for a batch of torques in one pass, counted at once: the newest
@@ -169,10 +163,8 @@ class CommandGate:
         lo, hi = self.limits.min_turbine_torque, self.limits.max_turbine_torque
         finite = math.isfinite(lo) and math.isfinite(hi)
         newest: float | None = None
-        n = rejected = 0
-        first: Verdict | None = None
-        first_index = -1
-        reasons: list[Rejection] = []
+        n = 0
+        out = _Rejections()
         for torque in torques:
             n += 1
             try:
@@ -186,13 +178,9 @@ class CommandGate:
             if verdict.accepted:
                 newest = float(torque)
                 continue
-            assert verdict.reason is not None
-            rejected += 1
-            reasons.append(verdict.reason)
-            if first is None:
-                first, first_index = verdict, n - 1
-        self._count_batch(n - rejected, reasons)
-        return newest, BatchVerdict(n - rejected, rejected, first, first_index)
+            out.add(verdict, n - 1)
+        self._count_batch(n - len(out.reasons), out.reasons)
+        return newest, out.verdict(n)
 
     def _count_batch(self, accepted: int, reasons: list[Rejection]) -> None:
         with self._lock:
@@ -226,6 +214,26 @@ class CommandGate:
 
 
 _ACCEPTED = Verdict(True)
+
+
+class _Rejections:
+    """The rejections of one batch check, in order: their reasons and the first one."""
+
+    def __init__(self) -> None:
+        self.reasons: list[Rejection] = []
+        self.first: Verdict | None = None
+        self.first_index = -1
+
+    def add(self, verdict: Verdict, index: int) -> None:
+        assert verdict.reason is not None
+        self.reasons.append(verdict.reason)
+        if self.first is None:
+            self.first, self.first_index = verdict, index
+
+    def verdict(self, n: int) -> BatchVerdict:
+        """The batch's verdict of ``n`` commands."""
+        rejected = len(self.reasons)
+        return BatchVerdict(n - rejected, rejected, self.first, self.first_index)
 
 
 # -- commands read straight from their serialized CDR -------------------------------------------
