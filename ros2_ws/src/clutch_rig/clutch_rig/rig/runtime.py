@@ -158,9 +158,7 @@ class RigRuntime:
         if not commands:
             return BatchVerdict(0, 0)
         if not self._in_control("pressure", source):
-            n = len(commands)
-            return BatchVerdict(0, n, self.gate.reject(Rejection.NOT_IN_CONTROL, "apply pressure",
-                                                       count=n), 0)
+            return self._not_in_control("apply pressure", len(commands))
         newest, verdict = self.gate.check_pressures(commands)
         if newest:
             inputs = self._element_inputs
@@ -176,13 +174,15 @@ class RigRuntime:
         if not torques:
             return BatchVerdict(0, 0)
         if not self._in_control("torque", source):
-            n = len(torques)
-            return BatchVerdict(0, n, self.gate.reject(Rejection.NOT_IN_CONTROL, "turbine torque",
-                                                       count=n), 0)
+            return self._not_in_control("turbine torque", len(torques))
         newest, verdict = self.gate.check_torques(torques)
         if newest is not None:
             self._queue_many([(self._torque_input, newest)])
         return verdict
+
+    def _not_in_control(self, what: str, n: int) -> BatchVerdict:
+        """A batch of ``n`` commands of a publisher that does not hold control: all refused."""
+        return BatchVerdict(0, n, self.gate.reject(Rejection.NOT_IN_CONTROL, what, count=n), 0)
 
     def _in_control(self, channel: str, source: Source) -> bool:
         return self.arbiter is None or self.arbiter.admit(channel, source)
