@@ -398,9 +398,10 @@ def test_stamps_are_sim_time_and_agree_with_clock(spawn, python, tmp_path: Path)
     """Every header stamp the sim writes is the sim time of its loop period, the value /clock
     carries for that period (issue 9 item 3: the stamps were wall time, /clock sim time)."""
     out = tmp_path / "stamps.json"
-    # until 0.45 s of the 0.5 s run: the probe decodes three 1 kHz streams in one Python thread
-    # and, on a loaded machine, drops best-effort states while it starts (a CI run got 3 of the
-    # first 250, then every one)
+    # until both state and /clock reached 0.45 s of the 0.5 s run: the probe decodes three 1 kHz
+    # streams in one Python thread and, on a loaded machine, drops best-effort states while it
+    # starts (a CI run got 3 of the first 250, then every one) and falls behind on the reliable
+    # /clock (a CI run had decoded 87 when the 0.45 s state came)
     probe = spawn(python, PEERS / "stamp_probe.py", out, "120", "0.45")
     sim = spawn(SIM, "--ros-args", "-p", "auto_start:=false", "-p", "duration:=0.5")
     starter = spawn(python, PEERS / "start_when_ready.py", "90", "/clutch_rig/state:1",
@@ -425,4 +426,4 @@ def test_stamps_are_sim_time_and_agree_with_clock(spawn, python, tmp_path: Path)
     assert s["clock"] == sorted(s["clock"])
     shared = clock & {stamp for stamp, _t in s["state"]}
     assert len(shared) > 50
-    assert max(clock) >= 200_000_000  # the probe stops at the first state at 0.45 s or later
+    assert max(clock) >= 200_000_000  # the probe stops once state and /clock reached 0.45 s

@@ -1,8 +1,12 @@
 """Peer process: the timebase of the sim's messages -- header stamps against /clock.
 
 Usage: stamp_probe.py OUT.json TIMEOUT_S SIM_TIME_S
-Listens to /clock, state, friction and diagnostics until a state message at SIM_TIME_S or later
-arrived; writes every stamp (ns) with its message's sim_time and the /clock values (ns).
+Listens to /clock, state, friction and diagnostics until both a state message and a /clock value
+at SIM_TIME_S or later arrived (or TIMEOUT_S passed); writes every stamp (ns) with its message's
+sim_time and the /clock values (ns). Both, not the first state only: /clock is reliable and
+queued for this reader, the states best effort and fresh, so on a loaded machine the state at
+SIM_TIME_S can arrive while this one thread still has a backlog of /clock to decode (a CI run had
+87 /clock values decoded when it stopped on the state).
 """
 
 import json
@@ -54,7 +58,8 @@ def main() -> int:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.05)
-            if out["state"] and out["state"][-1][1] >= until:
+            if (out["state"] and out["state"][-1][1] >= until and out["clock"]
+                    and out["clock"][-1] >= round(until * 1e9)):
                 break
         with open(out_path, "w") as fh:
             json.dump(out, fh)
