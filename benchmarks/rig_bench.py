@@ -16,7 +16,10 @@ measures for ``--seconds``:
   in quiet time (:func:`clutch_rig.bench.rigprobe.late_states`); the sim's own deadline-miss
   counter (``RigDiagnostics``) is printed beside it;
 * **loop work** p50/p99: the sim's rolling 10 000-period percentiles, taken at every 10 000th
-  period (disjoint windows; the largest p99 of them bounds the whole run's p99 from above);
+  period (disjoint windows; the largest p99 of them bounds the whole run's p99 from above), and
+  from the sim's period trace (its ``period_trace`` parameter: every period's start and work)
+  over all periods of the window and over those in quiet time (no peer stall near the period's
+  start, :func:`clutch_rig.bench.periods.loop_work`): the target's figure;
 * **command-to-state latency** p50/p99, what a controller gets: from the reception of an apply
   pressure command to the reception of the first ``friction`` message whose C1 ``apply_pressure``
   is that command's, both received by the recorder (so one clock, one observer; the bag holds
@@ -78,6 +81,7 @@ sys.path.insert(0, str(REPO / "ros2_ws" / "src" / "clutch_rig"))  # this checkou
 
 from clutch_rig.bench.domain import free_domain_id  # noqa: E402
 from clutch_rig.bench.peer import load_peer, start_peers, summary  # noqa: E402
+from clutch_rig.bench.periods import loop_work  # noqa: E402
 from clutch_rig.bench.procstat import CpuSample, machine_busy, sample, shares  # noqa: E402
 from clutch_rig.bench.rigprobe import (  # noqa: E402
     DIAG_LOG,
@@ -367,6 +371,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901 - one linear run
                    if args.sim_probe else [str(LIB / "sim")])
         procs["sim"] = Proc("sim", [*sim_exe, "--ros-args", "-p", "auto_start:=false",
                                     "-p", f"duration:={args.seconds + 20}",
+                                    "-p", f"period_trace:={tmp / 'periods.npz'}",
                                     *[x for p in args.sim_param for x in ("-p", p)]], sim_env)
         ctl_cmd = [str(LIB / "shift_controller"), "--ros-args"]
         for p in ctl_params:
@@ -457,6 +462,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: C901 - one linear run
         "kill_at": args.kill_at if args.kill_recorder else None,
         "peers": [str(path) for _proc, path in peers],
         "sim_probe": str(tmp / "sim_probe.npz") if args.sim_probe else None,
+        "period_trace": str(tmp / "periods.npz"),
     }
     (tmp / "meta.json").write_text(json.dumps(meta))
     return report(tmp, meta, args.json)
@@ -599,6 +605,9 @@ def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # no
             "commands_sent_total": acct.get("sent"),
             "commands_accounted": acct.get("counted"),
         })
+    trace = Path(meta.get("period_trace") or tmp / "periods.npz")
+    work = loop_work(trace, timelines, t_start, t_end) if trace.exists() else None
+    result.update(work.report() if work else {"trace_periods": "no period trace written"})
     if meta.get("sim_probe") and Path(meta["sim_probe"]).exists():
         result.update(sim_probe_report(meta["sim_probe"], timelines, t_start,
                                        t_kill if t_kill is not None else t_end))
@@ -622,8 +631,11 @@ def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # no
           f"late: {q:.2f} % ({split.quiet_late}/{split.quiet_periods}; all periods "
           f"{split.late_pct:.2f} %)")
     bound = result["loop_work_p99_ms_bound"]
-    print(f"  {verdict(None if bound is None else bound <= TARGET_LOOP_P99_MS)} loop work p99 <= "
-          f"{TARGET_LOOP_P99_MS} ms: <= {bound} ms (largest 10k-period p99)")
+    q99 = work.quiet_p99_ms if work else None
+    print(f"  {verdict(None if q99 is None else q99 <= TARGET_LOOP_P99_MS)} loop work p99 <= "
+          f"{TARGET_LOOP_P99_MS} ms in quiet time: {q99} ms over "
+          f"{work.quiet_periods if work else 0} quiet periods (all periods "
+          f"{work.p99_ms if work else None} ms; largest 10k-period p99 {bound} ms)")
     print(f"  {verdict(100 * total <= TARGET_TOTAL_CPU_PCT)} total CPU <= "
           f"{TARGET_TOTAL_CPU_PCT:g} % of one core: {100 * total:.1f} %")
     if acct is not None:

@@ -10,6 +10,11 @@ domain with a separate subscriber process, and prints:
 * the lateness of every state message at the subscriber (arrival against the wall time its
   sim time is due at), and which runs of late states lie entirely in time when every peer was on
   time (the node's own) rather than containing a stall some peer saw (the machine's);
+* **loop work** p50/p99 over every period of the window from the sim's period trace (its
+  ``period_trace`` parameter: each period's start and work, written when it stops), over all
+  periods and over those in quiet time (no peer stall near the period's start:
+  :func:`clutch_rig.bench.periods.loop_work`), with issue 10's targets (node CPU <= 15 % of a
+  core, the peers' sleeping cost beside it; loop work p99 <= 0.15 ms in quiet time);
 * the **peers**: null loops, one pinned to each CPU -- the same absolute-deadline pacing
   (``DeadlineClock``, same period, same wake-up latency request) doing no work at all -- each in
   its own process over the same window. Their misses are what this machine does to any 1 kHz
@@ -44,10 +49,15 @@ from pathlib import Path
 import numpy as np
 
 from clutch_rig.bench.peer import load_peer, quiet, start_peers, summary
+from clutch_rig.bench.periods import loop_work
 from clutch_rig.bench.rigprobe import SIM_PROBE, sim_probe_report
 
 REPO = Path(__file__).resolve().parents[1]
 SIM = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig" / "sim"
+#: issue 10: the node at 1 kHz publication, physics at 1e-4 s, in % of a core, and its loop work
+#: p99 in quiet time [ms]
+TARGET_CPU_PCT = 15.0
+TARGET_P99_MS = 0.15
 
 COUNTER = r'''
 import json, sys, time, rclpy
@@ -143,8 +153,10 @@ def main(argv: list[str] | None = None) -> int:
         probe_out = Path(tmp, "sim_probe.npz")
         sim_exe = ([sys.executable, "-c", SIM_PROBE, str(probe_out)] if args.sim_probe
                    else [str(SIM)])
+        trace = Path(tmp, "periods.npz")
         sim = subprocess.Popen([*sim_exe, "--ros-args", "-p", f"publish_rate:={args.rate}",
                                 "-p", f"duration:={args.duration + 30}",
+                                "-p", f"period_trace:={trace}",
                                 "-p", f"spin_margin:={args.spin_margin}",
                                 "-p", f"cpu_dma_latency:={args.cpu_dma_latency}"], env=sim_env,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -158,15 +170,14 @@ def main(argv: list[str] | None = None) -> int:
             thread_cpu(sim.pid), machine_busy()
         for proc, _path in peers:
             proc.wait(timeout=30)
-        if args.sim_probe:  # the probe writes its record when the node stops (SIGINT)
-            sim.send_signal(signal.SIGINT)
-        else:
-            sim.terminate()
+        # the probe's record and the period trace are written when the node stops (SIGINT)
+        sim.send_signal(signal.SIGINT)
         _o, err = sim.communicate(timeout=30)
         st = json.loads(out.read_text())
         timelines = [load_peer(path) for _proc, path in peers]
         probe = (sim_probe_report(str(probe_out), timelines, wall0, wall1) if args.sim_probe
                  else {})
+        work = loop_work(trace, timelines, wall0, wall1) if trace.exists() else None
     wall = wall1 - wall0
     d = st["diag"] or {}
     threads = sorted(((thr1[k] - thr0.get(k, 0.0)) / wall, k) for k in thr1)[::-1][:3]
@@ -208,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
         "node_threads_pct": {k: round(100.0 * v, 1) for v, k in threads},
         "machine_busy_pct": 100.0 * (mach1[0] - mach0[0]) / max(1, mach1[1] - mach0[1]),
         "wakeup_latency_request": wakeup,
+        **(work.report() if work else {"trace_periods": "no period trace written"}),
         **summary(timelines),
         "misses_ratio_node_to_peers": (d["misses"] / max(p.misses for p in timelines))
         if d and max(p.misses for p in timelines) else None,
@@ -230,6 +242,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  node CPU under half a core  "
               f"{'met' if result['node_cpu_share_pct'] < 50.0 else 'NOT met'}"
               f" ({result['node_cpu_share_pct']:.1f} %)")
+        cpu = result["node_cpu_share_pct"]
+        sleep = max(p.cpu_share for p in timelines)
+        q99 = work.quiet_p99_ms if work else None
+        print("targets (issue 10):")
+        print(f"  node CPU <= {TARGET_CPU_PCT:g} % of a core       "
+              f"{'met' if cpu <= TARGET_CPU_PCT else 'NOT met'} ({cpu:.1f} %; a null loop's "
+              f"sleeping and waking at the same rate costs {100.0 * sleep:.1f} %)")
+        print(f"  loop work p99 <= {TARGET_P99_MS:g} ms, quiet time "
+              f"{'n/a' if q99 is None else 'met' if q99 <= TARGET_P99_MS else 'NOT met'} "
+              f"({q99} ms over {work.quiet_periods if work else 0} quiet periods; all periods "
+              f"{work.p99_ms if work else None} ms)")
     return 0
 
 

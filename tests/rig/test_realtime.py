@@ -135,3 +135,36 @@ def test_stats_percentiles_asked_between_any_periods_are_numpys(window: int) -> 
             continue
         expect = np.percentile(np.asarray(times[-window:]), [50.0, 99.0])
         assert s.percentiles() == (float(expect[0]), float(expect[1])), len(times)
+
+
+def test_stats_trace_keeps_the_last_periods_in_order(tmp_path) -> None:
+    """The period trace is a ring: after 7 periods of a 4-deep trace it holds periods 3-6, oldest
+    first, and its file holds the same with the whole run's counts; the percentile window is
+    not changed by it (the same values as without a trace)."""
+    plain, traced = StepStats(window=5), StepStats(window=5, trace=4)
+    for k in range(7):
+        for s in (plain, traced):
+            s.record(0.1 * k, k % 3 == 0, start=10.0 + k)
+    start, work, missed = traced.trace()
+    assert start.tolist() == [13.0, 14.0, 15.0, 16.0]
+    assert np.allclose(work, [0.3, 0.4, 0.5, 0.6])
+    assert missed.tolist() == [True, False, False, True]
+    assert plain.percentiles() == traced.percentiles()
+    assert all(a.size == 0 for a in plain.trace())
+    path = tmp_path / "t.npz"
+    traced.save_trace(str(path))
+    z = np.load(path)
+    assert z["start"].tolist() == start.tolist() and int(z["steps"]) == 7
+    assert int(z["misses"]) == 3  # periods 0, 3 and 6
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.npz"]  # no temporary left
+
+
+def test_stats_trace_before_it_wraps_and_bad_size() -> None:
+    s = StepStats(trace=10)
+    s.record(0.5, False, start=2.0)
+    s.record(0.25, True, start=3.0)
+    start, work, missed = s.trace()
+    assert start.tolist() == [2.0, 3.0] and work.tolist() == [0.5, 0.25]
+    assert missed.tolist() == [False, True]
+    with pytest.raises(ValueError, match="trace"):
+        StepStats(trace=-1)

@@ -142,6 +142,8 @@ BAD = [
      "joint_states_rate must be publish_rate"),
     ("sim-priority-out-of-range", SIM, None, ["-p", "thread_priority:=100"],
      "thread_priority"),
+    ("sim-trace-in-no-directory", SIM, None, ["-p", "period_trace:=/nonexistent/dir/p.npz"],
+     "period_trace must be a file in an existing directory"),
     ("controller-bad-case-file", CONTROLLER,
      CONTROLLER_FILE + "    ramp_trigger: pressure\n", [], "ramp_trigger"),
     ("controller-bad-burst", CONTROLLER, CONTROLLER_FILE + '    pressure_burst: "200@80"\n', [],

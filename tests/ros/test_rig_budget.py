@@ -15,6 +15,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from .conftest import PEERS
@@ -202,13 +203,15 @@ def test_demo_bag_diagnostics_carry_the_sims_late_count(spawn, python, tmp_path:
     """A demo-style run (recorder, sim waiting for ~/start_shift, controller; 1 s of shift, exit
     on finish): the bag's last RigDiagnostics is the sim's final one -- status finished, the
     1000 loop periods run (1 s / 1 ms period), and the deadline misses and loop work the sim
-    logged when it finished."""
+    logged when it finished; its period trace (``period_trace``, what the benchmarks split by
+    the machine's stalls) holds those periods, their misses and the logged loop work p99."""
     from mcap_ros2.reader import read_ros2_messages
 
     bag = tmp_path / "rig.mcap"
+    trace = tmp_path / "periods.npz"
     rec = spawn(RECORD, "-o", bag)
     sim = spawn(SIM, "--ros-args", "-p", "auto_start:=false", "-p", "duration:=1.0",
-                "-p", "exit_on_finish:=true")
+                "-p", "exit_on_finish:=true", "-p", f"period_trace:={trace}")
     ctl = spawn(CONTROLLER)
     start = spawn(python, PEERS / "start_when_ready.py", "90", "/clutch_rig/state:1",
                   "/clutch_rig/events:1", "/clutch_rig/diagnostics:1")
@@ -221,9 +224,16 @@ def test_demo_bag_diagnostics_carry_the_sims_late_count(spawn, python, tmp_path:
     rec.send_signal(signal.SIGINT)
     _o, rec_err = finish(rec, 60)
     assert rec.returncode == 0, rec_err[-2000:]
-    m = re.search(r"finished at sim time [\d.]+ s: (\d+) of (\d+) loop periods late", sim_err)
+    m = re.search(r"finished at sim time [\d.]+ s: (\d+) of (\d+) loop periods late, loop "
+                  r"work p50 ([\d.]+) ms, p99 ([\d.]+) ms", sim_err)
     assert m, sim_err[-3000:]
     misses, periods = int(m.group(1)), int(m.group(2))
+    z = np.load(trace)
+    assert int(z["steps"]) == z["start"].size == periods and int(z["misses"]) == misses
+    assert int(z["missed"].sum()) == misses
+    assert np.all(np.diff(z["start"]) > 0) and np.all(z["work"] > 0)
+    # the logged p99 is StepStats' over a window holding all 1000 periods: numpy's percentile
+    assert abs(1e3 * np.percentile(z["work"], 99) - float(m.group(4))) <= 0.0005 + 1e-9
     diags = [msg.ros_msg for msg in read_ros2_messages(str(bag),
                                                        topics=["/clutch_rig/diagnostics"])]
     assert diags, "no diagnostics in the bag"

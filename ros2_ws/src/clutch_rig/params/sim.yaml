@@ -26,3 +26,4 @@
     switch_interval: 1.0e-4     # s, the interpreter's GIL switch interval (sys.setswitchinterval) (live)
     thread_priority: 10         # SCHED_FIFO priority of the physics thread while paced (0: normal scheduler; not permitted: logged, normal scheduler)
     peer_check_time: 2.0        # s from start-up: look this long for another sim before publishing
+    period_trace: ""            # .npz: every loop period's start, work and miss, written when the sim stops (benchmarks; empty: none)

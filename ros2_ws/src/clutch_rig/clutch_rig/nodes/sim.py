@@ -63,6 +63,7 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import sys
 import threading
 import time
@@ -219,7 +220,25 @@ SIM_PARAMS = (
           live=True),
     Param("peer_check_time", 2.0, "wall s from start-up to look for another sim before "
           "publishing (0: one look)", at_least(0.0), (0.0, 3600.0)),
+    Param("period_trace", "", "write every loop period's start [s, monotonic], work [s] and "
+          "miss to this .npz when the sim stops (the last 2^20 periods; empty: none)",
+          lambda v: _writable_file(v)),
 )
+
+#: the periods a ``period_trace`` keeps (the last ones; ~17 min at 1 kHz, 17 MB)
+TRACE_PERIODS = 1 << 20
+
+
+def _writable_file(path: str) -> str | None:
+    """None for "" or a path whose directory exists and is writable, else why not."""
+    if not path:
+        return None
+    parent = Path(path).expanduser().parent
+    if not parent.is_dir():
+        return f"must be a file in an existing directory, got {path!r} ({parent} is not one)"
+    if not os.access(parent, os.W_OK):
+        return f"must be a file in a writable directory, got {path!r} ({parent} is not)"
+    return None
 
 
 class SimConflictError(ClutchRigError):
@@ -311,7 +330,9 @@ class SimNode(Node):
         self._publish_rate = publish_rate
         self._diag_every = max(1, round(publish_rate / v["diagnostics_rate"]))
         self._joints_every = _joint_states_every(publish_rate, v["joint_states_rate"])[0]
-        self._stats = StepStats()
+        self._trace_path: str = str(Path(v["period_trace"]).expanduser()) if v[
+            "period_trace"] else ""
+        self._stats = StepStats(trace=TRACE_PERIODS if self._trace_path else 0)
         self._running = self._auto_start
         self._finished = False
         self._status = "running" if self._running else "waiting for start_shift"
@@ -758,7 +779,7 @@ class SimNode(Node):
             self._last_t = state.t
             publish(state, events)
             if not idle:
-                record(perf() - t0, clock.overdue())
+                record(perf() - t0, clock.overdue(), t0)  # perf_counter: CLOCK_MONOTONIC
             k += 1
             self._periods = k
             last = self._finished and self._exit_on_finish
@@ -902,6 +923,12 @@ class SimNode(Node):
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout=2.0)
         self._log_intake()
+        if self._trace_path:
+            try:
+                self._stats.save_trace(self._trace_path)
+            except OSError as exc:
+                print(f"{PROG}: error: period_trace not written to {self._trace_path}: {exc}",
+                      file=sys.stderr, flush=True)
         if self._wakeup is not None:
             self._wakeup.release()
 

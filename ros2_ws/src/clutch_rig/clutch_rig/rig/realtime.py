@@ -45,19 +45,52 @@ class StepStats:
     in a microbenchmark, but the same ~0.2 ms as this in the sim after a sleep, where both are
     the cold window's memory: not kept.)"""
 
-    def __init__(self, window: int = 10_000) -> None:
+    def __init__(self, window: int = 10_000, trace: int = 0) -> None:
         if window < 1:
             raise ValueError(f"window must be at least 1, got {window}")
+        if trace < 0:
+            raise ValueError(f"trace must be >= 0 periods, got {trace}")
         self._times = np.zeros(window)
         self._window = window
         self.steps = 0
         self.misses = 0
+        # the period trace (``trace`` > 0: the last ``trace`` periods' start, work and miss, for
+        # a benchmark to split them by what the machine did at the time): preallocated rings
+        self._trace = trace
+        self._t_start = np.zeros(trace)
+        self._t_work = np.zeros(trace)
+        self._t_missed = np.zeros(trace, dtype=bool)
 
-    def record(self, seconds: float, missed: bool) -> None:
-        """One period, from the loop's thread."""
+    def record(self, seconds: float, missed: bool, start: float = 0.0) -> None:
+        """One period of ``seconds`` of work, started at ``start`` (the monotonic clock; kept
+        only with a trace), from the loop's thread."""
         self._times[self.steps % self._window] = seconds
+        if self._trace:
+            i = self.steps % self._trace
+            self._t_start[i] = start
+            self._t_work[i] = seconds
+            self._t_missed[i] = missed
         self.misses += missed
         self.steps += 1
+
+    def trace(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The traced periods in order, oldest first: start [s, monotonic], work [s], missed
+        (empty arrays without a trace)."""
+        n = min(self.steps, self._trace)
+        k = self.steps % self._trace if self._trace else 0
+        order = np.r_[k:n, 0:k] if n == self._trace else np.arange(n)
+        return (self._t_start[order].copy(), self._t_work[order].copy(),
+                self._t_missed[order].copy())
+
+    def save_trace(self, path: str) -> None:
+        """:meth:`trace` as an ``.npz`` (``start``, ``work``, ``missed``, and ``steps`` and
+        ``misses`` over the whole run), written to a temporary name and renamed: a reader never
+        sees half a file."""
+        start, work, missed = self.trace()
+        tmp = f"{path}.tmp.npz"
+        np.savez(tmp, start=start, work=work, missed=missed, steps=self.steps,
+                 misses=self.misses)
+        os.replace(tmp, path)
 
     def percentiles(self) -> tuple[float, float]:
         data = self._times[:min(self.steps, self._window)].copy()
