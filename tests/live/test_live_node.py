@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import socket
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -81,3 +82,43 @@ def test_names_follow_the_namespace_remapping(spawn) -> None:
     proc.wait(timeout=TIMEOUT)
     assert "[rig2.live]" in line, line
     assert "viewers may publish /rig2/cmd/apply_pressure, /rig2/cmd/turbine_torque" in line, line
+
+
+# -- foxglove-sdk's logging and the GIL (docs/live.md, Threads) ------------------------------------
+@pytest.mark.parametrize("spec", ["debug", "foxglove=info", "warn,foxglove::websocket=trace",
+                                  "loud", "", " , "])
+def test_verbose_sdk_logging_is_refused(spec: str) -> None:
+    from clutch_rig.errors import ConfigError
+    from clutch_rig.nodes.live import check_sdk_log_level
+
+    with pytest.raises(ConfigError, match="FOXGLOVE_LOG_LEVEL"):
+        check_sdk_log_level({"FOXGLOVE_LOG_LEVEL": spec})
+
+
+@pytest.mark.parametrize("spec", ["warn", "error", "off", "foxglove=warn,error", "WARN/regex"])
+def test_quiet_sdk_logging_is_accepted(spec: str) -> None:
+    from clutch_rig.nodes.live import check_sdk_log_level
+
+    check_sdk_log_level({"FOXGLOVE_LOG_LEVEL": spec})
+    check_sdk_log_level({})
+
+
+def test_live_refuses_verbose_sdk_logging(spawn, ros_domain_env) -> None:
+    proc = spawn(LIVE, "--port", "0", *REMAP, env=dict(ros_domain_env, FOXGLOVE_LOG_LEVEL="debug"))
+    _out, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 2, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("[live] error:")]
+    assert len(lines) == 1 and "FOXGLOVE_LOG_LEVEL='debug'" in lines[0], err
+
+
+def test_sdk_logging_cannot_freeze_the_poll_loop(python) -> None:
+    """The hang foxglove-sdk 0.30.3 has without the node's guard: a thread logging on a channel
+    (the poll loop) while a client's duplicate subscriptions make a server thread log under the
+    lock ``Channel.log`` waits for with the GIL held. With the guard the SDK asks for no GIL under
+    that lock, so the logging thread goes on, whatever the timing; without it the probe process
+    deadlocks (in every unguarded run here: it never printed)."""
+    proc = subprocess.run([python, str(PEERS / "sdk_lock_probe.py"), "guarded", "200",
+                           str(TIMEOUT)], capture_output=True, text=True, timeout=2 * TIMEOUT)
+    assert proc.returncode == 0, proc.stdout + proc.stderr[-3000:]
+    doc = json.loads(proc.stdout.splitlines()[-1])
+    assert doc["answered"] == 200 and doc["after"] > doc["before"], doc

@@ -41,6 +41,7 @@ import argparse
 import importlib
 import json
 import math
+import os
 import signal
 import sys
 import threading
@@ -97,6 +98,10 @@ COMMAND_TOPICS: Mapping[str, str] = {
 EXTRA_TOPICS = ("/clock", "/diagnostics")
 CLIENT_ENCODINGS = ("cdr", "json")
 _BAD_INPUT_LOG_PERIOD = 1.0  # s: at most one log line per client channel and period
+#: foxglove-sdk's own log levels (env_logger names, as FOXGLOVE_LOG_LEVEL takes them), by how
+#: verbose they are; the node lets the SDK log at "warn" and above only (see sdk_logging)
+_SDK_LEVELS = {"off": 0, "error": 1, "warn": 2, "info": 3, "debug": 4, "trace": 5}
+_SDK_MOST_VERBOSE = "warn"
 
 
 @dataclass(frozen=True)
@@ -122,6 +127,44 @@ class LiveOptions:
             raise ConfigError(f"depth must be >= 1, got {self.depth}")
         if not (math.isfinite(self.max_rate) and self.max_rate >= 0.0):
             raise ConfigError(f"max_rate must be >= 0 Hz (0: every message), got {self.max_rate!r}")
+
+
+def sdk_logging(env: Mapping[str, str]) -> None:
+    """Let foxglove-sdk pass only warnings and errors to Python's ``logging`` (call before
+    ``start_server``); ConfigError when ``FOXGLOVE_LOG_LEVEL`` in ``env`` asks for more
+    (:func:`check_sdk_log_level`).
+
+    Why: the SDK hands its Rust log records to Python's ``logging`` (pyo3-log), taking the GIL in
+    whichever thread logs. Its server threads log while holding a client's lock that
+    ``Channel.log`` -- called by the poll loop *with* the GIL held -- waits for (a debug record
+    about a client's duplicate subscription is written while its subscriptions are locked): the
+    poll loop waits for the lock, the server thread for the GIL, and the node is frozen for good
+    (every Python thread, its /diagnostics too) while its process and its DDS participant live on.
+    Reproduced with foxglove-sdk 0.30.3 (tests/live/peers/sdk_lock_probe.py; docs/live.md,
+    "Threads"). With the SDK's level at warn the debug and info records are dropped on the Rust
+    side before any GIL is asked for; the server logs no warning or error under that lock.
+    """
+    check_sdk_log_level(env)
+    foxglove.set_log_level("WARNING")
+
+
+def check_sdk_log_level(env: Mapping[str, str]) -> None:
+    """ConfigError when ``FOXGLOVE_LOG_LEVEL`` (env_logger syntax: ``LEVEL`` or
+    ``target=LEVEL``, comma-separated) asks foxglove-sdk for more than warnings and errors, or
+    names no level the SDK knows."""
+    spec = env.get("FOXGLOVE_LOG_LEVEL")
+    if spec is None:
+        return
+    rules = [r.strip() for r in spec.split("/", 1)[0].split(",") if r.strip()]
+    levels = [r.rsplit("=", 1)[-1].strip().lower() for r in rules]
+    allowed = [k for k, v in _SDK_LEVELS.items() if v <= _SDK_LEVELS[_SDK_MOST_VERBOSE]]
+    bad = [lv for lv in levels if lv not in allowed]
+    if bad or not levels:
+        raise ConfigError(
+            f"FOXGLOVE_LOG_LEVEL={spec!r}: the live node lets foxglove-sdk log at "
+            f"{', '.join(allowed)} only (got {', '.join(bad) or 'no level'}): more verbose SDK "
+            "logging can deadlock its server threads against the poll loop (docs/live.md, "
+            "Threads)")
 
 
 def _import_type(type_name: str) -> Any:
@@ -275,6 +318,7 @@ class _Listener(ServerListener):
 class LiveNode(Node):
     def __init__(self, cli_host: str | None = None, cli_port: int | None = None) -> None:
         super().__init__("live", namespace=DEFAULT_NAMESPACE)
+        sdk_logging(os.environ)  # before any SDK object: the SDK sets its logging up only once
         ro = ParameterDescriptor  # every parameter is read-only: fixed when the server starts
 
         def p(name: str, default: Any, text: str) -> Any:
