@@ -251,32 +251,27 @@ def _snorm1(T: np.ndarray, p: np.ndarray) -> float:
 @jit()
 def _sell(T: np.ndarray, p: np.ndarray, m: int, c: float, nrm: float) -> int:
     """:func:`_ell` of the structured matrix: 1^T |M|^k by vector-matrix products on the
-    blocks (|M| = [[|X|, |Y|], [0, |a0| I + |a1| Nn + |a2| Nn^2]]), in loops over two buffers
-    (no allocation per power)."""
+    blocks (|M| = [[|X|, |Y|], [0, |a0| I + |a1| Nn + |a2| Nn^2]])."""
     if nrm == 0.0:
         return 0
     r2 = T.shape[0]
     N = T.shape[1]
     n = (N - r2) // 3
-    M = np.abs(T)
+    X = np.abs(np.ascontiguousarray(T[:, :r2]))
+    Y = np.abs(np.ascontiguousarray(T[:, r2:]))
     a0, a1, a2 = abs(p[0]), abs(p[1]), abs(p[2])
     v = np.ones(N)
-    w = np.empty(N)
     for _ in range(2 * m + 1):
-        for j in range(N):
-            w[j] = 0.0
-        for i in range(r2):
-            vi = v[i]
-            for j in range(N):
-                w[j] += vi * M[i, j]
+        w = np.empty(N)
+        w[:r2] = np.ascontiguousarray(v[:r2]) @ X
+        y = np.ascontiguousarray(v[:r2]) @ Y
         for j in range(n):
-            u0 = v[r2 + j]
-            u1 = v[r2 + n + j]
-            u2 = v[r2 + 2 * n + j]
-            w[r2 + j] += a0 * u0
-            w[r2 + n + j] += a1 * u0 + a0 * u1
-            w[r2 + 2 * n + j] += 2.0 * a2 * u0 + 2.0 * a1 * u1 + a0 * u2
-        v, w = w, v
+            u0, u1 = v[r2 + j], v[r2 + n + j]
+            w[r2 + j] = y[j] + a0 * u0
+            w[r2 + n + j] = y[n + j] + (a1 * u0 + a0 * v[r2 + n + j])
+            w[r2 + 2 * n + j] = y[2 * n + j] + (2.0 * a2 * u0 + 2.0 * a1 * u1
+                                                + a0 * v[r2 + 2 * n + j])
+        v = w
     alpha = c * np.max(v) / nrm
     if alpha <= 0.0:
         return 0
