@@ -29,55 +29,12 @@ import time
 from pathlib import Path
 
 from tests.live.conftest import free_domain
-from tests.live.wsclient import WsClient, WsError
+from tests.live.wsclient import DiagnosticsObserver, WsClient, WsError
 
 REPO = Path(__file__).resolve().parents[2]
 LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
 PY_SPY = REPO / ".venv" / "bin" / "py-spy"
 NS = "/clutch_rig"
-LIVE_REPORT = b"clutch_rig/live: server"
-SIM_REPORT = b"clutch_rig/sim: physics loop"
-
-
-class Observer(threading.Thread):
-    """Stays connected; records when the sim's state is advertised and when each node's
-    /diagnostics report last arrived."""
-
-    def __init__(self, port: int) -> None:
-        super().__init__(daemon=True)
-        self.port = port
-        self.state_advertised: float | None = None
-        self.last = {LIVE_REPORT: 0.0, SIM_REPORT: 0.0}
-        self.error: str | None = None
-        self.stop = threading.Event()
-
-    def run(self) -> None:
-        try:
-            with WsClient("127.0.0.1", self.port, timeout=1.0) as ws:
-                subs: dict[int, str] = {}
-                next_id = 1
-                while not self.stop.is_set():
-                    try:
-                        frame = ws.recv()
-                    except TimeoutError:
-                        continue
-                    if frame.opcode == 1:
-                        doc = frame.json()
-                        if doc.get("op") == "advertise":
-                            for ch in doc["channels"]:
-                                if ch["topic"] == f"{NS}/state":
-                                    self.state_advertised = time.monotonic()
-                                if ch["topic"] == "/diagnostics":
-                                    subs[next_id] = ch["topic"]
-                                    ws.subscribe([(next_id, ch["id"])])
-                                    next_id += 1
-                    elif frame.opcode == 2 and frame.payload[:1] == b"\x01":
-                        data = frame.payload
-                        for key in self.last:
-                            if key in data:
-                                self.last[key] = time.monotonic()
-        except (OSError, WsError) as exc:
-            self.error = f"observer: {exc}"
 
 
 def churn(port: int, stop: threading.Event, seed: int, counts: dict[str, int]) -> None:
@@ -151,7 +108,7 @@ def served_port(live: subprocess.Popen[str], lines: list[str]) -> int | None:
     return None
 
 
-def watch(observer: Observer, args: argparse.Namespace) -> str:
+def watch(observer: DiagnosticsObserver, args: argparse.Namespace) -> str:
     """'ok' after ``args.seconds`` of both nodes' reports reaching the observer, else why not."""
     t0 = time.monotonic()
     while time.monotonic() < t0 + args.seconds:
@@ -159,11 +116,11 @@ def watch(observer: Observer, args: argparse.Namespace) -> str:
         now = time.monotonic()
         if observer.error:
             return observer.error
-        if observer.state_advertised is None:
+        if observer.advertised is None:
             if now - t0 > args.discover:
                 return f"the sim's state not advertised in {args.discover:g} s"
             continue
-        since = max(observer.state_advertised, t0)
+        since = max(observer.advertised, t0)
         stale = [k.decode() for k, v in observer.last.items()
                  if now - max(v, since) > args.stall]
         if stale:
@@ -201,7 +158,7 @@ def one_run(index: int, args: argparse.Namespace, out: Path) -> bool:
                 lines.append(ln)
 
         threading.Thread(target=pump, daemon=True).start()
-        observer = Observer(port)
+        observer = DiagnosticsObserver(port, f"{NS}/state")
         observer.start()
         for k in range(args.clients):
             t = threading.Thread(target=churn, args=(port, stop, index * 100 + k, counts),

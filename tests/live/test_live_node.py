@@ -4,9 +4,13 @@ error, its parameters are read-only, and the JSON command decoding checks every 
 from __future__ import annotations
 
 import json
+import signal
 import socket
 import subprocess
+import threading
+import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -14,6 +18,7 @@ pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[2]
 LIVE = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig" / "live"
+SIM = LIVE.with_name("sim")
 PEERS = Path(__file__).parent / "peers"
 REMAP = ("--ros-args", "-r", "__ns:=/clutch_rig")
 TIMEOUT = 120.0
@@ -116,9 +121,88 @@ def test_sdk_logging_cannot_freeze_the_poll_loop(python) -> None:
     (the poll loop) while a client's duplicate subscriptions make a server thread log under the
     lock ``Channel.log`` waits for with the GIL held. With the guard the SDK asks for no GIL under
     that lock, so the logging thread goes on, whatever the timing; without it the probe process
-    deadlocks (in every unguarded run here: it never printed)."""
+    deadlocks (10 of 10 unguarded runs here never printed; 13 of 13 guarded ones passed)."""
     proc = subprocess.run([python, str(PEERS / "sdk_lock_probe.py"), "guarded", "200",
                            str(TIMEOUT)], capture_output=True, text=True, timeout=2 * TIMEOUT)
     assert proc.returncode == 0, proc.stdout + proc.stderr[-3000:]
     doc = json.loads(proc.stdout.splitlines()[-1])
     assert doc["answered"] == 200 and doc["after"] > doc["before"], doc
+
+
+# -- a stall beyond the participant lease (LEASE_S, 3 s) ------------------------------------------
+class _Lines:
+    """A process's output lines, collected by a thread; wait for one with a condition."""
+
+    def __init__(self, stream: Any) -> None:
+        self.lines: list[str] = []
+        self._cv = threading.Condition()
+        threading.Thread(target=self._pump, args=(stream,), daemon=True).start()
+
+    def _pump(self, stream: Any) -> None:
+        for line in stream:
+            with self._cv:
+                self.lines.append(line.rstrip("\n"))
+                self._cv.notify_all()
+
+    def wait_for(self, text: str, timeout: float, start: int = 0) -> int:
+        """The index of the first line from ``start`` that contains ``text``; fails on timeout."""
+        deadline = time.monotonic() + timeout
+        with self._cv:
+            while True:
+                for i in range(start, len(self.lines)):
+                    if text in self.lines[i]:
+                        return i
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise AssertionError(f"no {text!r} in {timeout:g} s: {self.lines[-20:]}")
+                self._cv.wait(left)
+
+
+def _until(condition: Any, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return bool(condition())
+
+
+def test_live_recovers_from_a_stall_beyond_its_lease(spawn, python) -> None:
+    """Hypothesis (b) of the silent live node: its 3 s lease lapses on a loaded machine. The
+    live process is stopped (SIGSTOP) until a peer has dropped it from its graph -- so the lease
+    did lapse, whatever the machine's speed -- and then continued. The peer finds the
+    participant again by itself, and its messages flow again, but without live's re-announcement
+    (LiveNode._after_stall) the peer did not list the node again (not within 120 s, before that
+    was added: eProsima/Fast-DDS#155, unequal leases). Required: the peer lists live again and
+    hears its /diagnostics, and a viewer connected all along gets the sim's and live's reports
+    through the server again (live's subscription matched again)."""
+    from tests.live.wsclient import LIVE_REPORT, SIM_REPORT, DiagnosticsObserver
+
+    spawn(SIM, *REMAP, "-p", "auto_start:=false")
+    live = spawn(LIVE, "--port", "0", *REMAP)
+    port = None
+    for line in live.stderr:  # type: ignore[union-attr]
+        if "serving ws://" in line:
+            port = int(line.split("serving ws://", 1)[1].split()[0].rsplit(":", 1)[1])
+            break
+    assert port is not None
+    said = _Lines(live.stderr)
+    watch = spawn(python, PEERS / "graph_watch.py", "/clutch_rig", "live")
+    seen = _Lines(watch.stdout)
+    observer = DiagnosticsObserver(port, "/clutch_rig/state")
+    observer.start()
+    listed = seen.wait_for("node present", TIMEOUT)
+    seen.wait_for("report clutch_rig/live: server", TIMEOUT)
+    assert _until(lambda: observer.last[SIM_REPORT] and observer.last[LIVE_REPORT], TIMEOUT), (
+        observer.last, observer.error)
+
+    live.send_signal(signal.SIGSTOP)
+    try:
+        gone = seen.wait_for("node absent", TIMEOUT, listed)  # the peer dropped live: lease lapsed
+    finally:
+        live.send_signal(signal.SIGCONT)
+    resumed = time.monotonic()
+    said.wait_for("re-announcing its graph entities", TIMEOUT)
+    seen.wait_for("node present", TIMEOUT, gone)
+    seen.wait_for("report clutch_rig/live: server", TIMEOUT, gone)
+    assert _until(lambda: min(observer.last.values()) > resumed, TIMEOUT), (
+        observer.last, resumed, observer.error)
+    assert live.poll() is None

@@ -14,10 +14,12 @@ import json
 import os
 import socket
 import struct
+import threading
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Frame", "WsClient", "WsError"]
+__all__ = ["DiagnosticsObserver", "Frame", "WsClient", "WsError"]
 
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 _TEXT, _BINARY, _CLOSE, _PING, _PONG = 0x1, 0x2, 0x8, 0x9, 0xA
@@ -25,6 +27,10 @@ _TEXT, _BINARY, _CLOSE, _PING, _PONG = 0x1, 0x2, 0x8, 0x9, 0xA
 MESSAGE_DATA = 0x01
 # client binary opcodes (spec.md, "Client Message Data")
 CLIENT_MESSAGE_DATA = 0x01
+#: the /diagnostics status names of the live node and the sim in /clutch_rig (nodes/diagnostics.py:
+#: "<node's fully qualified name without the leading slash>: <task>")
+LIVE_REPORT = b"clutch_rig/live: server"
+SIM_REPORT = b"clutch_rig/sim: physics loop"
 
 
 class WsError(Exception):
@@ -187,3 +193,44 @@ class WsClient:
 
     def publish(self, channel_id: int, data: bytes) -> None:
         self._send(_BINARY, struct.pack("<BI", CLIENT_MESSAGE_DATA, channel_id) + data)
+
+
+class DiagnosticsObserver(threading.Thread):
+    """A client that stays connected to a live server: subscribes to ``/diagnostics`` as soon as
+    it is advertised, and records (monotonic time) when ``watched_topic`` was advertised and when
+    a report of the sim and of the live node last arrived (found by name in the CDR bytes)."""
+
+    def __init__(self, port: int, watched_topic: str) -> None:
+        super().__init__(daemon=True)
+        self.port = port
+        self.watched_topic = watched_topic
+        self.advertised: float | None = None
+        self.last = {LIVE_REPORT: 0.0, SIM_REPORT: 0.0}
+        self.error: str | None = None
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        try:
+            with WsClient("127.0.0.1", self.port, timeout=1.0) as ws:
+                next_id = 1
+                while not self.stop.is_set():
+                    try:
+                        frame = ws.recv()
+                    except TimeoutError:
+                        continue
+                    if frame.opcode == _TEXT:
+                        doc = frame.json()
+                        if doc.get("op") != "advertise":
+                            continue
+                        for ch in doc["channels"]:
+                            if ch["topic"] == self.watched_topic:
+                                self.advertised = time.monotonic()
+                            if ch["topic"] == "/diagnostics":
+                                ws.subscribe([(next_id, ch["id"])])
+                                next_id += 1
+                    elif frame.opcode == _BINARY and frame.payload[:1] == bytes([MESSAGE_DATA]):
+                        for key in self.last:
+                            if key in frame.payload:
+                                self.last[key] = time.monotonic()
+        except (OSError, WsError) as exc:
+            self.error = f"observer: {exc}"
