@@ -36,11 +36,11 @@ and delivered; False delivers them one by one as without it (e.g. an owner gone,
 first of them takes over).
 
 With ``skip_unmatched`` an empty take is avoided: a subscription is asked for its matched
-publishers every :data:`COUNT_EVERY` drains (``get_publisher_count``, 4-8 us against 7-16 us for
-an empty take after a 0.8 ms sleep, measured in one process) and not taken from while it had
-none at the last two counts, but every :data:`SWEEP_EVERY` drains regardless. The sim's
-command topics have no publisher in ``scripts/bench sim``, and the turbine-torque topic has none
-in the rig unless a controller commands the torque.
+publishers first (``get_publisher_count``, 4-8 us against 7-16 us for an empty take after a
+0.8 ms sleep, measured in one process) and not taken from while it has none (and had none at the
+previous drain), but every :data:`SWEEP_EVERY` drains regardless. The sim's command topics
+have no publisher in ``scripts/bench sim``, and the turbine-torque topic has none in the rig
+unless a controller commands the torque.
 
 The raw take is rclpy's ``take_message``. ``direct=True`` takes through rcl's serialized take by
 ctypes instead (:class:`~.rcl_take.DirectTake`, the recorder's), which builds no message-info
@@ -97,8 +97,7 @@ from ..rig.ingress import IngressBudget, PublisherSequences
 from .rcl_take import GID, PUBLICATION_SEQUENCE, TAKE_FAILED, DirectTake
 from .transport import configurable, participant_rtps, transport_descriptors
 
-__all__ = ["COUNT_EVERY", "READER_HISTORY_BOUND", "SWEEP_EVERY", "CommandIntake",
-           "bound_sample_memory"]
+__all__ = ["READER_HISTORY_BOUND", "SWEEP_EVERY", "CommandIntake", "bound_sample_memory"]
 
 #: with ``skip_unmatched``, every this many drains each subscription is taken from whatever its
 #: matched publisher count says. A reader holds only samples of publishers matched when they
@@ -106,12 +105,6 @@ __all__ = ["COUNT_EVERY", "READER_HISTORY_BOUND", "SWEEP_EVERY", "CommandIntake"
 #: went), so the sweep is for the one case left: a publisher matched, sent and went between two
 #: drains. Its commands are then taken (and counted) up to this many periods late, not lost.
 SWEEP_EVERY = 100
-#: with ``skip_unmatched``, a subscription's matched publishers are counted every this many
-#: drains (a divisor of :data:`SWEEP_EVERY`), and the count is trusted in between: a drain of a
-#: subscription that had none costs nothing, and one that had some takes without asking
-#: (``get_publisher_count`` cost 4-8 us after the loop's sleep, per subscription and period). A
-#: publisher that matches is taken from up to this many drains later (10 ms at 1 kHz), not lost.
-COUNT_EVERY = 10
 
 #: the largest message buffer the direct take keeps between drains [bytes] (commands are ~50)
 _KEEP_BUFFER = 64 * 1024
@@ -269,18 +262,14 @@ class CommandIntake:
                     ) -> list[tuple[bytes, bytes | None]]:
         """:meth:`_take_direct` through rclpy's ``take_message`` (~2 us and a dict a message).
 
-        With ``skip_unmatched``, a subscription that had no matched publisher at the last two
-        counts (every :data:`COUNT_EVERY` drains) is not taken from (unless ``sweep``): see
-        :data:`SWEEP_EVERY`."""
+        With ``skip_unmatched``, a subscription that has no matched publisher now and had none
+        at the previous drain is not taken from (unless ``sweep``): see :data:`SWEEP_EVERY`."""
         handle = sub.handle
         with handle:
             if self._skip_unmatched:
-                if self._drains % COUNT_EVERY == 0:
-                    had = self._had_publisher[index]
-                    has = self._had_publisher[index] = handle.get_publisher_count() > 0
-                    if not (has or had or sweep):
-                        return []
-                elif not (self._had_publisher[index] or sweep):
+                had = self._had_publisher[index]
+                has = self._had_publisher[index] = handle.get_publisher_count() > 0
+                if not (has or had or sweep):
                     return []
             take, msg_type = handle.take_message, sub.msg_type
             if (taken := take(msg_type, True)) is None:  # nothing waiting: most periods
