@@ -211,7 +211,9 @@ class DiagnosticsObserver(threading.Thread):
 
     def run(self) -> None:
         try:
-            with WsClient("127.0.0.1", self.port, timeout=1.0) as ws:
+            with WsClient("127.0.0.1", self.port, timeout=60.0) as ws:
+                assert ws.sock is not None
+                ws.sock.settimeout(0.5)  # connected: poll, so that ``stop`` is seen
                 next_id = 1
                 while not self.stop.is_set():
                     try:
