@@ -32,7 +32,13 @@ Parameters (read-only; fixed at start): ``host``, ``port`` (0 = any free port; t
 best-effort topic, the newest, as a subscription of depth 1 -- the middleware drops the others
 before anything is taken; reliable topics such as events and diagnostics stay complete),
 ``topics``. The command-line options ``--host``/``--port`` override the parameters.
-Exit code 2: bad configuration or the port cannot be bound.
+Exit code 2: bad configuration (also ``FOXGLOVE_LOG_LEVEL`` asking foxglove-sdk for more than
+warnings: see :func:`sdk_logging`) or the port cannot be bound.
+
+Threads (docs/live.md, Threads): the poll loop (main thread), the executor (services, the 1 Hz
+/diagnostics report), Fast DDS's and foxglove-sdk's server threads (the listener callbacks).
+After a stall of the process the poll loop re-announces the node's graph entities
+(:meth:`LiveNode._after_stall`).
 """
 
 from __future__ import annotations
