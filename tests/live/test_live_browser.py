@@ -31,6 +31,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -79,8 +80,10 @@ class Lines:
         return "".join(self.lines)
 
     def wait_for(self, text: str, timeout: float, proc: subprocess.Popen[str] | None = None,
-                 context: str = "") -> str:
-        """The first line containing ``text``; fails on the timeout or when ``proc`` ends."""
+                 context: str | Callable[[], str] = "") -> str:
+        """The first line containing ``text``; fails on the timeout or when ``proc`` ends, with
+        ``context`` (called then, if callable: what the other processes said by the time of the
+        failure, not at the start of the wait)."""
         deadline = time.monotonic() + timeout
         for line in list(self.lines):
             if text in line:
@@ -92,11 +95,28 @@ class Lines:
                 ended = proc is not None and proc.poll() is not None
                 if ended or time.monotonic() > deadline:
                     why = f"exit {proc.returncode}" if ended and proc else "timed out"
+                    said = context() if callable(context) else context
                     raise AssertionError(f"{why} waiting for {text!r}:\n{self.text()[-4000:]}"
-                                         f"\n{context}") from None
+                                         f"\n{said}") from None
                 continue
             if text in line:
                 return line
+
+
+def _stacks(*procs: subprocess.Popen[str]) -> str:
+    """Every thread's stack of each running process (py-spy, when it is installed; a failure
+    message only)."""
+    spy = shutil.which("py-spy") or str(Path(sys.executable).with_name("py-spy"))
+    if not Path(spy).exists():
+        return ""
+    out = []
+    for proc in procs:
+        if proc.poll() is None:
+            r = subprocess.run([spy, "dump", "--pid", str(proc.pid)], capture_output=True,
+                               text=True, timeout=60)
+            out.append(f"\n-- stacks of {proc.args[0] if isinstance(proc.args, list) else proc.pid}"
+                       f":\n{r.stdout[-6000:]}{r.stderr[-500:]}")
+    return "".join(out)
 
 
 def _ended(proc: subprocess.Popen[str], name: str) -> str:
@@ -151,7 +171,8 @@ def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path)
             out = Lines(driver.stdout)
             # 1. client publish while nothing else commands the sim
             out.wait_for('"stage":"command_accepted"', TIMEOUT, driver,
-                         live_log.text() + _ended(sim, "sim"))
+                         lambda: live_log.text()[-6000:] + _ended(sim, "sim")
+                         + _stacks(live, sim))
             # 2. the shift. The page's commands (through live's publisher) claimed control of the
             # command topic: release it, so that the controller can claim it; start the shift
             # once the controller is up and the sim sees live reading its state (the lean
