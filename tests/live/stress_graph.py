@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from tests.live.conftest import free_domain
-from tests.live.stress_live import dump
+from tests.live.stress_live import dump, repeat
 
 REPO = Path(__file__).resolve().parents[2]
 LIB = REPO / "ros2_ws" / "install" / "clutch_rig" / "lib" / "clutch_rig"
@@ -141,20 +141,7 @@ def main() -> int:
     ap.add_argument("--busy", type=int, default=2, help="busy-loop processes meanwhile")
     ap.add_argument("--out", type=Path, default=Path("/tmp/graph_stress"))
     args = ap.parse_args()
-    busy = [subprocess.Popen([sys.executable, "-c", "while 1: pass"])
-            for _ in range(args.busy)]
-    failures = runs = 0
-    t0 = time.monotonic()
-    try:
-        for i in range(args.runs):
-            runs += 1
-            failures += not one_run(i, args)
-    finally:
-        for proc in busy:
-            proc.kill()
-            proc.wait()
-    print(f"{failures} of {runs} runs failed ({time.monotonic() - t0:.0f} s)", flush=True)
-    return 1 if failures else 0
+    return repeat(lambda i: one_run(i, args), args.runs, args.busy)
 
 
 if __name__ == "__main__":

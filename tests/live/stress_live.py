@@ -26,6 +26,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from tests.live.conftest import free_domain
@@ -208,20 +209,30 @@ def main() -> int:
     ap.add_argument("--keep", action="store_true", help="keep the logs of passing runs")
     ap.add_argument("--stop-on-failure", action="store_true")
     args = ap.parse_args()
-    busy = [subprocess.Popen(["nice", "-n", str(args.nice), sys.executable, "-c",
-                              "while 1: pass"]) for _ in range(args.busy)]
-    failures = 0
+    return repeat(lambda i: one_run(i, args, args.out), args.runs, args.busy, args.nice,
+                  args.stop_on_failure)
+
+
+def repeat(run: Callable[[int], bool], runs: int, busy: int, nice: int = 0,
+           stop_on_failure: bool = False) -> int:
+    """``run(i)`` for i < ``runs`` (True: it passed) beside ``busy`` busy-loop processes at
+    ``nice``; prints how many failed and how long it took; the exit code (1 if any failed)."""
+    loops = [subprocess.Popen(["nice", "-n", str(nice), sys.executable, "-c", "while 1: pass"])
+             for _ in range(busy)]
+    failures = done = 0
+    t0 = time.monotonic()
     try:
-        for i in range(args.runs):
-            if not one_run(i, args, args.out):
+        for i in range(runs):
+            done += 1
+            if not run(i):
                 failures += 1
-                if args.stop_on_failure:
+                if stop_on_failure:
                     break
     finally:
-        for proc in busy:
+        for proc in loops:
             proc.kill()
             proc.wait()
-    print(f"{failures} of {i + 1} runs failed", flush=True)
+    print(f"{failures} of {done} runs failed ({time.monotonic() - t0:.0f} s)", flush=True)
     return 1 if failures else 0
 
 

@@ -5,7 +5,7 @@ parameter, :meth:`clutch_rig.rig.realtime.StepStats.save_trace`). :func:`loop_wo
 periods that started in a benchmark's window and splits them with the null-loop peers of
 :mod:`clutch_rig.bench.peer`: a period is in *quiet time* when no peer, on any CPU, woke more
 than ``threshold`` late within ``guard`` of its start (the guard covers the period itself). The
-defaults are those of the physics-thread probe (:func:`clutch_rig.bench.rigprobe.
+same bounds split the physics-thread probe's periods (:func:`clutch_rig.bench.rigprobe.
 sim_probe_report`): a stall longer than the 0.3 ms loop-work bound of issue 11 could alone
 have pushed a period's work over it. The issues' loop-work targets are "in quiet time"; the
 figure over all periods is printed beside it.

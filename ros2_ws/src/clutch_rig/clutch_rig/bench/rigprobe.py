@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .peer import PeerTimeline, quiet
+from .periods import STALL_GUARD, STALL_THRESHOLD
 
 __all__ = ["DIAG_LOG", "FLOOD", "SIM_PROBE", "GapCount", "LateSplit", "Latency", "command_latency",
            "drain_cost", "gaps", "late_split", "late_states", "sim_probe_report"]
@@ -491,7 +492,7 @@ def drain_cost(drain_cpu: np.ndarray, taken: np.ndarray) -> dict[str, object]:
 
 
 def sim_probe_report(path: str, peers: Sequence[PeerTimeline], t0: float, t1: float,
-                     threshold: float = 0.3e-3) -> dict[str, object]:
+                     threshold: float = STALL_THRESHOLD) -> dict[str, object]:
     """What :data:`SIM_PROBE` recorded over the periods due in [t0, t1] (monotonic): ms
     percentiles of each column, the periods whose work took more than ``threshold`` split into
     CPU, run-queue delay (preempted) and other off-CPU time (slept: the GIL or a lock), and how
@@ -524,7 +525,7 @@ def sim_probe_report(path: str, peers: Sequence[PeerTimeline], t0: float, t1: fl
                     ("diagnostics_cpu", _when(col.get("diag_cpu", np.zeros(n))))):
         out[f"probe_{name}_p50_p99_ms"] = (_pct(x, 50), _pct(x, 99))
     out.update(drain_cost(col["drain_cpu"], col["taken"]))
-    quiet_ = quiet(col["deadline"], peers, threshold=threshold, guard=2e-3) if peers else (
+    quiet_ = quiet(col["deadline"], peers, threshold=threshold, guard=STALL_GUARD) if peers else (
         np.ones(n, dtype=bool))
     tail = wall > threshold
     tw = float(wall[tail].sum()) or float("nan")
