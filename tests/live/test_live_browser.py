@@ -148,7 +148,16 @@ def _png_colour_counts(path: Path) -> tuple[tuple[int, int], int, int]:
     return size, red, blue
 
 
-def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path) -> None:
+# The page subscribes to each topic as soon as it is advertised, and foxglove-sdk 0.30 may refuse
+# such a subscription (it sends the advertisement before it can take subscriptions to the channel:
+# docs/live.md); the page then subscribes again. "forced": its first subscription to the
+# diagnostics is made to a channel id the server does not have, so that the retry is always taken.
+REFUSE = {"plain": None, "forced": f"{NS}/diagnostics"}
+
+
+@pytest.mark.parametrize("refusal", sorted(REFUSE))
+def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path,
+                                        refusal: str) -> None:
     require_browser_tools()
     site = build_page(tmp_path / "site")
 
@@ -164,6 +173,8 @@ def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path)
     with http_server(site) as base, chromium(tmp_path / "profile") as cdp:
         page_url = (f"{base}/index.html?ws={ws_url}&ns={NS}&until={DURATION - 0.05}"
                     "&pressure=0.0")
+        if REFUSE[refusal]:
+            page_url += f"&refuse={REFUSE[refusal]}"
         driver = subprocess.Popen(
             ["node", str(WEB / "drive.mjs"), cdp, page_url, str(shot), str(3 * TIMEOUT)],
             cwd=WEB, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -230,6 +241,9 @@ def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path)
     assert result["friction"]["c1Found"] >= MIN_STATES, (result, live_log.text())
 
     # the page's command reached the sim's gate and was accepted; the malformed one never did
+    if REFUSE[refusal]:
+        # the forced refusal was answered, and the retry is what delivered the diagnostics
+        assert result["resubscribed"].get(REFUSE[refusal]) == 1, result["resubscribed"]
     cmd = result["command"]
     assert (cmd["baselineAccepted"], cmd["baselineRejected"]) == (0, 0), cmd
     assert (cmd["acceptedAfter"], cmd["rejectedAfter"]) == (2, 0), cmd  # one CDR, one JSON

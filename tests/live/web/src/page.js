@@ -6,7 +6,13 @@
 //
 // Query parameters: ws (server URL), ns (rig namespace, default /clutch_rig), until (sim time [s]
 // after which, once the 3rd gear is seen, the run counts as complete), pressure (the command's
-// value [Pa]).
+// value [Pa]), refuse (a topic whose first subscription is made to a channel id the server does
+// not know, so that the server refuses it: the test of the retry below).
+//
+// A refused subscription is made again. foxglove-sdk (0.30) sends a channel's advertisement to a
+// client before it enters the channel in that client's table (ConnectedClient::advertise_channels),
+// so a client that subscribes as soon as it reads the advertisement can be answered "Unknown
+// channel ID" for a channel that exists (seen in fresh-clone CI runs, docs/live.md).
 //
 // Everything it sees goes into window.liveResult, which the test's driver reads; `stage` moves
 // connecting -> watching -> command_sent -> command_accepted -> done (or failed, with `error`).
@@ -20,6 +26,9 @@ const wsUrl = query.get("ws") ?? "ws://localhost:8765";
 const ns = query.get("ns") ?? "/clutch_rig";
 const until = Number(query.get("until") ?? "2.4");
 const pressure = Number(query.get("pressure") ?? "123456.0");
+const refuse = query.get("refuse");
+const REFUSED_ID_OFFSET = 1000000; // no server of this test has that many channels
+const MAX_RETRIES = 5;
 const TOPIC = {
   state: `${ns}/state`,
   friction: `${ns}/friction`,
@@ -41,6 +50,7 @@ const result = {
   command: { baselineAccepted: null, baselineRejected: null, acceptedAfter: null,
              rejectedAfter: null, pressure, sentAt: null, diagnosticsSince: 0 },
   refusedAdvertisement: null,
+  resubscribed: {}, // topic -> number of subscriptions made again after the server refused one
   plotPoints: 0,
 };
 window.liveResult = result;
@@ -121,6 +131,7 @@ setInterval(draw, 100);
 
 // -- the connection ---------------------------------------------------------------------------
 const readers = new Map(); // subscription id -> {topic, reader}
+const requested = new Map(); // channel id asked for -> {channel, subscription id, reader}
 const channels = new Map(); // topic -> advertised channel
 let commandChannel = null;
 const COMMANDS_SENT = 2; // well-formed ones: one as CDR, one as JSON
@@ -152,10 +163,40 @@ client.on("advertise", (list) => {
         continue;
       }
       const reader = new MessageReader(parse(ch.schema, { ros2: true }));
-      readers.set(client.subscribe(ch.id), { topic: ch.topic, reader });
+      subscribe(ch, reader, ch.topic === refuse ? ch.id + REFUSED_ID_OFFSET : ch.id);
     }
   }
   maybeSendCommand();
+});
+
+function subscribe(ch, reader, channelId) {
+  const subscriptionId = client.subscribe(channelId);
+  readers.set(subscriptionId, { topic: ch.topic, reader });
+  requested.set(channelId, { ch, subscriptionId, reader });
+}
+
+// "Unknown channel ID: N" answers a subscription to N: make it again to the channel asked for,
+// while that channel is still advertised
+client.on("status", ({ level, message }) => {
+  const m = /Unknown channel ID: (\d+)/.exec(message);
+  if (!m) {
+    if (level >= 2) console.error(`live page: server error: ${message}`);
+    return;
+  }
+  const asked = requested.get(Number(m[1]));
+  if (!asked) return;
+  requested.delete(Number(m[1]));
+  readers.delete(asked.subscriptionId);
+  const { ch } = asked;
+  const tries = (result.resubscribed[ch.topic] ?? 0) + 1;
+  if (tries > MAX_RETRIES) {
+    fail(`the server refused ${MAX_RETRIES + 1} subscriptions to ${ch.topic}: ${message}`);
+    return;
+  }
+  result.resubscribed[ch.topic] = tries;
+  setTimeout(() => {
+    if (channels.get(ch.topic) === ch) subscribe(ch, asked.reader, ch.id);
+  }, 50 * tries);
 });
 
 client.on("unadvertise", (ids) => {
