@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -109,3 +110,42 @@ def test_dask_workers_start_with_worker_env_and_the_caller_keeps_its_own(tmp_pat
     assert got["caller_before"] == unset
     assert got["caller_during"] == unset  # the cluster is up: restored already
     assert got["caller_after"] == unset
+
+
+_WHERE = textwrap.dedent("""
+    import json, os, sys
+    sys.path.insert(0, sys.argv[1])  # the checkout's package, put on sys.path only
+    import clutch_rig
+    from clutch_rig.atlas.backends import PoolBackend
+
+    def where():
+        import clutch_rig
+        return clutch_rig.__file__
+
+    if __name__ == "__main__":
+        with PoolBackend(1) as b:
+            worker = b.call(where, timeout=300)
+        print(json.dumps({"caller": clutch_rig.__file__, "worker": worker,
+                          "caller_pythonpath": os.environ.get("PYTHONPATH")}))
+""")
+
+
+def test_pool_workers_run_the_callers_package(tmp_path) -> None:
+    """A caller that imported clutch_rig from a directory it put on ``sys.path`` (as pytest's
+    ``pythonpath`` setting does), while ``PYTHONPATH`` names another copy first: its workers
+    run its copy (Python 3.11's fork server preloads the package by its own environment's path,
+    and the workers it forks keep it; seen when the
+    pool's table differed from the Dask workers' in a checkout whose installed package was
+    older than its source), and its own ``PYTHONPATH`` is left as it was."""
+    other = tmp_path / "other"  # a whole working copy, so that the fork server can preload it
+    shutil.copytree(Path(SRC) / "clutch_rig", other / "clutch_rig",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    script = tmp_path / "where.py"
+    script.write_text(_WHERE)
+    env = dict(os.environ, PYTHONPATH=str(other))
+    out = subprocess.run([sys.executable, str(script), SRC], env=env, capture_output=True,
+                         text=True, timeout=600, check=True)
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["caller"] == clutch_rig.__file__
+    assert got["worker"] == got["caller"], got
+    assert got["caller_pythonpath"] == str(other)

@@ -15,6 +15,7 @@ import sys
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 from .point import PointConfig, config_hash
@@ -80,10 +81,20 @@ def _start_forkserver(ctx: Any) -> None:
     count must be in the environment the server starts with: set in a worker's initializer it
     comes too late (OpenBLAS has started its threads: two workers on two cores would run four
     BLAS threads, spinning against each other); glibc reads its malloc settings at process start
-    too.  The caller's own environment is restored."""
-    with _environ_restored(WORKER_ENV):
+    too.  The caller's own environment is restored.
+
+    The server also gets the directory of this ``clutch_rig`` package first on its
+    ``PYTHONPATH``: Python 3.11's fork server preloads its modules with the path its environment
+    gives (``multiprocessing.forkserver.main`` ignores the ``sys_path`` it is passed), and the
+    workers it forks keep those modules, so a sweep process that imported the package from
+    elsewhere than its environment says (a source tree put on ``sys.path``, as the tests do)
+    would otherwise get workers running another copy."""
+    home = str(Path(__file__).resolve().parents[2])
+    with _environ_restored([*WORKER_ENV, "PYTHONPATH"]):
         for v, value in WORKER_ENV.items():
             os.environ.setdefault(v, value)
+        os.environ["PYTHONPATH"] = os.pathsep.join(
+            [home, *(x for x in os.environ.get("PYTHONPATH", "").split(os.pathsep) if x)])
         ctx.set_forkserver_preload(["clutch_rig.atlas.warm"])
         from multiprocessing import forkserver
 
