@@ -1,4 +1,5 @@
-"""The compiled matrix exponential (clutch_rig.physics.expm) against scipy.linalg.expm.
+"""The compiled dense matrix exponential (clutch_rig.physics.expm.expm) against scipy.linalg.expm
+(the engine's structured form, vanloan_expm, is tested in test_vanloan.py).
 
 Reference values: ``scipy.linalg.expm`` (Al-Mohy and Higham 2009) for the engine's own Van Loan
 matrices (Fig 4 network, free and locked configurations, the full step and event-location
@@ -13,7 +14,7 @@ import pytest
 import scipy.linalg as sla
 
 from clutch_rig.assembly import _expm_parts, assemble
-from clutch_rig.physics.expm import expm
+from clutch_rig.physics.expm import expm, vanloan_matrix
 from clutch_rig.powertrain.shift import ShiftOptions, build_shift
 from clutch_rig.studies.fourdof import fig4_network
 
@@ -34,8 +35,7 @@ def test_engine_van_loan_matrices_match_scipy(locked: bool, h: float) -> None:
     net = fig4_network(35.6)
     asm = assemble(net)
     stuck = frozenset({net.frictions[0].name}) if locked else frozenset()
-    Zs, Zi = _expm_parts(asm, asm.configuration(stuck))
-    A = Zs * h + Zi
+    A = vanloan_matrix(*_expm_parts(asm, asm.configuration(stuck)), h)
     assert _rel(expm(A), sla.expm(A)) < TOL
 
 
@@ -44,8 +44,7 @@ def test_stiff_shift_van_loan_matrices_match_scipy(h: float) -> None:
     net = build_shift(ShiftOptions()).network
     asm = assemble(net)
     for stuck in (frozenset(), frozenset(net.initial.stuck)):
-        Zs, Zi = _expm_parts(asm, asm.configuration(stuck))
-        A = Zs * h + Zi
+        A = vanloan_matrix(*_expm_parts(asm, asm.configuration(stuck)), h)
         assert _rel(expm(A), sla.expm(A)) < STIFF_TOL
 
 

@@ -13,7 +13,17 @@ which is exact only to ``event_tol`` (1e-7 s in the shift), so a located time th
 Fig 13 B1 break-away, 180 Nm/s). The final shaft and element torques are derived from the state
 by cancellation (k x (q_a - q_b) of angles ~1e3 rad, twists ~1e-3 rad), so they are checked to
 1e-7 relative: the undamped Fig 13 runs keep every rounding difference in their locked
-oscillation (measured after the compiled kernel: q 2e-12, omega 4e-10, shaft torque 3.3e-8)."""
+oscillation (measured after the compiled kernel: q 2e-12, omega 4e-10, shaft torque 3.3e-8).
+
+The golden values themselves are exact only to their exponentials' rounding: the same engine with
+every exponential computed in extended precision (tests/physics/golden/conditioning.py, its
+differences recorded once in conditioning.json) ends 1-2e-9 from the golden file in every 13-DOF
+case (the stiff shift's exponential is exact to ~3e-12 in double, and 25 000 steps carry it),
+1e-8 in at13_fig13_negative's omega (the undamped judder keeps it) and 7.3e-9 s in at13_fig20's C1
+lock (a slip that closes at only 12.3 rad/s^2). A case is therefore judged to the larger of the
+issue's 1e-9 and its own recorded difference, per quantity (event times, q, omega): another
+double-precision exponential (the engine's structured one, since 17 Dec 2026) may move a case by
+as much as the golden's own exponentials moved it from the exact ones, and no more."""
 
 from __future__ import annotations
 
@@ -24,8 +34,10 @@ import numpy as np
 import pytest
 
 from tests.physics.golden.cases import CASES, DATA, PARAM_FILES, summarize
+from tests.physics.golden.conditioning import CONDITIONING, difference, extended_exponentials
 
 GOLDEN = json.loads(DATA.read_text())["cases"] if DATA.exists() else {}
+COND = json.loads(CONDITIONING.read_text())["cases"] if CONDITIONING.exists() else {}
 TIME_TOL = 1e-9  # s
 REL_TOL = 1e-9
 EVENT_TORQUE_TOL = 1e-6  # of the holding torque (see the module docstring)
@@ -41,6 +53,25 @@ def test_golden_file_covers_every_case_and_parameter_file():
     assert sorted(PARAM_FILES) == shift_files
     for case in PARAM_FILES.values():
         assert case is None or case in CASES
+    assert sorted(COND) == sorted(CASES)
+    for name, c in COND.items():
+        assert c["same_sequence"], name
+
+
+# a 4-DOF case and the two 13-DOF cases whose recorded differences are the largest in time
+@pytest.mark.skipif(np.finfo(np.longdouble).eps > 1e-18,
+                    reason="long double is no wider than double on this platform")
+@pytest.mark.parametrize("name", ["fourdof_fig4_35.6hz_mus0.13", "at13_nominal", "at13_fig20"])
+def test_conditioning_file_is_reproduced(name):
+    """The recorded differences are what the extended-precision run gives: within a factor of 2
+    (the engine's other rounding differs between machines and versions) plus 1e-10."""
+    with extended_exponentials():
+        got = json.loads(json.dumps(summarize(CASES[name].run())))
+    diff = difference(got, GOLDEN[name])
+    assert diff["same_sequence"]
+    for key in ("event_time", "q", "omega"):
+        rec = COND[name][key]
+        assert rec / 2 - 1e-10 <= diff[key] <= 2 * rec + 1e-10, (name, key, diff[key], rec)
 
 
 def _close_vec(name: str, got: list[float], want: list[float], tol: float = REL_TOL) -> None:
@@ -58,12 +89,14 @@ def _nan(x: float | None) -> float:
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_case_reproduces_golden(name):
     want = GOLDEN[name]
+    cond = COND[name]
+    time_tol = max(TIME_TOL, cond["event_time"])
     got = json.loads(json.dumps(summarize(CASES[name].run())))
     seq_g = [(e["element"], e["kind"]) for e in got["events"]]
     seq_w = [(e["element"], e["kind"]) for e in want["events"]]
     assert seq_g == seq_w, f"{name}: event sequence changed"
     for eg, ew in zip(got["events"], want["events"], strict=True):
-        assert abs(eg["time"] - ew["time"]) <= TIME_TOL, (name, eg, ew)
+        assert abs(eg["time"] - ew["time"]) <= time_tol, (name, eg, ew)
         scale = max(abs(_nan(ew["tst"])) if ew["tst"] is not None else 0.0, 1.0)
         for key in ("tint", "tst"):
             a, b = _nan(eg[key]), _nan(ew[key])
@@ -73,7 +106,7 @@ def test_case_reproduces_golden(name):
     assert abs(got["t_final"] - want["t_final"]) <= TIME_TOL
     assert got["element_state"] == want["element_state"]
     for key in ("q", "omega"):
-        _close_vec(f"{name} {key}", got[key], want[key])
+        _close_vec(f"{name} {key}", got[key], want[key], max(REL_TOL, cond[key]))
     for key in ("element_torque", "shaft_torque"):
         _close_vec(f"{name} {key}", got[key], want[key], TORQUE_TOL)
     assert abs(got["energy_relative_error"] - want["energy_relative_error"]) <= REL_TOL

@@ -45,7 +45,7 @@ import scipy.linalg as sla
 
 from .errors import ConfigError
 from .network import Network
-from .physics.expm import expm
+from .physics.expm import vanloan_expm
 
 __all__ = ["CONFIG_CACHE_SIZE", "PROPAGATOR_CACHE_SIZE", "Assembly", "Configuration",
            "Propagator", "assemble", "cache_info", "clear_caches", "propagator"]
@@ -326,24 +326,23 @@ def _build_configuration(asm: Assembly, stuck: frozenset[str]) -> Configuration:
 
 
 def _expm_parts(asm: Assembly, cfg: Configuration) -> tuple[np.ndarray, np.ndarray]:
-    """Cached per configuration: the Van Loan template (Zs, Zi) of the reduced system with the
-    input n-vector p = S u - K q0."""
+    """Cached per configuration: the reduced system's state matrix ``A`` (2r x 2r) and input
+    matrix ``B`` (2r x n, of the input n-vector p = S u - K q0) of the Van Loan matrix
+    :func:`clutch_rig.physics.expm.vanloan_matrix` ``(A, B, h)``, [[A h, B h, 0, 0], [0, 0, I, 0],
+    [0, 0, 0, 2 I], [0, 0, 0, 0]]."""
     parts = cfg._parts.get("vanloan")
     if parts is not None:
         return parts[0], parts[1]
     n, T = asm.n, cfg.T
     r = cfg.dof
     Mr_inv = np.linalg.inv(cfg.Mr)
-    N = 2 * r + 3 * n
-    Zs = np.zeros((N, N))
-    Zs[:r, r:2 * r] = np.eye(r)
-    Zs[r:2 * r, :r] = -Mr_inv @ cfg.Kr
-    Zs[r:2 * r, r:2 * r] = -Mr_inv @ cfg.Cr
-    Zs[r:2 * r, 2 * r:2 * r + n] = Mr_inv @ T.T
-    Zi = np.zeros((N, N))
-    Zi[2 * r:2 * r + n, 2 * r + n:2 * r + 2 * n] = np.eye(n)
-    Zi[2 * r + n:2 * r + 2 * n, 2 * r + 2 * n:] = 2.0 * np.eye(n)
-    parts = (Zs, Zi)
+    A = np.zeros((2 * r, 2 * r))
+    A[:r, r:] = np.eye(r)
+    A[r:, :r] = -Mr_inv @ cfg.Kr
+    A[r:, r:] = -Mr_inv @ cfg.Cr
+    B = np.zeros((2 * r, n))
+    B[r:] = Mr_inv @ T.T
+    parts = (A, B)
     cfg._parts["vanloan"] = parts
     return parts
 
@@ -356,7 +355,9 @@ def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) 
     reduced state and input matrices of the input n-vector p = S u - K q0) the first block row
     is [Phi, G0, G1, G2] with Phi = e^{A h} and Gk = int_0^h e^{A (h - tau)} B (tau / h)^k dtau,
     so that ``y(h) = Phi y0 + G0 p0 + G1 b + G2 c`` for p(tau) = p0 + b s + c s^2, s = tau / h
-    (Van Loan); in full coordinates q = q0 + T z, omega = T v, z0 = 0, v0 = T^T omega0.
+    (Van Loan); in full coordinates q = q0 + T z, omega = T v, z0 = 0, v0 = T^T omega0. The
+    first block row is computed on its own, on the blocks
+    (:func:`clutch_rig.physics.expm.vanloan_expm`).
     """
     key = (cfg.key, h)
     p: Propagator | None = _PROPAGATORS.get(key) if cache else None
@@ -366,8 +367,8 @@ def propagator(asm: Assembly, cfg: Configuration, h: float, cache: bool = True) 
     if r == 0 or h == 0.0:
         p = Propagator(h, None, cfg.T, asm.K, asm.S)
     else:
-        Zs, Zi = _expm_parts(asm, cfg)
-        p = Propagator(h, expm(Zs * h + Zi)[:2 * r].copy(), cfg.T, asm.K, asm.S)
+        A, B = _expm_parts(asm, cfg)
+        p = Propagator(h, vanloan_expm(A, B, h), cfg.T, asm.K, asm.S)
     if cache:
         _PROPAGATORS.put(key, p)
     return p

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..assembly import Assembly, Configuration, Propagator, _expm_parts
-from .expm import expm
+from .expm import vanloan_expm
 from .jit import jit
 from .kernel import y_layout
 
@@ -56,8 +56,8 @@ def partial_fused(asm: Assembly, cfg: Configuration, h: float, quad: bool, paper
     r = cfg.dof
     if r == 0 or h == 0.0:
         return _reduced(asm, cfg, None, quad, paper, rows, m)
-    Zs, Zi = _expm_parts(asm, cfg)
-    return _reduced(asm, cfg, expm(Zs * h + Zi)[:2 * r], quad, paper, rows, m)
+    A, B = _expm_parts(asm, cfg)
+    return _reduced(asm, cfg, vanloan_expm(A, B, h), quad, paper, rows, m)
 
 
 def _maps(asm: Assembly, cfg: Configuration, paper: bool) -> tuple[np.ndarray, ...]:
