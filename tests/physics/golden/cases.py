@@ -98,6 +98,23 @@ def _cases() -> list[Case]:
 CASES: dict[str, Case] = {c.name: c for c in _cases()}
 
 
+def names_to_run(target: Path, overwrite: bool, only: list[str] | None) -> list[str] | None:
+    """The cases a script that writes ``target`` runs (``only``, default all), or None after
+    saying on stderr why none: ``target`` exists and may not be overwritten, or a name is not a
+    case."""
+    import sys
+
+    if target.exists() and not overwrite:
+        print(f"{target} exists; pass --force to overwrite it", file=sys.stderr)
+        return None
+    names = only or list(CASES)
+    unknown = sorted(set(names) - set(CASES))
+    if unknown:
+        print(f"unknown cases {unknown}", file=sys.stderr)
+        return None
+    return names
+
+
 def _num(x: float) -> float | None:
     return None if math.isnan(x) else float(x)
 

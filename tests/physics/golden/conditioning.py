@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from tests.physics.golden.cases import CASES, DATA, GOLDEN_DIR, summarize
+from tests.physics.golden.cases import CASES, DATA, GOLDEN_DIR, names_to_run, summarize
 
 CONDITIONING = GOLDEN_DIR / "conditioning.json"
 TAYLOR_TERMS = 25  # ||Z 2^-s||_1 <= 0.05: the tail is below 0.05^25 / 25! (~1e-58)
@@ -105,13 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", help="case names (default: all)")
     ap.add_argument("--print", action="store_true", help="print, write nothing")
     a = ap.parse_args(argv)
-    if CONDITIONING.exists() and not (a.force or a.print):
-        print(f"{CONDITIONING} exists; pass --force to overwrite it", file=sys.stderr)
-        return 2
-    names = a.only or list(CASES)
-    unknown = sorted(set(names) - set(CASES))
-    if unknown:
-        print(f"unknown cases {unknown}", file=sys.stderr)
+    names = names_to_run(CONDITIONING, a.force or a.print, a.only)
+    if names is None:
         return 2
     golden = json.loads(DATA.read_text())["cases"]
     out: dict[str, Any] = {}

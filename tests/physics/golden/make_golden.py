@@ -14,7 +14,7 @@ import json
 import sys
 import time
 
-from tests.physics.golden.cases import CASES, DATA, summarize
+from tests.physics.golden.cases import CASES, DATA, names_to_run, summarize
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -22,13 +22,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--force", action="store_true", help="overwrite an existing golden file")
     ap.add_argument("--only", nargs="*", help="case names (default: all)")
     a = ap.parse_args(argv)
-    if DATA.exists() and not a.force:
-        print(f"{DATA} exists; pass --force to overwrite it", file=sys.stderr)
-        return 2
-    names = a.only or list(CASES)
-    unknown = sorted(set(names) - set(CASES))
-    if unknown:
-        print(f"unknown cases {unknown}", file=sys.stderr)
+    names = names_to_run(DATA, a.force, a.only)
+    if names is None:
         return 2
     out: dict[str, object] = {}
     for name in names:

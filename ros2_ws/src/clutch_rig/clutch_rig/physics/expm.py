@@ -116,6 +116,16 @@ def _uv(A: np.ndarray, b: np.ndarray, A2: np.ndarray, A4: np.ndarray, A6: np.nda
 
 
 @jit()
+def _squarings(alpha: float, m: int) -> int:
+    """ell of Al-Mohy and Higham 2009 (eq 5.1) from alpha = |c_{2m+1}| || |A|^(2m+1) ||_1 /
+    ||A||_1: the squarings that bring the backward error's leading term to the unit roundoff."""
+    if alpha <= 0.0:
+        return 0
+    e = math.ceil(math.log2(alpha / _U) / (2 * m))
+    return e if e > 0 else 0
+
+
+@jit()
 def _ell(A: np.ndarray, m: int, c: float, nrm: float) -> int:
     """Extra squarings of Al-Mohy and Higham 2009 (eq 5.1, ell): from the leading term
     |c_{2m+1}| || |A|^(2m+1) ||_1 / ||A||_1 of the approximant's backward error."""
@@ -126,11 +136,7 @@ def _ell(A: np.ndarray, m: int, c: float, nrm: float) -> int:
     v = np.ones(n)  # 1^T |A|^k: its largest entry is || |A|^k ||_1 (non-negative powers)
     for _ in range(2 * m + 1):
         v = v @ B
-    alpha = c * np.max(v) / nrm
-    if alpha <= 0.0:
-        return 0
-    e = math.ceil(math.log2(alpha / _U) / (2 * m))
-    return e if e > 0 else 0
+    return _squarings(c * np.max(v) / nrm, m)
 
 
 @jit()
@@ -279,11 +285,7 @@ def _sell(T: np.ndarray, p: np.ndarray, m: int, c: float, nrm: float) -> int:
             w[r2 + n + j] += a1 * u0 + a0 * u1
             w[r2 + 2 * n + j] += 2.0 * a2 * u0 + 2.0 * a1 * u1 + a0 * u2
         v, w = w, v
-    alpha = c * np.max(v) / nrm
-    if alpha <= 0.0:
-        return 0
-    e = math.ceil(math.log2(alpha / _U) / (2 * m))
-    return e if e > 0 else 0
+    return _squarings(c * np.max(v) / nrm, m)
 
 
 @jit()
