@@ -7,12 +7,13 @@ import json
 import signal
 import socket
 import subprocess
-import threading
 import time
 from pathlib import Path
 from typing import Any
 
 import pytest
+
+from tests.streamlines import StreamLines
 
 pytestmark = pytest.mark.ros
 
@@ -130,34 +131,6 @@ def test_sdk_logging_cannot_freeze_the_poll_loop(python) -> None:
 
 
 # -- a stall beyond the participant lease (LEASE_S, 3 s) ------------------------------------------
-class _Lines:
-    """A process's output lines, collected by a thread; wait for one with a condition."""
-
-    def __init__(self, stream: Any) -> None:
-        self.lines: list[str] = []
-        self._cv = threading.Condition()
-        threading.Thread(target=self._pump, args=(stream,), daemon=True).start()
-
-    def _pump(self, stream: Any) -> None:
-        for line in stream:
-            with self._cv:
-                self.lines.append(line.rstrip("\n"))
-                self._cv.notify_all()
-
-    def wait_for(self, text: str, timeout: float, start: int = 0) -> int:
-        """The index of the first line from ``start`` that contains ``text``; fails on timeout."""
-        deadline = time.monotonic() + timeout
-        with self._cv:
-            while True:
-                for i in range(start, len(self.lines)):
-                    if text in self.lines[i]:
-                        return i
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise AssertionError(f"no {text!r} in {timeout:g} s: {self.lines[-20:]}")
-                self._cv.wait(left)
-
-
 def _until(condition: Any, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while not condition() and time.monotonic() < deadline:
@@ -169,11 +142,11 @@ def test_live_recovers_from_a_stall_beyond_its_lease(spawn, python) -> None:
     """Hypothesis (b) of the silent live node: its 3 s lease lapses on a loaded machine. The
     live process is stopped (SIGSTOP) until a peer has dropped it from its graph -- so the lease
     did lapse, whatever the machine's speed -- and then continued. The peer finds the
-    participant again by itself, and its messages flow again, but without live's re-announcement
-    (LiveNode._after_stall) the peer did not list the node again (not within 120 s, before that
-    was added: eProsima/Fast-DDS#155, unequal leases). Required: the peer lists live again and
-    hears its /diagnostics, and a viewer connected all along gets the sim's and live's reports
-    through the server again (live's subscription matched again)."""
+    participant again by itself, and its messages flow again, but without live's
+    re-announcement (nodes/reannounce.Reannounce) the peer did not list the node again (not
+    within 120 s, before that was added: eProsima/Fast-DDS#155, unequal leases). Required: the
+    peer lists live again and hears its /diagnostics, and a viewer connected all along gets the
+    sim's and live's reports through the server again (live's subscription matched again)."""
     from tests.live.wsclient import LIVE_REPORT, SIM_REPORT, DiagnosticsObserver
 
     spawn(SIM, *REMAP, "-p", "auto_start:=false")
@@ -184,9 +157,9 @@ def test_live_recovers_from_a_stall_beyond_its_lease(spawn, python) -> None:
             port = int(line.split("serving ws://", 1)[1].split()[0].rsplit(":", 1)[1])
             break
     assert port is not None
-    said = _Lines(live.stderr)
+    said = StreamLines(live.stderr)
     watch = spawn(python, PEERS / "graph_watch.py", "/clutch_rig", "live")
-    seen = _Lines(watch.stdout)
+    seen = StreamLines(watch.stdout)
     observer = DiagnosticsObserver(port, "/clutch_rig/state")
     observer.start()
     listed = seen.wait_for("node present", TIMEOUT)

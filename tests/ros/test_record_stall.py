@@ -30,6 +30,7 @@ import numpy as np
 import pytest
 
 from clutch_rig.bag.reader import BagReadResult, iter_decoded, read_summary
+from tests.streamlines import StreamLines
 
 from ._bag_helpers import PUBLISHER, RECORD, StderrLines, publisher_result, wait_line
 
@@ -181,3 +182,47 @@ def test_killed_recorder_is_dropped_within_its_lease(spawn, python, tmp_path: Pa
 def test_default_lease_keeps_a_dead_recorder_matched(spawn, python, tmp_path: Path) -> None:
     """The control: with Fast DDS's 20 s lease the dead recorder stays matched far longer."""
     assert _dropped_after_kill(spawn, python, tmp_path, "--lease", "20") >= 12.0
+
+
+GRAPH_WATCH = Path(__file__).resolve().parents[1] / "live" / "peers" / "graph_watch.py"
+LAPSE_TIMEOUT = 120.0  # s for each wait: generous, the machine is shared and may be loaded
+
+
+def test_recorder_is_listed_again_after_a_stall_beyond_its_lease(spawn, python,
+                                                                 tmp_path: Path) -> None:
+    """A stall of the recorder longer than its 3 s lease: SIGSTOP until a peer has dropped it
+    from its graph (so the lease did lapse, whatever the machine's speed), then SIGCONT. Peers
+    find the participant again by themselves, but without the recorder's re-announcement
+    (nodes/reannounce.Reannounce) they would not list its node again: eProsima/Fast-DDS#155,
+    unequal leases, the live node's case (tests/live/test_live_node.py). Required: the recorder
+    says it re-announces, the peer lists ``record`` again and hears its /diagnostics, the
+    recorder records messages received after the stall, and SIGINT closes a complete bag."""
+    bag = tmp_path / "lapse.mcap"
+    rec = spawn(RECORD, "-o", bag)
+    said = StreamLines(rec.stderr)
+    pub = spawn(python, PUBLISHER, "--duration", "600", "--rate", "100", "--wait-subs", "1")
+    wait_line(pub, "PUBLISHING", timeout=90)
+    said.wait_for("first message on /clutch_rig/state", LAPSE_TIMEOUT)
+    watch = spawn(python, GRAPH_WATCH, "/clutch_rig", "record")
+    seen = StreamLines(watch.stdout)
+    listed = seen.wait_for("node present", LAPSE_TIMEOUT)
+    seen.wait_for("report clutch_rig/record: bag", LAPSE_TIMEOUT, listed)
+
+    rec.send_signal(signal.SIGSTOP)
+    try:
+        gone = seen.wait_for("node absent", LAPSE_TIMEOUT, listed)  # the lease lapsed
+    finally:
+        rec.send_signal(signal.SIGCONT)
+    resumed_ns = time.time_ns()
+    said.wait_for("re-announcing its graph entities", LAPSE_TIMEOUT)
+    back = seen.wait_for("node present", LAPSE_TIMEOUT, gone)
+    seen.wait_for("report clutch_rig/record: bag", LAPSE_TIMEOUT, back)
+
+    rec.send_signal(signal.SIGINT)
+    rec.wait(timeout=60)
+    assert rec.returncode == 0, said.lines[-30:]
+    summary = read_summary(bag)  # a complete file: summary and footer written
+    assert summary.statistics.message_count > 0
+    after = sum(1 for ch, msg, _d in iter_decoded(bag, result=BagReadResult())
+                if ch.topic == "/clutch_rig/state" and msg.log_time > resumed_ns)
+    assert after > 0, said.lines[-30:]

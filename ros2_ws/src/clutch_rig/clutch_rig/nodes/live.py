@@ -38,7 +38,7 @@ warnings: see :func:`sdk_logging`) or the port cannot be bound.
 Threads (docs/live.md, Threads): the poll loop (main thread), the executor (services, the 1 Hz
 /diagnostics report), Fast DDS's and foxglove-sdk's server threads (the listener callbacks).
 After a stall of the process the poll loop re-announces the node's graph entities
-(:meth:`LiveNode._after_stall`).
+(:class:`~clutch_rig.nodes.reannounce.Reannounce`).
 """
 
 from __future__ import annotations
@@ -81,7 +81,6 @@ from rclpy.qos import (
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
-from std_msgs.msg import Empty
 
 from ..bag.schema import SchemaError, message_definition, normalize_type_name, schema_name
 from ..errors import ConfigError
@@ -91,6 +90,7 @@ from .diagnostics import DIAGNOSTICS_PERIOD, Diagnostics
 from .params import DEFAULT_NAMESPACE
 from .qos import RELIABLE
 from .qos_events import TakenElsewhere
+from .reannounce import Reannounce
 from .record import LEASE_S
 from .transport import rig_transport
 
@@ -109,9 +109,6 @@ _BAD_INPUT_LOG_PERIOD = 1.0  # s: at most one log line per client channel and pe
 #: verbose they are; the node lets the SDK log at "warn" and above only (see sdk_logging)
 _SDK_LEVELS = {"off": 0, "error": 1, "warn": 2, "info": 3, "debug": 4, "trace": 5}
 _SDK_MOST_VERBOSE = "warn"
-#: s behind the poll loop's schedule that count as a stall: the participant's announcement
-#: period (a third of its lease), so that peers may have missed announcements
-_STALL_S = LEASE_S / 3.0
 
 
 @dataclass(frozen=True)
@@ -362,7 +359,9 @@ class LiveNode(Node):
         self._served: dict[str, _Served] = {}
         self._unservable: set[str] = set()
         self._wake = threading.Event()
-        self._refresh_at: list[float] = []  # when to re-announce the graph entities (stall)
+        # after a stall past the lease: re-announce the node's graph entities (nodes/reannounce)
+        self._reannounce = Reannounce(self, LEASE_S, self.get_logger().warning, "the poll loop",
+                                      callback_group=self._polled)
         self.forwarded = 0  # client messages republished on ROS
         self.taken = 0  # ROS messages handed to the server
         self.refused = 0  # viewers' advertisements and messages refused
@@ -523,7 +522,7 @@ class LiveNode(Node):
         due = time.monotonic()  # when the loop meant to be back at its top
         while not stop.is_set() and self.context.ok():
             now = time.monotonic()
-            self._after_stall(now - due, now)
+            self._reannounce.after(now - due, now)
             if now >= next_discovery or self._wake.is_set():
                 self._wake.clear()
                 self.discover()
@@ -538,31 +537,6 @@ class LiveNode(Node):
                     self._wake.wait(wait)
             else:
                 due = time.monotonic()
-
-    # -- the ROS graph after a stall ------------------------------------------------------------
-    def _after_stall(self, late: float, now: float) -> None:
-        """Re-announce the node's graph entities after the process stalled (``late`` s behind
-        the loop's schedule; the first time at once, again one lease later).
-
-        Why: peers drop a participant whose announcements stop for its lease (LEASE_S, 3 s;
-        announced every third of it), and find it again at its next announcement. But the
-        node's ROS graph information (``ros_discovery_info``, which names its nodes) is not
-        sent again: the node's writer thinks those peers received it already (their own lease
-        of 20 s had not run out on this side; eProsima/Fast-DDS#155, unequal leases). From
-        then on the peers see the node's topics and messages but not the node itself
-        (``ros2 node list``), until it creates or destroys an endpoint -- which this does
-        (tests/live/test_live_node.py::test_live_recovers_from_a_stall_beyond_its_lease).
-        A stall of a peer is not seen here; see docs/live.md, Threads."""
-        if late >= _STALL_S:
-            self.get_logger().warning(
-                f"the poll loop ran {late:.1f} s late (the process stalled): peers may have "
-                f"dropped this participant (lease {LEASE_S:g} s); re-announcing its graph "
-                "entities")
-            self._refresh_at = [now, now + LEASE_S + _STALL_S]
-        while self._refresh_at and now >= self._refresh_at[0]:
-            self._refresh_at.pop(0)
-            self.destroy_subscription(self.create_subscription(
-                Empty, "~/_graph_refresh", _never_called, 1, callback_group=self._polled))
 
     def _report_health(self) -> None:
         now = LiveSample(served=self.taken, forwarded=self.forwarded, refused=self.refused,

@@ -458,6 +458,7 @@ class Recorder:
 
         from .diagnostics import Diagnostics
         from .endpoint_events import EndpointEvents
+        from .reannounce import Reannounce
 
         self.args = args
         self.explicit = explicit
@@ -472,6 +473,9 @@ class Recorder:
         self.all_matched = False
         self.matched_ns: int | None = None
         self.events = EndpointEvents(log)
+        # after a stall past the lease: re-announce the node's graph entities (nodes/reannounce)
+        self.reannounce = Reannounce(node, args.lease, lambda m: log(f"warning: {m}"),
+                                     "the recording loop")
         self.failure: str | None = None
         self.streams: list[_Stream] = []
         self.by_topic: dict[str, _Stream | None] = {}
@@ -641,8 +645,13 @@ class Recorder:
 
         next_discovery = 0.0
         period = self.args.discovery_period
+        last = time.monotonic()  # the last pass's start
         while not stop["requested"]:
             now = time.monotonic()
+            # a pass takes ms and sleeps poll_period: what the gap since the last pass's start
+            # has beyond that is a stall of the process (or of this loop), wherever it came
+            self.reannounce.after(now - last - self.args.poll_period, now)
+            last = now
             if now >= next_discovery:
                 self.events.poll()
                 self.discover()
