@@ -32,7 +32,9 @@ Fast DDS (unless configured by XML already): the recorder's participant gets a s
 receive port ``--shm-port-queue`` messages deep (65536; Fast DDS's 512 filled in ~0.1 s at the
 rig's rates, and a recorder stalled longer lost best-effort messages whatever its readers' depth)
 and a participant lease of ``--lease`` s (3; Fast DDS's 20 s kept the rig's writers serving a
-SIGKILLed recorder for 20 s), see :func:`deep_receive_port`.
+SIGKILLed recorder for 20 s), see :func:`deep_receive_port`. After a stall of the process
+beyond that lease the recording loop re-announces the node, so that peers list it again
+(:class:`~clutch_rig.nodes.reannounce.Reannounce`).
 
 SIGINT / SIGTERM: stop taking new work, drain what the middleware has already received (for at
 most ``FINAL_DRAIN_S`` while publishers go on publishing), finalize
