@@ -11,7 +11,8 @@ Reference values:
   those rows of the full exponential up to rounding;
 * for the stiff 13-DOF shift an extended-precision reference (Taylor series of e^{Z 2^-s}, then s
   squarings, in numpy's long double: Moler and Van Loan, "Nineteen dubious ways to compute the
-  exponential of a matrix, twenty-five years later", SIAM Review 45(1), 2003, methods 1 and 3),
+  exponential of a matrix, twenty-five years later", SIAM Review 45(1), 2003, methods 1 and 3;
+  ``tests.physics.golden.conditioning.extended_expm``, which the golden conditioning uses too),
   because there the two double-precision algorithms differ by their own rounding;
 * closed forms at h = 0 (e^Z of the nilpotent part alone: first block row [I, 0, 0, 0]).
 
@@ -29,6 +30,7 @@ from clutch_rig.assembly import _expm_parts, assemble, propagator
 from clutch_rig.physics.expm import expm, vanloan_expm, vanloan_matrix
 from clutch_rig.powertrain.shift import ShiftOptions, build_shift
 from clutch_rig.studies.fourdof import fig4_network
+from tests.physics.golden.conditioning import extended_expm
 
 # relative to max |entry| of the reference rows. 4-DOF: measured <= 1.5e-16 against expm and
 # <= 4e-16 against scipy (a few ulps)
@@ -69,21 +71,6 @@ def test_fourdof_structured_equals_full_matrix_expm(locked: bool, h: float) -> N
     assert _rel(got[:, :A.shape[0]], sla.expm(A * h)) < TOL
 
 
-def _extended_reference(Z: np.ndarray) -> np.ndarray:
-    Zl = Z.astype(np.longdouble)
-    nrm = float(np.max(np.sum(np.abs(Zl), axis=0)))
-    s = max(0, int(np.ceil(np.log2(nrm / 0.05))))
-    Zl = Zl / np.longdouble(2.0) ** s
-    E = np.eye(Z.shape[0], dtype=np.longdouble)
-    term = E.copy()
-    for k in range(1, 25):  # ||Z 2^-s||_1 <= 0.05: the tail is below 0.05^25 / 25!
-        term = term @ Zl / k
-        E = E + term
-    for _ in range(s):
-        E = E @ E
-    return E
-
-
 @pytest.mark.skipif(np.finfo(np.longdouble).eps > 1e-18,
                     reason="long double is no wider than double on this platform")
 @pytest.mark.parametrize("h", [1e-4, 3.7e-5, 1e-7])
@@ -95,7 +82,7 @@ def test_stiff_shift_structured_equals_full_matrix_expm(h: float) -> None:
         r2 = A.shape[0]
         Z = vanloan_matrix(A, B, h)
         got = vanloan_expm(A, B, h)
-        ref = _extended_reference(Z)[:r2].astype(float)
+        ref = extended_expm(Z)[:r2]
         assert _rel(got, ref) < STIFF_REF_TOL, stuck
         assert _rel(got, expm(Z)[:r2]) < STIFF_TOL, stuck
         assert _rel(got, sla.expm(Z)[:r2]) < STIFF_TOL, stuck
