@@ -40,9 +40,12 @@ def test_flood_beyond_the_budget_is_dropped_and_counted(spawn, python, tmp_path:
     diag = Diagnostics(spawn, python, tmp_path)
     diag.wait(lambda d: d["status"].startswith("waiting"), "the sim's first diagnostics")
     go = tmp_path / "go"
-    # 5000 each (~0.5 s): the two floods must overlap for the control refusals below; with 2000
-    # a loaded CI machine once ran one flood (~0.2 s) before the other had started
-    floods = [spawn(python, PEERS / "flood_commands.py", 5000, go, f"flood_{k}") for k in (0, 1)]
+    # the control refusals below need each flood's commands to arrive while the other's publisher
+    # exists: each keeps its publishers until both have sent and been acknowledged (the last
+    # argument; without it a loaded CI machine once had one flood's process gone before the
+    # other's commands arrived, and the second took over control instead of being refused)
+    floods = [spawn(python, PEERS / "flood_commands.py", 5000, go, f"flood_{k}", 2)
+              for k in (0, 1)]
     go.touch()
     results = [_json_line(p) for p in floods]
     assert all(r["acked"] for r in results), results

@@ -1,12 +1,15 @@
 """Peer process: a command flood, back to back (no pacing), on both command topics.
 
-Usage: flood_commands.py N GO_FILE NAME
+Usage: flood_commands.py N GO_FILE NAME [FLOODS]
 Publisher QoS reliable, KEEP_ALL: a sample the sim has not acknowledged is never overwritten, so
 every publish that returns is a command the sim will take (a publish refused because the sim's
 reader is full raises, and is counted apart). Once GO_FILE exists and both publishers match,
 sends N commands: apply pressure ``i`` Pa for C1 / B1 alternately, and with every 4th a turbine
 torque of ``i`` N m (above 1000 N m the sim rejects it). Then waits until all are acknowledged
-and prints one JSON line: {"sent": n, "refused": n, "acked": bool}.
+and prints one JSON line: {"sent": n, "refused": n, "acked": bool}. With FLOODS > 1, it then
+keeps its publishers until all FLOODS peers of the same GO_FILE have printed theirs (a
+``GO_FILE.NAME.done`` file each): so every flood's commands reach the sim while the others'
+publishers still exist, whatever the order the machine runs them in.
 """
 
 import json
@@ -28,6 +31,7 @@ QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPo
 
 def main() -> int:
     n, go, name = int(sys.argv[1]), Path(sys.argv[2]), sys.argv[3]
+    floods = int(sys.argv[4]) if len(sys.argv) > 4 else 1
     sent = refused = 0
     with rclpy.init():
         node = rclpy.create_node(name)
@@ -53,6 +57,13 @@ def main() -> int:
                     refused += 1
         acked = all(p.wait_for_all_acked(Duration(seconds=30.0)) for p in (pub_p, pub_t))
         print(json.dumps({"sent": sent, "refused": refused, "acked": acked}), flush=True)
+        go.with_name(f"{go.name}.{name}.done").touch()
+        deadline = time.monotonic() + 120
+        while len(list(go.parent.glob(f"{go.name}.*.done"))) < floods:
+            if time.monotonic() > deadline:
+                print("the other floods did not finish", file=sys.stderr)
+                return 3
+            time.sleep(0.02)
         exit_deadline(0, "flood_commands")  # the result is out: the teardown cannot hang
         node.destroy_node()
     return 0
