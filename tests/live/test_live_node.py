@@ -23,6 +23,7 @@ SIM = LIVE.with_name("sim")
 PEERS = Path(__file__).parent / "peers"
 REMAP = ("--ros-args", "-r", "__ns:=/clutch_rig")
 TIMEOUT = 120.0
+LEASE_S = 3.0  # the live node's participant lease (nodes/record.py LEASE_S, used by live)
 
 
 @pytest.mark.parametrize("args, reason", [
@@ -162,18 +163,25 @@ def test_live_recovers_from_a_stall_beyond_its_lease(spawn, python) -> None:
     seen = StreamLines(watch.stdout)
     observer = DiagnosticsObserver(port, "/clutch_rig/state")
     observer.start()
-    listed = seen.wait_for("node present", TIMEOUT)
+    seen.wait_for("node present", TIMEOUT)
     seen.wait_for("report clutch_rig/live: server", TIMEOUT)
     assert _until(lambda: observer.last[SIM_REPORT] and observer.last[LIVE_REPORT], TIMEOUT), (
         observer.last, observer.error)
 
+    # what the peer and the node print from the stall on (an "absent" flicker of the peer's
+    # graph cache before it, or a re-announcement after a slow start, must not count)
+    seen_mark, said_mark = len(seen.lines), len(said.lines)
     live.send_signal(signal.SIGSTOP)
+    stopped = time.monotonic()
     try:
-        gone = seen.wait_for("node absent", TIMEOUT, listed)  # the peer dropped live: lease lapsed
+        # the peer dropped live: lease lapsed
+        gone = seen.wait_for("node absent", TIMEOUT, seen_mark)
+        # and stopped for longer than the 3 s lease in any case (a flicker after the SIGSTOP)
+        time.sleep(max(0.0, stopped + LEASE_S + 1.0 - time.monotonic()))
     finally:
         live.send_signal(signal.SIGCONT)
     resumed = time.monotonic()
-    said.wait_for("re-announcing its graph entities", TIMEOUT)
+    said.wait_for("re-announcing its graph entities", TIMEOUT, said_mark)
     seen.wait_for("node present", TIMEOUT, gone)
     seen.wait_for("report clutch_rig/live: server", TIMEOUT, gone)
     assert _until(lambda: min(observer.last.values()) > resumed, TIMEOUT), (

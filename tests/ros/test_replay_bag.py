@@ -111,13 +111,15 @@ def test_replay_loop_until_sigint(spawn, python, tmp_path: Path) -> None:
     write_bag(bag, synthetic_stream(0.3))
     seen = tmp_path / "loop.pkl"
     lst = spawn(python, LISTENER, seen, "/clutch_rig/state=clutch_msgs/msg/PowertrainState",
-                "--idle", "5", "--max", "4")
+                "--idle", "5", "--max", "180", "--each", "3", "--distinct", "300")
     rep = spawn(REPLAY, bag, "--loop", "--wait-subscribers", "1", "--topics", "/clutch_rig/state")
-    lst.communicate(timeout=60)
+    # the listener stops once each of the bag's 300 messages came round three times (a window
+    # from its own start, 4 s, could be spent mostly on the replay's start on a loaded machine)
+    lst.communicate(timeout=240)
     assert rep.poll() is None, "replay --loop ended by itself"
     rep.send_signal(signal.SIGINT)
     _out, err = rep.communicate(timeout=30)
     assert rep.returncode == 0, err
     got = Counter(bytes(d) for _t, _rx, _src, d in load_listener(seen))
     assert len(got) == 300  # every message of the bag ...
-    assert min(got.values()) >= 3  # ... came round at least three times in ~3 s
+    assert min(got.values()) >= 3  # ... came round at least three times

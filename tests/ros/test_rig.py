@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -53,11 +52,16 @@ def start_paused_sim(spawn, python, waits: dict[str, int], *args: str) -> subpro
     own subscribers (probes, controllers) connected, so none of them misses the start or a
     once-only message such as the final diagnostics."""
     sim = spawn(SIM, *args, "-p", "auto_start:=false")
+    start_when_ready(spawn, python, waits)
+    return sim
+
+
+def start_when_ready(spawn, python, waits: dict[str, int]) -> None:
+    """Call the waiting sim's ~/start_shift once every topic in ``waits`` has its subscribers."""
     starter = spawn(python, PEERS / "start_when_ready.py", "60",
                     *(f"/clutch_rig/{topic}:{n}" for topic, n in waits.items()))
     _o, err = finish(starter, 90)
     assert starter.returncode == 0, err
-    return sim
 
 
 #: what tests/ros/peers/state_probe.py subscribes to
@@ -144,18 +148,21 @@ def test_hil_outside_controller_is_followed(spawn, python, tmp_path: Path) -> No
 
 
 def test_fuzzed_commands_are_rejected_and_counted(spawn, python, tmp_path: Path) -> None:
+    """The fuzzer's 10 000 commands all reach the sim while it waits for its start (the intake
+    takes and judges commands then as while running), and the 8 s run follows with no command:
+    the counts are final before the run, and the command timeout must fall back during it,
+    however slowly the machine ran the fuzzer (with the fuzzer sent during the run, a fuzzer
+    that started late could end within 0.5 s of the run's end, and no timeout would fire)."""
     fuzz_out, probe_out = tmp_path / "fuzz.json", tmp_path / "probe.json"
-    stop = tmp_path / "stop"
-    probe = spawn(python, PEERS / "state_probe.py", probe_out, "90", stop)
+    probe = spawn(python, PEERS / "state_probe.py", probe_out, "180")
     # a budget far above the fuzzer's bursts of 100: this test counts verdicts, not drops
-    sim = start_paused_sim(spawn, python, PROBE, *ros_args(duration=8.0, command_timeout=0.5,
-                                                           command_budget=100000))
+    sim = spawn(SIM, *ros_args(duration=8.0, command_timeout=0.5, command_budget=100000),
+                "-p", "auto_start:=false")
     fuzz = spawn(python, PEERS / "fuzz_commands.py", "10000", fuzz_out)
-    _fo, fuzz_err = finish(fuzz, 60)
+    _fo, fuzz_err = finish(fuzz, 180)
     assert fuzz.returncode == 0, fuzz_err[-2000:]
-    time.sleep(1.0)  # let the last diagnostics (10 Hz) carry the final counters
-    stop.touch()
-    finish(probe, 60)
+    start_when_ready(spawn, python, PROBE)
+    finish(probe, 180)
     alive = sim.poll() is None
     sim.terminate()
     _o, err = finish(sim)
@@ -168,7 +175,7 @@ def test_fuzzed_commands_are_rejected_and_counted(spawn, python, tmp_path: Path)
     assert d["commands_rejected"] == sent["bad"], (d, sent)
     assert d["commands_accepted"] == sent["good"], (d, sent)
     assert s["all_finite"], s["nonfinite_examples"]
-    # the fuzzer stopped ~3 s before the end: the command timeout fell back, and said so
+    # no command during the 8 s run: the command timeout fell back, and said so
     assert d["command_timeout"] is True
     assert "falling back" in err
     assert "rejected apply-pressure command" in err

@@ -35,9 +35,11 @@ def main() -> int:
         pub_t = node.create_publisher(TurbineTorqueCommand, "/clutch_rig/cmd/turbine_torque",
                                       RELIABLE)
         # wait for the sim's subscriptions to match
-        end = time.monotonic() + 20
-        while (pub_p.get_subscription_count() == 0 or pub_t.get_subscription_count() == 0) \
-                and time.monotonic() < end:
+        end = time.monotonic() + 120
+        while pub_p.get_subscription_count() == 0 or pub_t.get_subscription_count() == 0:
+            if time.monotonic() > end:
+                print("the sim's command subscriptions did not match", file=sys.stderr)
+                return 2
             time.sleep(0.05)
         t_next = time.monotonic()
         for i in range(count):
@@ -71,7 +73,9 @@ def main() -> int:
                     time.sleep(delay)
         # reliable delivery: every command must reach the sim before this process goes away
         for pub in (pub_p, pub_t):
-            pub.wait_for_all_acked(Duration(seconds=30))
+            if not pub.wait_for_all_acked(Duration(seconds=60)):
+                print("the sim did not acknowledge every command", file=sys.stderr)
+                return 3
         with open(out_path, "w") as fh:
             json.dump(sent, fh)
         exit_deadline(0, "fuzz_commands")  # the result is out: the teardown cannot hang

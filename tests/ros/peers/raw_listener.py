@@ -1,11 +1,13 @@
 """Peer process: subscribes raw to topics and saves what arrived (bytes + times) to a pickle.
 
-    raw_listener.py OUT.pkl TOPIC=TYPE[:reliable] ... [--idle S] [--max S]
+    raw_listener.py OUT.pkl TOPIC=TYPE[:reliable] ... [--idle S] [--max S] [--each N --distinct K]
 
 Each received message is stored as ``(topic, received_timestamp_ns, source_timestamp_ns, bytes)``;
 ``OUT.pkl.qos.json`` gets the reliability / durability the topic's publishers offered.
-It stops ``--idle`` seconds after the last message (once one arrived), after ``--max`` seconds, or
-on SIGINT/SIGTERM, then writes OUT.pkl and exits 0 (1 if nothing arrived).
+It stops ``--idle`` seconds after the last message (once one arrived), after ``--max`` seconds,
+once ``--distinct`` different payloads have each arrived ``--each`` times (a looping replay seen
+round N times, however long its start took), or on SIGINT/SIGTERM, then writes OUT.pkl and exits
+0 (1 if nothing arrived).
 """
 
 from __future__ import annotations
@@ -27,12 +29,33 @@ from rclpy.signals import SignalHandlerOptions
 from clutch_rig.rig.teardown import exit_deadline
 
 
+class Rounds:
+    """With ``each`` > 0: done once ``distinct`` payloads have each arrived ``each`` times."""
+
+    def __init__(self, each: int, distinct: int) -> None:
+        self.each, self.distinct = each, distinct
+        self.times: dict[bytes, int] = {}
+        self.full = 0
+        self.done = False
+
+    def note(self, data: bytes) -> None:
+        if self.each <= 0:
+            return
+        k = self.times[data] = self.times.get(data, 0) + 1
+        if k == self.each:
+            self.full += 1
+            self.done = self.full >= self.distinct
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("out")
     ap.add_argument("topics", nargs="+")
     ap.add_argument("--idle", type=float, default=2.0)
     ap.add_argument("--max", type=float, default=60.0)
+    ap.add_argument("--each", type=int, default=0,
+                    help="with --distinct: stop once that many payloads arrived this many times")
+    ap.add_argument("--distinct", type=int, default=0)
     ap.add_argument("--rt-priority", type=int, default=0,
                     help="SCHED_FIFO priority for this process (0: normal scheduling)")
     args = ap.parse_args()
@@ -51,6 +74,7 @@ def main() -> int:
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("raw_listener")
     got: list[tuple[str, int, int, bytes]] = []
+    rounds = Rounds(args.each, args.distinct)
     last = {"t": None}
     offered: dict[str, list[dict[str, int]]] = {}
     subs: list[tuple[Any, Any]] = []
@@ -75,6 +99,7 @@ def main() -> int:
                     for i in node.get_publishers_info_by_topic(topic)
                 ]
             last["t"] = time.monotonic()
+            rounds.note(data)
 
         subs.append((node.create_subscription(msg_type, topic, cb, qos, raw=True), cb))
     print("READY", flush=True)
@@ -94,6 +119,8 @@ def main() -> int:
         if not n:
             time.sleep(0.001)
         if last["t"] is not None and time.monotonic() - last["t"] > args.idle:
+            break
+        if rounds.done:
             break
     with open(args.out, "wb") as f:
         pickle.dump(got, f)

@@ -266,15 +266,17 @@ function onDiagnostics(msg) {
     c.baselineRejected = d.last.rejected;
     maybeSendCommand();
   } else if (c.sentAt !== null && c.acceptedAfter === null) {
-    // settled: both commands counted, or something rejected, or 2 s (20 diagnostics) passed
+    // settled: both commands counted, or something rejected, or 100 diagnostics (10 s while the
+    // sim runs: a bound, not a wait a loaded machine should reach) passed
     c.diagnosticsSince += 1;
     if (d.last.accepted - c.baselineAccepted >= COMMANDS_SENT ||
-        d.last.rejected !== c.baselineRejected || c.diagnosticsSince >= 20) {
+        d.last.rejected !== c.baselineRejected || c.diagnosticsSince >= 100) {
       c.acceptedAfter = d.last.accepted;
       c.rejectedAfter = d.last.rejected;
       result.stage = "command_accepted";
     }
   }
+  maybeDone(false);
 }
 
 // Once the command topic's schema is known and a baseline of the sim's counters is in: advertise
@@ -323,7 +325,11 @@ function maybeDone(unadvertised) {
   const s = result.state;
   if (s.phases.includes(3) && thirdSeenAtCount === null) thirdSeenAtCount = s.count;
   const complete = thirdSeenAtCount !== null && (s.lastSimTime >= until || unadvertised);
-  if (complete && result.command.acceptedAfter !== null) {
+  // and the sim's final diagnostics are in (the test reads their status and counters: waiting
+  // for them here, not for a fixed time after the last state, however late a loaded machine
+  // delivers them)
+  const finished = result.diagnostics.last?.status === "finished";
+  if (complete && finished && result.command.acceptedAfter !== null) {
     draw();
     result.stage = "done";
   }
