@@ -237,24 +237,25 @@ n.create_subscription(PowertrainState, "/clutch_rig/state",
                       lambda m: last.update(t=m.sim_time, phase=m.phase), qos_profile_sensor_data)
 def call(name):
     c = n.create_client(Trigger, f"/clutch_rig/sim/{name}")
-    assert c.wait_for_service(timeout_sec=30)
-    f = c.call_async(Trigger.Request()); rclpy.spin_until_future_complete(n, f, timeout_sec=30)
+    assert c.wait_for_service(timeout_sec=60)
+    f = c.call_async(Trigger.Request()); rclpy.spin_until_future_complete(n, f, timeout_sec=60)
     return f.result().success
 def watch(seconds):
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         rclpy.spin_once(n, timeout_sec=0.02)
     return dict(last)
-end = time.monotonic() + 30
+end = time.monotonic() + 120
 while "t" not in last and time.monotonic() < end:
     rclpy.spin_once(n, timeout_sec=0.05)
+assert "t" in last, "no state from the sim in 120 s"
 out = {"before": watch(1.0)}
 out["start_ok"] = call("start_shift"); out["running"] = watch(1.0)
 out["reset_ok"] = call("reset"); out["after_reset"] = watch(1.0)
 print(json.dumps(out)); rclpy.shutdown()
 '''
     r = subprocess.run([python, "-c", code], env=ros_domain_env, capture_output=True, text=True,
-                       timeout=120)
+                       timeout=300)
     sim.terminate()
     finish(sim)
     assert r.returncode == 0, r.stderr[-2000:]

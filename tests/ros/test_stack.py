@@ -13,10 +13,11 @@ pytestmark = pytest.mark.ros
 
 def test_message_crosses_process_boundary(spawn, python) -> None:
     talker = spawn(python, PEERS / "talker.py", "/clutch_rig/test_events")
-    listener = spawn(python, PEERS / "listener.py", "/clutch_rig/test_events", "5", "30")
-    out, err = listener.communicate(timeout=60)
+    # 120 s: two Python start-ups and discovery on a machine that may be loaded
+    listener = spawn(python, PEERS / "listener.py", "/clutch_rig/test_events", "5", "120")
+    out, err = listener.communicate(timeout=180)
     assert talker.poll() is None, f"talker died: {talker.stderr.read() if talker.stderr else ''}"
-    assert listener.returncode == 0, f"no message arrived within 30 s; stderr: {err}"
+    assert listener.returncode == 0, f"no message arrived within 120 s; stderr: {err}"
     msgs = [json.loads(line) for line in out.splitlines() if line.strip()]
     assert len(msgs) >= 5
     # Field values survive CDR serialisation exactly (they are binary64 values set by the talker).

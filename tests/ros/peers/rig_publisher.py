@@ -55,7 +55,7 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=3.0)
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--wait-subs", type=int, default=0)
-    ap.add_argument("--wait-timeout", type=float, default=30.0)
+    ap.add_argument("--wait-timeout", type=float, default=120.0)
     ap.add_argument("--prefix", default="/clutch_rig")
     ap.add_argument("--no-friction", action="store_true")
     ap.add_argument("--clock", action="store_true", help="also publish /clock every tick")
