@@ -4,7 +4,6 @@ error, its parameters are read-only, and the JSON command decoding checks every 
 from __future__ import annotations
 
 import json
-import signal
 import socket
 import subprocess
 import time
@@ -13,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from tests.streamlines import StreamLines
+from tests.streamlines import StreamLines, stall_past_lease
 
 pytestmark = pytest.mark.ros
 
@@ -23,7 +22,6 @@ SIM = LIVE.with_name("sim")
 PEERS = Path(__file__).parent / "peers"
 REMAP = ("--ros-args", "-r", "__ns:=/clutch_rig")
 TIMEOUT = 120.0
-LEASE_S = 3.0  # the live node's participant lease (nodes/record.py LEASE_S, used by live)
 
 
 @pytest.mark.parametrize("args, reason", [
@@ -168,20 +166,8 @@ def test_live_recovers_from_a_stall_beyond_its_lease(spawn, python) -> None:
     assert _until(lambda: observer.last[SIM_REPORT] and observer.last[LIVE_REPORT], TIMEOUT), (
         observer.last, observer.error)
 
-    # what the peer and the node print from the stall on (an "absent" flicker of the peer's
-    # graph cache before it, or a re-announcement after a slow start, must not count)
-    seen_mark, said_mark = len(seen.lines), len(said.lines)
-    live.send_signal(signal.SIGSTOP)
-    stopped = time.monotonic()
-    try:
-        # the peer dropped live: lease lapsed
-        gone = seen.wait_for("node absent", TIMEOUT, seen_mark)
-        # and stopped for longer than the 3 s lease in any case (a flicker after the SIGSTOP)
-        time.sleep(max(0.0, stopped + LEASE_S + 1.0 - time.monotonic()))
-    finally:
-        live.send_signal(signal.SIGCONT)
+    gone = stall_past_lease(live, seen, said, TIMEOUT)  # the peer dropped live: lease lapsed
     resumed = time.monotonic()
-    said.wait_for("re-announcing its graph entities", TIMEOUT, said_mark)
     seen.wait_for("node present", TIMEOUT, gone)
     seen.wait_for("report clutch_rig/live: server", TIMEOUT, gone)
     assert _until(lambda: min(observer.last.values()) > resumed, TIMEOUT), (

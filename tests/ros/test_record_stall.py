@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 
 from clutch_rig.bag.reader import BagReadResult, iter_decoded, read_summary
-from tests.streamlines import StreamLines
+from tests.streamlines import StreamLines, stall_past_lease
 
 from ._bag_helpers import PUBLISHER, RECORD, StderrLines, publisher_result, wait_line
 
@@ -186,7 +186,6 @@ def test_default_lease_keeps_a_dead_recorder_matched(spawn, python, tmp_path: Pa
 
 GRAPH_WATCH = Path(__file__).resolve().parents[1] / "live" / "peers" / "graph_watch.py"
 LAPSE_TIMEOUT = 120.0  # s for each wait: generous, the machine is shared and may be loaded
-LEASE_S = 3.0  # the recorder's participant lease (nodes/record.py LEASE_S, its --lease default)
 
 
 def test_recorder_is_listed_again_after_a_stall_beyond_its_lease(spawn, python,
@@ -209,19 +208,8 @@ def test_recorder_is_listed_again_after_a_stall_beyond_its_lease(spawn, python,
     listed = seen.wait_for("node present", LAPSE_TIMEOUT)
     seen.wait_for("report clutch_rig/record: bag", LAPSE_TIMEOUT, listed)
 
-    # what the peer and the recorder print from the stall on (an "absent" flicker of the peer's
-    # graph cache before it, or a re-announcement after a slow start, must not count)
-    seen_mark, said_mark = len(seen.lines), len(said.lines)
-    rec.send_signal(signal.SIGSTOP)
-    stopped = time.monotonic()
-    try:
-        gone = seen.wait_for("node absent", LAPSE_TIMEOUT, seen_mark)  # the lease lapsed
-        # and stopped for longer than the 3 s lease in any case (a flicker after the SIGSTOP)
-        time.sleep(max(0.0, stopped + LEASE_S + 1.0 - time.monotonic()))
-    finally:
-        rec.send_signal(signal.SIGCONT)
+    gone = stall_past_lease(rec, seen, said, LAPSE_TIMEOUT)
     resumed_ns = time.time_ns()
-    said.wait_for("re-announcing its graph entities", LAPSE_TIMEOUT, said_mark)
     back = seen.wait_for("node present", LAPSE_TIMEOUT, gone)
     seen.wait_for("report clutch_rig/record: bag", LAPSE_TIMEOUT, back)
 

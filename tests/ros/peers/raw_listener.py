@@ -35,8 +35,11 @@ class Rounds:
     def __init__(self, each: int, distinct: int) -> None:
         self.each, self.distinct = each, distinct
         self.times: dict[bytes, int] = {}
-        self.full = 0
-        self.done = False
+        self.full = 0  # payloads that arrived ``each`` times
+
+    @property
+    def done(self) -> bool:
+        return self.each > 0 and self.full >= self.distinct
 
     def note(self, data: bytes) -> None:
         if self.each <= 0:
@@ -44,7 +47,6 @@ class Rounds:
         k = self.times[data] = self.times.get(data, 0) + 1
         if k == self.each:
             self.full += 1
-            self.done = self.full >= self.distinct
 
 
 def main() -> int:
