@@ -72,6 +72,33 @@ def test_result_assembly_against_the_rows(make: object) -> None:
 
 
 @pytest.mark.parametrize("make", [_fourdof, _shift], ids=["fourdof", "shift"])
+def test_acceleration_columns_do_not_depend_on_the_others(make: object) -> None:
+    """recording.accelerations sums in a fixed order (physics/recording.py ``_acc_run``): a
+    column asked for alone, or with others in another order, and the samples taken from another
+    first row (so that they fall differently into its groups of four) give the full result's
+    values bit for bit -- what lets the atlas's trace compute only the columns its metrics read
+    (atlas/trace.py) and still equal the result's trace."""
+    sim = make()  # type: ignore[operator]
+    res = sim.result(energy=False)
+    rows = sim.recorded_rows()
+    asm = sim.asm
+    n, m = asm.n, asm.m
+    X = np.ascontiguousarray(rows[:, 1:1 + 2 * n])
+    U = np.ascontiguousarray(rows[:, 1 + 2 * n:1 + 2 * n + m])
+    names = res.element_names
+    code = np.rint(res.element_state).astype(np.int64) @ (4 ** np.arange(len(names)))
+    full = recording.accelerations(asm, names, X, U, code)
+    assert np.array_equal(full, res.alpha)
+    last = n - 1
+    for cols in ([last], [last, 0], [2, 1, 0]):
+        assert np.array_equal(recording.accelerations(asm, names, X, U, code, cols),
+                              full[:, cols])
+    for first in (1, 2, 3, 5):
+        part = recording.accelerations(asm, names, X[first:], U[first:], code[first:], [last])
+        assert np.array_equal(part[:, 0], full[first:, last])
+
+
+@pytest.mark.parametrize("make", [_fourdof, _shift], ids=["fourdof", "shift"])
 def test_mu_is_built_when_read(make: object, tmp_path: Path) -> None:
     """mu is not computed by the assembly (no metric reads it): the result holds a Deferred
     until mu is first read, then the array, kept.  Its values are each element's own friction

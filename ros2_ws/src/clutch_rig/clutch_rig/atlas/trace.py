@@ -9,7 +9,8 @@ slip, torque, holding torque and Tint (the off-going element's samples are not r
 metric: its events are, and the trace names it), the output shaft's torque, and the state and
 inputs the accelerations are computed from.  The accelerations are
 :func:`clutch_rig.physics.recording.accelerations` itself on the same contiguous copies of the
-state and inputs (the same products on the same operands as the result's), so every array of
+state and inputs, asked for the hub's and the wheels' columns only (its sums have a fixed
+order, so a column has the result's values whichever others are computed), so every array of
 the trace has the values of the result's bit for bit by construction, not by a property of
 the BLAS; each formula of the pass is the result assembly's (``_fill``) with the same operands
 in the same order.  Measured, 17 Dec 2026 (a 2.5 s 13-DOF shift, medians of 200):
@@ -125,13 +126,18 @@ def recorded_trace(sim: Any, roles: Roles, area: float | None) -> Trace | None:
           -1 if sh is None else idx(sh.a), -1 if sh is None or sh.b is None else idx(sh.b),
           0.0 if sh is None else float(sh.k), 0.0 if sh is None else float(sh.c),
           t, X, U, code, state, slip, torque, tst, tint, shaft)
-    A = accelerations(asm, names, X, U, code)
+    # the accelerations of the coordinates the metrics read only (the hub's, the wheels'):
+    # the same values as the result's columns of them (:func:`accelerations`)
     coords = asm.names
-    hub = A[:, coords.index(roles.hub)] if roles.hub in coords else None
+    wheels = [w for w in roles.wheels if w in coords] if roles.wheel_radius is not None else []
+    cols = ([coords.index(roles.hub)] if roles.hub in coords else []) + \
+        [coords.index(w) for w in wheels]
+    A = accelerations(asm, names, X, U, code, cols)
+    hub = A[:, 0] if roles.hub in coords else None
     veh = None
-    wheels = [w for w in roles.wheels if w in coords]
-    if roles.wheel_radius is not None and wheels:
-        veh = roles.wheel_radius * _mean_columns(A, [coords.index(w) for w in wheels])
+    if wheels:
+        veh = roles.wheel_radius * _mean_columns(A, list(range(len(cols) - len(wheels),
+                                                             len(cols))))
     els = {names[j]: ElementTrace(t, state[k], slip[k], torque[k], tst[k], tint[k])
            for k, j in enumerate(keep)}
     events = tuple(TraceEvent(float(e.time), e.element, e.kind, float(e.tint), float(e.tst))

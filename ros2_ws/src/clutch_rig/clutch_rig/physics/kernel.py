@@ -851,23 +851,18 @@ def diverged(X: np.ndarray, J: np.ndarray, K: np.ndarray, fpar: np.ndarray) -> b
     return False
 
 
-@jit(refcount=False)
-def record(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, um: np.ndarray,
-           rec: np.ndarray) -> bool:
-    """Append the current state as a sample row (u_mid of the step that led to it); False when
-    the buffer is full."""
-    r = ist[ctl[O_NREC]]
-    if r >= rec.shape[0]:
-        return False
+@jit(inline=True, refcount=False)
+def _fill_row(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, um: np.ndarray, uo: int,
+              row: np.ndarray) -> None:
+    """A sample row but its state X (columns 1 to 2n): t, u, u_mid (``um[uo:uo + m]``), the
+    modes, F, tst and tint."""
     n2 = 2 * ctl[C_N]
     m = ctl[C_M]
     ne = ctl[C_NE]
-    row = rec[r]
     row[0] = fst[ctl[O_T]]
-    _copy(fst, ctl[O_X], row, 1, n2)
     o = 1 + n2
     _copy(fst, ctl[O_U], row, o, m)
-    _copy(um, 0, row, o + m, m)
+    _copy(um, uo, row, o + m, m)
     o += 2 * m
     om = ctl[O_MODE]
     for j in range(ne):
@@ -876,6 +871,19 @@ def record(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, um: np.ndarray,
     _copy(fst, ctl[O_F], row, o, ne)
     _copy(fst, ctl[O_TST], row, o + ne, ne)
     _copy(fst, ctl[O_TE], row, o + 2 * ne, ne)
+
+
+@jit(refcount=False)
+def record(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, um: np.ndarray,
+           rec: np.ndarray) -> bool:
+    """Append the current state as a sample row (u_mid of the step that led to it); False when
+    the buffer is full."""
+    r = ist[ctl[O_NREC]]
+    if r >= rec.shape[0]:
+        return False
+    row = rec[r]
+    _copy(fst, ctl[O_X], row, 1, 2 * ctl[C_N])
+    _fill_row(fst, ist, ctl, um, 0, row)
     ist[ctl[O_NREC]] = r + 1
     return True
 
@@ -926,13 +934,34 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
     nstep = ist[ctl[O_NSTEP]] + 1
     ist[ctl[O_NSTEP]] = nstep
     check = nstep & 127 == 0
-    if ctl[C_RECORD] or check:
-        _to_full(wk, ctl[O_XR], ctl, TT, wk, fst, ctl[O_X])
     if ctl[C_RECORD]:
-        record(fst, ist, ctl, wk[ctl[O_UM]:ctl[O_UM] + m], rec)
+        _record_step(fst, ist, ctl, wk, TT, rec, check)
+    elif check:
+        _to_full(wk, ctl[O_XR], ctl, TT, wk, fst, ctl[O_X])
     if check and diverged(fst[ctl[O_X]:ctl[O_X] + 2 * n], J, K, fpar):
         return DIVERGED
     return ACCEPTED
+
+
+@jit(inline=True, refcount=False)
+def _record_step(fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.ndarray,
+                 TT: np.ndarray, rec: np.ndarray, check: bool) -> None:
+    """The accepted step as a sample row (:func:`record`'s layout): the full state written
+    from the reduced one straight into the row, and into fst O_X only on a divergence-check
+    step (``check``; the call's end writes it too, :func:`_settle`), not copied there and back
+    every step (measured: a recorded 2.5 s shift 0.6-1.6 ms faster, the rows the same bit for
+    bit). A full buffer records nothing, as :func:`record` (the loop returns FULL first)."""
+    r = ist[ctl[O_NREC]]
+    if r >= rec.shape[0]:
+        if check:
+            _to_full(wk, ctl[O_XR], ctl, TT, wk, fst, ctl[O_X])
+        return
+    row = rec[r]
+    _to_full(wk, ctl[O_XR], ctl, TT, wk, row, 1)
+    if check:
+        _copy(row, 1, fst, ctl[O_X], 2 * ctl[C_N])
+    _fill_row(fst, ist, ctl, wk, ctl[O_UM], row)
+    ist[ctl[O_NREC]] = r + 1
 
 
 @jit(inline=True, refcount=False)

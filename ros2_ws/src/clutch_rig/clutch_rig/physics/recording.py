@@ -5,12 +5,12 @@ The kernel appends one row per sample to a float buffer (:func:`clutch_rig.physi
 turns them into the result's arrays: one compiled pass over the rows (:func:`_fill`) copies the
 columns (the state X = [q, omega] as one contiguous array, ``q`` and ``omega`` its halves), codes
 each sample's lock configuration, and computes shaft torques, slips and element torques (the
-element-wise formulas' values, bit for bit); then one BLAS product per lock configuration for
-the exact accelerations (the configurations found once, from the runs of equal codes, not by
-grouping every sample; a scalar loop costs ~10 x more for the 13-DOF shift and rounds
-differently in its stiff rows), written in place; and whole-array numpy over the steps for the
-energy bookkeeping (:func:`energy_terms`).  The rows (~9 MB for a 2.5 s shift) are read once:
-the accelerations read the contiguous copy, not the strided columns of the rows.  mu is built
+element-wise formulas' values, bit for bit); then the exact accelerations, one compiled pass per
+run of equal lock configurations with a fixed order of summation (:func:`accelerations`: a
+column's values do not depend on which other columns are asked for); and whole-array numpy
+over the steps for the energy bookkeeping (:func:`energy_terms`).  The rows (~9 MB for a 2.5 s
+shift) are read once: the accelerations read the contiguous copy, not the strided columns of
+the rows.  mu is built
 when first read (:class:`FrictionMu`, from the result's own slips and a copy of the friction
 tables: the same values bit for bit): no metric reads it, and its table look-ups were ~0.25 ms
 of the ~1.2 ms pass for a 2.5 s shift.  (The shaft torques stay in the pass: computed later,
@@ -175,29 +175,80 @@ class FrictionMu(Deferred):
     __hash__ = None  # type: ignore[assignment]
 
 
+@jit(refcount=False)
+def _acc_run(X: np.ndarray, U: np.ndarray, s: int, e: int, ax: np.ndarray, au: np.ndarray,
+             cols: np.ndarray, out: np.ndarray) -> None:
+    """out[i, j] = (sum_c ax[k, c] X[i, c]) + (sum_c au[k, c] U[i, c]), k = cols[j], for the
+    samples i in [s, e): each sum from 0.0 over c in order, so every element has the same value
+    whichever columns are asked for and however the samples are grouped. Four samples at a time
+    (four independent sums in flight: one alone waits on each addition's latency); the rest
+    one by one with the same sums."""
+    nx = X.shape[1]
+    nu = U.shape[1]
+    i = s
+    while i + 4 <= e:
+        for j in range(cols.shape[0]):
+            k = cols[j]
+            x0 = x1 = x2 = x3 = 0.0
+            for c in range(nx):
+                a = ax[k, c]
+                x0 += a * X[i, c]
+                x1 += a * X[i + 1, c]
+                x2 += a * X[i + 2, c]
+                x3 += a * X[i + 3, c]
+            u0 = u1 = u2 = u3 = 0.0
+            for c in range(nu):
+                a = au[k, c]
+                u0 += a * U[i, c]
+                u1 += a * U[i + 1, c]
+                u2 += a * U[i + 2, c]
+                u3 += a * U[i + 3, c]
+            out[i, j] = x0 + u0
+            out[i + 1, j] = x1 + u1
+            out[i + 2, j] = x2 + u2
+            out[i + 3, j] = x3 + u3
+        i += 4
+    while i < e:
+        for j in range(cols.shape[0]):
+            k = cols[j]
+            x0 = 0.0
+            for c in range(nx):
+                x0 += ax[k, c] * X[i, c]
+            u0 = 0.0
+            for c in range(nu):
+                u0 += au[k, c] * U[i, c]
+            out[i, j] = x0 + u0
+        i += 1
+
+
 def accelerations(asm: Assembly, names: Sequence[str], X: np.ndarray, U: np.ndarray,
-                   code: np.ndarray) -> np.ndarray:
+                  code: np.ndarray, cols: Sequence[int] | None = None) -> np.ndarray:
     """Exact accelerations ``acc_x X + acc_u u`` per sample in the sample's lock configuration
-    (``code``: :func:`_fill`'s): one BLAS product per configuration, over its samples (a slice
-    when they are one run)."""
+    (``code``: :func:`_fill`'s), of the coordinates ``cols`` (None: all, in order): column j of
+    the answer is coordinate cols[j].
+
+    One compiled pass per run of equal configurations (:func:`_acc_run`) with a fixed order of
+    summation, not BLAS: a column has the same values bit for bit whether it is computed alone
+    or with the others, so the atlas's trace asks for the two or three columns its metrics read
+    and still has the result's values (a BLAS product's rounding may depend on the shapes it is
+    given; measured on a 2.5 s shift, all 14 columns: BLAS 2.4 ms, this pass about the same; the
+    three the metrics read: ~0.5 ms)."""
     N = len(X)
-    A = np.empty((N, asm.n))
+    ks = np.arange(asm.n, dtype=np.int64) if cols is None else np.asarray(cols, dtype=np.int64)
+    A = np.empty((N, len(ks)))
     starts, codes = _runs(code)
     ends = np.append(starts[1:], N)
-    for key in np.unique(codes).tolist():
-        runs = np.flatnonzero(codes == key)
-        row = [(key >> (2 * j)) & 3 for j in range(len(names))]
-        cfg = asm.configuration(frozenset(nm for nm, md in zip(names, row, strict=True)
-                                          if md == _STUCK))
-        if len(runs) == 1:
-            # written in place: A = X acc_x^T, then A += u acc_u^T (the same two products and
-            # one addition as A = X acc_x^T + u acc_u^T, without its three temporaries)
-            s = slice(int(starts[runs[0]]), int(ends[runs[0]]))
-            np.matmul(X[s], cfg.acc_x.T, out=A[s])
-            A[s] += U[s] @ cfg.acc_u.T
-        else:
-            sel = np.concatenate([np.arange(starts[r], ends[r]) for r in runs])
-            A[sel] = X[sel] @ cfg.acc_x.T + U[sel] @ cfg.acc_u.T
+    X = np.ascontiguousarray(X)
+    U = np.ascontiguousarray(U)
+    configs: dict[int, Any] = {}
+    for r, key in enumerate(codes.tolist()):
+        cfg = configs.get(key)
+        if cfg is None:
+            row = [(key >> (2 * j)) & 3 for j in range(len(names))]
+            cfg = asm.configuration(frozenset(nm for nm, md in zip(names, row, strict=True)
+                                              if md == _STUCK))
+            configs[key] = cfg
+        _acc_run(X, U, int(starts[r]), int(ends[r]), cfg.acc_x, cfg.acc_u, ks, A)
     return A
 
 
