@@ -175,6 +175,28 @@ class FrictionMu(Deferred):
     __hash__ = None  # type: ignore[assignment]
 
 
+@jit(inline=True, refcount=False)
+def _sums4(a: np.ndarray, k: int, M: np.ndarray, i: int) -> tuple[float, float, float, float]:
+    """sum_c a[k, c] M[i + s, c] for the samples s = 0..3, each from 0.0 in column order."""
+    s0 = s1 = s2 = s3 = 0.0
+    for c in range(M.shape[1]):
+        w = a[k, c]
+        s0 += w * M[i, c]
+        s1 += w * M[i + 1, c]
+        s2 += w * M[i + 2, c]
+        s3 += w * M[i + 3, c]
+    return s0, s1, s2, s3
+
+
+@jit(inline=True, refcount=False)
+def _sum1(a: np.ndarray, k: int, M: np.ndarray, i: int) -> float:
+    """sum_c a[k, c] M[i, c] from 0.0 in column order (:func:`_sums4` for one sample)."""
+    s0 = 0.0
+    for c in range(M.shape[1]):
+        s0 += a[k, c] * M[i, c]
+    return s0
+
+
 @jit(refcount=False)
 def _acc_run(X: np.ndarray, U: np.ndarray, s: int, e: int, ax: np.ndarray, au: np.ndarray,
              cols: np.ndarray, out: np.ndarray) -> None:
@@ -183,26 +205,12 @@ def _acc_run(X: np.ndarray, U: np.ndarray, s: int, e: int, ax: np.ndarray, au: n
     whichever columns are asked for and however the samples are grouped. Four samples at a time
     (four independent sums in flight: one alone waits on each addition's latency); the rest
     one by one with the same sums."""
-    nx = X.shape[1]
-    nu = U.shape[1]
     i = s
     while i + 4 <= e:
         for j in range(cols.shape[0]):
             k = cols[j]
-            x0 = x1 = x2 = x3 = 0.0
-            for c in range(nx):
-                a = ax[k, c]
-                x0 += a * X[i, c]
-                x1 += a * X[i + 1, c]
-                x2 += a * X[i + 2, c]
-                x3 += a * X[i + 3, c]
-            u0 = u1 = u2 = u3 = 0.0
-            for c in range(nu):
-                a = au[k, c]
-                u0 += a * U[i, c]
-                u1 += a * U[i + 1, c]
-                u2 += a * U[i + 2, c]
-                u3 += a * U[i + 3, c]
+            x0, x1, x2, x3 = _sums4(ax, k, X, i)
+            u0, u1, u2, u3 = _sums4(au, k, U, i)
             out[i, j] = x0 + u0
             out[i + 1, j] = x1 + u1
             out[i + 2, j] = x2 + u2
@@ -211,13 +219,7 @@ def _acc_run(X: np.ndarray, U: np.ndarray, s: int, e: int, ax: np.ndarray, au: n
     while i < e:
         for j in range(cols.shape[0]):
             k = cols[j]
-            x0 = 0.0
-            for c in range(nx):
-                x0 += ax[k, c] * X[i, c]
-            u0 = 0.0
-            for c in range(nu):
-                u0 += au[k, c] * U[i, c]
-            out[i, j] = x0 + u0
+            out[i, j] = _sum1(ax, k, X, i) + _sum1(au, k, U, i)
         i += 1
 
 
