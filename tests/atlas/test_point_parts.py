@@ -96,6 +96,9 @@ def test_acceleration_columns_do_not_depend_on_the_others(make: object) -> None:
     for first in (1, 2, 3, 5):
         part = recording.accelerations(asm, names, X[first:], U[first:], code[first:], [last])
         assert np.array_equal(part[:, 0], full[first:, last])
+    for bad in ([n], [-1], [0, n + 3]):  # refused, never read out of bounds (compiled code)
+        with pytest.raises(ValueError, match="coordinate indices"):
+            recording.accelerations(asm, names, X, U, code, bad)
 
 
 @pytest.mark.parametrize("make", [_fourdof, _shift], ids=["fourdof", "shift"])

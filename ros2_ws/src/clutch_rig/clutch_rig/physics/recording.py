@@ -231,12 +231,15 @@ def accelerations(asm: Assembly, names: Sequence[str], X: np.ndarray, U: np.ndar
 
     One compiled pass per run of equal configurations (:func:`_acc_run`) with a fixed order of
     summation, not BLAS: a column has the same values bit for bit whether it is computed alone
-    or with the others, so the atlas's trace asks for the two or three columns its metrics read
-    and still has the result's values (a BLAS product's rounding may depend on the shapes it is
-    given; measured on a 2.5 s shift, all 14 columns: BLAS 2.4 ms, this pass about the same; the
-    three the metrics read: ~0.5 ms)."""
+    or with the others, so the atlas's trace asks for the three columns its metrics read and
+    still has the result's values (a BLAS product's rounding may depend on the shapes it is
+    given). Measured on the nominal 2.5 s shift's 25 000 samples: all 14 columns 3.3 ms (BLAS:
+    1.9-2.4 ms), the three the metrics read 0.9 ms."""
     N = len(X)
     ks = np.arange(asm.n, dtype=np.int64) if cols is None else np.asarray(cols, dtype=np.int64)
+    if ks.ndim != 1 or (ks.size and not (0 <= ks.min() and ks.max() < asm.n)):
+        raise ValueError(f"acceleration columns must be coordinate indices in [0, {asm.n}): "
+                         f"{ks.tolist()}")
     A = np.empty((N, len(ks)))
     starts, codes = _runs(code)
     ends = np.append(starts[1:], N)
