@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
     shift()  # compiles (the fresh cache) and fills the model's caches
-    print(f"compiled and ran the shift once in {time.perf_counter() - t0:.1f} s")
+    print(f"the first shift (the kernel compiled or loaded): {time.perf_counter() - t0:.1f} s")
     funcs = compiled_functions([kn.run, kn._mv])
     if not funcs:
         print("kernel_profile: error: the kernel's functions were loaded from a cache "
