@@ -129,15 +129,14 @@ def recorded_trace(sim: Any, roles: Roles, area: float | None) -> Trace | None:
     # the accelerations of the coordinates the metrics read only (the hub's, the wheels'):
     # the same values as the result's columns of them (:func:`accelerations`)
     coords = asm.names
-    wheels = [w for w in roles.wheels if w in coords] if roles.wheel_radius is not None else []
-    cols = ([coords.index(roles.hub)] if roles.hub in coords else []) + \
-        [coords.index(w) for w in wheels]
-    A = accelerations(asm, names, X, U, code, cols)
-    hub = A[:, 0] if roles.hub in coords else None
+    hub_cols = [coords.index(roles.hub)] if roles.hub in coords else []
+    wheel_cols = ([coords.index(w) for w in roles.wheels if w in coords]
+                  if roles.wheel_radius is not None else [])
+    A = accelerations(asm, names, X, U, code, hub_cols + wheel_cols)
+    hub = A[:, 0] if hub_cols else None
     veh = None
-    if wheels:
-        veh = roles.wheel_radius * _mean_columns(A, list(range(len(cols) - len(wheels),
-                                                             len(cols))))
+    if wheel_cols:
+        veh = roles.wheel_radius * _mean_columns(A, list(range(len(hub_cols), A.shape[1])))
     els = {names[j]: ElementTrace(t, state[k], slip[k], torque[k], tst[k], tint[k])
            for k, j in enumerate(keep)}
     events = tuple(TraceEvent(float(e.time), e.element, e.kind, float(e.tint), float(e.tst))
