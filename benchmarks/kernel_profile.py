@@ -135,10 +135,10 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         ips = subprocess.run([perf, "script", "-F", "ip", "-i", str(data)], check=True,
                              capture_output=True, text=True).stdout.split()
-    finally:
+    finally:  # perf's map and its data go, whatever happened
         pmap.unlink(missing_ok=True)
+        shutil.rmtree(data.parent, ignore_errors=True)
     report(funcs, [int(x, 16) for x in ips], runs, args.blocks)
-    shutil.rmtree(data.parent, ignore_errors=True)
     return 0
 
 
