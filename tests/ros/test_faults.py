@@ -61,8 +61,26 @@ def run(exe: Path, *args: object, env: dict[str, str], timeout: float = 120
                           timeout=timeout)
 
 
+#: Fast DDS 3.2's own report of a race in its XTypes type lookup: a getTypes reply whose nested
+#: types are not all registered yet fails its consistency check
+#: (TypeLookupReplyListener::check_get_types_reply, logged at Error). Fast DDS asks a remote
+#: participant for the types of the endpoints it discovers; nothing of clutch_rig's reads those
+#: types, and the commands are unaffected. First seen on CI on 2026-12-17, after some 50 runs
+#: without it.
+_FASTDDS_TYPELOOKUP_RACE = re.compile(
+    r"\[TYPELOOKUP_SERVICE_REPLY_LISTENER Error\] Error registering remote type: "
+    r"TypeIdentifier unknown to TypeObjectRegistry")
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+def own_lines(err: str) -> list[str]:
+    """A process's non-blank stderr lines, less Fast DDS's type-lookup race line (only that)."""
+    lines = [_ANSI.sub("", ln) for ln in err.splitlines()]
+    return [ln for ln in lines if ln.strip() and not _FASTDDS_TYPELOOKUP_RACE.search(ln)]
+
+
 def one_line(stderr: str) -> str:
-    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    lines = own_lines(stderr)
     assert len(lines) == 1, stderr[-3000:]
     assert "Traceback" not in stderr
     return lines[0]
@@ -106,24 +124,6 @@ def rss_kb(pid: int) -> int:
 
 def sender(spawn, python: str, out: Path, *args: object) -> subprocess.Popen[str]:
     return spawn(python, PEERS / "command_sender.py", out, *map(str, args))
-
-
-#: Fast DDS 3.2's own report of a race in its XTypes type lookup: a getTypes reply whose nested
-#: types are not all registered yet fails its consistency check
-#: (TypeLookupReplyListener::check_get_types_reply, logged at Error). Fast DDS asks a remote
-#: participant for the types of the endpoints it discovers; nothing of clutch_rig's reads those
-#: types, and the commands are unaffected. First seen on CI on 2026-12-17, after some 50 runs
-#: without it.
-_FASTDDS_TYPELOOKUP_RACE = re.compile(
-    r"\[TYPELOOKUP_SERVICE_REPLY_LISTENER Error\] Error registering remote type: "
-    r"TypeIdentifier unknown to TypeObjectRegistry")
-_ANSI = re.compile(r"\x1b\[[0-9;]*m")
-
-
-def sender_complaints(err: str) -> list[str]:
-    """The sender's stderr lines, less Fast DDS's type-lookup race line (and nothing else)."""
-    lines = [_ANSI.sub("", ln) for ln in err.splitlines()]
-    return [ln for ln in lines if ln.strip() and not _FASTDDS_TYPELOOKUP_RACE.search(ln)]
 
 
 # -- 5: bad configuration ------------------------------------------------------------------------
@@ -223,7 +223,7 @@ def test_huge_element_names_leave_log_and_memory_bounded(spawn, python, tmp_path
     diag = Diagnostics(spawn, python, tmp_path)
     # warm-up: a few 1 kB names take every code path once (claim, rejection, warning)
     warm = sender(spawn, python, tmp_path / "warm.json", "--count", 5, "--element-size", 1000)
-    assert sender_complaints(finish(warm)[1]) == [] and warm.returncode == 0
+    assert own_lines(finish(warm)[1]) == [] and warm.returncode == 0
     diag.wait(lambda d: d["commands_rejected"] >= 5, "the warm-up rejections")
     before = rss_kb(sim.pid)
     big = sender(spawn, python, tmp_path / "big.json", "--count", 10, "--rate", 5,
@@ -307,7 +307,7 @@ def test_second_controller_is_rejected_and_counted(spawn, python, tmp_path: Path
     assert a.returncode == 0, err[-2000:]
     c = sender(spawn, python, tmp_path / "c.json", "--name", "controller_c", "--count", 200,
                "--rate", 100)
-    assert sender_complaints(finish(c, 120)[1]) == [] and c.returncode == 0
+    assert own_lines(finish(c, 120)[1]) == [] and c.returncode == 0
     sent_a = json.loads((tmp_path / "a.json").read_text())["sent"]
     d = diag.wait(lambda d: d["pressure_controller"].startswith("/controller_c ")
                   and d["commands_accepted"] + d["commands_not_in_control"] >= sent_a + 500,
@@ -348,7 +348,7 @@ def test_release_control_hands_over_while_the_owner_is_still_there(spawn, python
     assert r.returncode == 0 and "released /clutch_rig/cmd/apply_pressure" in r.stdout, r.stderr
     assert a.poll() is None  # A's publisher is still there
     b = sender(spawn, python, tmp_path / "b.json", "--name", "controller_b", "--count", 30)
-    assert sender_complaints(finish(b, 120)[1]) == [] and b.returncode == 0
+    assert own_lines(finish(b, 120)[1]) == [] and b.returncode == 0
     d = diag.wait(lambda d: d["commands_accepted"] == 50, "controller_b's 30 commands")
     assert d["pressure_controller"].startswith("/controller_b "), d
     assert d["commands_not_in_control"] == 0, d
