@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import yaml
@@ -136,6 +137,52 @@ def test_spec_axes_kinds_and_lhs() -> None:
         "set.neg_slope": [-1e-4, 0.0], "set.C1_slope": [2e5, 3e5]}}}]})
     assert again.axes[0].values == lhs  # same seed, same samples
     assert len(s.points()) == 3 * 5 * 8
+
+
+def test_log_grids_are_exact_and_not_numpys_vectorised_math(monkeypatch: pytest.MonkeyPatch
+                                                             ) -> None:
+    """Logspace axes and log-sampled Latin hypercubes come from decimal arithmetic, never from
+    numpy's exp / log / power, which are vectorised per CPU: on a machine with AVX-512 the same
+    spec gave 4 of 25 frequencies of at13_pressure_oscillation.yaml another last bit, hence other
+    point hashes, so the shipped table did not resume here. Closed forms: decades and powers of
+    two are exact doubles; the geometric mean of 1 and 2 is sqrt(2), which IEEE 754 rounds
+    correctly."""
+    def refuse(*_a: Any, **_k: Any) -> None:
+        raise AssertionError("a log grid used numpy's vectorised math")
+
+    for name in ("geomspace", "logspace", "exp", "log", "log10", "log2", "power"):
+        monkeypatch.setattr(np, name, refuse)
+    lhs_bounds = (1e-3, 1e3)
+    s = parse_spec({"model": "shift", "base": {"pressure_oscillation":
+                                               {"amplitude_pct": 2.5, "frequency_hz": 80}},
+                    "axes": [{"param": "pressure_oscillation.frequency_hz",
+                              "logspace": [1, 1e6, 7]},
+                             {"param": "pressure_oscillation.amplitude_pct",
+                              "logspace": [1, 1024, 11]},
+                             {"param": "ramp_at", "logspace": [1, 2, 3]},
+                             {"lhs": {"samples": 6, "seed": 5, "log": ["set.C1_slope"],
+                                      "params": {"set.C1_slope": list(lhs_bounds)}}}]})
+    assert [v[0] for v in s.axes[0].values] == [10.0 ** k for k in range(7)]
+    assert [v[0] for v in s.axes[1].values] == [2.0 ** k for k in range(11)]
+    assert [v[0] for v in s.axes[2].values] == [1.0, math.sqrt(2.0), 2.0]
+    # log-uniform Latin hypercube: one sample in each of the 6 strata of log10 (1e-3 .. 1e3)
+    strata = sorted(int((math.log10(v[0]) + 3.0) / 6.0 * 6) for v in s.axes[3].values)
+    assert strata == list(range(6))
+
+
+REPO = Path(__file__).resolve().parents[2]
+SHIPPED = ("fourdof_pressure_oscillation", "at13_slope_ramp_burst", "at13_pressure_oscillation")
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_tables_hold_exactly_their_specs_points(name: str) -> None:
+    """The README's atlas commands only redraw the shipped maps: each shipped table holds one row
+    for every point its spec gives on this machine, keyed by the same hash (a table another CPU
+    had made used to hold 16 points this one does not give, and the command refused it)."""
+    spec = load_spec(REPO / "ros2_ws/src/clutch_rig/specs" / f"{name}.yaml")
+    rows = pq.read_table(REPO / "docs/atlas" / name / TABLE, columns=["point", "hash"]).to_pylist()
+    assert sorted((r["point"], r["hash"]) for r in rows) == [(p.index, p.hash)
+                                                             for p in spec.points()]
 
 
 @pytest.mark.parametrize(("change", "message"), [

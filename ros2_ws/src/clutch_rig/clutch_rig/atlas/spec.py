@@ -24,6 +24,7 @@ a Latin-hypercube entry is one axis whose values are its joint samples.
 
 from __future__ import annotations
 
+import decimal
 import itertools
 import math
 from collections.abc import Mapping, Sequence
@@ -260,15 +261,35 @@ def _parse_axis(i: int, raw: Any, paths: _Paths, base: Mapping[str, Any]) -> Axi
         if p in paths.scalars and paths.scalars[p] in (bool, str):
             raise ConfigError(f"{w}: {p} is not numeric (use values)")
         if kind == "linspace":
-            arr = np.linspace(a, b, n)
+            vals = tuple(float(x) for x in np.linspace(a, b, n))
         else:
             if a <= 0 or b <= 0:
                 raise ConfigError(f"{w}: logspace needs start, stop > 0 (values, not exponents)")
-            arr = np.geomspace(a, b, n)
-        vals = tuple(float(x) for x in arr)
+            inner = tuple(log_lerp(a, b, k, n - 1) for k in range(1, n - 1))
+            vals = (float(a),) + inner + ((float(b),) if n > 1 else ())
     if len(set(vals)) != len(vals):
         raise ConfigError(f"{where}: repeated values {list(vals)}")
     return Axis((p,), tuple((v,) for v in vals), kind)
+
+
+#: decimal digits of the log grids' arithmetic (a double has 17)
+_LOG_DIGITS = 40
+
+
+def log_lerp(lo: float, hi: float, num: float, den: int = 1) -> float:
+    """exp(ln lo + t (ln hi - ln lo)), t = num / den, for lo, hi > 0: the nearest double of the
+    result in 40-digit decimal arithmetic (t too is formed there, exactly for a double num).
+
+    A logspace axis and a log-sampled Latin hypercube take their values from here, not from
+    numpy's exp, log or power: those are vectorised per CPU (SVML kernels where the CPU has
+    AVX-512), and a last-bit difference changes a point's configuration hash, so a table made
+    on one machine did not resume on another (16 of the 100 points of a shipped spec). Python's
+    decimal arithmetic is the same everywhere (its ln and exp are correctly rounded)."""
+    with decimal.localcontext() as ctx:
+        ctx.prec = _LOG_DIGITS
+        t = decimal.Decimal(num) / den
+        ln_lo = decimal.Decimal(lo).ln()
+        return float((ln_lo + t * (decimal.Decimal(hi).ln() - ln_lo)).exp())
 
 
 def _parse_lhs(where: str, raw: Any, paths: _Paths, base: Mapping[str, Any]) -> Axis:
@@ -300,7 +321,7 @@ def _parse_lhs(where: str, raw: Any, paths: _Paths, base: Mapping[str, Any]) -> 
     for lo, hi, lg in bounds:
         u = (rng.permutation(n) + rng.random(n)) / n   # one sample in each of n strata
         if lg:
-            cols.append(np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo))))
+            cols.append(np.array([log_lerp(lo, hi, float(x)) for x in u]))
         else:
             cols.append(lo + u * (hi - lo))
     vals = tuple(tuple(float(c[k]) for c in cols) for k in range(n))
