@@ -95,7 +95,7 @@ from rclpy.subscription import Subscription
 
 from ..rig.ingress import IngressBudget, PublisherSequences
 from .rcl_take import GID, PUBLICATION_SEQUENCE, TAKE_FAILED, DirectTake
-from .transport import configurable, participant_rtps, transport_descriptors
+from .transport import SHM_SEGMENT_BYTES, configurable, participant_rtps, transport_descriptors
 
 __all__ = ["READER_HISTORY_BOUND", "SWEEP_EVERY", "CommandIntake", "bound_sample_memory"]
 
@@ -413,9 +413,11 @@ def _gid(info: Any) -> bytes | None:
     return bytes(gid["data"]) if gid else None
 
 
-def bound_sample_memory(topics: Sequence[str]) -> Callable[[], None]:
+def bound_sample_memory(topics: Sequence[str], segment: int = SHM_SEGMENT_BYTES
+                        ) -> Callable[[], None]:
     """Call before ``rclpy.init``: readers of ``topics`` (fully qualified ROS names) free each
-    sample's buffer with the sample; the participant gets the rig's transport (:mod:`.transport`).
+    sample's buffer with the sample; the participant gets the rig's transport (:mod:`.transport`)
+    with a ``segment``-byte shared-memory segment.
     Returns a cleanup. Does nothing to the middleware
     configuration when it is not Fast DDS or the user configures Fast DDS by XML already.
     The cleanup removes the profile file: call it when the process ends (Fast DDS reads the file
@@ -429,7 +431,7 @@ def bound_sample_memory(topics: Sequence[str]) -> Callable[[], None]:
     fd, path = tempfile.mkstemp(prefix="clutch_rig_dds_", suffix=".xml")
     with os.fdopen(fd, "w") as fh:
         readers = "".join(_READER.format(topic=t, bound=READER_HISTORY_BOUND) for t in topics)
-        fh.write(_PROFILES.format(descriptors=transport_descriptors(),
+        fh.write(_PROFILES.format(descriptors=transport_descriptors(segment=segment),
                                   rtps=participant_rtps(builtin=_BUILTIN), readers=readers))
     os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = path
     os.environ["RMW_FASTRTPS_USE_QOS_FROM_XML"] = "1"

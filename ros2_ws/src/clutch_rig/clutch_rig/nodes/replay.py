@@ -305,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
     from .endpoint_events import EndpointEvents
     from .params import DEFAULT_NAMESPACE
     from .record import parse_command_line
-    from .transport import rig_transport
+    from .transport import PUBLISHER_SEGMENT_BYTES, rig_transport
 
     raw_argv = sys.argv if argv is None else ["replay", *argv]
     args = parse_command_line(build_parser(), raw_argv)
@@ -317,7 +317,8 @@ def main(argv: list[str] | None = None) -> int:
     stop = _StopFlag()
     _set_priority(args.rt_priority, log)
     wakeup = _request_wakeup(args.cpu_dma_latency, log)
-    _profile, cleanup = rig_transport()  # the middleware reads it until the process ends
+    # the middleware reads it until the process ends; the sim's output needs the sim's segment
+    _profile, cleanup = rig_transport(segment=PUBLISHER_SEGMENT_BYTES)
     atexit.register(cleanup)
     try:
         rclpy.init(args=raw_argv, signal_handler_options=SignalHandlerOptions.NO)

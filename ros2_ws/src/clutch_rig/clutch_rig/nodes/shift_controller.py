@@ -76,7 +76,7 @@ from .params import (
 )
 from .qos import RELIABLE
 from .qos_events import PolledEvents, QosEventLog, TakenElsewhere
-from .transport import rig_transport
+from .transport import PUBLISHER_SEGMENT_BYTES, rig_transport
 
 __all__ = ["CLOCK_QOS", "CONTROLLER_PARAMS", "ShiftControllerNode", "main"]
 
@@ -316,7 +316,8 @@ def run(args: list[str] | None = None) -> int:
         check_parameter_files(argv)
     except ConfigError as exc:
         return _error(str(exc))
-    _profile, cleanup = rig_transport()  # the middleware reads it until the process ends
+    # the middleware reads it until the process ends; commands every period: a publisher's segment
+    _profile, cleanup = rig_transport(segment=PUBLISHER_SEGMENT_BYTES)
     try:
         with held_stderr():
             rclpy.init(args=argv)

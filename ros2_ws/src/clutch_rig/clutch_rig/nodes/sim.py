@@ -143,6 +143,7 @@ from .params import (
 )
 from .qos import COMMANDS, LATCHED, RELIABLE
 from .qos_events import PolledEvents, QosEventLog, TakenElsewhere
+from .transport import PUBLISHER_SEGMENT_BYTES
 
 __all__ = ["SIM_PARAMS", "SimConflictError", "SimNode", "main"]
 
@@ -947,7 +948,8 @@ def run(args: list[str] | None = None) -> int:
         return _error(str(exc), EXIT_CONFIG)
     ns = namespace_from_args(argv, NODE).rstrip("/")
     # the middleware reads it until the process ends
-    cleanup = bound_sample_memory([f"{ns}/{t}" for t in COMMAND_TOPICS])
+    cleanup = bound_sample_memory([f"{ns}/{t}" for t in COMMAND_TOPICS],
+                                  segment=PUBLISHER_SEGMENT_BYTES)
     try:
         with held_stderr():
             rclpy.init(args=argv)

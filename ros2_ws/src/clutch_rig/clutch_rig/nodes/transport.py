@@ -38,6 +38,7 @@ from collections.abc import Callable
 from contextlib import suppress
 
 __all__ = [
+    "PUBLISHER_SEGMENT_BYTES",
     "SHM_PORT_QUEUE",
     "SHM_SEGMENT_BYTES",
     "configurable",
@@ -53,9 +54,20 @@ __all__ = [
 #: its 3 s lease either (16384 did: a full port held the controller's publishes back long enough
 #: to fake a command timeout, seen in a clean-clone CI run)
 SHM_PORT_QUEUE = 65536
-#: every rig process's shared-memory segment (Fast DDS default 512 KiB): > 10 000 of the sim's
-#: messages, > 3 s of its output
+#: a rig process's shared-memory segment (Fast DDS default 512 KiB): the recorder and the live
+#: bridge, which send little (diagnostics; the bridge a user's commands)
 SHM_SEGMENT_BYTES = 8 * 2**20
+#: the segment of a process that publishes every loop period (the sim, the replay, the shift
+#: controller). Every buffer published since a subscriber's SIGKILL stays referenced by its dead
+#: port until its participant's lease runs out (the recorder's: 3 s). With 8 MiB the sim's
+#: segment was full ~1.5 s after a SIGKILL of the recorder; Fast DDS then looks for a buffer to
+#: take back on every publish, and the sim's loop took ~10 ms a period until the lease ran out:
+#: 4.5-4.8 % of the 30 s after the kill late against 0.6-0.8 % before (`scripts/bench rig
+#: --kill-recorder`, 17 Dec 2026); with only the sim's at 32 MiB such periods began ~2 s after
+#: the kill (docs/realtime.md). Fast DDS allocates the whole segment in /dev/shm when the
+#: participant starts (35 MiB for 32): the rig's processes hold ~100 MiB there, so a container
+#: needs --shm-size of 128 MiB or more (Docker's default is 64 MiB).
+PUBLISHER_SEGMENT_BYTES = 32 * 2**20
 
 _USER_CONFIG = ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE",
                 "FASTDDS_BUILTIN_TRANSPORTS")
