@@ -58,15 +58,11 @@ SHM_PORT_QUEUE = 65536
 #: bridge, which send little (diagnostics; the bridge a user's commands)
 SHM_SEGMENT_BYTES = 8 * 2**20
 #: the segment of a process that publishes every loop period (the sim, the replay, the shift
-#: controller). Every buffer published since a subscriber's SIGKILL stays referenced by its dead
-#: port until its participant's lease runs out (the recorder's: 3 s). With 8 MiB the sim's
-#: segment was full ~1.5 s after a SIGKILL of the recorder; Fast DDS then looks for a buffer to
-#: take back on every publish, and the sim's loop took ~10 ms a period until the lease ran out:
-#: 4.5-4.8 % of the 30 s after the kill late against 0.6-0.8 % before (`scripts/bench rig
-#: --kill-recorder`, 17 Dec 2026); with only the sim's at 32 MiB such periods began ~2 s after
-#: the kill (docs/realtime.md). Fast DDS allocates the whole segment in /dev/shm when the
-#: participant starts (35 MiB for 32): the rig's processes hold ~100 MiB there, so a container
-#: needs --shm-size of 128 MiB or more (Docker's default is 64 MiB).
+#: controller): it must hold what they publish while a SIGKILLed subscriber's dead port keeps
+#: every buffer referenced until its lease runs out (the recorder's 3 s); the sim's 8 MiB were
+#: full after ~1.5 s, and each publish then cost ~10 ms (docs/realtime.md, "A SIGKILLed recorder
+#: and the senders' segments"). Fast DDS allocates it in full in /dev/shm (35 MiB for 32): a
+#: container needs --shm-size of 128 MiB or more.
 PUBLISHER_SEGMENT_BYTES = 32 * 2**20
 
 _USER_CONFIG = ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE",
