@@ -43,7 +43,7 @@ recorder lost controller commands (:func:`recorder_commands`).
 share before and after from the sim's counters (the bag ends at the kill; quiet time there are
 diagnostics windows of 100 periods without a peer stall from 0.2 s before), the real-time factor
 before, after and per 5 s, and whether a command timeout fired (diagnostics ``command_timeout``,
-the sim's log).
+the sim's log). The 1-point target is judged over all periods and, beside it, in quiet time.
 
 Measurement aids: ``--record-arg`` passes recorder options (``--shm-port-queue 512 --lease 20``
 is the recorder as Fast DDS's defaults had it), ``--sim-env`` / ``--sim-shm-segment-mb`` start
@@ -643,16 +643,18 @@ def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # no
               f"counted: {acct['text']}")
     if halves is not None:
         a, c = halves
-        in_quiet = a.quiet_periods > 0 and c.quiet_periods > 0
-        before, after = ((a.quiet_late_pct, c.quiet_late_pct) if in_quiet
-                         else (a.late_pct, c.late_pct))
-        d = after - before
-        print(f"  {verdict(abs(d) <= TARGET_KILL_DELTA_PP)} late share after the kill within "
-              f"{TARGET_KILL_DELTA_PP:g} pp of before ("
-              f"{'quiet time' if in_quiet else 'all periods: no quiet window on both sides'}): "
-              f"{before:.2f} % -> {after:.2f} % ({d:+.2f} pp); real-time factor "
+        # judged over all periods and in quiet time: the quiet-time split alone once hid a
+        # disturbance of the rig's own making (its load made the peers late too)
+        d_all = c.late_pct - a.late_pct
+        print(f"  {verdict(abs(d_all) <= TARGET_KILL_DELTA_PP)} late share after the kill within "
+              f"{TARGET_KILL_DELTA_PP:g} pp of before (all periods): {a.late_pct:.2f} % -> "
+              f"{c.late_pct:.2f} % ({d_all:+.2f} pp); real-time factor "
               f"{result['real_time_factor_before_kill']:.2f} -> "
               f"{result['real_time_factor_after_kill']:.2f}")
+        if a.quiet_periods > 0 and c.quiet_periods > 0:
+            d = c.quiet_late_pct - a.quiet_late_pct
+            print(f"  {verdict(abs(d) <= TARGET_KILL_DELTA_PP)} the same in quiet time: "
+                  f"{a.quiet_late_pct:.2f} % -> {c.quiet_late_pct:.2f} % ({d:+.2f} pp)")
         print(f"  {verdict(timeout_rows == 0 and timeout_log == 0)} no command timeout: "
               f"{timeout_rows} diagnostics with command_timeout, {timeout_log} log lines")
     return 0

@@ -24,6 +24,16 @@ gets the same port id opens the existing healthy port as it is (Fast DDS
 left by an earlier process; with one configuration for all rig processes any port they create
 is deep.
 
+A third default decides what a *dead* receiver costs its senders. A SIGKILLed process leaves its
+port behind, its listener marked waiting; each sender's shared-memory watchdog (a Fast DDS thread
+waking every second) marks such a port bad once its listener has not moved for the port's
+``healthy_check_timeout_ms`` (Fast DDS default 1000), and every push to a bad port then opens the
+port afresh (``SharedMemTransport::find_port``, ``open_port_internal``: a new 65536-cell ring
+set to zero) until the receiver's lease runs out and its readers are dropped. The rig's ports
+wait :data:`SHM_HEALTHY_CHECK_MS` instead, longer than the rig's 3 s leases: a dead recorder's
+readers are dropped first, and its port is never reopened (docs/realtime.md, "A SIGKILLed
+recorder and the senders' segments"). Like the depth, the timeout is the port creator's.
+
 The user's own configuration wins: with ``FASTDDS_DEFAULT_PROFILES_FILE`` (or the older
 ``FASTRTPS_DEFAULT_PROFILES_FILE``, or ``FASTDDS_BUILTIN_TRANSPORTS``) set, or another RMW, the
 middleware is left alone.
@@ -39,6 +49,7 @@ from contextlib import suppress
 
 __all__ = [
     "PUBLISHER_SEGMENT_BYTES",
+    "SHM_HEALTHY_CHECK_MS",
     "SHM_PORT_QUEUE",
     "SHM_SEGMENT_BYTES",
     "configurable",
@@ -54,6 +65,16 @@ __all__ = [
 #: its 3 s lease either (16384 did: a full port held the controller's publishes back long enough
 #: to fake a command timeout, seen in a clean-clone CI run)
 SHM_PORT_QUEUE = 65536
+#: how long a listener of a port a rig process creates may sit still before the senders' watchdog
+#: marks the port bad [ms] (Fast DDS default 1000). Longer than the 3 s lease of the rig's
+#: subscribers (record, live) plus the watchdog's 1 s wake-up, so that a SIGKILLed subscriber's
+#: readers are dropped before its port is marked bad: with 1000, every publish after that
+#: reopened the port, and the sim's periods took ~8 ms from 1 to 3 s after the recorder's SIGKILL
+#: (1345 of those 2000 late; none with 5000, measured); and no longer than what
+#: the senders' segments hold of their output (the sim's 32 MiB: ~6 s), since the buffers in a
+#: dead port are released only when it is marked bad. A stall of a live subscriber shorter than
+#: this no longer loses its queued messages either.
+SHM_HEALTHY_CHECK_MS = 5000
 #: a rig process's shared-memory segment (Fast DDS default 512 KiB): the recorder and the live
 #: bridge, which send little (diagnostics; the bridge a user's commands)
 SHM_SEGMENT_BYTES = 8 * 2**20
@@ -74,6 +95,7 @@ _DESCRIPTORS = """  <transport_descriptors>
       <type>SHM</type>
       <segment_size>{segment}</segment_size>
       <port_queue_capacity>{queue}</port_queue_capacity>
+      <healthy_check_timeout_ms>{healthy}</healthy_check_timeout_ms>
     </transport_descriptor>
     <transport_descriptor>
       <transport_id>clutch_rig_udp</transport_id>
@@ -119,10 +141,13 @@ def _sec_ns(seconds: float) -> tuple[int, int]:
     return (whole + 1, 0) if ns >= 1_000_000_000 else (whole, ns)
 
 
-def transport_descriptors(queue: int = SHM_PORT_QUEUE, segment: int = SHM_SEGMENT_BYTES) -> str:
-    """The ``<transport_descriptors>`` element: shared memory (``queue`` deep ports, a
-    ``segment``-byte segment) and UDPv4, Fast DDS's two built-in transports."""
-    return _DESCRIPTORS.format(queue=int(queue), segment=int(segment))
+def transport_descriptors(queue: int = SHM_PORT_QUEUE, segment: int = SHM_SEGMENT_BYTES,
+                          healthy_check_ms: int = SHM_HEALTHY_CHECK_MS) -> str:
+    """The ``<transport_descriptors>`` element: shared memory (``queue`` deep ports checked
+    every ``healthy_check_ms``, a ``segment``-byte segment) and UDPv4, Fast DDS's two built-in
+    transports."""
+    return _DESCRIPTORS.format(queue=int(queue), segment=int(segment),
+                               healthy=int(healthy_check_ms))
 
 
 def participant_rtps(lease: float | None = None, builtin: str = "") -> str:
