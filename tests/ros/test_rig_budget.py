@@ -79,11 +79,8 @@ def test_flood_beyond_the_budget_is_dropped_and_counted(spawn, python, tmp_path:
 
 
 #: one process, one reliable KEEP_ALL publisher and one subscription: the first two messages
-#: taken by rclpy's take_message (its message-info dict), the next two by the ctypes take
-#: (nodes/rcl_take.py, read at the offsets of rmw_message_info_t), the last four by the sim's
-#: compiled take loop (nodes/take_loop.py), one of them larger than the loop's byte buffer and
-#: more of them than it has slots;
-#: prints what each saw, and how many typed versions the compiled loop has in this process
+#: taken by rclpy's take_message (its message-info dict), the next two by the sim's intake take
+#: (nodes/rcl_take.py, read at the offsets of rmw_message_info_t); prints what each saw
 _TAKE_PROBE = """
 import json, time
 import rclpy
@@ -91,7 +88,6 @@ from rclpy.serialization import deserialize_message
 from clutch_msgs.msg import ApplyPressureCommand
 from clutch_rig.nodes.qos import COMMANDS
 from clutch_rig.nodes.rcl_take import GID, PUBLICATION_SEQUENCE, TAKE_FAILED, DirectTake
-from clutch_rig.nodes import take_loop
 rclpy.init()
 node = rclpy.create_node("take_probe")
 pub = node.create_publisher(ApplyPressureCommand, "/probe_cmd", COMMANDS)
@@ -99,15 +95,12 @@ sub = node.create_subscription(ApplyPressureCommand, "/probe_cmd", lambda m: Non
 end = time.monotonic() + 60
 while pub.get_subscription_count() < 1 and time.monotonic() < end:
     time.sleep(0.01)
-big = "B" * (2 * take_loop.INITIAL_BYTES)
-msgs = [ApplyPressureCommand(element=big if i == 6 else "C1", pressure=float(i)) for i in range(8)]
+msgs = [ApplyPressureCommand(element="C1", pressure=float(i)) for i in range(4)]
 for m in msgs:
     pub.publish(m)
 seen, end = [], time.monotonic() + 60
 d = DirectTake()
-take_loop.INITIAL_SLOTS = 2  # fewer slots than messages: the loop grows them as it goes
-ct = take_loop.CompiledTake(DirectTake())
-while len(seen) < 8 and time.monotonic() < end:
+while len(seen) < 4 and time.monotonic() < end:
     with sub.handle:
         if len(seen) < 2:
             taken = sub.handle.take_message(sub.msg_type, True)
@@ -116,7 +109,7 @@ while len(seen) < 8 and time.monotonic() < end:
                 seen.append(("rclpy", deserialize_message(raw, ApplyPressureCommand).pressure,
                              bytes(info["publisher_gid"]["data"]).hex(),
                              info["publication_sequence_number"]))
-        elif len(seen) < 4:
+        else:
             rc = d.take(d.pointer(sub.handle.pointer), d.message_ref, d.info_ref, None)
             if rc == 0:
                 raw = d.string_at(d.message.buffer, d.message.buffer_length)
@@ -125,43 +118,27 @@ while len(seen) < 8 and time.monotonic() < end:
                              d.info[PUBLICATION_SEQUENCE]))
             elif rc != TAKE_FAILED:
                 raise SystemExit(f"take failed: rcl {rc}")
-        else:
-            k = ct.take(sub.handle.pointer)
-            for i in range(k):
-                m = deserialize_message(ct.raw(i), ApplyPressureCommand)
-                seen.append(("compiled", m.pressure, ct.gid(i).hex(), int(ct.seqs(k)[i]),
-                             len(m.element)))
-            ct.shrink()
     time.sleep(0.001)
-print(json.dumps({"seen": seen, "sent": [m.pressure for m in msgs], "big": len(big),
-                  "versions": len(take_loop._take_all.signatures),
-                  "kept_bytes": len(ct.out)}))
+print(json.dumps({"seen": seen, "sent": [m.pressure for m in msgs]}))
 d.close()
 """
 
 
 def test_intake_take_reads_the_publisher_and_sequence_number(python, ros_domain_env) -> None:
-    """The sim's takes read the publisher's GID and the publication sequence number from
-    rmw_message_info_t at fixed offsets (nodes/rcl_take.py, nodes/take_loop.py): they agree with
-    what rclpy's own take reports for the same publisher, the sequence goes on 1, 2, ... 8 (RTPS
-    numbers a writer's samples from 1), and the bytes read back as the published messages, a
-    message larger than the compiled loop's buffer too (which is given back afterwards), and
-    more messages than it had slots. The
-    compiled loop has one typed version: the one ``scripts/setup`` compiled ahead
-    (take_loop.compile_ahead), not a second one compiled in the process."""
+    """The sim's ctypes take reads the publisher's GID and the publication sequence number
+    from rmw_message_info_t at fixed offsets (nodes/rcl_take.py): they agree with what rclpy's
+    own take reports for the same publisher, the sequence goes on 1, 2, 3, 4 (RTPS numbers a
+    writer's samples from 1), and the bytes read back as the published messages."""
     proc = subprocess.run([python, "-c", _TAKE_PROBE], env=ros_domain_env,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     seen = out["seen"]
-    assert [s[0] for s in seen] == ["rclpy"] * 2 + ["direct"] * 2 + ["compiled"] * 4, seen
+    assert [s[0] for s in seen] == ["rclpy", "rclpy", "direct", "direct"], seen
     assert [s[1] for s in seen] == out["sent"]
     gids = {s[2] for s in seen}
     assert len(gids) == 1 and gids != {"00" * 16}, gids
-    assert [s[3] for s in seen] == [1, 2, 3, 4, 5, 6, 7, 8], seen
-    assert [s[4] for s in seen[4:]] == [2, 2, out["big"], 2], seen
-    assert out["versions"] == 1, out
-    assert out["kept_bytes"] < out["big"], out
+    assert [s[3] for s in seen] == [1, 2, 3, 4], seen
 
 
 def test_publisher_sequences_count_gaps_and_unseen() -> None:

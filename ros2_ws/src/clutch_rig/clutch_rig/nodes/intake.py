@@ -94,8 +94,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 
 from ..rig.ingress import IngressBudget, PublisherSequences
-from .rcl_take import DirectTake
-from .take_loop import CompiledTake
+from .rcl_take import GID, PUBLICATION_SEQUENCE, TAKE_FAILED, DirectTake
 from .transport import SHM_SEGMENT_BYTES, configurable, participant_rtps, transport_descriptors
 
 __all__ = ["READER_HISTORY_BOUND", "SWEEP_EVERY", "CommandIntake", "bound_sample_memory"]
@@ -107,9 +106,8 @@ __all__ = ["READER_HISTORY_BOUND", "SWEEP_EVERY", "CommandIntake", "bound_sample
 #: drains. Its commands are then taken (and counted) up to this many periods late, not lost.
 SWEEP_EVERY = 100
 
-#: the compiled path's batches up to this size count sequence numbers message by message (a numpy
-#: pass per run costs more below it)
-_SMALL_BATCH = 32
+#: the largest message buffer the direct take keeps between drains [bytes] (commands are ~50)
+_KEEP_BUFFER = 64 * 1024
 
 _WAIT_NS = 100_000_000  # 0.1 s: how often the thread re-checks that it should keep running
 
@@ -158,15 +156,14 @@ class CommandIntake:
         self._refuse = refuse
         # per subscription: each publisher's sequence numbers (bounded, rig/ingress.py)
         self._seqs = [PublisherSequences() for _ in self._subs]
-        self.compiled: CompiledTake | None = None
+        self._pointers: list[Any] = [None] * len(self._subs)
+        self.direct: DirectTake | None = None
         self.take_error: str | None = None  #: why the intake takes through rclpy, if it does
         if budget is not None and direct:
-            self.take_error = CompiledTake.usable()
-            if self.take_error is None:
-                try:
-                    self.compiled = CompiledTake(DirectTake())
-                except (OSError, AttributeError) as exc:  # no rcl library / symbol found
-                    self.take_error = str(exc)
+            try:
+                self.direct = DirectTake()
+            except (OSError, AttributeError) as exc:  # no rcl library / symbol found
+                self.take_error = str(exc)
 
     def start(self) -> None:
         self._thread.start()
@@ -195,10 +192,8 @@ class CommandIntake:
                     n += 1
                     sub.callback(taken[0], taken[1])  # type: ignore[call-arg]
                 continue
-            if self.compiled is not None:
-                n += self._drain_compiled(index, sub, sweep)
-                continue
-            batch = self._take_rclpy(index, sub, sweep)
+            batch = (self._take_direct(index, sub) if self.direct is not None
+                     else self._take_rclpy(index, sub, sweep))
             if not batch:
                 continue
             n += len(batch)
@@ -218,83 +213,50 @@ class CommandIntake:
                 # the others' commands refused at once (the owner holds the topic): only the
                 # owner's are read and delivered
                 batch = [item for item, m in zip(batch, mine, strict=True) if m]
-            self._deliver(index, sub, batch)
+            decode = self._decoders[index]
+            if (deliver := self._batches[index]) is not None and not sub.raw:
+                _deliver_runs(batch, decode, sub.msg_type, deliver)
+                continue
+            for raw, gid in batch:
+                if sub.raw:
+                    msg = raw
+                elif decode is None or (msg := decode(raw)) is None:
+                    msg = deserialize_message(raw, sub.msg_type)
+                info: Any = {"publisher_gid": {"data": gid}} if gid else {}
+                sub.callback(msg, info)  # type: ignore[call-arg]
         self.taken += n
         self.peak = max(self.peak, n)
         return n
 
-    def _deliver(self, index: int, sub: Subscription[Any],
-                 batch: Sequence[tuple[bytes, bytes | None]]) -> None:
-        """The admitted messages of subscription ``index``, decoded, to its batch callback (or
-        its callback one by one)."""
-        decode = self._decoders[index]
-        if (deliver := self._batches[index]) is not None and not sub.raw:
-            _deliver_runs(batch, decode, sub.msg_type, deliver)
-            return
-        for raw, gid in batch:
-            if sub.raw:
-                msg = raw
-            elif decode is None or (msg := decode(raw)) is None:
-                msg = deserialize_message(raw, sub.msg_type)
-            info: Any = {"publisher_gid": {"data": gid}} if gid else {}
-            sub.callback(msg, info)  # type: ignore[call-arg]
-
-    def _may_take(self, index: int, handle: Any, sweep: bool) -> bool:
-        """With ``skip_unmatched``: False for a subscription that has no matched publisher now
-        and had none at the previous drain (unless ``sweep``): see :data:`SWEEP_EVERY`. The
-        caller holds ``handle``."""
-        if not self._skip_unmatched:
-            return True
-        had = self._had_publisher[index]
-        has = self._had_publisher[index] = handle.get_publisher_count() > 0
-        return has or had or sweep
-
-    def _drain_compiled(self, index: int, sub: Subscription[Any], sweep: bool) -> int:
-        """Everything waiting in subscription ``index``, taken by the compiled loop
-        (:class:`~.take_loop.CompiledTake`), then counted, admitted and delivered as the rclpy
-        path of :meth:`drain` does it, from the loop's arrays: no message-info dict, and bytes
-        objects only for the admitted messages. A batch of more than :data:`_SMALL_BATCH`
-        counts its sequence numbers per run of one publisher
-        (:meth:`~clutch_rig.rig.ingress.PublisherSequences.see_runs`). Returns how many were
-        taken."""
-        ct = self.compiled
-        assert ct is not None and self._budget is not None and self._owner is not None
-        handle = sub.handle
-        with handle:
-            if not self._may_take(index, handle, sweep):
-                return 0
-            k = ct.take(handle.pointer)
-        if not k:
-            return 0
-        blob = ct.gids(k).tobytes()
-        gids = [blob[i:i + 16] for i in range(0, 16 * k, 16)]
-        book = self._seqs[index]
-        if k <= _SMALL_BATCH:
-            see = book.see
-            gap = sum([see(g, q) for g, q in zip(gids, ct.seqs(k).tolist(), strict=True)])
-        else:
-            gap = book.see_runs(ct.gids(k), ct.seqs(k))
-        if gap and self._lost is not None:
-            self._lost(gap)
-        owner = self._owner(index)
-        mine = [owner is not None and g == owner for g in gids]
-        n_in = sum(mine)
-        g_in, g_out = self._budget.grant(index, n_in, k - n_in)
-        keep = list(range(k))
-        if g_in + g_out < k:  # the newest of each kind, in their order
-            keep = _newest(keep, mine, n_in, g_in, g_out)
-            mine = [mine[i] for i in keep]
-            n_in = g_in
-        if owner is not None and n_in < len(keep) and self._refuse is not None:
-            first = next(i for i, m in zip(keep, mine, strict=True) if not m)
-            if self._refuse(index, ct.raw(first), gids[first], len(keep) - n_in):
-                keep = [i for i, m in zip(keep, mine, strict=True) if m]
-        offs, lens = ct.places(k)
-        out = ct.out
-        batch = [(out[offs[i]:offs[i] + lens[i]].tobytes(), gids[i]) for i in keep]
-        ct.shrink()
-        self._deliver(index, sub, batch)
-        return k
+    def _take_direct(self, index: int, sub: Subscription[Any]) -> list[tuple[bytes, bytes]]:
+        """Every waiting message of ``sub`` as (CDR bytes, publisher GID), one
+        ``rcl_take_serialized_message`` each (:class:`~.rcl_take.DirectTake`), no message-info
+        dict; each publisher's sequence numbers counted (``lost`` told of the gaps)."""
+        direct = self.direct
+        assert direct is not None
+        take, message, info = direct.take, direct.message, direct.info
+        message_ref, info_ref, string_at = direct.message_ref, direct.info_ref, direct.string_at
+        info_bytes, see, lost = direct.info_bytes, self._seqs[index].see, self._lost
+        batch: list[tuple[bytes, bytes]] = []
+        append = batch.append
+        with sub.handle:  # held for the whole batch: one lock round per subscription
+            pointer = self._pointers[index]
+            if pointer is None:  # the rcl_subscription_t, fixed for the subscription's life
+                pointer = self._pointers[index] = direct.pointer(sub.handle.pointer)
+            while True:
+                rc = take(pointer, message_ref, info_ref, None)
+                if rc:
+                    if rc == TAKE_FAILED:
+                        break
+                    direct.reset_error()
+                    raise RuntimeError(f"taking a command of {sub.topic_name} failed (rcl {rc})")
+                gid = bytes(info_bytes[GID])
+                if (gap := see(gid, info[PUBLICATION_SEQUENCE])) and lost is not None:
+                    lost(gap)
+                append((string_at(message.buffer, message.buffer_length), gid))
+        if batch and message.buffer_capacity > _KEEP_BUFFER:  # an oversized command grew it
+            direct.shrink()
+        return batch
 
     def _take_rclpy(self, index: int, sub: Subscription[Any], sweep: bool = True
                     ) -> list[tuple[bytes, bytes | None]]:
@@ -304,8 +266,11 @@ class CommandIntake:
         at the previous drain is not taken from (unless ``sweep``): see :data:`SWEEP_EVERY`."""
         handle = sub.handle
         with handle:
-            if not self._may_take(index, handle, sweep):
-                return []
+            if self._skip_unmatched:
+                had = self._had_publisher[index]
+                has = self._had_publisher[index] = handle.get_publisher_count() > 0
+                if not (has or had or sweep):
+                    return []
             take, msg_type = handle.take_message, sub.msg_type
             if (taken := take(msg_type, True)) is None:  # nothing waiting: most periods
                 return []

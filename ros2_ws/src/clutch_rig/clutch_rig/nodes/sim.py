@@ -400,7 +400,7 @@ class SimNode(Node):
                                      decoders=(decode_pressure, decode_torque),
                                      lost=self._budget.lost, refuse=self._refuse_foreign,
                                      batches=(self._on_pressures, self._on_torques),
-                                     skip_unmatched=True, direct=True)
+                                     skip_unmatched=True)
         if self._intake.take_error is not None:
             self.get_logger().warning(
                 f"commands taken through rclpy's take_message ({self._intake.take_error})")

@@ -23,8 +23,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CACHE_DIR", "bind_c_function", "c_function", "jit", "jit_enabled", "make_private_dir",
-           "private", "private_dir", "user_cache_dir"]
+__all__ = ["CACHE_DIR", "jit", "jit_enabled", "make_private_dir", "private", "private_dir",
+           "user_cache_dir"]
 
 
 def private(st: os.stat_result) -> bool:
@@ -138,20 +138,3 @@ def jit(nogil: bool = False, inline: bool = False, refcount: bool = True):
     if not refcount:
         opts["_nrt"] = False  # numba's option of its runtime (not in its type stubs)
     return numba.njit(**opts)
-
-
-def c_function(name: str, restype: str, *argtypes: str) -> Any:
-    """A C function that compiled code calls by ``name`` (numba's ``ExternalFunction``; the
-    types as numba names them, e.g. ``"int64"``: a pointer is passed as an int64 address).
-    :func:`bind_c_function` must give the name its address, in every process, before the first
-    call of a compiled function that uses it: the on-disk cache keeps the name, not the address
-    (which changes from process to process)."""
-    t = numba.types
-    return t.ExternalFunction(name, getattr(t, restype)(*(getattr(t, a) for a in argtypes)))
-
-
-def bind_c_function(name: str, address: int) -> None:
-    """Resolve :func:`c_function` ``name`` to the C function at ``address`` in this process."""
-    from llvmlite import binding
-
-    binding.add_symbol(name, address)

@@ -20,8 +20,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import numpy as np
-
 from ..errors import ConfigError
 
 __all__ = ["MAX_PUBLISHERS", "IngressBudget", "PublisherSequences"]
@@ -119,31 +117,3 @@ class PublisherSequences:
             self.gaps += gap
             return gap
         return 0
-
-    def see_runs(self, publishers: np.ndarray, seqs: np.ndarray) -> int:
-        """:meth:`see` for a batch of messages at once: row ``i`` of ``publishers`` (k x 16
-        uint8, the GIDs) sent message ``seqs[i]``, in the order taken; returns the total of
-        what :meth:`see` would have returned message by message, and leaves the same state. A
-        run of one publisher's messages costs one :meth:`see` and a numpy difference: within
-        it each message's gap is its number less the previous valid one's, less 1."""
-        k = len(seqs)
-        if k == 0:
-            return 0
-        if k == 1:
-            return self.see(publishers[0].tobytes(), int(seqs[0]))
-        cuts = (np.flatnonzero(np.any(publishers[1:] != publishers[:-1], axis=1)) + 1).tolist()
-        total = 0
-        for a, b in zip([0, *cuts], [*cuts, k], strict=True):
-            valid = seqs[a:b]
-            valid = valid[valid >= 1]
-            if not len(valid):
-                continue
-            publisher = publishers[a].tobytes()
-            total += self.see(publisher, int(valid[0]))
-            if len(valid) > 1:
-                d = np.diff(valid) - 1
-                inner = int(d[d > 0].sum())
-                self._last[publisher] = int(valid[-1])
-                self.gaps += inner
-                total += inner
-        return total
