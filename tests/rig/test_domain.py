@@ -72,3 +72,40 @@ def test_a_clean_domain_comes_first(shm: Path) -> None:
             _port(shm, domain, 11, 512)
     assert {dm.free_domain_id() for _ in range(20)} == {9}
     assert sum(dm.leftover_ports(d) for d in range(1, 233)) == 231  # nothing was cleared
+
+
+def _segment(d: Path, name: str, age: float, size: int = 4096) -> Path:
+    seg = d / f"fastdds_{name}"
+    seg.write_bytes(b"\0" * size)
+    lock = d / f"fastdds_{name}_el"
+    lock.touch()
+    t = os.stat(lock).st_mtime - age
+    os.utime(lock, (t, t))
+    return seg
+
+
+def test_dead_segments_are_removed_and_live_ones_kept(shm: Path) -> None:
+    """clear_dead_segments removes a data segment whose lock file no process holds (its owner is
+    gone) with the lock file, and keeps one whose lock is held (as a live Fast DDS participant
+    holds its segment's ``_el``), one whose lock file is younger than SEGMENT_MIN_AGE_S (just
+    created, maybe not locked yet), one without a lock file, and the ports."""
+    dead = _segment(shm, "00a870d0cf915a9a", age=60, size=11534880)
+    live = _segment(shm, "019bde03cb67927f", age=60)
+    young = _segment(shm, "01506bb6afd256b9", age=1)
+    bare = shm / "fastdds_1000a0f4468cdc0c"
+    bare.write_bytes(b"\0")
+    _port(shm, 5, 11, 512)
+    fd = os.open(str(live) + "_el", os.O_RDONLY)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    try:
+        assert dm.clear_dead_segments() == (1, 11534880)
+    finally:
+        os.close(fd)
+    assert not dead.exists() and not Path(str(dead) + "_el").exists()
+    assert live.exists() and young.exists() and bare.exists()
+    assert dm.leftover_ports(5)
+    # its owner gone (the lock released): the formerly live one goes, the young one stays
+    assert dm.clear_dead_segments() == (1, 4096)
+    assert not live.exists() and young.exists()
+    assert dm.clear_dead_segments(min_age=0.0) == (1, 4096)
+    assert not young.exists() and bare.exists()

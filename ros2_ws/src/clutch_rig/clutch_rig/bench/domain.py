@@ -5,11 +5,13 @@ from __future__ import annotations
 import fcntl
 import os
 import random
+import re
 import socket
+import time
 from contextlib import suppress
 
-__all__ = ["clear_leftover_ports", "domain_in_use", "free_domain_id", "leftover_ports",
-           "port_depth", "shallow_ports"]
+__all__ = ["clear_dead_segments", "clear_leftover_ports", "domain_in_use", "free_domain_id",
+           "leftover_ports", "port_depth", "shallow_ports"]
 
 
 def domain_in_use(domain: int) -> bool:
@@ -67,8 +69,14 @@ def _listener_alive(port_file: str) -> bool:
     """Whether a process listens on this port: a port's listener holds an exclusive ``flock`` on
     ``<port>_el`` while it lives (Fast DDS ``RobustExclusiveLock``; seen in /proc/locks as
     FLOCK WRITE on exactly those files). A lock we can take, or no such file: no listener."""
+    return _held(port_file + "_el")
+
+
+def _held(lock_file: str) -> bool:
+    """Whether a live process holds an exclusive ``flock`` on ``lock_file`` (False: we could take
+    it, or there is no such file)."""
     try:
-        fd = os.open(port_file + "_el", os.O_RDONLY)
+        fd = os.open(lock_file, os.O_RDONLY)
     except FileNotFoundError:
         return False
     except OSError:
@@ -104,6 +112,54 @@ def clear_leftover_ports(domain: int) -> bool:
     return not leftover_ports(domain)
 
 
+#: a Fast DDS data segment (not a port): ``fastdds_`` and 16 hex digits, with its lock file
+_DATA_SEGMENT = re.compile(r"fastdds_[0-9a-f]{16}")
+#: a segment whose lock file is younger than this is left alone (a participant that has just
+#: created it may not have taken its lock yet)
+SEGMENT_MIN_AGE_S = 10.0
+_segments_cleared = False
+
+
+def clear_dead_segments(min_age: float = SEGMENT_MIN_AGE_S) -> tuple[int, int]:
+    """Remove the shared-memory data segments of processes that are gone; returns (segments
+    removed, bytes freed). A participant's segment (``fastdds_<16 hex>``, allocated in full:
+    11 MiB for the 8 MiB of the rig's recorder, 35 MiB for the sim's 32) is removed by Fast DDS
+    when the participant closes, but a SIGKILLed or crashed process leaves it behind, in
+    memory (/dev/shm is a tmpfs): a day of test runs left 3674 files and 9.8 GB on this project's
+    machine, and a container's 64 MiB /dev/shm holds less than one rig. Its owner holds an
+    exclusive ``flock`` on ``<segment>_el`` while it lives (Fast DDS ``RobustExclusiveLock``), so
+    a segment whose lock file exists, is older than ``min_age`` s and can be locked has no
+    owner; it and its lock file are removed (what ``fastdds shm clean`` does for zombie
+    segments). A process that still maps it keeps its mapping. Ports are left to
+    :func:`clear_leftover_ports`."""
+    removed = freed = 0
+    try:
+        names = os.listdir(SHM_DIR)
+    except OSError:
+        return 0, 0
+    now = time.time()
+    for name in names:
+        if not _DATA_SEGMENT.fullmatch(name):
+            continue
+        segment = os.path.join(SHM_DIR, name)
+        lock = segment + "_el"
+        try:
+            if now - os.stat(lock).st_mtime < min_age:
+                continue
+            size = os.stat(segment).st_size
+        except OSError:  # no lock file (cannot tell whose it is), or gone meanwhile
+            continue
+        if _held(lock):
+            continue
+        with suppress(FileNotFoundError, PermissionError):
+            os.unlink(segment)
+            removed += 1
+            freed += size
+        with suppress(FileNotFoundError, PermissionError):
+            os.unlink(lock)
+    return removed, freed
+
+
 def free_domain_id() -> int:
     """A random ROS_DOMAIN_ID (1-232, Fast DDS's range) no process on this host uses yet: two
     rigs on one domain would mix their topics. Preferably one without leftover shared-memory
@@ -111,7 +167,12 @@ def free_domain_id() -> int:
     (:func:`clear_leftover_ports`: on a host where a day of killed processes had left ports in
     every domain, a 512-deep one lost 0.4 s of states in a 0.5 s recorder stall); else one whose
     leftover ports are all as deep as the rig's own (:func:`shallow_ports`), else any;
-    RuntimeError when none is free."""
+    RuntimeError when none is free. The first call of a process also removes the data
+    segments dead processes left (:func:`clear_dead_segments`)."""
+    global _segments_cleared
+    if not _segments_cleared:
+        _segments_cleared = True
+        clear_dead_segments()
     tiers = (lambda d: not leftover_ports(d), clear_leftover_ports,
              lambda d: not shallow_ports(d), lambda d: True)
     for ok in tiers:
