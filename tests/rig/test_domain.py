@@ -109,3 +109,26 @@ def test_dead_segments_are_removed_and_live_ones_kept(shm: Path) -> None:
     assert not live.exists() and young.exists()
     assert dm.clear_dead_segments(min_age=0.0) == (1, 4096)
     assert not young.exists() and bare.exists()
+
+
+def _age(path: Path, seconds: float) -> None:
+    t = os.stat(path).st_mtime - seconds
+    os.utime(path, (t, t))
+
+
+def test_dead_ports_of_every_domain_are_cleared_unless_recent_or_listened(shm: Path) -> None:
+    """clear_dead_ports clears each domain whose leftover ports have no listener, and leaves a
+    domain with a live listener or with a port file younger than SEGMENT_MIN_AGE_S."""
+    for domain in (2, 4, 6):
+        _port(shm, domain, 11, 512)
+        port = shm / f"fastdds_port{7400 + 250 * domain + 11}"
+        Path(f"{port}_el").touch()
+        if domain != 6:  # domain 6's port was just created
+            _age(port, 60)
+            _age(Path(f"{port}_el"), 60)
+    fd = _listen(shm, 4, 11)
+    try:
+        assert dm.clear_dead_ports() == 1
+    finally:
+        os.close(fd)
+    assert not dm.leftover_ports(2) and dm.leftover_ports(4) and dm.leftover_ports(6)

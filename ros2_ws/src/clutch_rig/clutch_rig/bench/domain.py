@@ -10,8 +10,8 @@ import socket
 import time
 from contextlib import suppress
 
-__all__ = ["clear_dead_segments", "clear_leftover_ports", "domain_in_use", "free_domain_id",
-           "leftover_ports", "port_depth", "shallow_ports"]
+__all__ = ["clear_dead_ports", "clear_dead_segments", "clear_leftover_ports", "domain_in_use",
+           "free_domain_id", "leftover_ports", "port_depth", "shallow_ports"]
 
 
 def domain_in_use(domain: int) -> bool:
@@ -160,6 +160,29 @@ def clear_dead_segments(min_age: float = SEGMENT_MIN_AGE_S) -> tuple[int, int]:
     return removed, freed
 
 
+def _young(path: str, min_age: float, now: float) -> bool:
+    try:
+        return now - os.stat(path).st_mtime < min_age
+    except OSError:
+        return False
+
+
+def clear_dead_ports(min_age: float = SEGMENT_MIN_AGE_S) -> int:
+    """:func:`clear_leftover_ports` for every domain with leftover ports, except where a port
+    file or its lock file is younger than ``min_age`` s (a participant starting there may not
+    have locked its port yet); returns how many domains were cleared. A 65536-deep port is a
+    1.3 MB file: 280 of them were left on this project's machine after an hour of runs."""
+    now = time.time()
+    cleared = 0
+    for domain in range(1, 233):  # the rig's domains (free_domain_id); 0, the default, left alone
+        ports = _port_files(domain)
+        if not ports or any(_young(p, min_age, now) or _young(p + "_el", min_age, now)
+                            for p in ports):
+            continue
+        cleared += clear_leftover_ports(domain)
+    return cleared
+
+
 def free_domain_id() -> int:
     """A random ROS_DOMAIN_ID (1-232, Fast DDS's range) no process on this host uses yet: two
     rigs on one domain would mix their topics. Preferably one without leftover shared-memory
@@ -168,11 +191,13 @@ def free_domain_id() -> int:
     every domain, a 512-deep one lost 0.4 s of states in a 0.5 s recorder stall); else one whose
     leftover ports are all as deep as the rig's own (:func:`shallow_ports`), else any;
     RuntimeError when none is free. The first call of a process also removes the data
-    segments dead processes left (:func:`clear_dead_segments`)."""
+    segments and the ports dead processes left (:func:`clear_dead_segments`,
+    :func:`clear_dead_ports`)."""
     global _segments_cleared
     if not _segments_cleared:
         _segments_cleared = True
         clear_dead_segments()
+        clear_dead_ports()
     tiers = (lambda d: not leftover_ports(d), clear_leftover_ports,
              lambda d: not shallow_ports(d), lambda d: True)
     for ok in tiers:
