@@ -171,7 +171,7 @@ def clear_dead_ports(min_age: float = SEGMENT_MIN_AGE_S) -> int:
     """:func:`clear_leftover_ports` for every domain with leftover ports, except where a port
     file or its lock file is younger than ``min_age`` s (a participant starting there may not
     have locked its port yet); returns how many domains were cleared. A 65536-deep port is a
-    1.3 MB file: 280 of them were left on this project's machine after an hour of runs."""
+    1.3 MB file: 112 ports, 97 MB, were left on this project's machine after an hour of runs."""
     now = time.time()
     cleared = 0
     for domain in range(1, 233):  # the rig's domains (free_domain_id); 0, the default, left alone
