@@ -43,7 +43,8 @@ recorder lost controller commands (:func:`recorder_commands`).
 share before and after from the sim's counters (the bag ends at the kill; quiet time there are
 diagnostics windows of 100 periods without a peer stall from 0.2 s before), the real-time factor
 before, after and per 5 s, and whether a command timeout fired (diagnostics ``command_timeout``,
-the sim's log). The 1-point target is judged over all periods and, beside it, in quiet time.
+the sim's log). The 1-point target is judged over all periods and, beside it, in quiet time,
+one-sided: a share that falls after the kill (the rig has one process fewer) meets it.
 
 Measurement aids: ``--record-arg`` passes recorder options (``--shm-port-queue 512 --lease 20``
 is the recorder as Fast DDS's defaults had it), ``--sim-env`` / ``--sim-shm-segment-mb`` start
@@ -645,15 +646,17 @@ def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # no
         a, c = halves
         # judged over all periods and in quiet time: the quiet-time split alone once hid a
         # disturbance of the rig's own making (its load made the peers late too)
+        # one-sided: what is asked is that the kill does not slow the loop; with the recorder
+        # gone the rig has one process fewer, and a share that falls is no failure
         d_all = c.late_pct - a.late_pct
-        print(f"  {verdict(abs(d_all) <= TARGET_KILL_DELTA_PP)} late share after the kill within "
+        print(f"  {verdict(d_all <= TARGET_KILL_DELTA_PP)} late share after the kill within "
               f"{TARGET_KILL_DELTA_PP:g} pp of before (all periods): {a.late_pct:.2f} % -> "
               f"{c.late_pct:.2f} % ({d_all:+.2f} pp); real-time factor "
               f"{result['real_time_factor_before_kill']:.2f} -> "
               f"{result['real_time_factor_after_kill']:.2f}")
         if a.quiet_periods > 0 and c.quiet_periods > 0:
             d = c.quiet_late_pct - a.quiet_late_pct
-            print(f"  {verdict(abs(d) <= TARGET_KILL_DELTA_PP)} the same in quiet time: "
+            print(f"  {verdict(d <= TARGET_KILL_DELTA_PP)} the same in quiet time: "
                   f"{a.quiet_late_pct:.2f} % -> {c.quiet_late_pct:.2f} % ({d:+.2f} pp)")
         print(f"  {verdict(timeout_rows == 0 and timeout_log == 0)} no command timeout: "
               f"{timeout_rows} diagnostics with command_timeout, {timeout_log} log lines")
