@@ -644,10 +644,10 @@ def report(tmp: Path, meta: dict[str, Any], as_json: bool = False) -> int:  # no
               f"counted: {acct['text']}")
     if halves is not None:
         a, c = halves
-        # judged over all periods and in quiet time: the quiet-time split alone once hid a
-        # disturbance of the rig's own making (its load made the peers late too)
-        # one-sided: what is asked is that the kill does not slow the loop; with the recorder
-        # gone the rig has one process fewer, and a share that falls is no failure
+        # judged over all periods, and in quiet time beside it: the quiet-time split alone once
+        # hid a disturbance of the rig's own making (its load made the peers late too). One-sided:
+        # what is asked is that the kill does not slow the loop, and with the recorder gone the
+        # rig has one process fewer, so a share that falls is no failure
         d_all = c.late_pct - a.late_pct
         print(f"  {verdict(d_all <= TARGET_KILL_DELTA_PP)} late share after the kill within "
               f"{TARGET_KILL_DELTA_PP:g} pp of before (all periods): {a.late_pct:.2f} % -> "

@@ -117,7 +117,7 @@ _DATA_SEGMENT = re.compile(r"fastdds_[0-9a-f]{16}")
 #: a segment whose lock file is younger than this is left alone (a participant that has just
 #: created it may not have taken its lock yet)
 SEGMENT_MIN_AGE_S = 10.0
-_segments_cleared = False
+_cleared_once = False
 
 
 def clear_dead_segments(min_age: float = SEGMENT_MIN_AGE_S) -> tuple[int, int]:
@@ -125,8 +125,8 @@ def clear_dead_segments(min_age: float = SEGMENT_MIN_AGE_S) -> tuple[int, int]:
     removed, bytes freed). A participant's segment (``fastdds_<16 hex>``, allocated in full:
     11 MiB for the 8 MiB of the rig's recorder, 35 MiB for the sim's 32) is removed by Fast DDS
     when the participant closes, but a SIGKILLed or crashed process leaves it behind, in
-    memory (/dev/shm is a tmpfs): a day of test runs left 3674 files and 9.8 GB on this project's
-    machine, and a container's 64 MiB /dev/shm holds less than one rig. Its owner holds an
+    memory (/dev/shm is a tmpfs): a day of test runs left 3674 Fast DDS files, 9.8 GB, on this
+    project's machine, and a container's 64 MiB /dev/shm holds less than one rig. Its owner holds an
     exclusive ``flock`` on ``<segment>_el`` while it lives (Fast DDS ``RobustExclusiveLock``), so
     a segment whose lock file exists, is older than ``min_age`` s and can be locked has no
     owner; it and its lock file are removed (what ``fastdds shm clean`` does for zombie
@@ -171,7 +171,8 @@ def clear_dead_ports(min_age: float = SEGMENT_MIN_AGE_S) -> int:
     """:func:`clear_leftover_ports` for every domain with leftover ports, except where a port
     file or its lock file is younger than ``min_age`` s (a participant starting there may not
     have locked its port yet); returns how many domains were cleared. A 65536-deep port is a
-    1.3 MB file: 112 ports, 97 MB, were left on this project's machine after an hour of runs."""
+    1.3 MB file: 112 ports, 97 MB, were in /dev/shm here an hour after it was cleared (a running
+    CI's among them)."""
     now = time.time()
     cleared = 0
     for domain in range(1, 233):  # the rig's domains (free_domain_id); 0, the default, left alone
@@ -193,9 +194,9 @@ def free_domain_id() -> int:
     RuntimeError when none is free. The first call of a process also removes the data
     segments and the ports dead processes left (:func:`clear_dead_segments`,
     :func:`clear_dead_ports`)."""
-    global _segments_cleared
-    if not _segments_cleared:
-        _segments_cleared = True
+    global _cleared_once
+    if not _cleared_once:
+        _cleared_once = True
         clear_dead_segments()
         clear_dead_ports()
     tiers = (lambda d: not leftover_ports(d), clear_leftover_ports,

@@ -72,8 +72,8 @@ SHM_PORT_QUEUE = 65536
 #: reopened the port, and the sim's periods took ~8 ms from 1 to 3 s after the recorder's SIGKILL
 #: (1345 of those 2000 late; none with 5000, measured); and no longer than what
 #: the senders' segments hold of their output (the sim's 32 MiB: ~6 s), since the buffers in a
-#: dead port are released only when it is marked bad. A stall of a live subscriber shorter than
-#: this no longer loses its queued messages either.
+#: dead port are released only when it is marked bad. By the same code, a live subscriber
+#: stalled for less than this no longer has its port regenerated under it (not measured).
 SHM_HEALTHY_CHECK_MS = 5000
 #: a rig process's shared-memory segment (Fast DDS default 512 KiB): the recorder and the live
 #: bridge, which send little (diagnostics; the bridge a user's commands)
@@ -143,9 +143,9 @@ def _sec_ns(seconds: float) -> tuple[int, int]:
 
 def transport_descriptors(queue: int = SHM_PORT_QUEUE, segment: int = SHM_SEGMENT_BYTES,
                           healthy_check_ms: int = SHM_HEALTHY_CHECK_MS) -> str:
-    """The ``<transport_descriptors>`` element: shared memory (``queue`` deep ports checked
-    every ``healthy_check_ms``, a ``segment``-byte segment) and UDPv4, Fast DDS's two built-in
-    transports."""
+    """The ``<transport_descriptors>`` element: shared memory (``queue`` deep ports whose
+    listeners may sit still ``healthy_check_ms`` before a port is marked bad, a
+    ``segment``-byte segment) and UDPv4, Fast DDS's two built-in transports."""
     return _DESCRIPTORS.format(queue=int(queue), segment=int(segment),
                                healthy=int(healthy_check_ms))
 
