@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from clutch_rig.bench.domain import port_ids
 from clutch_rig.nodes.transport import (
     PUBLISHER_SEGMENT_BYTES,
     SHM_HEALTHY_CHECK_MS,
@@ -111,20 +112,20 @@ def port_settings(pid: int) -> dict[int, tuple[int, int]]:
 def test_each_process_creates_its_ports_with_the_rig_settings(
         spawn, ros_domain_env: dict[str, str], tmp_path: Path, exe: str, args: list[str]
 ) -> None:
-    """The ports a rig process creates on its domain (its unicast port: ids 7400 + 250 domain +
-    0..60, the RTPS port mapping) wait SHM_HEALTHY_CHECK_MS, not Fast DDS's 1000 ms, before a
+    """The ports a rig process creates on its domain (its unicast port, among the domain's
+    ``port_ids``) wait SHM_HEALTHY_CHECK_MS, not Fast DDS's 1000 ms, before a
     still listener's port is marked bad (what decides whether a SIGKILLed subscriber's port is
     reopened on every publish, see nodes/transport.py), and are SHM_PORT_QUEUE deep. Port 7000,
     which every Fast DDS process maps whatever its domain, is left out: it may be older than
     the process (a clean-clone CI run found one 512 deep, from an earlier process)."""
-    base = 7400 + 250 * int(ros_domain_env["ROS_DOMAIN_ID"])
+    own = port_ids(int(ros_domain_env["ROS_DOMAIN_ID"]))
     proc = spawn(LIB / exe, *(a.format(tmp=tmp_path) for a in args))
     deadline = time.monotonic() + 90
     seen: dict[int, tuple[int, int]] = {}
     ports: dict[int, tuple[int, int]] = {}
     while time.monotonic() < deadline and proc.poll() is None and not ports:
         seen = port_settings(proc.pid)
-        ports = {p: v for p, v in seen.items() if base <= p <= base + 60}
+        ports = {p: v for p, v in seen.items() if p in own}
         time.sleep(0.2)
     proc.terminate()
     _out, err = proc.communicate(timeout=60)

@@ -11,7 +11,7 @@ import time
 from contextlib import suppress
 
 __all__ = ["clear_dead_ports", "clear_dead_segments", "clear_leftover_ports", "domain_in_use",
-           "free_domain_id", "leftover_ports", "port_depth", "shallow_ports"]
+           "free_domain_id", "leftover_ports", "port_depth", "port_ids", "shallow_ports"]
 
 
 def domain_in_use(domain: int) -> bool:
@@ -30,9 +30,15 @@ def domain_in_use(domain: int) -> bool:
 SHM_DIR = "/dev/shm"
 
 
-def _port_files(domain: int) -> list[str]:
+def port_ids(domain: int) -> range:
+    """The shared-memory port ids of ``domain``'s participants: 7400 + 250 * domain + 0..60 (RTPS
+    port mapping, see :func:`leftover_ports`)."""
     base = 7400 + 250 * domain
-    return [f for k in range(61) if os.path.exists(f := f"{SHM_DIR}/fastdds_port{base + k}")]
+    return range(base, base + 61)
+
+
+def _port_files(domain: int) -> list[str]:
+    return [f for n in port_ids(domain) if os.path.exists(f := f"{SHM_DIR}/fastdds_port{n}")]
 
 
 def leftover_ports(domain: int) -> bool:
@@ -120,6 +126,13 @@ SEGMENT_MIN_AGE_S = 10.0
 _cleared_once = False
 
 
+def _young(path: str, min_age: float, now: float) -> bool:
+    try:
+        return now - os.stat(path).st_mtime < min_age
+    except OSError:
+        return False
+
+
 def clear_dead_segments(min_age: float = SEGMENT_MIN_AGE_S) -> tuple[int, int]:
     """Remove the shared-memory data segments of processes that are gone; returns (segments
     removed, bytes freed). A participant's segment (``fastdds_<16 hex>``, allocated in full:
@@ -143,11 +156,11 @@ def clear_dead_segments(min_age: float = SEGMENT_MIN_AGE_S) -> tuple[int, int]:
             continue
         segment = os.path.join(SHM_DIR, name)
         lock = segment + "_el"
+        if not os.path.exists(lock) or _young(lock, min_age, now):
+            continue  # no lock file (cannot tell whose it is), or just created
         try:
-            if now - os.stat(lock).st_mtime < min_age:
-                continue
             size = os.stat(segment).st_size
-        except OSError:  # no lock file (cannot tell whose it is), or gone meanwhile
+        except OSError:  # gone meanwhile
             continue
         if _held(lock):
             continue
@@ -158,13 +171,6 @@ def clear_dead_segments(min_age: float = SEGMENT_MIN_AGE_S) -> tuple[int, int]:
         with suppress(FileNotFoundError, PermissionError):
             os.unlink(lock)
     return removed, freed
-
-
-def _young(path: str, min_age: float, now: float) -> bool:
-    try:
-        return now - os.stat(path).st_mtime < min_age
-    except OSError:
-        return False
 
 
 def clear_dead_ports(min_age: float = SEGMENT_MIN_AGE_S) -> int:
