@@ -420,9 +420,14 @@ def paper_tint(X: np.ndarray, u: np.ndarray, ap: np.ndarray, k: int, so: np.ndar
 
 @jit(inline=True, refcount=False)
 def _copy(src: np.ndarray, so: int, dst: np.ndarray, do: int, n: int) -> None:
-    """dst[do:do + n] = src[so:so + n] as a plain loop (no slice objects, no overlap check)."""
+    """dst[do:do + n] = src[so:so + n] as a plain loop over views (no overlap check). Over
+    views, so that the loop's index starts at 0: an index such as ``do + i`` may be negative as
+    far as the compiler knows, and each access then carried numba's wrap-around of negative
+    indices, which kept these short loops scalar."""
+    s = src[so:so + n]
+    d = dst[do:do + n]
     for i in range(n):
-        dst[do + i] = src[so + i]
+        d[i] = s[i]
 
 
 @jit(refcount=False)
@@ -900,9 +905,14 @@ def accept(t1: float, fst: np.ndarray, ist: np.ndarray, ctl: np.ndarray, wk: np.
     m = ctl[C_M]
     ne = ctl[C_NE]
     oy = ctl[O_Y]
+    # x - x is 0 for a finite x and NaN for inf / NaN: one comparison per entry, or-ed without
+    # a branch (a loop the compiler vectorises, reading y as the mat-vec stored it)
+    y1 = wk[oy:oy + r2]
+    bad = False
     for c in range(r2):
-        if not math.isfinite(wk[oy + c]):
-            return NONFINITE
+        bad |= (y1[c] - y1[c]) != 0.0
+    if bad:
+        return NONFINITE
     fst[ctl[O_T]] = t1
     _copy(wk, oy, wk, ctl[O_XR], r2)
     _copy(wk, oy + ctl[C_YS], wk, ctl[O_SL], ne)
