@@ -96,31 +96,65 @@ def _maps(asm: Assembly, cfg: Configuration, paper: bool) -> tuple[np.ndarray, .
 def _reduced(asm: Assembly, cfg: Configuration, V: np.ndarray | None, quad: bool, paper: bool,
              rows: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
     """Fz, Fp (transposed) from the Van Loan rows ``V`` = E[:2r] (None: the identity step of
-    h = 0, or no free coordinate).
-
-    Written out block by block, not as one product of precomputed maps: that form (two
-    products a matrix) moved the golden Fig 13 case's speeds by 1.7e-9 of their scale, beyond
-    the regression's 1e-9 (the case amplifies rounding), while this one reproduces it. The
-    matrix products are numpy's (the same BLAS calls on the same operands as ever); everything
-    between them is elementwise and runs in two compiled passes (:func:`_assemble_fx`,
-    :func:`_assemble_out`), which give the same numbers as the numpy expressions they replace
-    (each element is the same correctly rounded operations in the same order) for ~1/3 of the
-    time: the ~25 small numpy operations they replace were most of an event-location partial
-    step of the 4-DOF network (~50 us of ~80, measured)."""
-    n, r = asm.n, cfg.dof
-    r2 = 2 * r
-    if V is None:
-        Phi_v = np.eye(r2)[:, r:]
-        G0 = G1 = G2 = np.zeros((r2, n))
-    else:
-        Phi_v = V[:, r:r2]
-        G0, G1, G2 = V[:, r2:r2 + n], V[:, r2 + n:r2 + 2 * n], V[:, r2 + 2 * n:]
-    # y = Phi [0; v0] + G0 (S u0 - K q0) + G1 S b + G2 S c, q0 = qb + T qr0; qr1 = qr0 + y_z
-    GK = G0 @ asm.K
-    Fx, Pp = _assemble_fx(GK, GK @ cfg.T, Phi_v, G0 @ asm.S, G1 @ asm.S, G2 @ asm.S, quad)
+    h = 0, or no free coordinate), in one compiled call (:func:`_reduced_k`) on the
+    configuration's cached maps."""
     L, Lq, Lu, T2 = _maps(asm, cfg, paper)
     Sel, Selq = _selection(asm, cfg, T2, rows)
-    return _assemble_out(Fx, L @ Fx, Lq, Lu, Sel @ Pp, Sel, Selq, m)
+    if V is None:
+        V = _identity_rows(asm, cfg)
+    return _reduced_k(V, asm.K, asm.S, cfg.T, L, Lq, Lu, Sel, Selq, quad, m)
+
+
+def _identity_rows(asm: Assembly, cfg: Configuration) -> np.ndarray:
+    """The Van Loan rows of the identity step (Phi = I, G0 = G1 = G2 = 0; cached)."""
+    got = cfg._parts.get("kernel-identity-rows")
+    if got is not None:
+        return got[0]
+    r2, n = 2 * cfg.dof, asm.n
+    V = np.zeros((r2, r2 + 3 * n))
+    V[:, :r2] = np.eye(r2)
+    cfg._parts["kernel-identity-rows"] = (V,)
+    return V
+
+
+@jit()
+def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A @ B, every entry summed over k strictly in order, (((0 + a_0 b_0) + a_1 b_1) + ...):
+    the same numbers on every machine, whatever its BLAS kernel (numpy's products of these
+    small blocks go to the BLAS, whose summation order and fused multiply-adds depend on the
+    CPU the library picked its kernel for)."""
+    p, q = A.shape
+    s = B.shape[1]
+    out = np.zeros((p, s))
+    for i in range(p):
+        for k in range(q):
+            a = A[i, k]
+            for j in range(s):
+                out[i, j] += a * B[k, j]
+    return out
+
+
+@jit()
+def _reduced_k(V: np.ndarray, K: np.ndarray, S: np.ndarray, T: np.ndarray, L: np.ndarray,
+               Lq: np.ndarray, Lu: np.ndarray, Sel: np.ndarray, Selq: np.ndarray, quad: bool,
+               m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The step matrices of the Van Loan rows ``V`` = [Phi, G0, G1, G2] (2r x (2r + 3n)).
+
+    Written block by block, not as one product of precomputed maps: that form (two products a
+    matrix) moved the golden Fig 13 case's speeds by 1.7e-9 of their scale, beyond the
+    regression's 1e-9 (the case amplifies rounding). Compiled as one call because a partial
+    step of event location builds these for every Newton iterate: as numpy products and three
+    compiled passes it cost ~36 us for the 4-DOF network, most of it in the ~10 calls' own
+    overhead. y = Phi [0; v0] + G0 (S u0 - K q0) + G1 S b + G2 S c, q0 = qb + T qr0;
+    qr1 = qr0 + y_z."""
+    r2 = V.shape[0]
+    r = r2 // 2
+    n = K.shape[0]
+    G0 = V[:, r2:r2 + n]
+    GK = _mm(G0, K)
+    Fx, Pp = _assemble_fx(GK, _mm(GK, T), V[:, r:r2], _mm(G0, S), _mm(V[:, r2 + n:r2 + 2 * n], S),
+                          _mm(V[:, r2 + 2 * n:r2 + 3 * n], S), quad)
+    return _assemble_out(Fx, _mm(L, Fx), Lq, Lu, _mm(Sel, Pp), Sel, Selq, m)
 
 
 def _selection(asm: Assembly, cfg: Configuration, T2: np.ndarray, rows: np.ndarray
