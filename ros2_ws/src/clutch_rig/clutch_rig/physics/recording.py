@@ -7,7 +7,7 @@ columns (the state X = [q, omega] as one contiguous array, ``q`` and ``omega`` i
 each sample's lock configuration, and computes shaft torques, slips and element torques (the
 element-wise formulas' values, bit for bit); then the exact accelerations, one compiled pass per
 run of equal lock configurations with a fixed order of summation (:func:`accelerations`: a
-column's values do not depend on which other columns are asked for); and whole-array numpy
+column's values do not depend on which other columns are asked for); and one compiled pass
 over the steps for the energy bookkeeping (:func:`energy_terms`).  The rows (~9 MB for a 2.5 s
 shift) are read once: the accelerations read the contiguous copy, not the strided columns of
 the rows.  mu is built
@@ -313,52 +313,107 @@ def _gauss4() -> tuple[np.ndarray, np.ndarray]:
 
 def energy_terms(asm: Assembly, rec: Recording, A: np.ndarray) -> EnergyTerms:
     """Exact-in-time bookkeeping of the inputs as held (the quadratic hold through each step's
-    u0, u_mid, u1), with Hermite speeds, by 4-point Gauss quadrature per step."""
+    u0, u_mid, u1), with Hermite speeds, by 4-point Gauss quadrature per step: one compiled pass
+    over the steps (:func:`_energy_pass`)."""
     net = asm.network
-    ns = asm.n_sources
-    t, q, w, U, UM, modes = rec.t, rec.q, rec.omega, rec.U, rec.UM, rec.modes
-    J = asm.J
-    # quadratic forms per sample as (X @ A) * X summed (BLAS; a three-operand einsum is ~10x
-    # slower here)
-    ke = 0.5 * ((w * J) * w).sum(axis=1)
-    pe = 0.5 * ((q @ asm.K) * q).sum(axis=1)
     gx, gw = _gauss4()
-    dt = np.diff(t)
-    # a step is a pair of consecutive samples with dt > 0; the input over the step follows the
-    # hold through the start sample's u, the end sample's u_mid and u.  Event samples (dt == 0)
-    # carry the post-transition inputs.
-    w0, w1 = w[:-1], w[1:]
-    a0, a1 = A[:-1], A[1:]
-    u0, u1 = U[:-1], U[1:]
-    um = UM[1:]
-    ub = 4.0 * um - 3.0 * u0 - u1  # u(s) = u0 + ub s + uc s^2 over each step (the hold used)
-    uc = 2.0 * (u0 + u1) - 4.0 * um
-    h = dt[:, None]
-    p_in = np.zeros(len(dt))
-    p_fr = np.zeros(len(dt))
-    p_visc = np.zeros(len(dt))
-    src_nodes = [net.index(s.node) for s in net.sources]
-    sides = [(net.index(e.a), -1 if e.b is None else net.index(e.b)) for e in net.frictions]
-    for x, wt in zip(gx, gw, strict=True):
-        h00, h10, h01, h11 = (2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x, -2 * x**3 + 3 * x**2,
-                              x**3 - x**2)
-        ws = h00 * w0 + h10 * h * a0 + h01 * w1 + h11 * h * a1
-        us = u0 + ub * x + uc * x * x
-        pin = np.zeros(len(dt))
-        for jj, node in enumerate(src_nodes):
-            pin += us[:, jj] * ws[:, node]
-        pfr = np.zeros(len(dt))
-        for j, (ia, ib) in enumerate(sides):
-            rel = ws[:, ia] - (ws[:, ib] if ib >= 0 else 0.0)
-            pfr += np.where(modes[:-1, j] == _SLIPPING, us[:, ns + j] * rel, 0.0)
-        p_in += wt * pin
-        p_fr += wt * pfr
-        p_visc += wt * ((ws @ asm.C) * ws).sum(axis=1)
-    zero = np.zeros(1)
-    input_work = np.concatenate([zero, np.cumsum(p_in * dt)])
-    fric = np.concatenate([zero, np.cumsum(p_fr * dt)])
-    visc = np.concatenate([zero, np.cumsum(p_visc * dt)])
-    # lock projections: kinetic-energy jumps at zero-length sample pairs
-    jump = np.where(dt == 0.0, ke[:-1] - ke[1:] + pe[:-1] - pe[1:], 0.0)
-    lock = np.concatenate([zero, np.cumsum(jump)])
+    src = np.array([net.index(s.node) for s in net.sources], dtype=np.int64)
+    side_a, side_b = _pairs(net.index, [(e.a, e.b) for e in net.frictions])
+    # the cubic Hermite basis at the nodes (h00, h10, h01, h11 per row)
+    hb = np.array([(2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x, -2 * x**3 + 3 * x**2,
+                    x**3 - x**2) for x in gx])
+    N = len(rec.t)
+    out = np.empty((6, N))
+    _energy_pass(np.ascontiguousarray(rec.t), np.ascontiguousarray(rec.q),
+                 np.ascontiguousarray(rec.omega), np.ascontiguousarray(rec.U),
+                 np.ascontiguousarray(rec.UM), np.ascontiguousarray(rec.modes),
+                 np.ascontiguousarray(A), asm.J, asm.K, asm.C, src, side_a, side_b, gx, gw, hb, out)
+    ke, pe, input_work, visc, fric, lock = out
     return EnergyTerms(ke, pe, input_work, visc, fric, lock)
+
+
+@jit()
+def _energy_pass(t: np.ndarray, q: np.ndarray, w: np.ndarray, U: np.ndarray, UM: np.ndarray,
+                 modes: np.ndarray, A: np.ndarray, J: np.ndarray, K: np.ndarray, C: np.ndarray,
+                 src: np.ndarray, side_a: np.ndarray, side_b: np.ndarray, gx: np.ndarray,
+                 gw: np.ndarray, hb: np.ndarray, out: np.ndarray) -> None:
+    """Rows of ``out``: kinetic and potential energy per sample, and the cumulative input work,
+    viscous and friction dissipation and lock losses (kinetic-energy jumps at the zero-length
+    sample pairs of a transition).
+
+    A step is a pair of consecutive samples with dt > 0; the input over it follows the hold
+    through the start sample's u, the end sample's u_mid and u, u(s) = u0 + ub s + uc s^2 with
+    ub = 4 um - 3 u0 - u1, uc = 2 (u0 + u1) - 4 um; the speeds are the cubic Hermite
+    interpolant of the samples' speeds and accelerations (``hb``: the basis at the nodes ``gx``,
+    weights ``gw``). Event samples (dt == 0) carry the
+    post-transition inputs. Sums run in a fixed order (not BLAS): the same numbers on every
+    machine. Compiled, not whole-array numpy: ~100 array operations over the steps were most of
+    the Fig 4 run's result (~0.5 of ~0.8 ms for 500 steps)."""
+    N, n = w.shape
+    ns = src.shape[0]
+    ne = side_a.shape[0]
+    m = U.shape[1]
+    for i in range(N):
+        ke = 0.0
+        pe = 0.0
+        for a in range(n):
+            ke += (w[i, a] * J[a]) * w[i, a]
+            kq = 0.0
+            for b in range(n):
+                kq += q[i, b] * K[b, a]
+            pe += kq * q[i, a]
+        out[0, i] = 0.5 * ke
+        out[1, i] = 0.5 * pe
+    ws = np.empty(n)
+    us = np.empty(m)
+    acc_in = 0.0
+    acc_fr = 0.0
+    acc_visc = 0.0
+    acc_lock = 0.0
+    if N:
+        out[2, 0] = out[3, 0] = out[4, 0] = out[5, 0] = 0.0
+    for s in range(N - 1):
+        h = t[s + 1] - t[s]
+        p_in = 0.0
+        p_fr = 0.0
+        p_visc = 0.0
+        for g in range(gx.shape[0]):
+            x = gx[g]
+            h00, h10, h01, h11 = hb[g, 0], hb[g, 1], hb[g, 2], hb[g, 3]
+            for a in range(n):
+                ws[a] = h00 * w[s, a] + h10 * h * A[s, a] + h01 * w[s + 1, a] \
+                    + h11 * h * A[s + 1, a]
+            for c in range(m):
+                u0 = U[s, c]
+                u1 = U[s + 1, c]
+                um = UM[s + 1, c]
+                ub = 4.0 * um - 3.0 * u0 - u1
+                uc = 2.0 * (u0 + u1) - 4.0 * um
+                us[c] = u0 + ub * x + uc * x * x
+            pin = 0.0
+            for jj in range(ns):
+                pin += us[jj] * ws[src[jj]]
+            pfr = 0.0
+            for j in range(ne):
+                if modes[s, j] == _SLIPPING:
+                    ib = side_b[j]
+                    rel = ws[side_a[j]] - (ws[ib] if ib >= 0 else 0.0)
+                    pfr += us[ns + j] * rel
+            pv = 0.0
+            for a in range(n):
+                cw = 0.0
+                for b in range(n):
+                    cw += ws[b] * C[b, a]
+                pv += cw * ws[a]
+            p_in += gw[g] * pin
+            p_fr += gw[g] * pfr
+            p_visc += gw[g] * pv
+        acc_in += p_in * h
+        acc_fr += p_fr * h
+        acc_visc += p_visc * h
+        if h == 0.0:
+            acc_lock += out[0, s] - out[0, s + 1] + out[1, s] - out[1, s + 1]
+        out[2, s + 1] = acc_in
+        out[3, s + 1] = acc_visc
+        out[4, s + 1] = acc_fr
+        out[5, s + 1] = acc_lock
