@@ -3,6 +3,10 @@
 Cubic Hermite interpolation of an event function over a step (values and scaled slopes at both
 ends), its interior maximum and first root, and the bracketed root finders that refine a crossing
 time on exact partial steps to the event tolerance.
+
+The three cubic functions are compiled (:mod:`.jit`): the first root's bisection evaluates the
+cubic ~56 times per located event, ~20 us in Python. Compiled, they return the same numbers bit
+for bit (the same IEEE double operations in the same order; numba fuses no multiply-adds).
 """
 
 from __future__ import annotations
@@ -10,14 +14,18 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from .jit import jit
+
 __all__ = ["cubic", "find_root", "hermite_argmax", "hermite_first_root", "newton_bracket"]
 
 
+@jit()
 def cubic(y0: float, m0: float, y1: float, m1: float) -> tuple[float, float, float, float]:
     """Coefficients (a, b, c, d) of the Hermite cubic a s^3 + b s^2 + c s + d on [0, 1]."""
     return (2 * y0 + m0 - 2 * y1 + m1, -3 * y0 - 2 * m0 + 3 * y1 - m1, m0, y0)
 
 
+@jit()
 def hermite_argmax(y0: float, m0: float, y1: float, m1: float) -> float | None:
     """Location in (0, 1) of the interior maximum of the Hermite cubic, if any."""
     a, b, c, _ = cubic(y0, m0, y1, m1)
@@ -40,12 +48,12 @@ def hermite_argmax(y0: float, m0: float, y1: float, m1: float) -> float | None:
     return arg
 
 
+@jit()
 def hermite_first_root(y0: float, m0: float, y1: float, m1: float, s_hi: float) -> float:
     """First sign change (from y0 < 0) of the Hermite cubic in (0, s_hi] by bisection; the
     linear interpolant if the cubic does not change sign there."""
     a, b, c, d = cubic(y0, m0, y1, m1)
-    # the cubic is evaluated inline, ((a s + b) s + c) s + d (a nested function cost ~half of
-    # this function's time: it runs ~55 times per located event)
+    # the cubic is evaluated inline, ((a s + b) s + c) s + d
     lo, hi = 0.0, s_hi
     if ((a * hi + b) * hi + c) * hi + d < 0.0:
         return s_hi * (-y0) / (y1 - y0) if y1 != y0 else 0.5 * s_hi
