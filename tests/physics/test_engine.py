@@ -14,6 +14,7 @@ from clutch_rig.assembly import assemble, propagator
 from clutch_rig.engine import Simulator, SolverOptions, simulate
 from clutch_rig.errors import InputValidationError, SolverDivergence, UnknownElementError
 from clutch_rig.network import network_from_dict, replace_friction
+from clutch_rig.powertrain.shift import ShiftOptions, build_shift
 from clutch_rig.profiles import Constant, Fluctuation
 from clutch_rig.state import ClutchState, EventKind
 from clutch_rig.studies.fourdof import fig4_network, fourdof_network
@@ -255,6 +256,28 @@ def test_overrides_open_close_and_validation():
     assert st.q.shape == (4,) and st.shaft_torque.shape == (6,)
     sim.reset()
     assert sim.t == 0.0 and sim.events == ()
+
+
+def test_overrides_of_one_period_at_once():
+    """``set_overrides`` (the rig's commands of one period) runs the same steps as the overrides
+    set one by one, and a bad value among them changes nothing (the 13-DOF shift's C1 and B1
+    pressures, the shift controller's two commands)."""
+    setup = build_shift(ShiftOptions(t_end=1.0, record=False))
+    one, many = (Simulator(setup.network, setup.solver) for _ in range(2))
+    for sim in (one, many):
+        sim.advance(0.6)  # C1 slipping, B1 stuck (the nominal shift: B1 breaks away at 0.69 s)
+    one.set_override("C1", 2.1e5)
+    one.set_override("B1", 3.0e5)
+    many.set_overrides({"C1": 2.1e5, "B1": 3.0e5})
+    one.advance(0.05)
+    many.advance(0.05)
+    assert np.array_equal(one.state.omega, many.state.omega)
+    assert [(e.time, e.kind) for e in one.events] == [(e.time, e.kind) for e in many.events]
+    assert many.overrides() == {"C1": 2.1e5, "B1": 3.0e5}
+    for bad in ({"C1": 1.0e5, "B1": -1.0}, {"C1": 1.0e5, "C9": 1.0}):
+        with pytest.raises((InputValidationError, UnknownElementError)):
+            many.set_overrides(bad)
+        assert many.overrides() == {"C1": 2.1e5, "B1": 3.0e5}
 
 
 def test_divergence_is_reported():

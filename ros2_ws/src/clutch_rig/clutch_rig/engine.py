@@ -43,7 +43,7 @@ modes.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
@@ -161,8 +161,14 @@ class Simulator:
     def set_override(self, input_name: str, value: float | None) -> None:
         """Replace the named input (element normal force / pressure, or torque source value
         before its gain) by a constant from the next step on; ``None`` restores the profile."""
-        if self._ovr.set(input_name, value):
-            # the next step starts from the new input (not a ramp from the old one)
+        self.set_overrides({input_name: value})
+
+    def set_overrides(self, values: Mapping[str, float | None]) -> None:
+        """:meth:`set_override` for several inputs at once (a controller's commands of one
+        period): all checked before any is applied, and the inputs, accelerations and torques
+        at the current state recomputed once for all of them, not once per input."""
+        if self._ovr.set_many(values):
+            # the next step starts from the new inputs (not a ramp from the old ones)
             self._refresh()
             self._k.record(self._k.u)
 

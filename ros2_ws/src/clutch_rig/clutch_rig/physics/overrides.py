@@ -9,6 +9,7 @@ the :class:`~clutch_rig.physics.input_plan.InputPlan` the kernel reads."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 from ..errors import InputValidationError, UnknownElementError
 from ..network import Network
@@ -30,23 +31,33 @@ class Overrides:
     def set(self, input_name: str, value: float | None) -> bool:
         """Override ``input_name`` by ``value`` (``None``: restore its profile); whether this
         changed anything."""
-        if input_name not in self._input_of:
-            raise UnknownElementError(
-                f"unknown input {input_name!r} (known: {sorted(self._input_of)})")
-        kind, j = self._input_of[input_name]
-        if value is not None:
-            value = checked_override(input_name, kind, value)
-        if self._values.get(input_name) == value:
-            return False
-        if value is None:
-            self._values.pop(input_name, None)
-        else:
-            self._values[input_name] = value
-        if kind == "element":
-            self._plan.override_element(j, value)
-        else:
-            self._plan.override_source(j, value)
-        return True
+        return self.set_many({input_name: value})
+
+    def set_many(self, values: Mapping[str, float | None]) -> bool:
+        """:meth:`set` for several inputs: every name and value is checked before any is
+        applied (a bad one changes nothing); whether anything changed."""
+        checked = []
+        for input_name, value in values.items():
+            if input_name not in self._input_of:
+                raise UnknownElementError(
+                    f"unknown input {input_name!r} (known: {sorted(self._input_of)})")
+            kind, j = self._input_of[input_name]
+            checked.append((input_name, kind, j,
+                            None if value is None else checked_override(input_name, kind, value)))
+        changed = False
+        for input_name, kind, j, v in checked:
+            if self._values.get(input_name) == v:
+                continue
+            changed = True
+            if v is None:
+                self._values.pop(input_name, None)
+            else:
+                self._values[input_name] = v
+            if kind == "element":
+                self._plan.override_element(j, v)
+            else:
+                self._plan.override_source(j, v)
+        return changed
 
     def active(self) -> dict[str, float]:
         """A copy of the active overrides by input name."""

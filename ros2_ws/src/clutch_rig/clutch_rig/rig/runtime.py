@@ -204,8 +204,7 @@ class RigRuntime:
         with self._lock:
             self._pending.clear()
             self._last_command = None
-        for name in self._commanded:
-            self.sim.set_override(name, None)
+        self.sim.set_overrides(dict.fromkeys(self._commanded))
         self._commanded.clear()
         self.timed_out = False
         if self.arbiter is not None:
@@ -224,9 +223,8 @@ class RigRuntime:
             if not self._pending:
                 return
             pending, self._pending = self._pending, {}
-        for name, value in pending.items():
-            self.sim.set_override(name, value)
-            self._commanded.add(name)
+        self.sim.set_overrides(pending)  # one recomputation at the state for all of them
+        self._commanded.update(pending)
         self.timed_out = False
 
     def _check_timeout(self) -> None:
@@ -240,12 +238,11 @@ class RigRuntime:
         self.timed_out = True
         behaviour = self.options.timeout_behaviour
         if behaviour is TimeoutBehaviour.PROFILE:
-            for name in self._commanded:
-                self.sim.set_override(name, None)
+            self.sim.set_overrides(dict.fromkeys(self._commanded))
             self._commanded.clear()
         elif behaviour is TimeoutBehaviour.RELEASE:
-            for name in self._commanded:
-                self.sim.set_override(name, None if name == self._torque_input else 0.0)
+            self.sim.set_overrides({name: None if name == self._torque_input else 0.0
+                                    for name in self._commanded})
         if self._on_timeout is not None:
             self._on_timeout(
                 f"no command for {timeout:g} s: falling back to '{behaviour.value}' behaviour"
