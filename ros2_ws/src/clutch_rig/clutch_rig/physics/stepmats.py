@@ -143,7 +143,7 @@ def _reduced_k(V: np.ndarray, K: np.ndarray, S: np.ndarray, T: np.ndarray, L: np
     Written block by block, not as one product of precomputed maps: that form (two products a
     matrix) moved the golden Fig 13 case's speeds by 1.7e-9 of their scale, beyond the
     regression's 1e-9 (the case amplifies rounding). Compiled as one call because a partial
-    step of event location builds these for every Newton iterate: as numpy products and three
+    step of event location builds these for every Newton iterate: as numpy products and two
     compiled passes it cost ~36 us for the 4-DOF network, most of it in the ~10 calls' own
     overhead. y = Phi [0; v0] + G0 (S u0 - K q0) + G1 S b + G2 S c, q0 = qb + T qr0;
     qr1 = qr0 + y_z."""
