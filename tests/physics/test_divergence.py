@@ -81,3 +81,20 @@ def test_speed_limit_is_configurable():
     with pytest.raises(SolverDivergence, match="beyond the bound"):
         sim.advance(0.01)
     Simulator(fourdof_network(), SolverOptions(dt=1e-3)).advance(0.01)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_step_is_refused_not_accepted(bad):
+    """A step whose new state is not finite is refused by the kernel's acceptance (nothing of it
+    accepted) and reported as a divergence at that step's time. The state is made non-finite
+    here by writing one speed directly (IEEE 754: NaN and inf - inf propagate through the
+    step's sums)."""
+    sim = Simulator(fourdof_network(), SolverOptions(dt=1e-3))
+    sim.advance(0.01)
+    t, events = sim.t, sim.events
+    k = sim._k
+    k.X[k.X.size // 2 + 1] = bad
+    k.state_written()
+    with pytest.raises(SolverDivergence, match="non-finite state"):
+        sim.advance(0.01)
+    assert sim.t == t and sim.events == events
