@@ -22,14 +22,17 @@ control run with Fast DDS's 512 shows the test can fail.
 
 from __future__ import annotations
 
+import os
 import signal
 import time
+from contextlib import suppress
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from clutch_rig.bag.reader import BagReadResult, iter_decoded, read_summary
+from clutch_rig.bench.domain import SHM_DIR, port_depth, port_ids
 from tests.streamlines import StreamLines, stall_past_lease
 
 from ._bag_helpers import PUBLISHER, RECORD, StderrLines, publisher_result, wait_line
@@ -79,7 +82,18 @@ def _longest_gap(times: np.ndarray) -> int:
     return int(steps.max()) - 1 if steps.size else 0
 
 
-def _stalled_run(spawn, python, ros_domain_env, tmp_path: Path, *record_args: str) -> Path:
+def _domain_ports(env: dict[str, str]) -> dict[int, int]:
+    """Port id -> depth of the shared-memory ports of the test's domain now (Fast DDS's port
+    files in /dev/shm; the depth from the file's size, clutch_rig.bench.domain.port_depth)."""
+    out = {}
+    for port in port_ids(int(env["ROS_DOMAIN_ID"])):
+        with suppress(OSError):
+            out[port] = port_depth(os.path.getsize(f"{SHM_DIR}/fastdds_port{port}"))
+    return out
+
+
+def _stalled_run(spawn, python, ros_domain_env, tmp_path: Path, *record_args: str,
+                 ports: dict[int, int] | None = None) -> Path:
     profile = tmp_path / "publisher.xml"
     profile.write_text(SEGMENT_PROFILE)
     bag = tmp_path / "stall.mcap"
@@ -91,6 +105,8 @@ def _stalled_run(spawn, python, ros_domain_env, tmp_path: Path, *record_args: st
     wait_line(pub, "PUBLISHING", timeout=90)
     rec_err.wait("first message on /clutch_rig/state", timeout=60)
     rec.send_signal(signal.SIGSTOP)
+    if ports is not None:  # what the publisher pushes into during the stall
+        ports.update(_domain_ports(ros_domain_env))
     time.sleep(STALL_S)
     rec.send_signal(signal.SIGCONT)
     out, err = pub.communicate(timeout=120)
@@ -105,9 +121,15 @@ def test_fast_dds_default_port_loses_them(spawn, python, ros_domain_env,
                                           tmp_path: Path) -> None:
     """The control: the same stall with Fast DDS's 512-descriptor port loses a run of states
     (3000 pushed into 512 places; the recorder's readers never see the rest)."""
-    bag = _stalled_run(spawn, python, ros_domain_env, tmp_path, "--shm-port-queue", "512")
+    ports: dict[int, int] = {}
+    bag = _stalled_run(spawn, python, ros_domain_env, tmp_path, "--shm-port-queue", "512",
+                       ports=ports)
     times = _sim_times(bag, "/clutch_rig/state")
-    assert _longest_gap(times) > 100
+    # the premise: the recorder listens on a 512-deep port, not one of another depth that an
+    # earlier process left with its id (nodes/transport.py); the publisher's is Fast DDS's 512 too
+    assert len(ports) >= 2 and set(ports.values()) == {512}, (
+        f"the domain's ports during the stall are not all 512 deep: {ports}")
+    assert _longest_gap(times) > 100, f"ports of the domain during the stall: {ports}"
 
 
 def test_sigint_while_the_rig_publishes_finalizes(spawn, python, tmp_path: Path) -> None:
