@@ -22,17 +22,15 @@ control run with Fast DDS's 512 shows the test can fail.
 
 from __future__ import annotations
 
-import os
 import signal
 import time
-from contextlib import suppress
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from clutch_rig.bag.reader import BagReadResult, iter_decoded, read_summary
-from clutch_rig.bench.domain import SHM_DIR, port_depth, port_ids
+from clutch_rig.bench.domain import port_depths
 from tests.streamlines import StreamLines, stall_past_lease
 
 from ._bag_helpers import PUBLISHER, RECORD, StderrLines, publisher_result, wait_line
@@ -82,16 +80,6 @@ def _longest_gap(times: np.ndarray) -> int:
     return int(steps.max()) - 1 if steps.size else 0
 
 
-def _domain_ports(env: dict[str, str]) -> dict[int, int]:
-    """Port id -> depth of the shared-memory ports of the test's domain now (Fast DDS's port
-    files in /dev/shm; the depth from the file's size, clutch_rig.bench.domain.port_depth)."""
-    out = {}
-    for port in port_ids(int(env["ROS_DOMAIN_ID"])):
-        with suppress(OSError):
-            out[port] = port_depth(os.path.getsize(f"{SHM_DIR}/fastdds_port{port}"))
-    return out
-
-
 def _stalled_run(spawn, python, ros_domain_env, tmp_path: Path, *record_args: str,
                  ports: dict[int, int] | None = None) -> Path:
     profile = tmp_path / "publisher.xml"
@@ -106,7 +94,7 @@ def _stalled_run(spawn, python, ros_domain_env, tmp_path: Path, *record_args: st
     rec_err.wait("first message on /clutch_rig/state", timeout=60)
     rec.send_signal(signal.SIGSTOP)
     if ports is not None:  # what the publisher pushes into during the stall
-        ports.update(_domain_ports(ros_domain_env))
+        ports.update(port_depths(int(ros_domain_env["ROS_DOMAIN_ID"])))
     time.sleep(STALL_S)
     rec.send_signal(signal.SIGCONT)
     out, err = pub.communicate(timeout=120)

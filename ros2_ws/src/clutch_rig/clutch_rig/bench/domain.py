@@ -11,7 +11,8 @@ import time
 from contextlib import suppress
 
 __all__ = ["clear_dead_ports", "clear_dead_segments", "clear_leftover_ports", "domain_in_use",
-           "free_domain_id", "leftover_ports", "port_depth", "port_ids", "shallow_ports"]
+           "free_domain_id", "leftover_ports", "port_depth", "port_depths", "port_ids",
+           "shallow_ports"]
 
 
 def domain_in_use(domain: int) -> bool:
@@ -58,17 +59,21 @@ def port_depth(size: int) -> int:
     return max(0, (size - 42160) // 20)
 
 
+def port_depths(domain: int) -> dict[int, int]:
+    """Port id -> depth (descriptors, :func:`port_depth` of the file's size) of the
+    shared-memory ports of ``domain`` in /dev/shm now."""
+    out = {}
+    for n in port_ids(domain):
+        with suppress(OSError):
+            out[n] = port_depth(os.path.getsize(f"{SHM_DIR}/fastdds_port{n}"))
+    return out
+
+
 def shallow_ports(domain: int, depth: int = 65536) -> bool:
     """Whether a leftover port of ``domain`` holds fewer than ``depth`` descriptors (the rig's
     processes create 65536-deep ones, nodes/transport.py): such a port, opened as it is by the
     next participant with its id, loses messages in a stall of ~0.1 s at the rig's rates."""
-    for f in _port_files(domain):
-        try:
-            if port_depth(os.path.getsize(f)) < depth:
-                return True
-        except OSError:
-            continue
-    return False
+    return any(d < depth for d in port_depths(domain).values())
 
 
 def _listener_alive(port_file: str) -> bool:

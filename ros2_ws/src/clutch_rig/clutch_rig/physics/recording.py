@@ -333,6 +333,24 @@ def energy_terms(asm: Assembly, rec: Recording, A: np.ndarray) -> EnergyTerms:
 
 
 @jit()
+def _stored_energy(q: np.ndarray, w: np.ndarray, J: np.ndarray, K: np.ndarray,
+                   out: np.ndarray) -> None:
+    """Rows 0 and 1 of ``out``: kinetic 0.5 w J w and potential 0.5 q K q energy per sample."""
+    N, n = w.shape
+    for i in range(N):
+        ke = 0.0
+        pe = 0.0
+        for a in range(n):
+            ke += (w[i, a] * J[a]) * w[i, a]
+            kq = 0.0
+            for b in range(n):
+                kq += q[i, b] * K[b, a]
+            pe += kq * q[i, a]
+        out[0, i] = 0.5 * ke
+        out[1, i] = 0.5 * pe
+
+
+@jit()
 def _energy_pass(t: np.ndarray, q: np.ndarray, w: np.ndarray, U: np.ndarray, UM: np.ndarray,
                  modes: np.ndarray, A: np.ndarray, J: np.ndarray, K: np.ndarray, C: np.ndarray,
                  src: np.ndarray, side_a: np.ndarray, side_b: np.ndarray, gx: np.ndarray,
@@ -353,19 +371,11 @@ def _energy_pass(t: np.ndarray, q: np.ndarray, w: np.ndarray, U: np.ndarray, UM:
     ns = src.shape[0]
     ne = side_a.shape[0]
     m = U.shape[1]
-    for i in range(N):
-        ke = 0.0
-        pe = 0.0
-        for a in range(n):
-            ke += (w[i, a] * J[a]) * w[i, a]
-            kq = 0.0
-            for b in range(n):
-                kq += q[i, b] * K[b, a]
-            pe += kq * q[i, a]
-        out[0, i] = 0.5 * ke
-        out[1, i] = 0.5 * pe
+    _stored_energy(q, w, J, K, out)
     ws = np.empty(n)
     us = np.empty(m)
+    ub = np.empty(m)
+    uc = np.empty(m)
     acc_in = 0.0
     acc_fr = 0.0
     acc_visc = 0.0
@@ -377,6 +387,12 @@ def _energy_pass(t: np.ndarray, q: np.ndarray, w: np.ndarray, U: np.ndarray, UM:
         p_in = 0.0
         p_fr = 0.0
         p_visc = 0.0
+        for c in range(m):  # the step's hold, once (not per node)
+            u0 = U[s, c]
+            u1 = U[s + 1, c]
+            um = UM[s + 1, c]
+            ub[c] = 4.0 * um - 3.0 * u0 - u1
+            uc[c] = 2.0 * (u0 + u1) - 4.0 * um
         for g in range(gx.shape[0]):
             x = gx[g]
             h00, h10, h01, h11 = hb[g, 0], hb[g, 1], hb[g, 2], hb[g, 3]
@@ -384,12 +400,7 @@ def _energy_pass(t: np.ndarray, q: np.ndarray, w: np.ndarray, U: np.ndarray, UM:
                 ws[a] = h00 * w[s, a] + h10 * h * A[s, a] + h01 * w[s + 1, a] \
                     + h11 * h * A[s + 1, a]
             for c in range(m):
-                u0 = U[s, c]
-                u1 = U[s + 1, c]
-                um = UM[s + 1, c]
-                ub = 4.0 * um - 3.0 * u0 - u1
-                uc = 2.0 * (u0 + u1) - 4.0 * um
-                us[c] = u0 + ub * x + uc * x * x
+                us[c] = U[s, c] + ub[c] * x + uc[c] * x * x
             pin = 0.0
             for jj in range(ns):
                 pin += us[jj] * ws[src[jj]]
