@@ -61,7 +61,7 @@ from .physics.locate import earliest, event_roots
 from .physics.options import SolverOptions
 from .physics.overrides import Overrides
 from .physics.recording import build_result
-from .physics.snapshot import ElementSnapshot, SimState, Snapshotter
+from .physics.snapshot import ElementSnapshot, LiveValues, SimState, Snapshotter
 from .physics.stepmats import fused, partial_fused
 from .physics.transitions import Evaluation, Instant, SameInstant, resolve
 from .result import SimulationResult, TransitionEvent
@@ -182,6 +182,11 @@ class Simulator:
     @property
     def state(self) -> SimState:
         return self._snap.take(self._cfg.stuck)
+
+    def live_values(self) -> LiveValues:
+        """The state as numbers, read in place (:class:`~clutch_rig.physics.snapshot.LiveValues`):
+        for a loop that outputs the state every period without building a :attr:`state`."""
+        return self._snap.live()
 
     def advance(self, duration: float, progress: Callable[[float], None] | None = None,
                 before_step: Callable[[], None] | None = None) -> list[TransitionEvent]:

@@ -94,7 +94,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from ..engine import SimState, Simulator, SolverOptions
+from ..engine import Simulator, SolverOptions
 from ..errors import ClutchRigError, ConfigError
 from ..result import TransitionEvent
 from ..rig.cdr_write import (
@@ -117,6 +117,7 @@ from ..rig.commands import (
     shorten,
 )
 from ..rig.control import Claim, ControlArbiter, Source
+from ..rig.frame import FrameWriter
 from ..rig.health import SimSample, sim_health
 from ..rig.ingress import IngressBudget
 from ..rig.model import build_rig_model
@@ -417,13 +418,19 @@ class SimNode(Node):
         # Joint states: one joint per coordinate; effort left empty (allowed by JointState: the
         # net torque on a coordinate is not a quantity of the model's state; shaft torques are
         # in PowertrainState)
+        # State, joint states and friction states are written from the kernel state by one
+        # compiled pass (rig/frame.py: the encoders' bytes, without a snapshot object: ~20 us
+        # less per period warm)
         self._enc_clock = ClockEncoder()
-        self._enc_state = PowertrainStateEncoder(sim.state.coordinate_names,
-                                                 sim.state.shaft_names)
-        self._enc_joints = JointStateEncoder(sim.state.coordinate_names, effort=False)
-        self._enc_friction = FrictionElementStatesEncoder([e.name for e in sim.state.elements])
+        first = sim.state
+        self._frame = FrameWriter(
+            sim.live_values(),
+            PowertrainStateEncoder(first.coordinate_names, first.shaft_names).slots,
+            FrictionElementStatesEncoder([e.name for e in first.elements]).slots,
+            JointStateEncoder(first.coordinate_names, effort=False).slots,
+            _STATE_CODE, [e.area for e in model.network.frictions],
+            lambda: self._phase(self._runtime.sim.state))  # the phase: at a change of modes
         self._enc_diag = RigDiagnosticsEncoder()
-        self._areas = [e.area for e in model.network.frictions]
         # the four 1 kHz publishers' rcl handles: _publish sends the encoders' bytes through them
         self._raw_pubs = (self._pub_clock.handle, self._pub_state.handle,
                           self._pub_joints.handle, self._pub_friction.handle)
@@ -758,8 +765,8 @@ class SimNode(Node):
         clock = self._deadline
         clock.restart()
         k = 0
-        state = self._runtime.sim.state
-        drain, step, publish = self._intake.drain, self._runtime.step, self._publish
+        drain, advance, publish = self._intake.drain, self._runtime.advance_period, self._publish
+        write = self._frame.write  # the state's messages; refuses a non-finite state
         record, perf, stopped = self._stats.record, time.perf_counter, self._stop.is_set
         lock = self._state_lock
         while not stopped():
@@ -768,17 +775,17 @@ class SimNode(Node):
             just_finished = False
             with lock:
                 if self._running and not self._finished:
-                    out = step()
-                    state, events = out.state, out.events
-                    if self._duration > 0 and state.t >= self._duration - 1e-9:
+                    events = advance()
+                    t, ns = write()
+                    if self._duration > 0 and t >= self._duration - 1e-9:
                         self._finished = True
                         self._status = "finished"
                         just_finished = True
                     idle = False
                 else:
-                    state, events, idle = self._runtime.sim.state, [], True
-            self._last_t = state.t
-            publish(state, events)
+                    (t, ns), events, idle = write(), [], True
+            self._last_t = t
+            publish(t, ns, events)
             if not idle:
                 record(perf() - t0, clock.overdue(), t0)  # perf_counter: CLOCK_MONOTONIC
             k += 1
@@ -787,11 +794,11 @@ class SimNode(Node):
             if k % self._diag_every == 0 or last:
                 if not self.context.ok():
                     return
-                self._publish_diagnostics(state.t)
+                self._publish_diagnostics(t)
             if just_finished:  # the counters of the final diagnostics, in the log too
                 p50, p99 = self._stats.percentiles()
                 self.get_logger().info(
-                    f"finished at sim time {state.t:.4f} s: {self._stats.misses} of "
+                    f"finished at sim time {t:.4f} s: {self._stats.misses} of "
                     f"{self._stats.steps} loop periods late, loop work p50 {1e3 * p50:.3f} ms, "
                     f"p99 {1e3 * p99:.3f} ms")
             if last:
@@ -827,10 +834,10 @@ class SimNode(Node):
         self._publish_diagnostics(float("nan"))
         self._request_exit(code)
 
-    def _publish(self, state: SimState, events: list[TransitionEvent]) -> None:
-        t = state.t
-        ns = stamp_ns(t)  # sim time: the timebase of /clock
-        elements = state.elements
+    def _publish(self, t: float, ns: int, events: list[TransitionEvent]) -> None:
+        """The period's messages at sim time ``t`` (stamp ``ns``), the state's as the frame
+        writer last wrote them."""
+        frame = self._frame
         clock, power, joints, friction = self._raw_pubs
         to_clock, to_state, to_joints, to_friction = self._readers
         # /clock first: whatever else this period publishes, stamped the same, comes after it.
@@ -843,19 +850,16 @@ class SimNode(Node):
                 clock.publish_raw(self._enc_clock.encode(ns))
         if to_state:
             with power:
-                power.publish_raw(self._enc_state.encode(
-                    ns, t, self._phase(state), state.q, state.omega, state.alpha,
-                    state.shaft_torque))
+                power.publish_raw(frame.state())
         # at joint_states_rate: every n-th period of sim time (0, n, 2n, ... periods)
         if to_joints and round(t * self._publish_rate) % self._joints_every == 0:
             with joints:
-                joints.publish_raw(self._enc_joints.encode(ns, state.q, state.omega))
+                joints.publish_raw(frame.joints())
         if to_friction:
             with friction:
-                friction.publish_raw(self._enc_friction.encode_elements(
-                    ns, t, elements, _STATE_CODE, self._areas))
+                friction.publish_raw(frame.friction())
         if events:
-            stamp = _time_msg(state.t)
+            stamp = _time_msg(t)
             for ev in events:
                 em = StickSlipEvent()
                 em.header.stamp = stamp

@@ -8,6 +8,7 @@ made with ``object.__new__`` and given its field dictionary at once (neither cla
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +21,7 @@ from . import ksnap as ks
 from .input_plan import InputPlan
 from .kstate import KernelState
 
-__all__ = ["ElementSnapshot", "SimState", "Snapshotter"]
+__all__ = ["ElementSnapshot", "LiveValues", "SimState", "Snapshotter"]
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,29 @@ class SimState:
         raise UnknownElementError(f"unknown friction element {name!r}")
 
 
+@dataclass(frozen=True)
+class LiveValues:
+    """A simulator's state as numbers, for a loop that reads them every period and builds no
+    objects (the sim node's 1 kHz output, :class:`clutch_rig.rig.frame.FrameWriter`).
+
+    ``x_u_alpha`` is a *live, read-only* view of the kernel state: q (``n``), omega (``n``),
+    the input vector u (``m``: the sources' torques, then the elements' sliding torques) and
+    alpha (``n``), as the next :meth:`SimState` would copy them; it changes with every step.
+    ``refresh()`` writes ``values``: t, the ``shafts`` shaft torques, then per element (of
+    ``elements``) the :data:`~clutch_rig.physics.ksnap.SE_W` numbers at the
+    :mod:`~clutch_rig.physics.ksnap` ``SE_*`` offsets (its mode is the kernel's: a
+    :class:`~clutch_rig.state.ClutchState` value) -- what a snapshot's elements are built from,
+    the same numbers."""
+
+    x_u_alpha: np.ndarray
+    values: np.ndarray
+    n: int
+    m: int
+    shafts: int
+    elements: int
+    refresh: Callable[[], None]
+
+
 _CLUTCH_STATE = {int(c): c for c in ClutchState}
 
 
@@ -98,6 +122,17 @@ class Snapshotter:
         self._nsh = len(sh)
         self._size = 1 + self._nsh + ks.SE_W * len(self._names)
         self._shaft_names = tuple(x.name for x in sh)
+
+    def live(self) -> LiveValues:
+        """The kernel state's :class:`LiveValues` (a new ``values`` buffer of its own)."""
+        k, p = self._k, self._plan
+        out = np.zeros(self._size)
+        args = (k.fst, k.ist, k.ctl, self._sh_i, self._sh_f, p.el_i, p.el_f, p.tab, out)
+        fill = ks.fill
+        view = k.x_u_alpha.view()
+        view.flags.writeable = False
+        return LiveValues(view, out, self._n, k.m, self._nsh, len(self._names),
+                          lambda: fill(*args))
 
     def take(self, stuck: frozenset[str]) -> SimState:
         """The snapshot of the kernel state now; every array in it is a copy."""

@@ -12,9 +12,31 @@ from __future__ import annotations
 import sys
 import time
 
-from ..engine import SolverOptions, simulate
+from ..engine import Simulator, SolverOptions, simulate
 from ..studies.fourdof import fig4_network, fourdof_network
 from .jit import CACHE_DIR, jit_enabled
+
+
+def _sim_node_output() -> None:
+    """What the sim node runs every loop period besides the steps: a snapshot and its output
+    written from the kernel state (:mod:`clutch_rig.rig.frame`; rclpy-free)."""
+    from ..rig.cdr_write import (
+        FrictionElementStatesEncoder,
+        JointStateEncoder,
+        PowertrainStateEncoder,
+    )
+    from ..rig.frame import FrameWriter
+    from ..state import ClutchState
+
+    net = fourdof_network()
+    sim = Simulator(net, SolverOptions(dt=1e-3, record=False))
+    sim.advance(0.01)
+    s = sim.state
+    FrameWriter(sim.live_values(), PowertrainStateEncoder(s.coordinate_names, s.shaft_names).slots,
+                FrictionElementStatesEncoder([e.name for e in s.elements]).slots,
+                JointStateEncoder(s.coordinate_names, effort=False).slots,
+                {c: int(c) for c in ClutchState}, [e.area for e in net.frictions],
+                lambda: 0).write()
 
 
 def main() -> int:
@@ -24,6 +46,7 @@ def main() -> int:
     simulate(net, 0.6, SolverOptions(dt=2e-3, input_hold="linear", record=False))
     # the paper's Tint on the plain Table 1 run (it locks at 0.45 s and stays locked)
     simulate(fourdof_network(), 0.6, SolverOptions(dt=2e-3, tint_method="paper"))
+    _sim_node_output()
     print(f"kernel ready ({'compiled' if jit_enabled() else 'interpreted'}, cache {CACHE_DIR}) "
           f"in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return 0

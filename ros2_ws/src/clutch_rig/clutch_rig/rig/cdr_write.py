@@ -37,6 +37,7 @@ import math
 import operator
 import struct
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -55,6 +56,8 @@ __all__ = [
     "JointStateEncoder",
     "PowertrainStateEncoder",
     "RigDiagnosticsEncoder",
+    "Slots",
+    "split_stamp",
     "stamp_ns",
 ]
 
@@ -103,7 +106,8 @@ def stamp_ns(t: float) -> int:
     return round(t * 1e9)
 
 
-def _split(ns: int) -> tuple[int, int]:
+def split_stamp(ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of a ROS Time of ``ns`` nanoseconds (int32 seconds, else refused)."""
     try:
         sec, nsec = divmod(operator.index(ns), _NS)
     except TypeError as exc:
@@ -194,10 +198,31 @@ class _Layout:
         return buf, np.frombuffer(buf, dtype="<f8", offset=_HEAD, count=(len(buf) - _HEAD) // 8)
 
 
+@dataclass(frozen=True)
+class Slots:
+    """Where the numbers of a laid-out message go, for a writer of its bytes other than its
+    encoder (:class:`clutch_rig.rig.frame.FrameWriter`): ``template`` is the serialized message
+    with every fixed part written (names, lengths, frame_id; the numbers as last encoded), and
+    the offsets are byte offsets into it: ``stamp`` of the header's builtin_interfaces/Time
+    (int32 sec, uint32 nanosec), ``f64[name]`` (offset of the first float64, count) and
+    ``u8[name]`` of a uint8. Every float64 slot sits at a multiple of 8 after the 4-byte
+    encapsulation header."""
+
+    template: bytes
+    stamp: int
+    f64: Mapping[str, tuple[int, int]]
+    u8: Mapping[str, int]
+
+
 class _Encoder:
     _buf: bytearray
     _f64: NDArray[np.float64]
     padding: tuple[tuple[int, int], ...]
+
+    def _at(self, view: NDArray[np.float64]) -> tuple[int, int]:
+        """(byte offset, count) of a float view of the buffer."""
+        base = self._f64.__array_interface__["data"][0]
+        return _HEAD + view.__array_interface__["data"][0] - base, view.size
 
     def _done(self, lay: _Layout) -> None:
         self._buf, self._f64 = lay.finish()
@@ -231,7 +256,7 @@ class ClockEncoder:
 
     def encode(self, stamp: int) -> bytes:
         """The serialized Clock at ``stamp`` [ns]."""
-        return _CLOCK.pack(ENCAPSULATION, *_split(stamp))
+        return _CLOCK.pack(ENCAPSULATION, *split_stamp(stamp))
 
 
 class PowertrainStateEncoder(_Encoder):
@@ -251,6 +276,16 @@ class PowertrainStateEncoder(_Encoder):
         self._done(lay)
         self._angle, self._omega, self._alpha = (self._view(o, n) for o in offs[:3])
         self._shaft = self._view(offs[3], m)
+
+    @property
+    def slots(self) -> Slots:
+        """``f64``: ``sim_time`` and the arrays by their field names; ``u8``: ``phase``."""
+        return Slots(bytes(self._buf), self._stamp,
+                     {"sim_time": (self._sim_time, 1), "angle": self._at(self._angle),
+                      "angular_velocity": self._at(self._omega),
+                      "angular_acceleration": self._at(self._alpha),
+                      "shaft_torque": self._at(self._shaft)},
+                     {"phase": self._sim_time + 8})
 
     def encode(self, stamp: int, sim_time: float, phase: int, angle: Floats,
                omega: Floats, alpha: Floats, shaft_torque: Floats) -> bytes:
@@ -277,7 +312,7 @@ class PowertrainStateEncoder(_Encoder):
             _put(s, shaft_torque, "shaft_torque")
         buf = self._buf
         try:
-            _TIME.pack_into(buf, self._stamp, *_split(stamp))
+            _TIME.pack_into(buf, self._stamp, *split_stamp(stamp))
             _F64_U8.pack_into(buf, self._sim_time, sim_time, phase)
         except struct.error as exc:
             raise InputValidationError(
@@ -307,6 +342,18 @@ class FrictionElementStatesEncoder(_Encoder):
         self._done(lay)
         self._packers = tuple(packers)
 
+    @property
+    def slots(self) -> Slots:
+        """``f64``: ``sim_time`` and ``element[i]``, element i's :data:`FRICTION_FIELDS` (7
+        contiguous float64); ``u8``: ``state[i]``, its state code."""
+        f64 = {"sim_time": (self._sim_time, 1)}
+        u8 = {}
+        for i, (at, packer) in enumerate(self._packers):
+            f64[f"element[{i}]"] = (at + packer.size - 8 * len(FRICTION_FIELDS),
+                                    len(FRICTION_FIELDS))
+            u8[f"state[{i}]"] = at
+        return Slots(bytes(self._buf), self._stamp, f64, u8)
+
     def encode(self, stamp: int, sim_time: float, states: Sequence[int],
                values: Sequence[Sequence[float]] | NDArray[np.floating]) -> bytes:
         """The serialized message: header stamp ``stamp`` [ns]; per element (in the order of the
@@ -322,7 +369,7 @@ class FrictionElementStatesEncoder(_Encoder):
                 f"element states / values do not fit the {len(self._packers)} elements the "
                 f"message was laid out for (a uint8 code and {len(FRICTION_FIELDS)} float64 "
                 f"each): {exc}") from exc
-        _TIME.pack_into(buf, self._stamp, *_split(stamp))
+        _TIME.pack_into(buf, self._stamp, *split_stamp(stamp))
         _F64.pack_into(buf, self._sim_time, sim_time)
         return bytes(buf)
 
@@ -344,7 +391,7 @@ class FrictionElementStatesEncoder(_Encoder):
                 f"element snapshots do not fit the {len(self._packers)} elements the message was "
                 f"laid out for (a known state, a uint8 code and {len(FRICTION_FIELDS)} float64 "
                 f"each): {exc!r}") from exc
-        _TIME.pack_into(buf, self._stamp, *_split(stamp))
+        _TIME.pack_into(buf, self._stamp, *split_stamp(stamp))
         _F64.pack_into(buf, self._sim_time, sim_time)
         return bytes(buf)
 
@@ -366,6 +413,15 @@ class JointStateEncoder(_Encoder):
         self._views = tuple(self._view(o, n) if p else None
                             for o, p in zip(offs, present, strict=True))
 
+    @property
+    def slots(self) -> Slots:
+        """``f64``: the arrays the encoder was built with (``position``, ``velocity``,
+        ``effort``)."""
+        f64 = {name: self._at(view) for name, view in
+               zip(("position", "velocity", "effort"), self._views, strict=True)
+               if view is not None}
+        return Slots(bytes(self._buf), self._stamp, f64, {})
+
     def encode(self, stamp: int, position: Floats | None = None,
                velocity: Floats | None = None, effort: Floats | None = None) -> bytes:
         """The serialized message at header stamp ``stamp`` [ns]; give exactly the arrays the
@@ -380,7 +436,7 @@ class JointStateEncoder(_Encoder):
                 raise InputValidationError(f"{what} missing, the message was laid out with it")
             else:
                 _put(view, values, what)
-        _TIME.pack_into(self._buf, self._stamp, *_split(stamp))
+        _TIME.pack_into(self._buf, self._stamp, *split_stamp(stamp))
         return bytes(self._buf)
 
 
@@ -406,7 +462,7 @@ class CommandEncoder(_Encoder):
             _F64.pack_into(buf, self._value, value)
         except struct.error as exc:
             raise InputValidationError(f"command value {value!r} is not a float64: {exc}") from exc
-        _TIME.pack_into(buf, self._stamp, *_split(stamp))
+        _TIME.pack_into(buf, self._stamp, *split_stamp(stamp))
         return bytes(buf)
 
 
@@ -451,7 +507,7 @@ class RigDiagnosticsEncoder:
         if len(values) != len(RIG_DIAGNOSTICS_FIELDS):
             _refuse_fields(values)
         lay = _Layout(self._head, self._head_padding)
-        _TIME.pack_into(lay.buf, self._stamp, *_split(stamp))
+        _TIME.pack_into(lay.buf, self._stamp, *split_stamp(stamp))
         for name, code in RIG_DIAGNOSTICS_FIELDS:
             try:
                 value = values[name]

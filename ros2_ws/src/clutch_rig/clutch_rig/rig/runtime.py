@@ -248,15 +248,21 @@ class RigRuntime:
                 f"no command for {timeout:g} s: falling back to '{behaviour.value}' behaviour"
             )
 
-    def step(self) -> StepOutput:
-        """Integrate one loop period (several physics steps) and return the new state."""
+    def advance_period(self) -> list[TransitionEvent]:
+        """Integrate one loop period (several physics steps); return the transitions located in
+        it. The new state is not looked at: for a caller that reads it as numbers
+        (:class:`~clutch_rig.rig.frame.FrameWriter`, which refuses a non-finite one as
+        :meth:`step` does); :meth:`step` returns it as a snapshot."""
         self._check_timeout()
         if self.options.commands_between_steps or self._before_step is not None:
-            events = self.sim.advance(self.options.period, before_step=self._before_each)
-        else:
-            if self._pending:
-                self._apply_pending()
-            events = self.sim.advance(self.options.period)
+            return self.sim.advance(self.options.period, before_step=self._before_each)
+        if self._pending:
+            self._apply_pending()
+        return self.sim.advance(self.options.period)
+
+    def step(self) -> StepOutput:
+        """Integrate one loop period (several physics steps) and return the new state."""
+        events = self.advance_period()
         state = self.sim.state
         # one finiteness test for all of them: a sum is finite iff every term is (it overflows
         # to inf only for terms ~1e308, a diverged model anyway). A snapshot's q, omega and alpha
