@@ -247,7 +247,9 @@ class Simulator:
             status = kn.run(t_stop, t_target, self._dt, eps, max_steps - done, *self._step_args,
                             *self._k.kargs(self._model), out)
             done += int(out[0])
-            if status == kn.DONE or status == kn.MAXSTEPS:
+            if status == kn.DONE:  # t reached t_stop
+                break
+            if status == kn.MAXSTEPS:
                 continue
             if status == kn.FULL:
                 self._k.grow()

@@ -135,10 +135,11 @@ rclpy.try_shutdown()
 #: the thread's CPU clock: how late it woke after the period's sleep (kernel wake-up and the GIL
 #: taken back), the work's wall and CPU time, the run-queue delay of the thread over the work and
 #: over the wait (``/proc/self/task/TID/schedstat``: time runnable but not running, i.e.
-#: preempted), and the wall and CPU of its parts (command drain, ``RigRuntime.step``,
-#: ``_publish``, of it the ``/clock`` publish, the RigDiagnostics at ``diagnostics_rate`` with the
-#: percentiles and the subscription counts: in the probe's work of the period they follow, whether
-#: the sim runs them before or after its sleep). Off-CPU time in the work that is not run-queue
+#: preempted), and the wall and CPU of its parts (command drain, the physics:
+#: ``RigRuntime.advance_period`` and ``FrameWriter.write``, ``_publish``, of it the ``/clock``
+#: publish, the RigDiagnostics at ``diagnostics_rate`` with the percentiles and the
+#: subscription counts: in the probe's work of the period they follow, whether the sim runs
+#: them before or after its sleep). Off-CPU time in the work that is not run-queue
 #: delay is time the thread slept: the GIL held by another thread, or a lock in the middleware.
 #: The main thread: its executor rounds that returned before their 0.1 s timeout (wake-ups with
 #: work) and every thread's CPU time at the end. Costs the loop ~10 us a period (the probe's own
@@ -150,6 +151,7 @@ out = sys.argv.pop(1)
 from rclpy.executors import SingleThreadedExecutor
 from clutch_rig.nodes import sim as S
 from clutch_rig.nodes.intake import CommandIntake
+from clutch_rig.rig.frame import FrameWriter
 from clutch_rig.rig.realtime import DeadlineClock
 from clutch_rig.rig.runtime import RigRuntime
 COLS = ("deadline", "wake_late", "wait_rundelay", "work_wall", "work_cpu", "work_rundelay",
@@ -208,7 +210,9 @@ def drain(self):
     row[C["taken"]] += n
     return n
 CommandIntake.drain = drain
-RigRuntime.step = timed("step", RigRuntime.step)
+# the period's physics: its steps and the state's messages written from the kernel state
+RigRuntime.advance_period = timed("step", RigRuntime.advance_period)
+FrameWriter.write = timed("step", FrameWriter.write)
 S.SimNode._publish = timed("pub", S.SimNode._publish)
 S.SimNode._publish_diagnostics = timed("diag", S.SimNode._publish_diagnostics)
 class TimedClock:  # the sim publishes /clock through the publisher's rcl handle

@@ -161,9 +161,14 @@ class FrameWriter:
                 raise InputValidationError(f"phase code {phase!r} is not a uint8")
             self._st[self._phase_at] = self._phase = phase
         ns = stamp_ns(t)
-        sec, nsec = split_stamp(ns)
-        for buf, at in self._stamps:
-            _TIME.pack_into(buf, at, sec, nsec)
+        sec, nsec = divmod(ns, 1_000_000_000)  # split_stamp's, without its checks of an int
+        if not -(2**31) <= sec < 2**31:
+            split_stamp(ns)  # raises: outside the int32 seconds of a ROS Time
+        pack = _TIME.pack_into
+        (st, a), (fr, b), (js, c) = self._stamps
+        pack(st, a, sec, nsec)
+        pack(fr, b, sec, nsec)
+        pack(js, c, sec, nsec)
         return t, ns
 
     @property
