@@ -291,7 +291,13 @@ def _build_configuration(asm: Assembly, stuck: frozenset[str]) -> Configuration:
     Wc = np.column_stack(rows + [asm.G.T[:, i] for i in range(asm.G.shape[0])]) if (
         rows or asm.G.shape[0]) else np.zeros((n, 0))
     if Wc.shape[1]:
-        T = sla.null_space(Wc.T)
+        # one SVD of Wc^T = u s vh gives both the null space (the rows of vh beyond the rank:
+        # what scipy.linalg.null_space(Wc.T) returns, the same call and cut-off) and the
+        # pseudo-inverse of Wc below (u[:, :rank] s^-1 vh[:rank]): ~60 us of the ~250 us of a
+        # configuration's first build, which a cold shift pays at its first lock
+        u, sv, vh = sla.svd(Wc.T, full_matrices=True)
+        rank = int(np.sum(sv > np.amax(sv, initial=0.0) * np.finfo(float).eps * max(Wc.shape)))
+        T = vh[rank:, :].T
     else:
         T = np.eye(n)
     r = T.shape[1]
@@ -314,7 +320,7 @@ def _build_configuration(asm: Assembly, stuck: frozenset[str]) -> Configuration:
     if k:
         # reaction R = M alpha - p = (M Aq - I) p, p = S u - K q - C omega; lambda = pinv(W) R
         Rm = asm.M @ Aq - np.eye(n)
-        L = np.linalg.pinv(Wc)[:k] @ Rm
+        L = ((u[:, :rank] / sv[:rank]) @ vh[:rank, :])[:k] @ Rm  # pinv(Wc)[:k] @ Rm
         tint_x = np.hstack([-L @ asm.K, -L @ asm.C])
         tint_u = L @ asm.S
     else:
