@@ -91,6 +91,22 @@ def test_the_bytes_of_the_fourdof_model_and_an_element_without_area():
     assert math.isnan(pressure)  # F / area without an area: NaN, as the encoder writes
 
 
+def test_a_network_without_friction_elements(tmp_path):
+    """No element: no mode ever changes, and the phase is still asked once (the model's
+    PHASE_UNKNOWN for a network file, 255: clutch_msgs/PowertrainState)."""
+    path = tmp_path / "shaft.yaml"
+    path.write_text(
+        "name: shaft\n"
+        "inertias:\n  - {name: a, J: 0.2}\n  - {name: b, J: 0.1}\n"
+        "shafts:\n  - {name: k, a: a, b: b, k: 1000.0, c: 0.5}\n"
+        "frictions: []\n"
+        "sources:\n  - {name: T, node: a, torque: 10.0}\n"
+        "initial:\n  omega: {a: 10.0, b: 0.0}\n")
+    rig = Rig(str(path))
+    _run_and_compare(rig, 20)
+    assert rig.phase_asked == 1 and rig.frame.phase == 255
+
+
 def test_open_elements_after_a_release():
     rig = Rig("at13")
     _run_and_compare(rig, 300)

@@ -143,7 +143,7 @@ class FrameWriter:
         self._args = (live.x_u_alpha, live.values, _floats(self._st), _floats(self._fr),
                       _floats(self._js), np.frombuffer(self._fr, dtype=np.uint8), self._fmap,
                       self._fdiv, self._cmap, self._codes, self._modes)
-        self._phase = 0
+        self._phase = -1  # not asked yet
 
     def write(self) -> tuple[float, int]:
         """Write the messages of the simulator's state now; returns (t, its stamp [ns]).
@@ -155,7 +155,7 @@ class FrameWriter:
         t = float(live.values[0])
         if status < 0:
             raise SolverDivergence(f"non-finite state at t = {t:.6f} s")
-        if status:
+        if status or self._phase < 0:  # a mode changed, or the first write
             phase = self._phase_of()
             if not 0 <= phase <= 255:
                 raise InputValidationError(f"phase code {phase!r} is not a uint8")
@@ -173,7 +173,7 @@ class FrameWriter:
 
     @property
     def phase(self) -> int:
-        """The phase code written by the last :meth:`write`."""
+        """The phase code written by the last :meth:`write` (-1 before the first)."""
         return self._phase
 
     def state(self) -> bytes:
