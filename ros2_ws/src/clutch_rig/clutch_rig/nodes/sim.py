@@ -412,15 +412,14 @@ class SimNode(Node):
         self.create_timer(DIAGNOSTICS_PERIOD, self._report_health,
                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
-        # The 1 kHz messages are encoded straight from the state's arrays into preallocated CDR
-        # buffers (rig/cdr_write.py) and published as bytes: building rclpy messages and having
-        # them serialized cost ~36 us a period, the encoders ~8 us (scripts/bench cdr).
-        # Joint states: one joint per coordinate; effort left empty (allowed by JointState: the
-        # net torque on a coordinate is not a quantity of the model's state; shaft torques are
-        # in PowertrainState)
-        # State, joint states and friction states are written from the kernel state by one
-        # compiled pass (rig/frame.py: the encoders' bytes, without a snapshot object: ~20 us
-        # less per period warm)
+        # The 1 kHz messages are published as serialized CDR bytes laid out once
+        # (rig/cdr_write.py): building rclpy messages and having them serialized cost ~36 us a
+        # period. State, joint states and friction states are written straight from the kernel
+        # state by one compiled pass into those layouts (rig/frame.py: the encoders' bytes,
+        # without a snapshot object; ~20 us less per period warm than the encoders fed from
+        # Simulator.state). Joint states: one joint per coordinate; effort left empty (allowed
+        # by JointState: the net torque on a coordinate is not a quantity of the model's state;
+        # shaft torques are in PowertrainState)
         self._enc_clock = ClockEncoder()
         first = sim.state
         self._frame = FrameWriter(
@@ -431,7 +430,7 @@ class SimNode(Node):
             _STATE_CODE, [e.area for e in model.network.frictions],
             lambda: self._phase(self._runtime.sim.state))  # the phase: at a change of modes
         self._enc_diag = RigDiagnosticsEncoder()
-        # the four 1 kHz publishers' rcl handles: _publish sends the encoders' bytes through them
+        # the four 1 kHz publishers' rcl handles: _publish sends the messages' bytes through them
         self._raw_pubs = (self._pub_clock.handle, self._pub_state.handle,
                           self._pub_joints.handle, self._pub_friction.handle)
         self._count_readers()
