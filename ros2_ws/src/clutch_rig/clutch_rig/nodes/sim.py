@@ -99,9 +99,6 @@ from ..errors import ClutchRigError, ConfigError
 from ..result import TransitionEvent
 from ..rig.cdr_write import (
     ClockEncoder,
-    FrictionElementStatesEncoder,
-    JointStateEncoder,
-    PowertrainStateEncoder,
     RigDiagnosticsEncoder,
     stamp_ns,
 )
@@ -421,13 +418,8 @@ class SimNode(Node):
         # by JointState: the net torque on a coordinate is not a quantity of the model's state;
         # shaft torques are in PowertrainState)
         self._enc_clock = ClockEncoder()
-        first = sim.state
-        self._frame = FrameWriter(
-            sim.live_values(),
-            PowertrainStateEncoder(first.coordinate_names, first.shaft_names).slots,
-            FrictionElementStatesEncoder([e.name for e in first.elements]).slots,
-            JointStateEncoder(first.coordinate_names, effort=False).slots,
-            _STATE_CODE, [e.area for e in model.network.frictions],
+        self._frame = FrameWriter.of(
+            sim, _STATE_CODE, [e.area for e in model.network.frictions],
             lambda: self._phase(self._runtime.sim.state))  # the phase: at a change of modes
         self._enc_diag = RigDiagnosticsEncoder()
         # the four 1 kHz publishers' rcl handles: _publish sends the messages' bytes through them

@@ -20,23 +20,14 @@ from .jit import CACHE_DIR, jit_enabled
 def _sim_node_output() -> None:
     """What the sim node runs every loop period besides the steps: a snapshot and its output
     written from the kernel state (:mod:`clutch_rig.rig.frame`; rclpy-free)."""
-    from ..rig.cdr_write import (
-        FrictionElementStatesEncoder,
-        JointStateEncoder,
-        PowertrainStateEncoder,
-    )
     from ..rig.frame import FrameWriter
     from ..state import ClutchState
 
     net = fourdof_network()
     sim = Simulator(net, SolverOptions(dt=1e-3, record=False))
     sim.advance(0.01)
-    s = sim.state
-    FrameWriter(sim.live_values(), PowertrainStateEncoder(s.coordinate_names, s.shaft_names).slots,
-                FrictionElementStatesEncoder([e.name for e in s.elements]).slots,
-                JointStateEncoder(s.coordinate_names, effort=False).slots,
-                {c: int(c) for c in ClutchState}, [e.area for e in net.frictions],
-                lambda: 0).write()
+    FrameWriter.of(sim, {c: int(c) for c in ClutchState}, [e.area for e in net.frictions],
+                   lambda: 0).write()
 
 
 def main() -> int:

@@ -108,10 +108,12 @@ def stamp_ns(t: float) -> int:
 
 def split_stamp(ns: int) -> tuple[int, int]:
     """(sec, nanosec) of a ROS Time of ``ns`` nanoseconds (int32 seconds, else refused)."""
-    try:
-        sec, nsec = divmod(operator.index(ns), _NS)
-    except TypeError as exc:
-        raise InputValidationError(f"stamp {ns!r} is not an integer number of ns") from exc
+    if type(ns) is not int:  # an int (the sim's stamps, every period) needs no conversion
+        try:
+            ns = operator.index(ns)
+        except TypeError as exc:
+            raise InputValidationError(f"stamp {ns!r} is not an integer number of ns") from exc
+    sec, nsec = divmod(ns, _NS)
     if not -(2**31) <= sec < 2**31:
         raise InputValidationError(f"stamp {ns} ns is outside the int32 seconds of a ROS Time")
     return sec, nsec
@@ -219,11 +221,6 @@ class _Encoder:
     _f64: NDArray[np.float64]
     padding: tuple[tuple[int, int], ...]
 
-    def _at(self, view: NDArray[np.float64]) -> tuple[int, int]:
-        """(byte offset, count) of a float view of the buffer."""
-        base = self._f64.__array_interface__["data"][0]
-        return _HEAD + view.__array_interface__["data"][0] - base, view.size
-
     def _done(self, lay: _Layout) -> None:
         self._buf, self._f64 = lay.finish()
         self.padding = tuple(lay.padding)  #: (offset, length) of every padding run
@@ -276,15 +273,14 @@ class PowertrainStateEncoder(_Encoder):
         self._done(lay)
         self._angle, self._omega, self._alpha = (self._view(o, n) for o in offs[:3])
         self._shaft = self._view(offs[3], m)
+        self._arrays = {"angle": (offs[0], n), "angular_velocity": (offs[1], n),
+                        "angular_acceleration": (offs[2], n), "shaft_torque": (offs[3], m)}
 
     @property
     def slots(self) -> Slots:
         """``f64``: ``sim_time`` and the arrays by their field names; ``u8``: ``phase``."""
-        return Slots(bytes(self._buf), self._stamp,
-                     {"sim_time": (self._sim_time, 1), "angle": self._at(self._angle),
-                      "angular_velocity": self._at(self._omega),
-                      "angular_acceleration": self._at(self._alpha),
-                      "shaft_torque": self._at(self._shaft)},
+        return Slots(bytes(self._buf), self._stamp, {"sim_time": (self._sim_time, 1),
+                                                     **self._arrays},
                      {"phase": self._sim_time + 8})
 
     def encode(self, stamp: int, sim_time: float, phase: int, angle: Floats,
@@ -412,15 +408,14 @@ class JointStateEncoder(_Encoder):
         self._done(lay)
         self._views = tuple(self._view(o, n) if p else None
                             for o, p in zip(offs, present, strict=True))
+        self._arrays = {name: (o, n) for name, o, p in
+                        zip(("position", "velocity", "effort"), offs, present, strict=True) if p}
 
     @property
     def slots(self) -> Slots:
         """``f64``: the arrays the encoder was built with (``position``, ``velocity``,
         ``effort``)."""
-        f64 = {name: self._at(view) for name, view in
-               zip(("position", "velocity", "effort"), self._views, strict=True)
-               if view is not None}
-        return Slots(bytes(self._buf), self._stamp, f64, {})
+        return Slots(bytes(self._buf), self._stamp, dict(self._arrays), {})
 
     def encode(self, stamp: int, position: Floats | None = None,
                velocity: Floats | None = None, effort: Floats | None = None) -> bytes:

@@ -21,12 +21,22 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..engine import Simulator
 from ..errors import ConfigError, InputValidationError, SolverDivergence
 from ..physics import ksnap as ks
 from ..physics.jit import jit
 from ..physics.snapshot import LiveValues
 from ..state import ClutchState
-from .cdr_write import ENCAPSULATION, FRICTION_FIELDS, Slots, split_stamp, stamp_ns
+from .cdr_write import (
+    ENCAPSULATION,
+    FRICTION_FIELDS,
+    FrictionElementStatesEncoder,
+    JointStateEncoder,
+    PowertrainStateEncoder,
+    Slots,
+    split_stamp,
+    stamp_ns,
+)
 
 __all__ = ["FrameWriter"]
 
@@ -161,15 +171,25 @@ class FrameWriter:
                 raise InputValidationError(f"phase code {phase!r} is not a uint8")
             self._st[self._phase_at] = self._phase = phase
         ns = stamp_ns(t)
-        sec, nsec = divmod(ns, 1_000_000_000)  # split_stamp's, without its checks of an int
-        if not -(2**31) <= sec < 2**31:
-            split_stamp(ns)  # raises: outside the int32 seconds of a ROS Time
+        sec, nsec = split_stamp(ns)
         pack = _TIME.pack_into
         (st, a), (fr, b), (js, c) = self._stamps
         pack(st, a, sec, nsec)
         pack(fr, b, sec, nsec)
         pack(js, c, sec, nsec)
         return t, ns
+
+    @classmethod
+    def of(cls, sim: Simulator, codes: Mapping[ClutchState, int],
+           areas: Sequence[float | None], phase: Callable[[], int]) -> FrameWriter:
+        """The writer of ``sim``'s messages, laid out as the sim node's encoders lay them out
+        (no frame_id; joint states with positions and velocities, no effort)."""
+        s = sim.state
+        return cls(sim.live_values(),
+                   PowertrainStateEncoder(s.coordinate_names, s.shaft_names).slots,
+                   FrictionElementStatesEncoder([e.name for e in s.elements]).slots,
+                   JointStateEncoder(s.coordinate_names, effort=False).slots,
+                   codes, areas, phase)
 
     @property
     def phase(self) -> int:
