@@ -39,18 +39,21 @@ _KEPT: list[np.ndarray] = []
 _CALLBACK: Any = None  # the compiled callback (built once per process)
 
 
+def _on_new_message(flag: Any, _n: int) -> None:
+    """The callback's body: store 1 in the subscription's flag (``flag`` points at it)."""
+    flag[0] = 1
+
+
 def _callback() -> Any:
-    """The compiled ``void (*)(const void *user_data, size_t n)`` that stores 1 at user_data."""
+    """The compiled ``void (*)(const void *user_data, size_t n)`` that stores 1 at user_data:
+    nopython mode, in numba's on-disk cache (:mod:`..physics.jit`; compiling it took ~0.4 s of
+    every sim's start)."""
     global _CALLBACK
     if _CALLBACK is None:
         from ..physics.jit import numba
 
         sig = numba.types.void(numba.types.CPointer(numba.types.int64), numba.types.uintp)
-
-        def on_new_message(flag: Any, _n: int) -> None:
-            flag[0] = 1
-
-        _CALLBACK = numba.cfunc(sig)(on_new_message)  # compiled in nopython mode
+        _CALLBACK = numba.cfunc(sig, cache=True)(_on_new_message)
     return _CALLBACK
 
 

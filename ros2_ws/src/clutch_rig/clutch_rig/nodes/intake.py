@@ -42,6 +42,13 @@ previous drain), but every :data:`SWEEP_EVERY` drains regardless. The sim's comm
 have no publisher in ``scripts/bench sim``, and the turbine-torque topic has none in the rig
 unless a controller commands the torque.
 
+With ``arrivals`` a subscription is taken from only when a message has arrived on it since the
+last take (:class:`~.arrival.ArrivalFlags`: rcl's new-message callback, compiled, sets a flag
+without Python or the GIL; the flag is cleared before the take, so nothing is missed), and every
+:data:`SWEEP_EVERY` drains regardless. A quiet topic then costs one read of its flag instead of
+a matched-publisher count or an empty take. Where the callbacks cannot be registered
+(:attr:`arrival_error` says why) the intake takes as without it.
+
 The raw take is rclpy's ``take_message``. ``direct=True`` takes through rcl's serialized take by
 ctypes instead (:class:`~.rcl_take.DirectTake`, the recorder's), which builds no message-info
 dict: a message costs ~1 us less, but every drain pays ~10 us more, the ctypes calls running on
@@ -94,6 +101,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 
 from ..rig.ingress import IngressBudget, PublisherSequences
+from .arrival import ArrivalFlags
 from .rcl_take import GID, PUBLICATION_SEQUENCE, TAKE_FAILED, DirectTake
 from .transport import SHM_SEGMENT_BYTES, configurable, participant_rtps, transport_descriptors
 
@@ -123,7 +131,7 @@ class CommandIntake:
                  lost: Callable[[int], None] | None = None, direct: bool = False,
                  refuse: Callable[[int, bytes, bytes | None, int], bool] | None = None,
                  batches: Sequence[Callable[[list[Any], bytes | None], None] | None]
-                 | None = None, skip_unmatched: bool = False,
+                 | None = None, skip_unmatched: bool = False, arrivals: bool = False,
                  ) -> None:
         handle = context.handle
         if handle is None:
@@ -143,6 +151,12 @@ class CommandIntake:
             raise ValueError(f"{len(self._batches)} batch callbacks for {len(self._subs)} "
                              "subscriptions")
         self._skip_unmatched = skip_unmatched
+        #: which subscriptions have had a message (None: not asked for; see the module docstring)
+        self.arrivals = ArrivalFlags(self._subs) if arrivals else None
+        #: why the arrival flags are not in effect, if they were asked for and are not
+        self.arrival_error = (self.arrivals.error if self.arrivals is not None
+                              and not self.arrivals.ok else None)
+        self._flagged = self.arrivals is not None and self.arrivals.ok
         # per subscription: whether it had a matched publisher at the previous drain
         self._had_publisher = [True] * len(self._subs)
         self._drains = 0
@@ -170,6 +184,8 @@ class CommandIntake:
 
     def stop(self, timeout: float = 2.0) -> None:
         self._stop.set()
+        if self.arrivals is not None:
+            self.arrivals.close()  # before the node destroys the subscriptions
         if self._context.ok():
             with self._guard:
                 self._guard.trigger_guard_condition()
@@ -186,7 +202,11 @@ class CommandIntake:
         owner_of, budget = self._owner, self._budget
         self._drains += 1
         sweep = self._drains % SWEEP_EVERY == 0
+        arrivals = self.arrivals
         for index, sub in enumerate(self._subs):
+            # the flag is cleared here, before the take (a message arriving meanwhile sets it)
+            if arrivals is not None and not arrivals.take_due(index) and not sweep:
+                continue
             if owner_of is None or budget is None:
                 while (taken := self._take(sub, sub.raw)) is not None:
                     n += 1
@@ -266,7 +286,7 @@ class CommandIntake:
         at the previous drain is not taken from (unless ``sweep``): see :data:`SWEEP_EVERY`."""
         handle = sub.handle
         with handle:
-            if self._skip_unmatched:
+            if self._skip_unmatched and not self._flagged:  # the flag said "something came"
                 had = self._had_publisher[index]
                 has = self._had_publisher[index] = handle.get_publisher_count() > 0
                 if not (has or had or sweep):

@@ -35,7 +35,8 @@ belongs to, the same value ``/clock`` carries for that period (docs/realtime.md 
 Commands are taken by the physics thread itself at the start of every loop period
 (:meth:`clutch_rig.nodes.intake.CommandIntake.drain`: every waiting message of the two command
 subscriptions taken raw, admitted within the period's budget, read, and each publisher's batch
-validated, counted and queued at once; a topic without a matched publisher not taken from), and
+validated, counted and queued at once; a topic taken from only when a command has arrived on
+it, rcl telling a compiled callback, see :mod:`.arrival`), and
 applied before the period's first physics step. No other thread of the sim runs Python per
 command: a command intake thread did, and the physics thread waited for the GIL behind it after
 every compiled step and every publish (docs/realtime.md, GIL). Each command topic takes commands
@@ -398,10 +399,14 @@ class SimNode(Node):
                                      decoders=(decode_pressure, decode_torque),
                                      lost=self._budget.lost, refuse=self._refuse_foreign,
                                      batches=(self._on_pressures, self._on_torques),
-                                     skip_unmatched=True)
+                                     skip_unmatched=True, arrivals=True)
         if self._intake.take_error is not None:
             self.get_logger().warning(
                 f"commands taken through rclpy's take_message ({self._intake.take_error})")
+        if self._intake.arrival_error is not None:
+            self.get_logger().warning(
+                "command topics taken from every period, not only when a command arrived "
+                f"({self._intake.arrival_error})")
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(Trigger, "~/start_shift", self._on_start)
         self.create_service(Trigger, "~/release_control", self._on_release)
