@@ -227,6 +227,10 @@ SIM_PARAMS = (
 
 #: the periods a ``period_trace`` keeps (the last ones; ~17 min at 1 kHz, 17 MB)
 TRACE_PERIODS = 1 << 20
+#: the main thread's executor waits up to this long between polls of the command topics' QoS
+#: events (services, timers and matched events wake it at once, and so does the exit request):
+#: each slice rebuilds rclpy's wait sets, ~1.4 % of a core at 0.1 s (docs/realtime.md)
+SPIN_SLICE_S = 0.5
 
 
 def _writable_file(path: str) -> str | None:
@@ -339,6 +343,8 @@ class SimNode(Node):
         self._exit_code = 0
         self._stop = threading.Event()
         self.exit_requested = threading.Event()  #: set when the node has finished: exit
+        # wakes the executor when exit_requested is set (it waits SPIN_SLICE_S otherwise)
+        self._exit_wake = self.create_guard_condition(lambda: None)
         self._last_warning: dict[str, float] = {}
         self._state_lock = threading.Lock()
         self._last_t = 0.0
@@ -817,6 +823,7 @@ class SimNode(Node):
         # the main thread ends the process: a shutdown from here would destroy the node's
         # entities under its executor (rclpy raises InvalidHandle while it builds its wait set)
         self.exit_requested.set()
+        self._exit_wake.trigger()  # at once, not at the end of the executor's slice
 
     def _fail(self, why: str, code: int, status: str = "error") -> None:
         """Stop: nothing more is published but a last diagnostics with the reason, one error line,
@@ -968,7 +975,7 @@ def _serve(argv: list[str]) -> int:
         return _error(str(exc), EXIT_CONFIG)
     except SimConflictError as exc:
         return _error(str(exc), EXIT_CONFLICT)
-    spin_until_done(node, 0.1, node.exit_requested.is_set)
+    spin_until_done(node, SPIN_SLICE_S, node.exit_requested.is_set)
     return node._exit_code
 
 
