@@ -195,7 +195,8 @@ def test_a_stalled_recorder_loses_no_period(tmp_path: Path) -> None:
 
     What this needs (nodes/transport.py): the rig's processes run with 65536-deep shared-memory
     ports and 8 MiB segments; with Fast DDS's 512 descriptors and 512 KiB a 0.4 s stall lost a
-    232 ms run of all three (measured), and /clock is reliable with a 1 s history. Expected
+    232 ms run of all three (measured); /clock, state and friction are read best effort with a
+    1 s history. Expected
     stamps: one per period of the sim's 1 kHz loop (params/sim.yaml publish_rate), k ms for
     k = 0 .. 1000 * DURATION, each published once whatever the loop's lateness (it steps one
     period per pass and never skips one)."""

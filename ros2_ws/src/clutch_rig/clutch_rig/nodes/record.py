@@ -155,7 +155,8 @@ class KnownTopic:
 
     name: str  # relative to the node's namespace, or absolute
     type_name: str
-    qos: str  # "sensor" (best effort), "reliable", "latched" (reliable, transient local), "rosout"
+    qos: str  # "sensor" (best effort), "reliable", "latched" (reliable, transient local),
+    # "rosout", "clock" (offered reliable, read best effort: requested_profile)
 
     def resolved(self, namespace: str) -> KnownTopic:
         if self.name.startswith("/"):
@@ -195,10 +196,18 @@ def offered_profile(kind: str) -> Any:
 
 def requested_profile(kind: str, depth: int) -> Any:
     """The recorder's subscription for a known topic: compatible with the rig's publisher, and
-    latched topics (events, diagnostics, /rosout) also deliver what was published before."""
+    latched topics (events, diagnostics, /rosout) also deliver what was published before.
+
+    ``/clock`` is read best effort, as the state and friction streams and as rclpy's and
+    rclcpp's time sources read it (rclcpp's ``ClockQoS``): the sim's ``/clock`` writer stays
+    reliable for subscribers that ask for it, but a reliable reader cost that writer ~55 us of
+    every 1 ms period on the sim's physics thread (``publish_raw`` p50 ~108 us with one reliable
+    and one best-effort reader against ~52 us with two best-effort ones, docs/realtime.md), and
+    a best-effort reader also matches a best-effort ``/clock`` publisher. Over shared memory
+    it loses a sample only as the state stream would (a stall beyond the readers' depth)."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    reliable = kind != "sensor"
+    reliable = kind not in ("sensor", "clock")
     latched = kind in ("latched", "rosout")
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
