@@ -124,3 +124,13 @@ def test_thread_priority_0_asks_for_nothing_and_does_not_warn(spawn, python) -> 
     values, log = _scheduler_of(spawn, python, prefix, "thread_priority:=0")
     assert values["scheduler"] == "normal (thread_priority 0)", (values, log[-3000:])
     assert "SCHED_FIFO" not in log, log[-3000:]
+
+
+def test_default_takes_commands_by_arrival_flags(spawn, python) -> None:
+    """The sim's command topics are taken from only when rcl's new-message callback flagged a
+    command (nodes/arrival.py, registered by the intake at start): the sim warns when it could
+    not register it and takes every period instead; its start-up line says which."""
+    values, log = _scheduler_of(spawn, python, [])
+    assert values, log[-3000:]
+    assert "command topics taken from when a command arrived" in log, log[-3000:]
+    assert "not only when a command arrived" not in log, log[-3000:]

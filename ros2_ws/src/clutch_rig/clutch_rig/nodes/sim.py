@@ -69,6 +69,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from contextlib import suppress
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -437,10 +438,12 @@ class SimNode(Node):
         self._raw_pubs = (self._pub_clock.handle, self._pub_state.handle,
                           self._pub_joints.handle, self._pub_friction.handle)
         self._count_readers()
+        flagged = self._intake.arrivals is not None and self._intake.arrivals.ok
         self.get_logger().info(
             f"model {self._model_name} ({self._friction} C1 curve, damping "
             f"{'on' if self._damping else 'off'}), physics dt {physics_dt:g} s, publishing at "
-            f"{publish_rate:g} Hz, real-time factor {self._rtf:g}")
+            f"{publish_rate:g} Hz, real-time factor {self._rtf:g}, command topics taken from "
+            f"{'when a command arrived' if flagged else 'every period'}")
         self._wakeup: WakeupLatency | None = None
         if self._rtf > 0.0 and dma_latency >= 0:
             try:
@@ -823,7 +826,8 @@ class SimNode(Node):
         # the main thread ends the process: a shutdown from here would destroy the node's
         # entities under its executor (rclpy raises InvalidHandle while it builds its wait set)
         self.exit_requested.set()
-        self._exit_wake.trigger()  # at once, not at the end of the executor's slice
+        with suppress(_rclpy.InvalidHandle):  # the node already destroyed (a late failure)
+            self._exit_wake.trigger()  # at once, not at the end of the executor's slice
 
     def _fail(self, why: str, code: int, status: str = "error") -> None:
         """Stop: nothing more is published but a last diagnostics with the reason, one error line,
