@@ -310,6 +310,12 @@ class CommandIntake:
         return batch
 
     @property
+    def takes_on_arrival(self) -> bool:
+        """Whether a subscription is taken from only when its arrival flag is set (the flags
+        asked for and their callbacks registered)."""
+        return self._flagged
+
+    @property
     def gaps(self) -> int:
         """Commands the middleware lost between two taken from one publisher (its publication
         sequence numbers skip: a KEEP_LAST writer overwrote them unacknowledged)."""

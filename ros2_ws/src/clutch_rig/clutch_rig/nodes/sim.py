@@ -438,12 +438,11 @@ class SimNode(Node):
         self._raw_pubs = (self._pub_clock.handle, self._pub_state.handle,
                           self._pub_joints.handle, self._pub_friction.handle)
         self._count_readers()
-        flagged = self._intake.arrivals is not None and self._intake.arrivals.ok
         self.get_logger().info(
             f"model {self._model_name} ({self._friction} C1 curve, damping "
             f"{'on' if self._damping else 'off'}), physics dt {physics_dt:g} s, publishing at "
             f"{publish_rate:g} Hz, real-time factor {self._rtf:g}, command topics taken from "
-            f"{'when a command arrived' if flagged else 'every period'}")
+            f"{'when a command arrived' if self._intake.takes_on_arrival else 'every period'}")
         self._wakeup: WakeupLatency | None = None
         if self._rtf > 0.0 and dma_latency >= 0:
             try:
