@@ -318,16 +318,7 @@ class Simulator:
 
     def _refresh(self) -> None:
         """Recompute u, forces, accelerations, Tint, Tst at the current (t, X)."""
-        k, cfg = self._k, self._cfg
-        X = k.X
-        u, Fs, tst = self._ev.inputs(self.t, X, k.mode, k.dir, k.ctl, not self._state_free)
-        k.u[:] = u
-        k.F[:] = Fs
-        k.alpha[:] = cfg.acc_x.dot(X) + cfg.acc_u.dot(u)
-        tint = self._ev.tint(X, u, k.alpha_prev if self._ap_valid else k.alpha, cfg)
-        self._ev.holding(tint, Fs, tst, cfg)
-        k.tst[:] = tst
-        k.set_tint(tint, cfg.stuck_order)
+        self._ev.refresh(self.t, self._k, self._cfg, not self._state_free, self._ap_valid)
 
     def _fused(self, prop: Propagator) -> tuple[np.ndarray, np.ndarray]:
         """The kernel's step matrices of a propagator of the current configuration."""

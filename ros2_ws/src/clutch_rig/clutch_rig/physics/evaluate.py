@@ -19,6 +19,7 @@ from ..assembly import Assembly, Configuration
 from ..state import EventKind
 from . import kernel as kn
 from .input_plan import InputPlan
+from .kstate import KernelState
 from .locate import Candidate
 from .transitions import Evaluation
 
@@ -37,6 +38,9 @@ class Evaluator:
         self._plan, self._model, self._rows_x = plan, model, rows_x
         self._m, self._ne, self._paper, self._side = m, ne, paper, side
         self._arrays: dict[frozenset[str], tuple[np.ndarray, ...]] = {}
+        self._products: dict[frozenset[str], tuple[np.ndarray, ...]] = {}
+        # scratch of refresh(): speeds, mid-step inputs, the programs' stack
+        self._scratch = (np.zeros(2 * len(rows_x)), np.zeros(m), np.zeros(plan.stack))
 
     def cfg_arrays(self, cfg: Configuration) -> tuple[np.ndarray, ...]:
         """The kernel's arrays of a configuration (kept): stuck order, tint_x on the reduced
@@ -52,6 +56,24 @@ class Evaluator:
                    np.ascontiguousarray(cfg.tint_u), TT)
             self._arrays[cfg.stuck] = arr
         return arr
+
+    def refresh(self, t: float, k: KernelState, cfg: Configuration, state_dep: bool,
+                ap_valid: bool) -> None:
+        """Inputs, normal forces, accelerations, constraint and holding torques at the kernel
+        state's (t, X) for its modes, written into it (:func:`clutch_rig.physics.kernel.refresh`;
+        the paper's Tint estimate from the previous accelerations if ``ap_valid``)."""
+        p = self._plan
+        arr = self._products.get(cfg.stuck)
+        if arr is None:
+            c = np.ascontiguousarray
+            arr = (c(cfg.acc_x, dtype=float), c(cfg.acc_u, dtype=float),
+                   c(cfg.tint_x, dtype=float), c(cfg.tint_u, dtype=float))
+            self._products[cfg.stuck] = arr
+        pk, S, J, _ = self._model
+        wv, um, stack = self._scratch
+        kn.refresh(t, state_dep, self._paper, ap_valid, self._rows_x, wv, um, stack, k.fst,
+                   k.ist, k.ctl, p.el_i, p.el_f, p.src_i, p.src_f, p.tab, p.prog_i, p.prog_f,
+                   *arr, self.cfg_arrays(cfg)[0], pk, S, J)
 
     def inputs(self, t: float, X: np.ndarray, modes: np.ndarray, dirs: np.ndarray,
                ctl: np.ndarray, state_dep: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -197,6 +197,10 @@ class InputPlan:
         # the rows as built (the overrides change copies of these in place)
         self._el_base = (el_i.copy(), el_f.copy())
         self._src_base = (src_i.copy(), src_f.copy())
+        # which rows hold an override now: a new value for one of them is then one store (the
+        # real-time node sets one or two every period)
+        self._el_fixed = [False] * len(el_i)
+        self._src_fixed = [False] * len(src_i)
 
     def predicted_rows(self, sliding: Sequence[bool]) -> int:
         """How many entries of the predicted-speed vector the kernel computes when the elements
@@ -250,9 +254,13 @@ class InputPlan:
 
     def override_source(self, j: int, value: float | None) -> None:
         """Source ``j`` fixed at gain x value from now on (None: its model again)."""
+        if value is not None and self._src_fixed[j]:  # the row is already an override's
+            self.src_f[j, kn.SF_BASE] = self.src_f[j, kn.SF_GAIN] * value
+            return
         bi, bf = self._src_base
         self.src_i[j] = bi[j]
         self.src_f[j] = bf[j]
+        self._src_fixed[j] = value is not None
         if value is not None:
             self.src_i[j, kn.S_KIND] = kn.SRC_FIXED
             self.src_f[j, kn.SF_BASE] = self.src_f[j, kn.SF_GAIN] * value
@@ -260,9 +268,13 @@ class InputPlan:
     def override_element(self, j: int, value: float | None) -> None:
         """Element ``j``'s normal force (or pressure, x area) fixed from now on (None: its
         profile again)."""
+        if value is not None and self._el_fixed[j]:  # the row is already an override's
+            self.el_f[j, kn.EF_F_CONST] = value * self.areas[j]
+            return
         bi, bf = self._el_base
         self.el_i[j] = bi[j]
         self.el_f[j] = bf[j]
+        self._el_fixed[j] = value is not None
         if value is not None:
             self.el_i[j, kn.E_PROG_LEN] = 0
             self.el_f[j, kn.EF_F_CONST] = value * self.areas[j]

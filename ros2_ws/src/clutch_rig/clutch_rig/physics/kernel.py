@@ -416,6 +416,75 @@ def paper_tint(X: np.ndarray, u: np.ndarray, ap: np.ndarray, k: int, so: np.ndar
             out[q] = left
 
 
+@jit(refcount=False)
+def refresh(t: float, has_w: bool, paper: bool, ap_valid: bool, rows_x: np.ndarray,
+            wv: np.ndarray, um: np.ndarray, stack: np.ndarray, fst: np.ndarray,
+            ist: np.ndarray, ctl: np.ndarray, el_i: np.ndarray, el_f: np.ndarray,
+            src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray, prog_i: np.ndarray,
+            prog_f: np.ndarray, acc_x: np.ndarray, acc_u: np.ndarray, tint_x: np.ndarray,
+            tint_u: np.ndarray, so: np.ndarray, pk: np.ndarray, S: np.ndarray,
+            J: np.ndarray) -> None:
+    """The state's inputs u(t, X), normal forces, accelerations alpha = acc_x X + acc_u u,
+    constraint torques (exact: tint_x X + tint_u u; ``paper``: the estimate from the previous
+    step's accelerations, or this state's without ``ap_valid``) and holding torques, written
+    into ``fst`` for the current modes: after an override (the real-time node's commands of a
+    period) and after a transition.
+
+    One compiled call because the node pays it every period that brings a command: the same
+    work as a dozen numpy calls and three compiled ones, whose dispatch on cold caches after the
+    period's sleep cost ~60 us (docs/realtime.md, Fifteenth pass). ``wv`` (2 x rows_x), ``um``
+    and ``stack`` are scratch. Each product is summed in column order from 0.0, X's part and
+    u's part separately, then added."""
+    n = ctl[C_N]
+    m = ctl[C_M]
+    ne = ctl[C_NE]
+    ox = ctl[O_X]
+    X = fst[ox:ox + 2 * n]
+    nr = rows_x.shape[0]
+    for i in range(2 * nr):
+        wv[i] = 0.0
+    if has_w:
+        for i in range(nr):
+            wv[2 * i] = X[rows_x[i]]  # the end-of-step entries (see InputPlan.rows)
+    u = fst[ctl[O_U]:ctl[O_U] + m]
+    Fs = fst[ctl[O_F]:ctl[O_F] + ne]
+    tst = fst[ctl[O_TST]:ctl[O_TST] + ne]
+    mode = ist[ctl[O_MODE]:ctl[O_MODE] + ne]
+    dirs = fst[ctl[O_DIR]:ctl[O_DIR] + ne]
+    eval_inputs(t, t, wv, has_w, False, mode, dirs, ctl, el_i, el_f, src_i, src_f, tab, prog_i,
+                prog_f, stack, u, um, Fs, tst)
+    alpha = fst[ctl[O_A]:ctl[O_A] + n]
+    for i in range(n):
+        ax = 0.0
+        for c in range(2 * n):
+            ax += acc_x[i, c] * X[c]
+        au = 0.0
+        for c in range(m):
+            au += acc_u[i, c] * u[c]
+        alpha[i] = ax + au
+    k = so.shape[0]
+    tint = fst[ctl[O_TV]:ctl[O_TV] + k]
+    if k:
+        if paper:
+            ap = fst[ctl[O_AP]:ctl[O_AP] + n] if ap_valid else alpha
+            paper_tint(X, u, ap, k, so, pk, S, J, el_i, tint)
+        else:
+            for q in range(k):
+                tx = 0.0
+                for c in range(2 * n):
+                    tx += tint_x[q, c] * X[c]
+                tu = 0.0
+                for c in range(m):
+                    tu += tint_u[q, c] * u[c]
+                tint[q] = tx + tu
+        holding(tint, k, Fs, tst, so, el_i, el_f)
+    ote = ctl[O_TE]
+    for j in range(ne):
+        fst[ote + j] = np.nan
+    for q in range(k):
+        fst[ote + so[q]] = tint[q]
+
+
 # ------------------------------------------------------------------------ the step -------------
 
 @jit(inline=True, refcount=False)
@@ -1087,6 +1156,11 @@ def run(t_stop: float, t_target: float, dt: float, eps: float, max_steps: int,
     k = 0
     moved = False
     status = DONE
+    # the grid index of t, found once: an accepted step ends at t_next = (g + 1) dt, whose
+    # index floor((t_next + eps) / dt) is g + 1 (eps / dt >= 1e-12 t / dt is far above the
+    # rounding of (g + 1) dt / dt, grid_target), so counting gives the same t_next as the
+    # division did every step, without a division on the step's path
+    g = math.floor((fst[ctl[O_T]] + eps) / dt)
     while True:
         t = fst[ctl[O_T]]
         if not (t < t_stop):
@@ -1095,7 +1169,7 @@ def run(t_stop: float, t_target: float, dt: float, eps: float, max_steps: int,
         if k >= max_steps:
             status = MAXSTEPS
             break
-        t_next = (math.floor((t + eps) / dt) + 1) * dt
+        t_next = (g + 1) * dt
         if t_next > t_stop:
             t_next = t_target
         h = t_next - t
@@ -1111,6 +1185,7 @@ def run(t_stop: float, t_target: float, dt: float, eps: float, max_steps: int,
         s = _step(h, t_next, Fz, Fp, so, tx, tu, TT, fst, ist, ctl, fpar, el_i, el_f, src_i,
                   src_f, tab, prog_i, prog_f, pk, S, J, K, wk, rec)
         k += 1
+        g += 1
         if s == ACCEPTED or s == DIVERGED:
             moved = True
         if s != ACCEPTED:
