@@ -41,6 +41,9 @@ class Evaluator:
         self._products: dict[frozenset[str], tuple[np.ndarray, ...]] = {}
         # scratch of refresh(): speeds, mid-step inputs, the programs' stack
         self._scratch = (np.zeros(2 * len(rows_x)), np.zeros(m), np.zeros(plan.stack))
+        # of event_gd(): accelerations, constraint torques, the two results
+        n = model[2].shape[0]
+        self._gd_scratch = (np.zeros(n), np.zeros(max(ne, 1)), np.zeros(2))
 
     def cfg_arrays(self, cfg: Configuration) -> tuple[np.ndarray, ...]:
         """The kernel's arrays of a configuration (kept): stuck order, tint_x on the reduced
@@ -63,17 +66,21 @@ class Evaluator:
         state's (t, X) for its modes, written into it (:func:`clutch_rig.physics.kernel.refresh`;
         the paper's Tint estimate from the previous accelerations if ``ap_valid``)."""
         p = self._plan
+        pk, S, J, _ = self._model
+        wv, um, stack = self._scratch
+        kn.refresh(t, state_dep, self._paper, ap_valid, self._rows_x, wv, um, stack, k.fst,
+                   k.ist, k.ctl, p.el_i, p.el_f, p.src_i, p.src_f, p.tab, p.prog_i, p.prog_f,
+                   *self._products_of(cfg), self.cfg_arrays(cfg)[0], pk, S, J)
+
+    def _products_of(self, cfg: Configuration) -> tuple[np.ndarray, ...]:
+        """acc_x, acc_u, tint_x, tint_u of a configuration, contiguous (kept per lock set)."""
         arr = self._products.get(cfg.stuck)
         if arr is None:
             c = np.ascontiguousarray
             arr = (c(cfg.acc_x, dtype=float), c(cfg.acc_u, dtype=float),
                    c(cfg.tint_x, dtype=float), c(cfg.tint_u, dtype=float))
             self._products[cfg.stuck] = arr
-        pk, S, J, _ = self._model
-        wv, um, stack = self._scratch
-        kn.refresh(t, state_dep, self._paper, ap_valid, self._rows_x, wv, um, stack, k.fst,
-                   k.ist, k.ctl, p.el_i, p.el_f, p.src_i, p.src_f, p.tab, p.prog_i, p.prog_f,
-                   *arr, self.cfg_arrays(cfg)[0], pk, S, J)
+        return arr
 
     def inputs(self, t: float, X: np.ndarray, modes: np.ndarray, dirs: np.ndarray,
                ctl: np.ndarray, state_dep: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -139,20 +146,15 @@ class Evaluator:
         at a state of ``cfg`` (exact for a lock of an element sliding in direction ``d``;
         inputs taken linear over the step, as the integrator does, for a break-away)."""
         ia, ib = self._side[j]
-        n = len(X) // 2
-        alpha = cfg.acc_x.dot(X) + cfg.acc_u.dot(u)
-        if kind == EventKind.LOCK:
-            s = d * (X[n + ia] - (X[n + ib] if ib >= 0 else 0.0))
-            ds = d * (alpha[ia] - (alpha[ib] if ib >= 0 else 0.0))
-            return -float(s), -float(ds)
-        k = cfg.stuck_order.index(j)
-        tint = self.tint(X, u, a_prev, cfg)
-        self.holding(tint, Fs, tst, cfg)
-        tk = float(tint[k])
-        tx = cfg.tint_x[k]
-        dT = float(tx[:n] @ X[n:] + tx[n:] @ alpha + cfg.tint_u[k] @ du)
-        sg = 1.0 if tk >= 0 else -1.0
-        return abs(tk) - float(tst[j]), sg * dT - dtst
+        lock = kind == EventKind.LOCK
+        pk, S, J, _ = self._model
+        alpha, tint, out = self._gd_scratch
+        c = np.ascontiguousarray
+        kn.event_gd(lock, j, float(d), ia, ib, 0 if lock else cfg.stuck_order.index(j), c(X),
+                    c(u), c(Fs), tst, c(a_prev), c(du), float(dtst), self._paper,
+                    *self._products_of(cfg), self.cfg_arrays(cfg)[0], pk, S, J,
+                    self._plan.el_i, self._plan.el_f, alpha, tint, out)
+        return float(out[0]), float(out[1])
 
 
 class StepProbe:

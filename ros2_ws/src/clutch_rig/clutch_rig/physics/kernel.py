@@ -416,6 +416,15 @@ def paper_tint(X: np.ndarray, u: np.ndarray, ap: np.ndarray, k: int, so: np.ndar
             out[q] = left
 
 
+@jit(inline=True, refcount=False)
+def _dot_row(A: np.ndarray, i: int, ac: int, x: np.ndarray, xo: int, nc: int) -> float:
+    """sum over c < nc of A[i, ac + c] x[xo + c], in column order from 0.0."""
+    acc = 0.0
+    for c in range(nc):
+        acc += A[i, ac + c] * x[xo + c]
+    return acc
+
+
 @jit(refcount=False)
 def refresh(t: float, has_w: bool, paper: bool, ap_valid: bool, rows_x: np.ndarray,
             wv: np.ndarray, um: np.ndarray, stack: np.ndarray, fst: np.ndarray,
@@ -455,34 +464,74 @@ def refresh(t: float, has_w: bool, paper: bool, ap_valid: bool, rows_x: np.ndarr
                 prog_f, stack, u, um, Fs, tst)
     alpha = fst[ctl[O_A]:ctl[O_A] + n]
     for i in range(n):
-        ax = 0.0
-        for c in range(2 * n):
-            ax += acc_x[i, c] * X[c]
-        au = 0.0
-        for c in range(m):
-            au += acc_u[i, c] * u[c]
-        alpha[i] = ax + au
+        alpha[i] = _dot_row(acc_x, i, 0, X, 0, 2 * n) + _dot_row(acc_u, i, 0, u, 0, m)
     k = so.shape[0]
     tint = fst[ctl[O_TV]:ctl[O_TV] + k]
     if k:
-        if paper:
-            ap = fst[ctl[O_AP]:ctl[O_AP] + n] if ap_valid else alpha
-            paper_tint(X, u, ap, k, so, pk, S, J, el_i, tint)
-        else:
-            for q in range(k):
-                tx = 0.0
-                for c in range(2 * n):
-                    tx += tint_x[q, c] * X[c]
-                tu = 0.0
-                for c in range(m):
-                    tu += tint_u[q, c] * u[c]
-                tint[q] = tx + tu
+        ap = fst[ctl[O_AP]:ctl[O_AP] + n] if ap_valid else alpha
+        _tint_into(X, u, ap, paper, tint_x, tint_u, so, pk, S, J, el_i, tint)
         holding(tint, k, Fs, tst, so, el_i, el_f)
     ote = ctl[O_TE]
     for j in range(ne):
         fst[ote + j] = np.nan
     for q in range(k):
         fst[ote + so[q]] = tint[q]
+
+
+@jit(inline=True, refcount=False)
+def _tint_into(X: np.ndarray, u: np.ndarray, ap: np.ndarray, paper: bool, tint_x: np.ndarray,
+               tint_u: np.ndarray, so: np.ndarray, pk: np.ndarray, S: np.ndarray, J: np.ndarray,
+               el_i: np.ndarray, tint: np.ndarray) -> None:
+    """Constraint torques of the stuck elements ``so``: exact (tint_x X + tint_u u) or the
+    paper's estimate from the accelerations ``ap``."""
+    k = so.shape[0]
+    if paper:
+        paper_tint(X, u, ap, k, so, pk, S, J, el_i, tint)
+        return
+    n2 = X.shape[0]
+    m = u.shape[0]
+    for q in range(k):
+        tint[q] = _dot_row(tint_x, q, 0, X, 0, n2) + _dot_row(tint_u, q, 0, u, 0, m)
+
+
+@jit(refcount=False)
+def event_gd(lock: bool, j: int, d: float, ia: int, ib: int, kq: int, X: np.ndarray,
+             u: np.ndarray, Fs: np.ndarray, tst: np.ndarray, a_prev: np.ndarray,
+             du: np.ndarray, dtst: float, paper: bool, acc_x: np.ndarray, acc_u: np.ndarray,
+             tint_x: np.ndarray, tint_u: np.ndarray, so: np.ndarray, pk: np.ndarray,
+             S: np.ndarray, J: np.ndarray, el_i: np.ndarray, el_f: np.ndarray,
+             alpha: np.ndarray, tint: np.ndarray, out: np.ndarray) -> None:
+    """The event function of element ``j`` at a state of a configuration and its time
+    derivative, into ``out``: a lock (``lock``) of an element sliding in direction ``d``
+    between nodes ``ia`` / ``ib`` (-1: ground): -(d slip), -(d dslip/dt), exact; a break-away
+    of the stuck element ``j`` (``kq``: its place in ``so``): |Tint| - Tst and
+    sgn(Tint) dTint/dt - dTst/dt with the inputs taken linear over the step (``du``, ``dtst``),
+    as the integrator does. ``tst`` gets the holding torques (the caller's copy); ``alpha``
+    and ``tint`` are scratch. Called several times per located event by the Newton iteration,
+    so compiled: the same work in numpy was ~17 us a call, most of the Fig 4 run's event
+    location (docs/physics.md)."""
+    n = J.shape[0]
+    m = u.shape[0]
+    if lock:
+        aa = _dot_row(acc_x, ia, 0, X, 0, 2 * n) + _dot_row(acc_u, ia, 0, u, 0, m)
+        ab = 0.0
+        sb = 0.0
+        if ib >= 0:
+            ab = _dot_row(acc_x, ib, 0, X, 0, 2 * n) + _dot_row(acc_u, ib, 0, u, 0, m)
+            sb = X[n + ib]
+        out[0] = -(d * (X[n + ia] - sb))
+        out[1] = -(d * (aa - ab))
+        return
+    for i in range(n):
+        alpha[i] = _dot_row(acc_x, i, 0, X, 0, 2 * n) + _dot_row(acc_u, i, 0, u, 0, m)
+    _tint_into(X, u, a_prev, paper, tint_x, tint_u, so, pk, S, J, el_i, tint)
+    holding(tint, so.shape[0], Fs, tst, so, el_i, el_f)
+    tk = tint[kq]
+    dT = (_dot_row(tint_x, kq, 0, X, n, n) + _dot_row(tint_x, kq, n, alpha, 0, n)) \
+        + _dot_row(tint_u, kq, 0, du, 0, m)
+    sg = 1.0 if tk >= 0 else -1.0
+    out[0] = abs(tk) - tst[j]
+    out[1] = sg * dT - dtst
 
 
 # ------------------------------------------------------------------------ the step -------------
