@@ -80,29 +80,41 @@ def _longest_gap(times: np.ndarray) -> int:
     return int(steps.max()) - 1 if steps.size else 0
 
 
+#: the publisher's run (s): a recorder slow to report its first state (a loaded machine) still
+#: stalls well inside it; the premise is checked below
+PUBLISH_S = 10.0
+
+
 def _stalled_run(spawn, python, ros_domain_env, tmp_path: Path, *record_args: str,
-                 ports: dict[int, int] | None = None) -> Path:
+                 ports: dict[int, int] | None = None) -> tuple[Path, dict[str, int]]:
+    """The stalled recording's bag, and the wall times (time.time_ns) of the publisher's run
+    and of the stall."""
     profile = tmp_path / "publisher.xml"
     profile.write_text(SEGMENT_PROFILE)
     bag = tmp_path / "stall.mcap"
     rec = spawn(RECORD, "-o", bag, *record_args)
     rec_err = StderrLines(rec)
-    pub = spawn(python, PUBLISHER, "--duration", "6.0", "--rate", str(RATE), "--wait-subs", "1",
+    pub = spawn(python, PUBLISHER, "--duration", str(PUBLISH_S), "--rate", str(RATE),
+                "--wait-subs", "1",
                 "--clock", "--wait-on", "state,friction,clock",
                 env=dict(ros_domain_env, FASTDDS_DEFAULT_PROFILES_FILE=str(profile)))
     wait_line(pub, "PUBLISHING", timeout=90)
     rec_err.wait("first message on /clutch_rig/state", timeout=60)
+    stall_ns = time.time_ns()
     rec.send_signal(signal.SIGSTOP)
     if ports is not None:  # what the publisher pushes into during the stall
         ports.update(port_depths(int(ros_domain_env["ROS_DOMAIN_ID"])))
     time.sleep(STALL_S)
     rec.send_signal(signal.SIGCONT)
+    cont_ns = time.time_ns()
     out, err = pub.communicate(timeout=120)
     assert pub.returncode == 0, err
-    assert publisher_result(out)["counts"]["state"] > 0
+    result = publisher_result(out)
+    assert result["counts"]["state"] > 0
     log = rec_err.stop(signal.SIGINT, timeout=60)
     assert rec.returncode == 0, log
-    return bag
+    return bag, {"start_ns": result["start_ns"], "end_ns": result["end_ns"],
+                 "stall_ns": stall_ns, "cont_ns": cont_ns}
 
 
 def test_fast_dds_default_port_loses_them(spawn, python, ros_domain_env,
@@ -110,14 +122,19 @@ def test_fast_dds_default_port_loses_them(spawn, python, ros_domain_env,
     """The control: the same stall with Fast DDS's 512-descriptor port loses a run of states
     (3000 pushed into 512 places; the recorder's readers never see the rest)."""
     ports: dict[int, int] = {}
-    bag = _stalled_run(spawn, python, ros_domain_env, tmp_path, "--shm-port-queue", "512",
-                       ports=ports)
+    bag, wall = _stalled_run(spawn, python, ros_domain_env, tmp_path, "--shm-port-queue", "512",
+                             ports=ports)
     times = _sim_times(bag, "/clutch_rig/state")
-    # the premise: the recorder listens on a 512-deep port, not one of another depth that an
-    # earlier process left with its id (nodes/transport.py); the publisher's is Fast DDS's 512 too
+    # the premises: the recorder listens on a 512-deep port, not one of another depth that an
+    # earlier process left with its id (nodes/transport.py); the publisher's is Fast DDS's 512
+    # too; and the whole stall fell inside the publisher's run (a fresh-clone CI run on 18 Dec
+    # 2026 kept all 6000 states of a 6 s run: whether the stall came after the run was not
+    # recorded then)
     assert len(ports) >= 2 and set(ports.values()) == {512}, (
         f"the domain's ports during the stall are not all 512 deep: {ports}")
-    assert _longest_gap(times) > 100, f"ports of the domain during the stall: {ports}"
+    assert wall["start_ns"] < wall["stall_ns"] and wall["cont_ns"] < wall["end_ns"], (
+        f"the stall was not inside the publisher's run (time.time_ns): {wall}")
+    assert _longest_gap(times) > 100, f"ports {ports}, wall times {wall}"
 
 
 def test_sigint_while_the_rig_publishes_finalizes(spawn, python, tmp_path: Path) -> None:
