@@ -38,7 +38,6 @@ class Evaluator:
         self._plan, self._model, self._rows_x = plan, model, rows_x
         self._m, self._ne, self._paper, self._side = m, ne, paper, side
         self._arrays: dict[frozenset[str], tuple[np.ndarray, ...]] = {}
-        self._products: dict[frozenset[str], tuple[np.ndarray, ...]] = {}
         # scratch of refresh(): speeds, mid-step inputs, the programs' stack
         self._scratch = (np.zeros(2 * len(rows_x)), np.zeros(m), np.zeros(plan.stack))
         # of event_gd(): accelerations, constraint torques, the two results
@@ -70,17 +69,8 @@ class Evaluator:
         wv, um, stack = self._scratch
         kn.refresh(t, state_dep, self._paper, ap_valid, self._rows_x, wv, um, stack, k.fst,
                    k.ist, k.ctl, p.el_i, p.el_f, p.src_i, p.src_f, p.tab, p.prog_i, p.prog_f,
-                   *self._products_of(cfg), self.cfg_arrays(cfg)[0], pk, S, J)
-
-    def _products_of(self, cfg: Configuration) -> tuple[np.ndarray, ...]:
-        """acc_x, acc_u, tint_x, tint_u of a configuration, contiguous (kept per lock set)."""
-        arr = self._products.get(cfg.stuck)
-        if arr is None:
-            c = np.ascontiguousarray
-            arr = (c(cfg.acc_x, dtype=float), c(cfg.acc_u, dtype=float),
-                   c(cfg.tint_x, dtype=float), c(cfg.tint_u, dtype=float))
-            self._products[cfg.stuck] = arr
-        return arr
+                   cfg.acc_x, cfg.acc_u, cfg.tint_x, cfg.tint_u, self.cfg_arrays(cfg)[0], pk, S,
+                   J)
 
     def inputs(self, t: float, X: np.ndarray, modes: np.ndarray, dirs: np.ndarray,
                ctl: np.ndarray, state_dep: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -152,8 +142,8 @@ class Evaluator:
         c = np.ascontiguousarray
         kn.event_gd(lock, j, float(d), ia, ib, 0 if lock else cfg.stuck_order.index(j), c(X),
                     c(u), c(Fs), tst, c(a_prev), c(du), float(dtst), self._paper,
-                    *self._products_of(cfg), self.cfg_arrays(cfg)[0], pk, S, J,
-                    self._plan.el_i, self._plan.el_f, alpha, tint, out)
+                    cfg.acc_x, cfg.acc_u, cfg.tint_x, cfg.tint_u, self.cfg_arrays(cfg)[0], pk,
+                    S, J, self._plan.el_i, self._plan.el_f, alpha, tint, out)
         return float(out[0]), float(out[1])
 
 
