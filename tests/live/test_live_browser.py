@@ -22,6 +22,7 @@ server, subscribes to the state, friction and diagnostics topics and decodes the
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import queue
@@ -31,6 +32,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -124,6 +126,22 @@ def _ended(proc: subprocess.Popen[str], name: str) -> str:
     if proc.poll() is None:
         return ""
     return f"\n{name} exited {proc.returncode}:\n{proc.stderr.read()[-3000:]}"  # type: ignore[union-attr]
+
+
+def _phases_lost_in_gaps(phases: list[int], gaps: list[float], firsts: list[int]) -> list[int]:
+    """The phases of PHASES the page's stream skipped where it lost messages: between the first
+    appearance of one phase of ``firsts`` and that of the next, a phase of PHASES that lies
+    between them counts as lost when the page's sim time stepped by more than one publish
+    period at any phase change in that stretch (``gaps[i]``: the step into ``phases[i]``); a
+    phase skipped without such a step is not returned, and the caller fails on it."""
+    period = 1.0 / PUBLISH_RATE
+    lost = []
+    for a, b in itertools.pairwise(firsts):
+        skipped = [p for p in PHASES if a < p < b]
+        i, j = phases.index(a), phases.index(b)
+        if skipped and max(gaps[i + 1:j + 1]) > 1.5 * period:
+            lost += skipped
+    return lost
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -223,20 +241,30 @@ def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path,
         "messageEncoding": "cdr"}
     assert "clientPublish" in result["serverCapabilities"]
     state = result["state"]
-    assert state["count"] >= MIN_STATES, state
-    assert state["nonFinite"] == 0 and state["finite"] == state["count"], state
+    said = json.dumps(state)  # whole: pytest shortens the repr of a dict message
+    assert state["count"] >= MIN_STATES, said
+    assert state["nonFinite"] == 0 and state["finite"] == state["count"], said
     # 2nd -> torque -> inertia -> 3rd: each phase first appears in that order, the run starts in
     # 2nd and ends in 3rd (as tests/ros/test_rig.py judges the sim's own stream: a controller
     # stalled by a loaded machine may make a phase boundary flicker, not reorder the phases)
-    # The page's own two C1 commands (0.123 MPa, accepted by the sim) can open C1 for a moment
+    # The page's own two C1 commands (0 Pa, accepted by the sim) can open C1 for a moment
     # when they land in the inertia phase, before the controller's next command: the stream then
     # passes through PHASE_NEUTRAL (4) and back (seen once in a clean-clone CI run: 0 1 2 4 2 0
     # ... 3). That is the commanded physics, not a decoding fault, so neutral is left out of the
     # order check; any other phase out of order still fails it.
     phases = state["phases"]
-    assert phases[0] == PHASES[0] and phases[-1] == PHASES[-1], state
+    assert phases[0] == PHASES[0] and phases[-1] == PHASES[-1], said
     firsts = [p for i, p in enumerate(phases) if p not in phases[:i] and p != NEUTRAL]
-    assert firsts == PHASES, state
+    assert firsts == sorted(firsts) and set(firsts) <= set(PHASES), said
+    lost = _phases_lost_in_gaps(phases, state["phaseGaps"], firsts)
+    assert [p for p in PHASES if p not in firsts] == lost, said
+    if lost:
+        # the state topic is best effort and the viewer's backlog is bounded: a machine that
+        # stalls live or the browser long enough loses messages (seen once in a clean-clone CI
+        # run: 2nd -> inertia -> 3rd, the 240 ms torque phase not received). A phase may be
+        # missing only where the page saw sim time jump; said so, as a warning
+        warnings.warn(f"the page lost the messages of phase(s) {lost} (largest step of the "
+                      f"stream {state['maxGap'] * 1e3:.0f} ms of sim time): {said}", stacklevel=1)
     assert state["lastSimTime"] >= DURATION - 0.05, state
     assert result["friction"]["c1Found"] >= MIN_STATES, (result, live_log.text())
 
@@ -274,3 +302,13 @@ def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path,
         f"browser client on state, friction, diagnostics); {state['count']} states decoded\n")
     print(f"\nlive node CPU {cpu:.1f} % over {t1 - t0:.1f} s; screenshot {OUT / 'live_plot.png'}",
           file=sys.stderr)
+
+
+def test_a_phase_counts_as_lost_only_across_a_gap() -> None:
+    """The judge of the order check above, on streams written out by hand (1 ms publish period:
+    a step of 1 ms between messages loses nothing)."""
+    assert _phases_lost_in_gaps([0, 2, 3], [0, 0.3, 0.001], [0, 2, 3]) == [1]
+    assert _phases_lost_in_gaps([0, 2, 3], [0, 0.001, 0.001], [0, 2, 3]) == []
+    assert _phases_lost_in_gaps([0, 1, 2, 3], [0, 0.2, 0.001, 0.001], [0, 1, 2, 3]) == []
+    # the jump may be at a flicker before the next phase's first message
+    assert _phases_lost_in_gaps([0, 4, 0, 3], [0, 0.001, 0.5, 0.001], [0, 3]) == [1, 2]

@@ -28,6 +28,7 @@ TIMEOUT = 120.0
     (("--port", "70000"), "port must be in 0..65535"),
     (("--ros-args", "-p", "poll_period:=0.0"), "poll_period must be in (0, 10] s"),
     (("--ros-args", "-p", "max_rate:=-1.0"), "max_rate must be >= 0 Hz"),
+    (("--ros-args", "-p", "backlog:=0"), "backlog must be >= 1 message"),
 ])
 def test_bad_configuration_is_refused(spawn, args, reason) -> None:
     proc = spawn(LIVE, "--port", "0", *args)
@@ -50,7 +51,8 @@ def test_taken_port_is_a_clear_error(spawn) -> None:
 
 def test_parameters_are_described_and_read_only(spawn, python) -> None:
     live = spawn(LIVE, "--port", "0", *REMAP)
-    names = ["host", "port", "poll_period", "discovery_period", "depth", "max_rate", "topics"]
+    names = ["host", "port", "poll_period", "discovery_period", "depth", "max_rate", "backlog",
+             "topics"]
     probe = spawn(python, PEERS / "param_probe.py", "/clutch_rig/live", str(TIMEOUT), *names)
     out, err = probe.communicate(timeout=3 * TIMEOUT)
     assert probe.returncode == 0, err

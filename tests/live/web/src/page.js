@@ -43,8 +43,12 @@ const result = {
   serverCapabilities: [],
   advertised: [],
   schemas: {},
-  state: { count: 0, finite: 0, nonFinite: 0, phases: [], phaseStarts: [], firstSimTime: null,
-           lastSimTime: null },
+  // phaseGaps[i]: the sim time from the message before phases[i]'s first message to that message
+  // (i > 0; the sim publishes every 1 ms of sim time, so a gap of more than that means messages
+  // were lost on the way: a best-effort topic, and a viewer too slow for the server's backlog);
+  // maxGap / maxGapAt: the largest such step of the whole stream and the sim time it ended at
+  state: { count: 0, finite: 0, nonFinite: 0, phases: [], phaseStarts: [], phaseGaps: [],
+           firstSimTime: null, lastSimTime: null, maxGap: 0, maxGapAt: null },
   friction: { count: 0, c1Found: 0 },
   diagnostics: { count: 0, last: null },
   command: { baselineAccepted: null, baselineRejected: null, acceptedAfter: null,
@@ -235,10 +239,16 @@ function onState(msg) {
   if (allFinite(values) && msg.angular_velocity.length > 0) s.finite += 1;
   else s.nonFinite += 1;
   if (s.firstSimTime === null) s.firstSimTime = msg.sim_time;
+  const step = s.lastSimTime === null ? 0 : msg.sim_time - s.lastSimTime;
+  if (step > s.maxGap) {
+    s.maxGap = step;
+    s.maxGapAt = msg.sim_time;
+  }
   s.lastSimTime = msg.sim_time;
   if (s.phases.length === 0 || s.phases[s.phases.length - 1] !== msg.phase) {
     s.phases.push(msg.phase);
     s.phaseStarts.push(msg.sim_time);
+    s.phaseGaps.push(step);
     phaseAt.push([msg.sim_time, msg.phase]);
   }
   if (turbineIndex < 0) turbineIndex = msg.coordinate_names.indexOf("turbine");

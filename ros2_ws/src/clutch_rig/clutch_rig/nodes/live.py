@@ -28,10 +28,15 @@ other topic or encoding is refused with a log line; a malformed message is dropp
 
 Parameters (read-only; fixed at start): ``host``, ``port`` (0 = any free port; the log line
 ``serving ws://HOST:PORT`` names it), ``poll_period`` [s], ``discovery_period`` [s],
-``depth``, ``max_rate`` [Hz] (0, the default: every message; > 0: at most that many of each
+``depth`` (each subscription's history: 1000, a second of the 1 kHz state stream kept while
+the process is held up; at 200 a 0.5 s stop of live lost 265 ms of states, docs/live.md),
+``max_rate`` [Hz] (0, the default: every message; > 0: at most that many of each
 best-effort topic, the newest, as a subscription of depth 1 -- the middleware drops the others
 before anything is taken; reliable topics such as events and diagnostics stay complete),
-``topics``. The command-line options ``--host``/``--port`` override the parameters.
+``backlog`` (messages the server buffers for each viewer, beyond what the socket holds, before
+it drops that viewer's oldest: foxglove-sdk's ``message_backlog_size``; with the SDK's own 1024 a
+viewer of the state stream that stopped reading for 10 s lost 3.7 s of it, with the node's 8192
+nothing), ``topics``. The command-line options ``--host``/``--port`` override the parameters.
 Exit code 2: bad configuration (also ``FOXGLOVE_LOG_LEVEL`` asking foxglove-sdk for more than
 warnings: see :func:`sdk_logging`) or the port cannot be bound.
 
@@ -117,8 +122,9 @@ class LiveOptions:
     port: int = 8765
     poll_period: float = 0.005
     discovery_period: float = 0.5
-    depth: int = 200
+    depth: int = 1000
     max_rate: float = 0.0
+    backlog: int = 8192
     topics: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -132,6 +138,8 @@ class LiveOptions:
                 raise ConfigError(f"{name} must be in (0, 10] s, got {value!r}")
         if self.depth < 1:
             raise ConfigError(f"depth must be >= 1, got {self.depth}")
+        if self.backlog < 1:
+            raise ConfigError(f"backlog must be >= 1 message, got {self.backlog}")
         if not (math.isfinite(self.max_rate) and self.max_rate >= 0.0):
             raise ConfigError(f"max_rate must be >= 0 Hz (0: every message), got {self.max_rate!r}")
 
@@ -340,10 +348,13 @@ class LiveNode(Node):
             poll_period=float(p("poll_period", 0.005,
                                 "s between polls of the subscriptions when idle")),
             discovery_period=float(p("discovery_period", 0.5, "s between graph look-ups")),
-            depth=int(p("depth", 200, "history depth of each subscription")),
+            depth=int(p("depth", 1000, "history depth of each subscription (messages kept "
+                                       "while the poll loop is held up)")),
             max_rate=float(p("max_rate", 0.0,
                              "Hz: at most this many messages per best-effort topic (the "
                              "newest; 0: every message); reliable topics are always complete")),
+            backlog=int(p("backlog", 8192,
+                          "messages buffered for each viewer before its oldest are dropped")),
             topics=tuple(str(t) for t in p(
                 "topics", [""], "topics to serve (empty: all under the namespace, /clock, "
                 "/diagnostics)") if t),
@@ -382,7 +393,7 @@ class LiveNode(Node):
             self.server: WebSocketServer = foxglove.start_server(
                 name=f"clutch_rig live ({ns})", host=self.options.host, port=self.options.port,
                 capabilities=[Capability.ClientPublish], supported_encodings=list(CLIENT_ENCODINGS),
-                server_listener=self._listener)
+                server_listener=self._listener, message_backlog_size=self.options.backlog)
         except Exception as exc:  # the port is taken, the address is not local, ...
             raise ConfigError(
                 f"cannot serve on {self.options.host}:{self.options.port}: {exc}") from exc
