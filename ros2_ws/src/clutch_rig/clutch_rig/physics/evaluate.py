@@ -43,6 +43,9 @@ class Evaluator:
         # of event_gd(): accelerations, constraint torques, the two results
         n = model[2].shape[0]
         self._gd_scratch = (np.zeros(n), np.zeros(max(ne, 1)), np.zeros(2))
+        # of joint(): the projected state, speeds, inputs, mid-step inputs, the programs' stack
+        self._joint_scratch = (np.zeros(2 * n), np.zeros(2 * len(rows_x)), np.zeros(m),
+                               np.zeros(m), np.zeros(plan.stack))
 
     def cfg_arrays(self, cfg: Configuration) -> tuple[np.ndarray, ...]:
         """The kernel's arrays of a configuration (kept): stuck order, tint_x on the reduced
@@ -120,13 +123,15 @@ class Evaluator:
               alpha_prev: np.ndarray) -> Evaluation:
         """The physics of a trial lock configuration ``stuck`` at (t, X), the speeds projected
         onto it (momentum-conserving), for :func:`clutch_rig.physics.transitions.resolve`."""
-        n = len(X) // 2
         cfg = asm.configuration(frozenset(names[j] for j in stuck))
-        w_p = cfg.proj @ X[n:] if cfg.dof else np.zeros(n)
-        Xp = np.concatenate([X[:n], w_p])
-        u, Fs, tst = self.inputs(t, Xp, modes, dirs, ctl, True)
-        tint = self.tint(Xp, u, alpha_prev, cfg)
-        self.holding(tint, Fs, tst, cfg)
+        p = self._plan
+        pk, S, J, _ = self._model
+        so = self.cfg_arrays(cfg)[0]
+        tint, Fs, tst = np.zeros(len(so)), np.zeros(self._ne), np.zeros(self._ne)
+        Xp, wv, u, um, stack = self._joint_scratch
+        kn.joint(t, X, cfg.proj, cfg.dof > 0, self._rows_x, modes, dirs, ctl, p.el_i, p.el_f,
+                 p.src_i, p.src_f, p.tab, p.prog_i, p.prog_f, self._paper, cfg.tint_x,
+                 cfg.tint_u, so, pk, S, J, alpha_prev, Xp, wv, u, um, stack, tint, Fs, tst)
         return Evaluation(cfg.stuck_order, tint, Fs, tst)
 
     def event_gd(self, cfg: Configuration, kind: EventKind, j: int, d: float, X: np.ndarray,

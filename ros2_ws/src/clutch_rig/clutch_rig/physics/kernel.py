@@ -495,6 +495,48 @@ def _tint_into(X: np.ndarray, u: np.ndarray, ap: np.ndarray, paper: bool, tint_x
 
 
 @jit(refcount=False)
+def joint(t: float, X: np.ndarray, proj: np.ndarray, project: bool, rows_x: np.ndarray,
+          mode: np.ndarray, dirs: np.ndarray, ctl: np.ndarray, el_i: np.ndarray,
+          el_f: np.ndarray, src_i: np.ndarray, src_f: np.ndarray, tab: np.ndarray,
+          prog_i: np.ndarray, prog_f: np.ndarray, paper: bool, tint_x: np.ndarray,
+          tint_u: np.ndarray, so: np.ndarray, pk: np.ndarray, S: np.ndarray, J: np.ndarray,
+          ap: np.ndarray, Xp: np.ndarray, wv: np.ndarray, u: np.ndarray, um: np.ndarray,
+          stack: np.ndarray, tint: np.ndarray, Fs: np.ndarray, tst: np.ndarray) -> None:
+    """A trial lock configuration's physics at (t, X), for the transitions' resolution: the
+    speeds projected onto it (``proj``, momentum-conserving; ``project`` False: every speed
+    0) into ``Xp``, the inputs and normal forces there for ``mode``/``dirs``, the constraint
+    torques ``tint`` of its stuck elements ``so`` (exact, or the paper's estimate from the
+    accelerations ``ap``) and every element's holding torque ``tst``. ``wv``, ``u``, ``um`` and
+    ``stack`` are scratch; the caller gives new ``tint``, ``Fs``, ``tst`` (a resolution keeps
+    several trials' results).
+
+    One compiled call because every transition evaluates one or more trial configurations, and
+    the same work as numpy calls and three compiled ones cost ~22 us a call (a Fig 4 run makes
+    11). The projection is summed in column order from 0.0, as the kernel's other products."""
+    n = X.shape[0] // 2
+    for i in range(n):
+        Xp[i] = X[i]
+        acc = 0.0
+        if project:
+            for c in range(n):
+                acc += proj[i, c] * X[n + c]
+        Xp[n + i] = acc
+    for i in range(wv.shape[0]):
+        wv[i] = 0.0
+    for i in range(rows_x.shape[0]):
+        wv[2 * i] = Xp[rows_x[i]]  # the end-of-step entries (see InputPlan.rows)
+    for i in range(u.shape[0]):
+        u[i] = 0.0
+        um[i] = 0.0
+    eval_inputs(t, t, wv, True, False, mode, dirs, ctl, el_i, el_f, src_i, src_f, tab, prog_i,
+                prog_f, stack, u, um, Fs, tst)
+    k = so.shape[0]
+    if k:
+        _tint_into(Xp, u, ap, paper, tint_x, tint_u, so, pk, S, J, el_i, tint)
+        holding(tint, k, Fs, tst, so, el_i, el_f)
+
+
+@jit(refcount=False)
 def event_gd(lock: bool, j: int, d: float, ia: int, ib: int, kq: int, X: np.ndarray,
              u: np.ndarray, Fs: np.ndarray, tst: np.ndarray, a_prev: np.ndarray,
              du: np.ndarray, dtst: float, paper: bool, acc_x: np.ndarray, acc_u: np.ndarray,
