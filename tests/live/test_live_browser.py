@@ -17,7 +17,9 @@ server, subscribes to the state, friction and diagnostics topics and decodes the
    controller starts and claims it (none of its commands refused) and the shift runs; the page
    must see the phase sequence
    2nd -> torque -> inertia -> 3rd (PowertrainState.PHASE_* = 0, 1, 2, 3) in messages whose values
-   are all finite, and draw them; the test saves a screenshot of that plot.
+   are all finite, and draw them; the test saves a screenshot of that plot. The state topic is
+   best effort: a phase may be missing only where the page's sim time jumped (messages lost
+   while live or the browser was held up; docs/live.md), which the test reports as a warning.
 """
 
 from __future__ import annotations
@@ -265,7 +267,7 @@ def test_live_view_in_headless_chromium(spawn, ros_domain_env, python, tmp_path,
         # missing only where the page saw sim time jump; said so, as a warning
         warnings.warn(f"the page lost the messages of phase(s) {lost} (largest step of the "
                       f"stream {state['maxGap'] * 1e3:.0f} ms of sim time): {said}", stacklevel=1)
-    assert state["lastSimTime"] >= DURATION - 0.05, state
+    assert state["lastSimTime"] >= DURATION - 0.05, said
     assert result["friction"]["c1Found"] >= MIN_STATES, (result, live_log.text())
 
     # the page's command reached the sim's gate and was accepted; the malformed one never did
