@@ -425,6 +425,18 @@ def _dot_row(A: np.ndarray, i: int, ac: int, x: np.ndarray, xo: int, nc: int) ->
     return acc
 
 
+@jit(inline=True, refcount=False)
+def _end_speeds(wv: np.ndarray, X: np.ndarray, rows_x: np.ndarray, has_w: bool) -> None:
+    """The input-relevant speeds of X into ``wv`` as :func:`eval_inputs` reads them: the
+    end-of-step entries (even places, see InputPlan.rows), the mid-step ones 0; all 0 without
+    ``has_w`` (inputs that do not depend on the state)."""
+    for i in range(wv.shape[0]):
+        wv[i] = 0.0
+    if has_w:
+        for i in range(rows_x.shape[0]):
+            wv[2 * i] = X[rows_x[i]]
+
+
 @jit(refcount=False)
 def refresh(t: float, has_w: bool, paper: bool, ap_valid: bool, rows_x: np.ndarray,
             wv: np.ndarray, um: np.ndarray, stack: np.ndarray, fst: np.ndarray,
@@ -449,12 +461,7 @@ def refresh(t: float, has_w: bool, paper: bool, ap_valid: bool, rows_x: np.ndarr
     ne = ctl[C_NE]
     ox = ctl[O_X]
     X = fst[ox:ox + 2 * n]
-    nr = rows_x.shape[0]
-    for i in range(2 * nr):
-        wv[i] = 0.0
-    if has_w:
-        for i in range(nr):
-            wv[2 * i] = X[rows_x[i]]  # the end-of-step entries (see InputPlan.rows)
+    _end_speeds(wv, X, rows_x, has_w)
     u = fst[ctl[O_U]:ctl[O_U] + m]
     Fs = fst[ctl[O_F]:ctl[O_F] + ne]
     tst = fst[ctl[O_TST]:ctl[O_TST] + ne]
@@ -516,15 +523,8 @@ def joint(t: float, X: np.ndarray, proj: np.ndarray, project: bool, rows_x: np.n
     n = X.shape[0] // 2
     for i in range(n):
         Xp[i] = X[i]
-        acc = 0.0
-        if project:
-            for c in range(n):
-                acc += proj[i, c] * X[n + c]
-        Xp[n + i] = acc
-    for i in range(wv.shape[0]):
-        wv[i] = 0.0
-    for i in range(rows_x.shape[0]):
-        wv[2 * i] = Xp[rows_x[i]]  # the end-of-step entries (see InputPlan.rows)
+        Xp[n + i] = _dot_row(proj, i, 0, X, n, n) if project else 0.0
+    _end_speeds(wv, Xp, rows_x, True)
     for i in range(u.shape[0]):
         u[i] = 0.0
         um[i] = 0.0
