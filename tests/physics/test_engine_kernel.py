@@ -23,7 +23,7 @@ import pytest
 from clutch_rig.engine import Simulator, SolverOptions, simulate
 from clutch_rig.errors import ConfigError
 from clutch_rig.network import replace_friction, replace_source
-from clutch_rig.physics import kernel
+from clutch_rig.physics import jit, kernel
 from clutch_rig.studies.fourdof import fig4_network, fourdof_network
 
 PKG = Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "clutch_rig"
@@ -99,7 +99,9 @@ def test_read_only_install_runs_with_a_per_user_cache(tmp_path):
         for p in [site, *site.rglob("*")]:
             p.chmod(p.stat().st_mode | stat.S_IWUSR)
     assert got["module"].startswith(str(site))
-    assert got["cache"] == str(home / ".cache" / "clutch_rig" / "numba")
+    # named after the sources it compiles (physics/jit.py, source_digest)
+    assert got["cache"] == str(home / ".cache" / "clutch_rig" / "numba"
+                               / ("src-" + jit.source_digest(site / "clutch_rig")))
     if got["jit"]:
         assert any((home / ".cache" / "clutch_rig" / "numba").rglob("*.nbi"))
     _same(got, _in_process())

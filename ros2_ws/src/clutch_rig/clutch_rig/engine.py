@@ -101,6 +101,7 @@ class Simulator:
         self.asm: Assembly = assemble(network)
         asm = self.asm
         self._n, self._m, self._ne = asm.n, asm.m, len(network.frictions)
+        self._ns = len(network.sources)
         self._plan = plan = InputPlan(asm)
         self._rows_x = np.array([asm.n + r for r in plan.rows], dtype=np.intp)
         self._quad, self._paper = o.input_hold == "quadratic", o.tint_method == "paper"
@@ -299,11 +300,16 @@ class Simulator:
         # do the inputs depend on the state in this configuration (slip-dependent friction of a
         # sliding element, speed-dependent torque source)?
         k = self._k
+        modes = k.mode.tolist()
         dep = self._plan.speed_sources or any(
-            k.mode[j] == SLIPPING and not self._const_mu[j] for j in range(self._ne))
+            modes[j] == SLIPPING and not self._const_mu[j] for j in range(self._ne))
         self._state_free = not dep
         k.ctl[kn.C_DEP] = int(dep)
-        k.ctl[kn.C_NP] = self._plan.predicted_rows([md == SLIPPING for md in k.mode])
+        k.ctl[kn.C_NP] = self._plan.predicted_rows([md == SLIPPING for md in modes])
+        # the inputs of z and of the step matrices (kernel.active_inputs)
+        self._act = act = kn.active_inputs(self._ns, modes, SLIPPING)
+        k.ctl[kn.C_MA] = len(act)
+        k.ctl[kn.C_SIZE:kn.C_SIZE + len(act)] = act
         k.ctl[kn.C_K] = len(cfg.stuck_order)
         k.ctl[kn.C_R] = cfg.dof
         k.ctl[kn.C_YS], k.ctl[kn.C_YA], _ = kn.y_layout(self._n, cfg.dof, len(cfg.stuck_order),
@@ -323,7 +329,7 @@ class Simulator:
     def _fused(self, prop: Propagator) -> tuple[np.ndarray, np.ndarray]:
         """The kernel's step matrices of a propagator of the current configuration."""
         return fused(self.asm, prop, self._cfg, self._quad, self._paper, self._rows_x, self._m,
-                     self._fused_key)
+                     self._fused_key, self._act)
 
     def _accept(self, t: float, X: np.ndarray, u: np.ndarray, Fs: np.ndarray, tst: np.ndarray,
                 a: np.ndarray | None, tint: np.ndarray, a_prev: np.ndarray, um: np.ndarray
@@ -346,7 +352,7 @@ class Simulator:
         probe = StepProbe(h, (t0, k.X.copy(), k.u.copy(), a0, k.F.copy(), k.tst.copy()),
                           self._fused(prop_full),
                           lambda tau: partial_fused(self.asm, cfg, tau, self._quad, self._paper,
-                                                    self._rows_x, self._m), k.trial)
+                                                    self._rows_x, self._m, self._act), k.trial)
         X1, u1, Fs1, tst1, _ = probe.trial(h)
         if cfg.stuck_order:
             self._ev.holding(self._ev.tint(X1, u1, a0, cfg), Fs1, tst1, cfg)

@@ -2,9 +2,10 @@
 
 The kernel is compiled in nopython mode with numba's on-disk cache. The cache must live where the
 user may write, not beside the installed sources (an install may be read-only): unless
-``NUMBA_CACHE_DIR`` is set, it is :func:`user_cache_dir` ``("numba")``:
-``$XDG_CACHE_HOME/clutch_rig/numba`` (default ``~/.cache/clutch_rig/numba``), or a per-user
-directory under the system temporary directory when that cannot be created. A cache directory
+``NUMBA_CACHE_DIR`` is set, it is ``src-<digest>`` in :func:`user_cache_dir` ``("numba")``
+(``$XDG_CACHE_HOME/clutch_rig/numba``, default ``~/.cache/clutch_rig/numba``, or a per-user
+directory under the system temporary directory when that cannot be created), the digest that
+of the compiled modules' sources (:data:`COMPILED_SOURCES`). A cache directory
 is *private* (:func:`private_dir`: owned by this user, neither group- nor other-writable; the
 directories this module creates are 0o700): what is read back from it is trusted (numba loads
 its pickled index, the converter store its tables). The temporary fallback
@@ -16,6 +17,7 @@ into a fresh private temporary directory of this process (compiled again by the 
 
 from __future__ import annotations
 
+import hashlib
 import os
 import stat
 import sys
@@ -23,8 +25,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CACHE_DIR", "jit", "jit_enabled", "make_private_dir", "private", "private_dir",
-           "user_cache_dir"]
+__all__ = ["CACHE_DIR", "COMPILED_SOURCES", "jit", "jit_enabled", "make_private_dir", "private",
+           "private_dir", "source_digest", "user_cache_dir"]
 
 
 def private(st: os.stat_result) -> bool:
@@ -84,14 +86,52 @@ def user_cache_dir(name: str) -> Path:
     return path
 
 
+#: The package's modules (paths under the package directory) that define compiled functions,
+#: and the package's modules these import. numba's on-disk cache checks only the source file
+#: of a function itself, but compiled code also freezes the values of the globals it reads
+#: from other modules (ksnap's reads of the kernel's layout slots, ``kernel.O_T`` ...): after
+#: an upgrade that moved a slot, a cached ksnap would read the wrong entries. So the cache
+#: directory is named after these sources together (:func:`source_digest`): any change to
+#: one of them compiles everything again, into a fresh directory. The list is checked
+#: against the imports (tests/physics/test_jit_cache.py).
+COMPILED_SOURCES = (
+    "assembly.py", "atlas/trace.py", "bench/jit_timing.py", "errors.py", "metrics.py",
+    "physics/events.py", "physics/expm.py", "physics/input_plan.py", "physics/jit.py",
+    "physics/kernel.py", "physics/ksnap.py", "physics/recording.py", "physics/snapshot.py",
+    "physics/stepmats.py", "result.py", "rig/cdr_write.py", "rig/frame.py", "state.py",
+    "engine.py",
+)
+
+
+def source_digest(root: Path) -> str:
+    """16 hex digits of SHA-256 over the names and contents of :data:`COMPILED_SOURCES` under
+    the package directory ``root`` (a missing file counts as such)."""
+    h = hashlib.sha256()
+    for rel in COMPILED_SOURCES:
+        h.update(rel.encode() + b"\0")
+        try:
+            h.update((root / rel).read_bytes())
+        except OSError:
+            h.update(b"\1missing")
+        h.update(b"\0")
+    return h.hexdigest()[:16]
+
+
 def _cache_dir() -> str:
     given = os.environ.get("NUMBA_CACHE_DIR")
     if given:
         return given
+    version = "src-" + source_digest(Path(__file__).resolve().parent.parent)
     try:
-        return str(user_cache_dir("numba"))
+        base = user_cache_dir("numba")
     except OSError:  # compiled again in every process, but never loaded from a shared place
         return tempfile.mkdtemp(prefix="clutch_rig-numba-")
+    path = base / version
+    try:
+        make_private_dir(path)
+    except OSError:
+        return tempfile.mkdtemp(prefix="clutch_rig-numba-")
+    return str(path)
 
 
 CACHE_DIR = _cache_dir()

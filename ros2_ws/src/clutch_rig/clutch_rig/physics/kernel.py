@@ -35,6 +35,7 @@ holds a stale copy of :class:`clutch_rig.state.ClutchState`).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -47,12 +48,14 @@ CAND_LOCK, CAND_BREAK, CAND_OPEN, CAND_CLOSE = range(4)
 
 # ---- ctl slots (int64)
 (C_OPEN, C_SLIP, C_STUCK, C_QUAD, C_PAPER, C_RECORD, C_DEP, C_N, C_M, C_NE, C_NS, C_NROWS,
- C_K, C_REC_W, C_R, C_YS, C_YA, C_NP,
+ C_K, C_REC_W, C_R, C_YS, C_YA, C_NP, C_MA,
  O_T, O_X, O_U, O_A, O_AP, O_F, O_TST, O_TV, O_TE, O_DIR, O_GM, O_FST_END,
  O_NSTEP, O_NREC, O_MODE, O_ARM, O_GMH, O_LAZY, O_RV, O_CK, O_IST_END,
  O_Z, O_Y, O_WV, O_U1, O_UM, O_F1, O_TST1, O_TI1, O_STK, O_CAND, O_XR, O_QB, O_C, O_CP, O_SL,
  O_XF, O_AS, O_XP, O_WK_END,
- C_STACK, C_SIZE) = range(60)
+ C_STACK, C_SIZE) = range(61)
+# ctl[C_SIZE:C_SIZE + m]: the active inputs of the current modes, ctl[C_MA] of them (see
+# active_inputs)
 # ---- the lazy accelerations of one kernel call (ist[O_LAZY + ...], see _settle)
 L_AOK, L_APOK, L_ZC, L_ZP, L_YA, L_USE, L_SIZE = range(7)
 NZBUF = 3  # z buffers: the trial's, the current state's, the previous state's
@@ -94,11 +97,25 @@ def y_layout(n: int, r: int, k: int, paper: bool, ne: int) -> tuple[int, int, in
     return ys, ya, ya + _pad8(n)
 
 
+def active_inputs(ns: int, modes: Sequence[int], slip: int) -> tuple[int, ...]:
+    """The inputs a step's products read in these element modes: every source (u[:ns]) and the
+    friction torque u[ns + j] of each sliding element j. A stuck or open element's torque is
+    exactly 0 at the step's start, midpoint and end, so its columns are left out of the step
+    matrices (:func:`clutch_rig.physics.stepmats.fused`) and of z: the products then skip
+    only terms a * 0.0, and every sum is the same bit for bit (the golden regression's 476
+    arrays are equal), with up to 3 ne fewer columns (6 of the 13-DOF shift's 35 in 2nd and
+    3rd gear: -23 ns of a ~170 ns pair of products, measured)."""
+    return tuple(range(ns)) + tuple(ns + j for j, md in enumerate(modes) if md == slip)
+
+
 def layout(n: int, m: int, ne: int, ns: int, nrows: int, stack: int) -> np.ndarray:
     """The ``ctl`` array of a network's sizes (the element-state codes and flags are filled in
-    by the engine)."""
-    ctl = np.zeros(C_SIZE, dtype=np.int64)
+    by the engine), followed by the list of active inputs (all of them until the engine sets
+    the modes' list, :func:`active_inputs`)."""
+    ctl = np.zeros(C_SIZE + m, dtype=np.int64)
     ctl[C_N], ctl[C_M], ctl[C_NE], ctl[C_NS], ctl[C_NROWS] = n, m, ne, ns, nrows
+    ctl[C_MA] = m
+    ctl[C_SIZE:] = np.arange(m)
     ctl[C_STACK] = stack
     ctl[C_NP] = _pad8(2 * nrows)  # the predictor's rows computed (the engine narrows it)
     n2 = 2 * n
@@ -697,15 +714,26 @@ def _constants(Fz: np.ndarray, Fp: np.ndarray, ctl: np.ndarray, wk: np.ndarray) 
     """The constants of ``Fz`` / ``Fp`` for the angles qb (wk O_C, O_CP)."""
     n = ctl[C_N]
     r = ctl[C_R]
-    m = ctl[C_M]
+    ma = ctl[C_MA]
     oq = ctl[O_QB]
     qb = wk[oq:oq + n]
-    cz = 2 * r + 3 * m
+    cz = 2 * r + 3 * ma
     oc = ctl[O_C]
     _mv(Fz, cz, cz + n, qb, wk[oc:oc + Fz.shape[1]], qb, False, 0, Fz.shape[1], 0, 0)
-    cp = 2 * r + m
+    cp = 2 * r + ma
     op = ctl[O_CP]
     _mv(Fp, cp, cp + n, qb, wk[op:op + Fp.shape[1]], qb, False, 0, Fp.shape[1], 0, 0)
+
+
+@jit(inline=True, refcount=False)
+def _gather(u: np.ndarray, ctl: np.ndarray, dst: np.ndarray, do: int) -> None:
+    """dst[do + c] = u[a_c] over the active inputs a_0 < a_1 < ... (ctl[C_SIZE:], C_MA of
+    them): the inputs of z (see :func:`active_inputs`)."""
+    ma = ctl[C_MA]
+    d = dst[do:do + ma]
+    a = ctl[C_SIZE:C_SIZE + ma]
+    for c in range(ma):
+        d[c] = u[a[c]]
 
 
 @jit(inline=True, refcount=False)
@@ -719,8 +747,9 @@ def _trial_z(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray
     are left out (see :func:`_need_a1`)."""
     r2 = 2 * ctl[C_R]
     m = ctl[C_M]
+    ma = ctl[C_MA]
     _copy(X0, 0, wk, zo, r2)
-    _copy(u0, 0, wk, zo + r2, m)
+    _gather(u0, ctl, wk, zo + r2)
     ow = ctl[O_WV]
     wv = wk[ow:ow + Fp.shape[1]]  # predicted and mid-step speeds (and Fp's zero rows)
     dep = ctl[C_DEP] != 0
@@ -728,7 +757,7 @@ def _trial_z(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray
         # only the first C_NP rows: the speeds the current modes' inputs read (the plan orders
         # its rows so that these come first, see input_plan; the rest are left as they were)
         op = ctl[O_CP]
-        _mv(Fp, 0, r2 + m, wk[zo:zo + r2 + m], wv, wk[op:op + Fp.shape[1]], True, 0,
+        _mv(Fp, 0, r2 + ma, wk[zo:zo + r2 + ma], wv, wk[op:op + Fp.shape[1]], True, 0,
             ctl[C_NP], 0, 0)
     u1 = wk[ctl[O_U1]:ctl[O_U1] + m]
     um = wk[ctl[O_UM]:ctl[O_UM] + m]
@@ -739,14 +768,15 @@ def _trial_z(t0: float, h: float, X0: np.ndarray, u0: np.ndarray, Fz: np.ndarray
     eval_inputs(t0 + h, t0 + 0.5 * h, wv, dep, quad, mode, dirs, ctl, el_i, el_f, src_i, src_f,
                 tab, prog_i, prog_f, stack, u1, um, Fs, tst)
     if quad:
-        _copy(um, 0, wk, zo + r2 + m, m)
+        _gather(um, ctl, wk, zo + r2 + ma)
     else:
+        for c in range(ma):
+            wk[zo + r2 + ma + c] = 0.0
         for c in range(m):
-            wk[zo + r2 + m + c] = 0.0
             um[c] = 0.5 * (u0[c] + u1[c])
-    _copy(u1, 0, wk, zo + r2 + 2 * m, m)
+    _gather(u1, ctl, wk, zo + r2 + 2 * ma)
     ny = Fz.shape[1]
-    nz = r2 + 3 * m
+    nz = r2 + 3 * ma
     z = wk[zo:zo + nz]
     y = wk[ctl[O_Y]:ctl[O_Y] + ny]
     cz = wk[ctl[O_C]:ctl[O_C] + ny]
@@ -788,7 +818,7 @@ def _zbuf(ctl: np.ndarray, b: int) -> int:
 def _alpha_of(Fz: np.ndarray, ctl: np.ndarray, wk: np.ndarray, zo: int, y: np.ndarray,
               r1: int) -> None:
     """y[ya:r1] = the alpha rows of Fz @ [z; qb] (z at ``wk[zo:]``; ya = ctl C_YA)."""
-    nz = 2 * ctl[C_R] + 3 * ctl[C_M]
+    nz = 2 * ctl[C_R] + 3 * ctl[C_MA]
     oc = ctl[O_C]
     _mv(Fz, 0, nz, wk[zo:zo + nz], y, wk[oc:oc + Fz.shape[1]], True, ctl[C_YA], r1, 0, 0)
 

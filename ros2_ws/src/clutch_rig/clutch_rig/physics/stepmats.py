@@ -22,10 +22,12 @@ __all__ = ["fused", "partial_fused"]
 
 
 def fused(asm: Assembly, prop: Propagator, cfg: Configuration, quad: bool, paper: bool,
-          rows: np.ndarray, m: int, key: object | None) -> tuple[np.ndarray, np.ndarray]:
-    """Step matrices of a propagator of configuration ``cfg`` (cached in ``prop.aux[key]``
-    unless ``key`` is None; ``key`` names the hold, the Tint method and ``rows``), acting on
-    ``z = [qr0; v0; u0; u_mid; u1]`` and, through their last ``n`` columns, on ``qb``:
+          rows: np.ndarray, m: int, key: object | None,
+          act: tuple[int, ...] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Step matrices of a propagator of configuration ``cfg`` (cached in ``prop.aux`` under
+    ``(key, act)`` unless ``key`` is None; ``key`` names the hold, the Tint method and
+    ``rows``), acting on ``z = [qr0; v0; u0; u_mid; u1]`` and, through their last ``n``
+    columns, on ``qb``:
 
     * ``Fz``: ``[qr1; v1; Tint1; slip1; 0; alpha1; 0] = Fz @ [z; qb]`` (the rows of
       :func:`clutch_rig.physics.kernel.y_layout`) -- the exponential step with the quadratic (or
@@ -37,27 +39,32 @@ def fused(asm: Assembly, prop: Propagator, cfg: Configuration, quad: bool, paper
       and the start), each row's end value followed by its midpoint value, zero rows to a
       multiple of 8.
 
+    With ``act`` (the active inputs of the modes, :func:`clutch_rig.physics.kernel.
+    active_inputs`; None: all), u0, u_mid and u1 in z are those inputs only: the rows of the
+    others are left out (:func:`_assemble_out`).
     Both are stored transposed: the kernel's mat-vec runs column by column."""
-    f = prop.aux.get(key) if key is not None else None
+    ck = (key, act)
+    f = prop.aux.get(ck) if key is not None else None
     if f is not None:
         return f  # type: ignore[return-value]
-    out = _reduced(asm, cfg, prop.vanloan, quad, paper, rows, m)
+    out = _reduced(asm, cfg, prop.vanloan, quad, paper, rows, m, act)
     if key is not None:
-        prop.aux[key] = out
+        prop.aux[ck] = out
     return out
 
 
 def partial_fused(asm: Assembly, cfg: Configuration, h: float, quad: bool, paper: bool,
-                  rows: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+                  rows: np.ndarray, m: int, act: tuple[int, ...] | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`fused` of ``propagator(asm, cfg, h, cache=False)`` without building the
     :class:`Propagator` (a partial step of event location, used once): the same exponential,
     the same products, so the matrices are the same bit for bit
     (``tests/physics/test_partial_fused.py``)."""
     r = cfg.dof
     if r == 0 or h == 0.0:
-        return _reduced(asm, cfg, None, quad, paper, rows, m)
+        return _reduced(asm, cfg, None, quad, paper, rows, m, act)
     A, B = _expm_parts(asm, cfg)
-    return _reduced(asm, cfg, vanloan_expm(A, B, h), quad, paper, rows, m)
+    return _reduced(asm, cfg, vanloan_expm(A, B, h), quad, paper, rows, m, act)
 
 
 def _maps(asm: Assembly, cfg: Configuration, paper: bool) -> tuple[np.ndarray, ...]:
@@ -94,7 +101,8 @@ def _maps(asm: Assembly, cfg: Configuration, paper: bool) -> tuple[np.ndarray, .
 
 
 def _reduced(asm: Assembly, cfg: Configuration, V: np.ndarray | None, quad: bool, paper: bool,
-             rows: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+             rows: np.ndarray, m: int, act: tuple[int, ...] | None
+             ) -> tuple[np.ndarray, np.ndarray]:
     """Fz, Fp (transposed) from the Van Loan rows ``V`` = E[:2r] (None: the identity step of
     h = 0, or no free coordinate), in one compiled call (:func:`_reduced_k`) on the
     configuration's cached maps."""
@@ -102,7 +110,24 @@ def _reduced(asm: Assembly, cfg: Configuration, V: np.ndarray | None, quad: bool
     Sel, Selq = _selection(asm, cfg, T2, rows)
     if V is None:
         V = _identity_rows(asm, cfg)
-    return _reduced_k(V, asm.K, asm.S, cfg.T, L, Lq, Lu, Sel, Selq, quad, m)
+    keep = _KEEP.get((m, act))
+    if keep is None:
+        keep = _keep(m, act)
+    return _reduced_k(V, asm.K, asm.S, cfg.T, L, Lq, Lu, Sel, Selq, quad, m, keep)
+
+
+_KEEP: dict[tuple[int, tuple[int, ...] | None], np.ndarray] = {}
+
+
+def _keep(m: int, act: tuple[int, ...] | None) -> np.ndarray:
+    """Per input: its position among the active ones ``act``, -1 if left out (cached)."""
+    keep = np.arange(m, dtype=np.int64)
+    if act is not None:
+        keep[:] = -1
+        for p, c in enumerate(act):
+            keep[c] = p
+    _KEEP[(m, act)] = keep
+    return keep
 
 
 def _identity_rows(asm: Assembly, cfg: Configuration) -> np.ndarray:
@@ -137,7 +162,7 @@ def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 @jit()
 def _reduced_k(V: np.ndarray, K: np.ndarray, S: np.ndarray, T: np.ndarray, L: np.ndarray,
                Lq: np.ndarray, Lu: np.ndarray, Sel: np.ndarray, Selq: np.ndarray, quad: bool,
-               m: int) -> tuple[np.ndarray, np.ndarray]:
+               m: int, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The step matrices of the Van Loan rows ``V`` = [Phi, G0, G1, G2] (2r x (2r + 3n)).
 
     Written block by block, not as one product of precomputed maps: that form (two products a
@@ -154,7 +179,7 @@ def _reduced_k(V: np.ndarray, K: np.ndarray, S: np.ndarray, T: np.ndarray, L: np
     GK = _mm(G0, K)
     Fx, Pp = _assemble_fx(GK, _mm(GK, T), V[:, r:r2], _mm(G0, S), _mm(V[:, r2 + n:r2 + 2 * n], S),
                           _mm(V[:, r2 + 2 * n:r2 + 3 * n], S), quad)
-    return _assemble_out(Fx, _mm(L, Fx), Lq, Lu, _mm(Sel, Pp), Sel, Selq, m)
+    return _assemble_out(Fx, _mm(L, Fx), Lq, Lu, _mm(Sel, Pp), Sel, Selq, m, keep)
 
 
 def _selection(asm: Assembly, cfg: Configuration, T2: np.ndarray, rows: np.ndarray
@@ -214,41 +239,88 @@ def _assemble_fx(GK: np.ndarray, GKT: np.ndarray, Phi_v: np.ndarray, Q1: np.ndar
 
 
 @jit()
+def _kept_rows(ncol: int, c: int, m: int, keep: np.ndarray, blocks: int) -> np.ndarray:
+    """The row of a transposed step matrix that column j of its untransposed form becomes, -1
+    for a column left out: the first ``c`` columns (the reduced state) as they are, then
+    ``blocks`` blocks of ``m`` input columns each, of which the inputs with ``keep`` >= 0 stay
+    (at their position ``keep`` in the block), then the rest (the angles qb)."""
+    ma = 0
+    for k in range(m):
+        if keep[k] >= 0:
+            ma += 1
+    out = np.empty(ncol, dtype=np.int64)
+    for j in range(ncol):
+        if j < c:
+            out[j] = j
+        elif j < c + blocks * m:
+            b, k = (j - c) // m, (j - c) % m
+            out[j] = c + b * ma + keep[k] if keep[k] >= 0 else -1
+        else:
+            out[j] = j - blocks * (m - ma)
+    return out
+
+
+@jit()
 def _assemble_out(Fx: np.ndarray, Fo: np.ndarray, Lq: np.ndarray, Lu: np.ndarray,
-                  SP: np.ndarray, Sel: np.ndarray, Selq: np.ndarray, m: int
+                  SP: np.ndarray, Sel: np.ndarray, Selq: np.ndarray, m: int, keep: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Fz.T and Fp.T from Fx, Fo = L Fx (its u1 columns + Lu, its qb columns + Lq), and the
-    predictor rows SP = Sel Pp (+ Selq on the qb columns; each followed by its midpoint row:
-    half of it + half of Sel on the reduced state's columns + half of Selq -- the order of
-    the plan's predicted-speed vector, see input_plan.InputPlan)."""
+    predictor rows SP = Sel Pp (:func:`_assemble_p`). Of the input columns only those of the
+    inputs with ``keep`` >= 0 (their position among the kept ones) are written."""
     r2, ncol = Fx.shape
     no = Fo.shape[0]
     c = r2
-    FzT = np.empty((ncol, r2 + no))
+    rz = _kept_rows(ncol, c, m, keep, 3)
+    nk = 0
+    for j in range(ncol):
+        if rz[j] >= 0:
+            nk += 1
+    FzT = np.empty((nk, r2 + no))
     for i in range(r2):
         for j in range(ncol):
-            FzT[j, i] = Fx[i, j]
+            if rz[j] >= 0:
+                FzT[rz[j], i] = Fx[i, j]
     for i in range(no):
         for j in range(ncol):
+            if rz[j] < 0:
+                continue
             v = Fo[i, j]
             if c + 2 * m <= j < c + 3 * m:
                 v = v + Lu[i, j - c - 2 * m]
             elif j >= c + 3 * m:
                 v = v + Lq[i, j - c - 3 * m]
-            FzT[j, r2 + i] = v
+            FzT[rz[j], r2 + i] = v
+    return FzT, _assemble_p(SP, Sel, Selq, r2, m, keep)
+
+
+@jit()
+def _assemble_p(SP: np.ndarray, Sel: np.ndarray, Selq: np.ndarray, r2: int, m: int,
+                keep: np.ndarray) -> np.ndarray:
+    """Fp.T from the predictor rows SP = Sel Pp (+ Selq on the qb columns; each followed by its
+    midpoint row: half of it + half of Sel on the reduced state's columns + half of Selq -- the
+    order of the plan's predicted-speed vector, see input_plan.InputPlan), zero columns to a
+    multiple of 8; the u0 columns of the inputs with ``keep`` >= 0 only."""
     nr = SP.shape[0]
     npc = SP.shape[1]
-    FpT = np.zeros((npc, -(-2 * nr // 8) * 8))
-    for i in range(nr):
-        for j in range(npc):
+    rp = _kept_rows(npc, r2, m, keep, 1)
+    nk = 0
+    for j in range(npc):
+        if rp[j] >= 0:
+            nk += 1
+    FpT = np.zeros((nk, -(-2 * nr // 8) * 8))
+    for j in range(npc):
+        o = rp[j]
+        if o < 0:
+            continue
+        for i in range(nr):
             v = SP[i, j]
             if j >= r2 + m:
                 v = v + Selq[i, j - r2 - m]
-            FpT[j, 2 * i] = v
+            FpT[o, 2 * i] = v
             h = 0.5 * v
             if j < r2:
                 h = h + 0.5 * Sel[i, j]
             elif j >= r2 + m:
                 h = h + 0.5 * Selq[i, j - r2 - m]
-            FpT[j, 2 * i + 1] = h
-    return FzT, FpT
+            FpT[o, 2 * i + 1] = h
+    return FpT
