@@ -133,15 +133,25 @@ def run_benchmark(dt: float = 1e-4, event_tol: float = 1e-6, repeat: int = 3,
     # VM runs the same compiled loop at two speeds from one run to the next (the bare mat-vec
     # loop 219-418 ns/step within one process, measured): a best of three could compare the
     # engine's fast runs with the limit's slow ones (an engine / limit ratio of 1.7 instead of ~3)
-    fast_repeat = max(repeat, 10)
-    walls = [engine_run(dt, event_tol, record=False)[1] for _ in range(fast_repeat)]
+    # The engine's best is taken over as many runs as the limit's (until 18 Dec 2026 a best of
+    # 10 against the limit's best of 30: in the VM's slow phases the engine's few runs missed
+    # the fast speed the limit's many found, e.g. 10.3 ms against 9.4 ms for the breakdown's
+    # own 10 cold runs of the same bench)
+    # -- and the two alternate, run by run, so that both see the same phases: taken one after
+    # the other, a phase change between them (seen: the limit's loop at 181 and at 324 ns a
+    # step in two runs of this bench minutes apart) moved the ratio to 1.1 or to 2.2
+    fast_repeat = max(repeat, 30)
+    steps = round(T_END / dt)
+    size = 2 * sim.asm.configuration(frozenset()).dof
+    walls, limits = [], []
+    for _ in range(fast_repeat):
+        walls.append(engine_run(dt, event_tol, record=False)[1])
+        limits.append(compute_limit(size, steps, repeat=1))
     eng_wall = min(walls)
+    limit = min(limits, key=lambda x: x["wall_s"])
     warm_wall = min(engine_run(dt, event_tol, record=False, cold=False)[1]
                     for _ in range(fast_repeat))
-    steps = round(T_END / dt)
     parts = breakdown(dt, event_tol, fast_repeat)
-    size = 2 * sim.asm.configuration(frozenset()).dof
-    limit = compute_limit(size, steps, repeat=max(repeat, 30))
 
     # ---- BDF ladder at matched accuracy ------------------------------------------------------
     chosen = None
