@@ -12,7 +12,8 @@ One step (``step_once``) is the engine's exponential-integrator step: the predic
 inputs depend on (``Fp @ [Xr0; u0; qb]``), the inputs at the step end and midpoint
 (``eval_inputs``: time programs, tables, friction laws and capacities of :mod:`.input_plan`), the
 fused product ``[Xr1; Tint1; slips1; alpha1] = Fz @ [Xr0; u0; u_mid; u1; qb]`` (reduced
-coordinates, rows in the order of :func:`y_layout`), the holding torques, and the event guards
+coordinates, rows in the order of :func:`y_layout`; of u only the modes' active inputs,
+:func:`active_inputs`), the holding torques, and the event guards
 (slip sign change or Hermite dip, |Tint| - Tst sign change or Hermite peak, normal force sign);
 without a candidate the step is accepted (state, sample, divergence check every 128 steps).
 
