@@ -66,10 +66,13 @@ def _run(net, t_end, opts, monkeypatch, every):
     return sim.result(energy=False)
 
 
-@pytest.mark.parametrize("case", ["fig4", "shift"])
+@pytest.mark.parametrize("case", ["fig4", "fig4 paper linear", "shift"])
 def test_a_run_on_the_active_inputs_is_the_run_on_all_of_them(case, monkeypatch):
     if case == "fig4":  # slides, locks and breaks away (Fig 4 conditions, 35.6 Hz)
         net, t_end, opts = fig4_network(35.6), 0.6, SolverOptions(dt=1e-3)
+    elif case == "fig4 paper linear":  # the paper's Tint estimate and the linear input hold
+        net, t_end, opts = fig4_network(35.6), 0.6, SolverOptions(
+            dt=1e-3, tint_method="paper", input_hold="linear")
     else:  # the shift's four events: C1 closes, B1 breaks away and opens, C1 locks
         s = build_shift(ShiftOptions(t_end=1.3, record=True))
         net, t_end, opts = s.network, 1.3, s.solver

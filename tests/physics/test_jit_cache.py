@@ -10,7 +10,10 @@ slots). Found on 18 Dec 2026: after a kernel change that added a ctl slot, a cac
 from __future__ import annotations
 
 import ast
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 from clutch_rig.physics import jit
@@ -76,8 +79,37 @@ def test_a_change_to_any_listed_source_names_another_directory(tmp_path):
     assert jit.source_digest(root) not in seen
 
 
-def test_the_cache_of_this_process_is_named_after_its_sources():
-    if "clutch_rig" not in Path(jit.CACHE_DIR).parts[-3:-1] or not Path(
-            jit.CACHE_DIR).name.startswith("src-"):
-        return  # NUMBA_CACHE_DIR given, or no private per-user directory: nothing to name
-    assert Path(jit.CACHE_DIR).name == "src-" + jit.source_digest(PKG)
+def _child_cache(env: dict[str, str], pythonpath: Path) -> str:
+    """CACHE_DIR of a child process that imports clutch_rig.physics.jit (nothing compiled)."""
+    env = {**env, "PYTHONPATH": str(pythonpath)}
+    out = subprocess.run([sys.executable, "-c",
+                          "from clutch_rig.physics import jit; print(jit.CACHE_DIR)"],
+                         env=env, check=True, capture_output=True, text=True, timeout=120)
+    return out.stdout.strip().splitlines()[-1]
+
+
+def test_a_child_names_the_cache_after_its_own_sources(tmp_path):
+    # a parent's choice is inherited through the environment (numba re-reads it): a child that
+    # runs another copy of the package (pytest imports the source tree, the nodes it starts the
+    # installed copy) must not take the parent's directory. Found in review on 18 Dec 2026: the
+    # child used the parent's src-<digest>.
+    site = tmp_path / "site"
+    shutil.copytree(PKG, site / "clutch_rig", ignore=shutil.ignore_patterns("__pycache__"))
+    kernel = site / "clutch_rig" / "physics" / "kernel.py"
+    kernel.write_text(kernel.read_text() + "\n# another version\n")
+    mine = jit.source_digest(site / "clutch_rig")
+    assert mine != jit.source_digest(PKG)
+    base = tmp_path / "cache"
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("NUMBA_CACHE_DIR", jit.CHOSEN_ENV)}
+    env["XDG_CACHE_HOME"] = str(base)
+    parents = str(base / "clutch_rig" / "numba" / ("src-" + jit.source_digest(PKG)))
+    inherited = {**env, "NUMBA_CACHE_DIR": parents, jit.CHOSEN_ENV: parents}
+    want = str(base / "clutch_rig" / "numba" / ("src-" + mine))
+    assert _child_cache(inherited, site) == want
+    assert _child_cache(env, site) == want  # nothing inherited: the same
+    # a directory the user gave is used as given
+    given = str(tmp_path / "mine")
+    assert _child_cache({**env, "NUMBA_CACHE_DIR": given}, site) == given
+    assert _child_cache({**env, "NUMBA_CACHE_DIR": given, jit.CHOSEN_ENV: parents},
+                        site) == given

@@ -117,9 +117,20 @@ def source_digest(root: Path) -> str:
     return h.hexdigest()[:16]
 
 
+#: the environment variable that names the cache directory this module chose (see _cache_dir)
+CHOSEN_ENV = "CLUTCH_RIG_NUMBA_CACHE"
+
+
 def _cache_dir() -> str:
+    """``$NUMBA_CACHE_DIR`` when the user (or a bench, a test) gave it; else ``src-<digest>``
+    of this copy's sources in the per-user cache. The choice is exported (numba reads
+    ``NUMBA_CACHE_DIR`` again whenever its environment changes), and named in
+    :data:`CHOSEN_ENV` too: a child process inherits both, and one that finds
+    ``NUMBA_CACHE_DIR`` still equal to what a parent chose computes its own digest (its
+    sources may be another copy: the tests import the source tree, the nodes they start the
+    installed package)."""
     given = os.environ.get("NUMBA_CACHE_DIR")
-    if given:
+    if given and given != os.environ.get(CHOSEN_ENV):
         return given
     version = "src-" + source_digest(Path(__file__).resolve().parent.parent)
     try:
@@ -135,6 +146,8 @@ def _cache_dir() -> str:
 
 
 CACHE_DIR = _cache_dir()
+if os.environ.get("NUMBA_CACHE_DIR") != CACHE_DIR:
+    os.environ[CHOSEN_ENV] = CACHE_DIR
 os.environ["NUMBA_CACHE_DIR"] = CACHE_DIR
 _already = "numba" in sys.modules
 # numba imports ``coverage`` when it is installed (the development venv has it), only to report
