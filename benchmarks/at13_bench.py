@@ -130,16 +130,11 @@ def run_benchmark(dt: float = 1e-4, event_tol: float = 1e-6, repeat: int = 3,
     eng_event_err = max(abs(t_eng[k] - t_truth[k]) for k in t_truth)
     eng_speed_err = float(np.max(np.abs(_engine_grid(sim, grid)[:, cols] - w_truth)))
     # the engine and the limit are cheap (~20 and ~10 ms a run): best of many, because this
-    # VM runs the same compiled loop at two speeds from one run to the next (the bare mat-vec
-    # loop 219-418 ns/step within one process, measured): a best of three could compare the
-    # engine's fast runs with the limit's slow ones (an engine / limit ratio of 1.7 instead of ~3)
-    # The engine's best is taken over as many runs as the limit's (until 18 Dec 2026 a best of
-    # 10 against the limit's best of 30: in the VM's slow phases the engine's few runs missed
-    # the fast speed the limit's many found, e.g. 10.3 ms against 9.4 ms for the breakdown's
-    # own 10 cold runs of the same bench)
-    # -- and the two alternate, run by run, so that both see the same phases: taken one after
-    # the other, a phase change between them (seen: the limit's loop at 181 and at 324 ns a
-    # step in two runs of this bench minutes apart) moved the ratio to 1.1 or to 2.2
+    # VM runs the same compiled loop at two speeds, in phases (the bare mat-vec loop 181 and
+    # 324 ns/step in two runs of this bench minutes apart). So both take the same number of
+    # runs, alternating run by run, and see the same phases: until 18 Dec 2026 the engine's
+    # best of 10 was taken before the limit's best of 30, and a phase change between them
+    # moved the ratio to 1.1 or 2.2
     fast_repeat = max(repeat, 30)
     steps = round(T_END / dt)
     size = 2 * sim.asm.configuration(frozenset()).dof

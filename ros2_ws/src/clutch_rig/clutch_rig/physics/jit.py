@@ -95,11 +95,11 @@ def user_cache_dir(name: str) -> Path:
 #: one of them compiles everything again, into a fresh directory. The list is checked
 #: against the imports (tests/physics/test_jit_cache.py).
 COMPILED_SOURCES = (
-    "assembly.py", "atlas/trace.py", "bench/jit_timing.py", "errors.py", "metrics.py",
-    "physics/events.py", "physics/expm.py", "physics/input_plan.py", "physics/jit.py",
-    "physics/kernel.py", "physics/ksnap.py", "physics/recording.py", "physics/snapshot.py",
-    "physics/stepmats.py", "result.py", "rig/cdr_write.py", "rig/frame.py", "state.py",
-    "engine.py",
+    "assembly.py", "atlas/trace.py", "bench/jit_timing.py", "engine.py", "errors.py",
+    "metrics.py", "physics/events.py", "physics/expm.py", "physics/input_plan.py",
+    "physics/jit.py", "physics/kernel.py", "physics/ksnap.py", "physics/recording.py",
+    "physics/snapshot.py", "physics/stepmats.py", "result.py", "rig/cdr_write.py",
+    "rig/frame.py", "state.py",
 )
 
 
@@ -134,13 +134,9 @@ def _cache_dir() -> str:
         return given
     version = "src-" + source_digest(Path(__file__).resolve().parent.parent)
     try:
-        base = user_cache_dir("numba")
-    except OSError:  # compiled again in every process, but never loaded from a shared place
-        return tempfile.mkdtemp(prefix="clutch_rig-numba-")
-    path = base / version
-    try:
+        path = user_cache_dir("numba") / version
         make_private_dir(path)
-    except OSError:
+    except OSError:  # compiled again in every process, but never loaded from a shared place
         return tempfile.mkdtemp(prefix="clutch_rig-numba-")
     return str(path)
 

@@ -11,6 +11,8 @@ once per call from the last ``n`` rows of each (transposed) matrix.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ..assembly import Assembly, Configuration, Propagator, _expm_parts
@@ -110,23 +112,17 @@ def _reduced(asm: Assembly, cfg: Configuration, V: np.ndarray | None, quad: bool
     Sel, Selq = _selection(asm, cfg, T2, rows)
     if V is None:
         V = _identity_rows(asm, cfg)
-    keep = _KEEP.get((m, act))
-    if keep is None:
-        keep = _keep(m, act)
-    return _reduced_k(V, asm.K, asm.S, cfg.T, L, Lq, Lu, Sel, Selq, quad, m, keep)
+    return _reduced_k(V, asm.K, asm.S, cfg.T, L, Lq, Lu, Sel, Selq, quad, m, _keep(m, act))
 
 
-_KEEP: dict[tuple[int, tuple[int, ...] | None], np.ndarray] = {}
-
-
+@functools.lru_cache(maxsize=256)
 def _keep(m: int, act: tuple[int, ...] | None) -> np.ndarray:
-    """Per input: its position among the active ones ``act``, -1 if left out (cached)."""
+    """Per input: its position among the active ones ``act`` (None: all), -1 if left out
+    (cached; never written after)."""
     keep = np.arange(m, dtype=np.int64)
     if act is not None:
         keep[:] = -1
-        for p, c in enumerate(act):
-            keep[c] = p
-    _KEEP[(m, act)] = keep
+        keep[list(act)] = np.arange(len(act))
     return keep
 
 
@@ -271,11 +267,7 @@ def _assemble_out(Fx: np.ndarray, Fo: np.ndarray, Lq: np.ndarray, Lu: np.ndarray
     no = Fo.shape[0]
     c = r2
     rz = _kept_rows(ncol, c, m, keep, 3)
-    nk = 0
-    for j in range(ncol):
-        if rz[j] >= 0:
-            nk += 1
-    FzT = np.empty((nk, r2 + no))
+    FzT = np.empty((int(np.sum(rz >= 0)), r2 + no))
     for i in range(r2):
         for j in range(ncol):
             if rz[j] >= 0:
@@ -303,11 +295,7 @@ def _assemble_p(SP: np.ndarray, Sel: np.ndarray, Selq: np.ndarray, r2: int, m: i
     nr = SP.shape[0]
     npc = SP.shape[1]
     rp = _kept_rows(npc, r2, m, keep, 1)
-    nk = 0
-    for j in range(npc):
-        if rp[j] >= 0:
-            nk += 1
-    FpT = np.zeros((nk, -(-2 * nr // 8) * 8))
+    FpT = np.zeros((int(np.sum(rp >= 0)), -(-2 * nr // 8) * 8))
     for j in range(npc):
         o = rp[j]
         if o < 0:
