@@ -24,6 +24,7 @@ Modes:
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import sys
 import time
@@ -46,6 +47,10 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from clutch_rig.rig.teardown import exit_deadline
+
+# a crash in the native layers (seen once on 18 Dec 2026: SIGSEGV, nothing on stderr) prints
+# the Python stacks to stderr, which the tests show
+faulthandler.enable()
 
 LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
